@@ -12,6 +12,7 @@ import pytest
 
 from bullseye import BullseyeError, pipeline
 from bullseye import config as cfg
+from bullseye._io import atomic_path
 from bullseye.executor import ProcessExecutor
 
 TINY = cfg.preset("tiny")
@@ -21,11 +22,17 @@ TINY = cfg.preset("tiny")
 SLEEP = float(os.environ.get("BULLSEYE_TEST_SLEEP", "0"))
 
 
-def _fake(task, inputs, tmp):
+def _fake(task, inputs, out):
     time.sleep(SLEEP)
     seed = int.from_bytes(bytes.fromhex(task.key[:8]), "little")
     data = np.random.default_rng(seed).normal(size=16)
-    pipeline.savez(tmp, data=data, inputs=np.array([Path(i).name for i in inputs], dtype=str))
+    names = np.array([Path(i).name for i in inputs], dtype=str)
+    if isinstance(out, dict):  # a task with several files writes each atomically
+        for part, path in out.items():
+            with atomic_path(path) as tmp:
+                pipeline.savez(tmp, data=data, part=np.array(part), inputs=names)
+    else:
+        pipeline.savez(out, data=data, inputs=names)
     if task.kind == "bias":
         return {"tagged_fraction": 0.2, "nu": 1.0, "b_sigma8": 1.8, "b_power": 1.7}
     return {"first": float(data[0])}
@@ -50,19 +57,33 @@ def outputs_of(out):
 def test_plan_covers_the_study_with_distinct_content_keys():
     tasks = pipeline.plan(TINY)
     kinds = [t.kind for t in tasks.values()]
-    # 1 realization: 2 runs, 1 bias, 3 point maps, 3 models x 2 spaces x 3 axes slices + stats.
+    # 1 realization: 2 runs, 1 bias, 3 point maps, one slices task per model (one read of
+    # its snapshot for 2 spaces x 3 axes), and the statistics of each of the 18 sets.
     assert kinds.count("simulate") == 2 and kinds.count("bias") == 1
     assert kinds.count("points") == 3
-    assert kinds.count("slices") == kinds.count("statistics") == 18
+    assert kinds.count("slices") == 3 and kinds.count("statistics") == 18
     assert len({t.key for t in tasks.values()}) == len(tasks)
-    assert len({t.output for t in tasks.values()}) == len(tasks)
+    files = [t.output for t in tasks.values()]
+    files += [f for t in tasks.values() for f in t.files.values()]
+    assert len(set(files)) == len(files) == len(tasks) + 18
     seeds = {t.params["simulation"]["seed"] for t in tasks.values() if t.kind == "simulate"}
     assert len(seeds) == 2  # distinct seeds per model
-    biased = tasks["slices/high_biased/redshift/x/r0"]
+    biased = tasks["slices/high_biased/r0"]
     assert biased.inputs == ("simulate/high/r0", "bias/high/r0")
+    assert biased.files["redshift/y"] == "slices/high_biased_redshift_y_r0.h5"
+    statistics = tasks["statistics/high_biased/redshift/y/r0"]
+    assert statistics.inputs == ("slices/high_biased/r0:redshift/y",)
+    assert pipeline.input_file(tasks, statistics.inputs[0]) == biased.files["redshift/y"]
+    # Every set of a slices task has its own statistics, whose key is distinct per set.
+    read = {ref for t in tasks.values() if t.kind == "statistics" for ref in t.inputs}
+    assert read == {f"{n}:{part}" for n, t in tasks.items() for part in t.files}
     # Stages come in data-flow order and inputs always precede their users.
     order = list(tasks)
-    assert all(order.index(i) < order.index(n) for n, t in tasks.items() for i in t.inputs)
+    assert all(
+        order.index(pipeline.producer(i)[0]) < order.index(n)
+        for n, t in tasks.items()
+        for i in t.inputs
+    )
 
 
 def test_keys_follow_inputs_and_parameters():
@@ -72,8 +93,9 @@ def test_keys_follow_inputs_and_parameters():
     )
     assert nu["simulate/high/r0"].key == base["simulate/high/r0"].key
     assert nu["bias/high/r0"].key != base["bias/high/r0"].key
-    assert nu["slices/high_biased/real/x/r0"].key != base["slices/high_biased/real/x/r0"].key
-    assert nu["slices/high/real/x/r0"].key == base["slices/high/real/x/r0"].key
+    assert nu["slices/high_biased/r0"].key != base["slices/high_biased/r0"].key
+    assert nu["slices/high/r0"].key == base["slices/high/r0"].key
+    assert nu["statistics/high/real/x/r0"].key == base["statistics/high/real/x/r0"].key
     steps = pipeline.plan(
         dataclasses.replace(TINY, simulation=dataclasses.replace(TINY.simulation, steps=9))
     )
@@ -106,6 +128,9 @@ def test_rerun_skips_finished_tasks_and_redoes_changed_ones(tmp_path):
     assert manifest["outputs"]["slices/high_biased_real_x_r0.h5"]["made_from"] == [
         "snapshots/high_r0.h5",
         "bias/high_r0.npz",
+    ]
+    assert manifest["outputs"]["statistics/high_real_y_r0.npz"]["made_from"] == [
+        "slices/high_real_y_r0.h5"
     ]
     assert set(manifest["seeds"]) == {"simulate/high/r0", "simulate/low/r0"}
     assert manifest["versions"]["numpy"] == np.__version__
@@ -384,11 +409,12 @@ def test_real_run_killed_at_three_points_resumes_to_the_same_results(tiny_run, t
     def done():
         return len(list(out.rglob("*.done")))
 
-    # Mid-simulation (the first box written, the second being run), mid-slices, and while
-    # the tables and figures are being written (every task done, no report yet).
+    # Mid-simulation (the first box written, the second being run), mid-slices (the first
+    # set of the second model's slices task written, usually before the task's index), and
+    # while the tables and figures are being written (every task done, no report yet).
     for ready in (
         lambda: done() >= 1,
-        lambda: done() >= 12,
+        lambda: (out / "slices/high_biased_real_x_r0.h5").exists(),
         lambda: (out / "tables" / "wilcoxon.csv").exists(),
     ):
         child = subprocess.Popen(command, stderr=subprocess.DEVNULL)
@@ -403,6 +429,84 @@ def test_real_run_killed_at_three_points_resumes_to_the_same_results(tiny_run, t
     assert not list(out.rglob(".*.tmp"))
 
 
+def test_slices_task_writes_what_separate_slice_ensemble_calls_write(tiny_run, tmp_path):
+    # One slices task per model reads its snapshot once and shares the real-space mesh
+    # (slices.slice_ensembles); its files must be byte for byte those of the per-(space,
+    # axis) route it replaced: slice_ensemble then write_slices for each set.
+    from bullseye.slices import slice_ensemble, write_slices
+    from bullseye.snapshot import read_snapshot
+
+    reference, manifest = tiny_run
+    tasks = pipeline.plan(TINY)
+    sl = TINY.slices
+    compared = 0
+    for name, task in tasks.items():
+        if task.kind != "slices":
+            continue
+        snapshot = read_snapshot(reference / tasks[task.inputs[0]].output)
+        tags = None
+        if len(task.inputs) > 1:
+            with np.load(reference / tasks[task.inputs[1]].output) as f:
+                tags = f["tags"]
+        index = json.loads((reference / task.output).read_text())
+        assert index["task"] == name and index["files"] == task.files
+        for part, path in task.files.items():
+            space, axis = part.split("/")
+            alone = slice_ensemble(
+                snapshot,
+                space,
+                axis,
+                tags=tags,
+                stride=sl.stride,
+                thickness=sl.thickness,
+                cell_size=sl.cell_size,
+                smoothing_fraction=sl.smoothing_fraction,
+            )
+            write_slices(tmp_path / "alone.h5", alone)
+            assert (reference / path).read_bytes() == (tmp_path / "alone.h5").read_bytes(), path
+            assert index["result"]["n_slices"][part] == alone.n_slices == 24
+            assert manifest["outputs"][path]["made_from"] == [tasks[i].output for i in task.inputs]
+            compared += 1
+    assert compared == 18
+
+
+class _Interrupted(Exception):
+    pass
+
+
+def _slices_interrupted_after_two_files(task, inputs, files):
+    """The real slices task writing only its first two files, then interrupted."""
+    first_two = dict(list(files.items())[:2])
+    pipeline.TASK_FUNCTIONS["slices"](task, inputs, files)
+    for part, path in files.items():
+        if part not in first_two:
+            os.unlink(path)
+    raise _Interrupted
+
+
+def test_slices_task_interrupted_between_its_files_is_redone_whole(tiny_run, tmp_path):
+    # A slices task stopped after some of its files (no index, no record) is not done: the
+    # rerun redoes it whole, and only it, and ends with the uninterrupted run's bytes.
+    import shutil
+
+    reference, _ = tiny_run
+    out = tmp_path / "run"
+    shutil.copytree(reference, out)
+    task = pipeline.plan(TINY)["slices/low/r0"]
+    for path in (task.output, f"{task.output}.done", *task.files.values()):
+        (out / path).unlink()
+    functions = {**pipeline.TASK_FUNCTIONS, "slices": _slices_interrupted_after_two_files}
+    with pytest.raises(_Interrupted):
+        pipeline.run(TINY, out, quiet=True, functions=functions, collect=False)
+    written = [part for part, path in task.files.items() if (out / path).exists()]
+    assert written == list(task.files)[:2] and not (out / task.output).exists()
+    assert not pipeline.is_done(out, task)
+    manifest = pipeline.run(TINY, out, quiet=True, collect=False)
+    ran = {name: stage["ran"] for name, stage in manifest["stages"].items()}
+    assert ran == {"simulate": 0, "bias": 0, "points": 0, "slices": 1, "statistics": 0}
+    assert science_outputs(out) == science_outputs(reference)
+
+
 def test_worker_processes_give_the_same_results(tiny_run, tmp_path):
     # Two processes of one thread each, against the reference run inline with every core:
     # the results do not depend on how the work is shared out.
@@ -414,12 +518,12 @@ def test_worker_processes_give_the_same_results(tiny_run, tmp_path):
     assert set(got) == {k for k in want if not k.startswith("tables")} and got == want
 
 
-def _slices_but_die_once(marker, task, inputs, tmp):
+def _slices_but_die_once(marker, task, inputs, files):
     """The real slices task, except that the first call kills its own worker (SIGKILL)."""
     try:
         os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))  # one worker wins
     except FileExistsError:
-        return pipeline.TASK_FUNCTIONS["slices"](task, inputs, tmp)
+        return pipeline.TASK_FUNCTIONS["slices"](task, inputs, files)
     os.kill(os.getpid(), signal.SIGKILL)
 
 

@@ -15,6 +15,12 @@ matches its key is skipped, so a run killed at any point (kill -9) and started
 again redoes only unfinished work, and ends with the same results: every task
 is deterministic given its parameters.
 
+A task may write several files (the slices task: one per space and line of
+sight of a snapshot, from one read and one real-space mesh). Each is written
+atomically, then the task's output, a small JSON index of them, then the
+record; a task is done only when its record matches and all its files exist.
+Another task reads one of them by naming it ``"task name:part"`` in its inputs.
+
 Stages run in order (simulate, bias, points, slices, statistics), each stage's
 tasks in parallel through an :mod:`bullseye.executor`; the tables, figures and
 report are then rebuilt from the task outputs in this process (they take seconds).
@@ -53,10 +59,13 @@ log = logging.getLogger("bullseye.run")
 
 @dataclass
 class Task:
-    """One unit of work: its kind, parameters, inputs (task names) and output file.
+    """One unit of work: its kind, parameters, inputs and output file.
 
     ``output`` is relative to the run directory, except for imported snapshots
-    (kind ``external``), whose output is the user's file itself.
+    (kind ``external``), whose output is the user's file itself. ``inputs`` are
+    task names, or ``"task name:part"`` for one of the ``files`` of a task that
+    writes several. ``files`` maps part -> file (relative to the run directory)
+    for such a task; its ``output`` is then the JSON index of them, written last.
     """
 
     kind: str
@@ -65,6 +74,20 @@ class Task:
     params: dict = field(default_factory=dict)
     inputs: tuple = ()
     key: str = ""
+    files: dict = field(default_factory=dict)
+
+
+def producer(reference):
+    """``(task name, part or None)`` of an input reference (see :class:`Task`)."""
+    name, _, part = reference.partition(":")
+    return name, part or None
+
+
+def input_file(tasks, reference):
+    """The file an input reference names: relative to the run directory, or the user's."""
+    name, part = producer(reference)
+    task = tasks[name]
+    return task.output if part is None else task.files[part]
 
 
 def _hash_json(obj):
@@ -121,7 +144,7 @@ def plan(config):
             {
                 "kind": task.kind,
                 "params": task.params,
-                "inputs": [tasks[name].key for name in task.inputs],
+                "inputs": [_input_key(tasks, ref) for ref in task.inputs],
                 "version": __version__,
             }
         )
@@ -188,26 +211,33 @@ def plan(config):
         }
         add(Task("points", f"points/{model}", f"figures/data/points_{model}.npz", params, inputs))
 
-    # Slice sets and their statistics: one per model, realization, space and axis.
+    # Slice sets: one task per model and realization reads its snapshot (and tags) once
+    # and writes the sets of every space and line of sight, sharing the real-space mesh
+    # (slices.slice_ensembles). Their statistics: one task per set.
     sl, st = config.slices, config.statistics
     for model, runs in models.items():
         for r, snap, bias in runs:
             inputs = (snap,) if bias is None else (snap, bias)
+            params = {
+                "model": model,
+                "realization": r,
+                "spaces": list(sl.spaces),
+                "axes": list(sl.axes),
+                "stride": sl.stride,
+                "thickness": sl.thickness,
+                "cell_size": sl.cell_size,
+                "smoothing_fraction": sl.smoothing_fraction,
+            }
+            files = {
+                f"{space}/{axis}": f"slices/{model}_{space}_{axis}_r{r}.h5"
+                for space in sl.spaces
+                for axis in sl.axes
+            }
+            slices = f"slices/{model}/r{r}"
+            add(Task("slices", slices, f"slices/{model}_r{r}.json", params, inputs, files=files))
             for space in sl.spaces:
                 for axis in sl.axes:
                     stem = f"{model}_{space}_{axis}_r{r}"
-                    params = {
-                        "model": model,
-                        "realization": r,
-                        "space": space,
-                        "axis": axis,
-                        "stride": sl.stride,
-                        "thickness": sl.thickness,
-                        "cell_size": sl.cell_size,
-                        "smoothing_fraction": sl.smoothing_fraction,
-                    }
-                    slices = f"slices/{model}/{space}/{axis}/r{r}"
-                    add(Task("slices", slices, f"slices/{stem}.h5", params, inputs))
                     params = {
                         "model": model,
                         "realization": r,
@@ -217,8 +247,14 @@ def plan(config):
                         "path_stride": st.path_stride,
                     }
                     name = f"statistics/{model}/{space}/{axis}/r{r}"
-                    add(Task("statistics", name, f"statistics/{stem}.npz", params, (slices,)))
+                    part = f"{slices}:{space}/{axis}"
+                    add(Task("statistics", name, f"statistics/{stem}.npz", params, (part,)))
     return tasks
+
+
+def _input_key(tasks, reference):
+    name, part = producer(reference)
+    return tasks[name].key if part is None else f"{tasks[name].key}:{part}"
 
 
 def _ordered_models(models, biased):
@@ -246,12 +282,14 @@ def _read_record(path):
 
 
 def is_done(run_dir, task):
-    """True when the task's output exists with a ``.done`` record of its key."""
+    """True when the task's output and files exist, with a ``.done`` record of its key."""
     if task.kind == "external":
         return True
     output = Path(run_dir) / task.output
+    if not (output.exists() and all((Path(run_dir) / f).exists() for f in task.files.values())):
+        return False
     record = _read_record(_record_path(output))
-    return output.exists() and record is not None and record.get("key") == task.key
+    return record is not None and record.get("key") == task.key
 
 
 def savez(path, **arrays):
@@ -338,24 +376,28 @@ def _do_points(task, inputs, tmp):
     return {"n_points": len(slab), "wanted": wanted}
 
 
-def _do_slices(task, inputs, tmp):
-    from .slices import slice_ensemble, write_slices
+def _do_slices(task, inputs, files):
+    from .slices import slice_ensembles, write_slices
 
     p = task.params
     snapshot = _load_snapshot(inputs[0])
     tags = _tags(inputs[1]) if len(inputs) > 1 else None
-    sliceset = slice_ensemble(
+    # The same sets, bit for bit, as slice_ensemble per space and axis.
+    sets = slice_ensembles(
         snapshot,
-        p["space"],
-        p["axis"],
+        p["spaces"],
+        p["axes"],
         tags=tags,
         stride=p["stride"],
         thickness=p["thickness"],
         cell_size=p["cell_size"],
         smoothing_fraction=p["smoothing_fraction"],
     )
-    write_slices(tmp, sliceset)
-    return {"n_slices": len(sliceset.slices)}
+    n_slices = {}
+    for (space, axis), sliceset in sets.items():
+        write_slices(files[f"{space}/{axis}"], sliceset)  # atomically
+        n_slices[f"{space}/{axis}"] = len(sliceset.slices)
+    return {"n_slices": n_slices}
 
 
 def _do_statistics(task, inputs, tmp):
@@ -395,16 +437,31 @@ TASK_FUNCTIONS = {
 def execute_task(run_dir, task, input_paths, functions=None):
     """Run one task: write its output atomically, then its ``.done`` record.
 
-    Runs in a worker; returns the record (a small JSON-able dict).
-    ``functions`` replaces :data:`TASK_FUNCTIONS` (for tests of the machinery).
+    A task function is called as ``fn(task, input_paths, out)``: ``out`` is the
+    temporary path of its output, or for a task with ``files`` the dict part ->
+    path of them, each of which it writes atomically; the index of those files
+    is then written here. Runs in a worker; returns the record (a small JSON-able
+    dict). ``functions`` replaces :data:`TASK_FUNCTIONS` (for tests of the machinery).
     """
     functions = functions or TASK_FUNCTIONS
     output = Path(run_dir) / task.output
     output.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     try:
-        with atomic_path(output) as tmp:
-            result = functions[task.kind](task, input_paths, tmp)
+        if task.files:
+            files = {part: Path(run_dir) / path for part, path in task.files.items()}
+            for path in files.values():
+                path.parent.mkdir(parents=True, exist_ok=True)
+            result = functions[task.kind](task, input_paths, {k: str(v) for k, v in files.items()})
+            missing = [str(path) for path in files.values() if not path.exists()]
+            if missing:
+                raise RuntimeError(f"task {task.name} did not write {', '.join(missing)}")
+            index = {"task": task.name, "files": task.files, "result": result}
+            with atomic_path(output) as tmp:
+                Path(tmp).write_text(json.dumps(index, indent=1, sort_keys=True))
+        else:
+            with atomic_path(output) as tmp:
+                result = functions[task.kind](task, input_paths, tmp)
     except BullseyeError as exc:
         raise BullseyeError(f"task {task.name}: {exc}") from None
     record = {
@@ -549,7 +606,7 @@ def run(config, out_dir, executor=None, quiet=False, functions=None, collect=Tru
             t0 = time.perf_counter()
             _say(f"{stage}: {len(todo)} of {total} tasks to run", quiet)
             items = [
-                (str(out_dir), t, [_input_path(out_dir, tasks[n]) for n in t.inputs], functions)
+                (str(out_dir), t, [_input_path(out_dir, tasks, ref) for ref in t.inputs], functions)
                 for t in todo
             ]
             for done, (i, record) in enumerate(executor.map_unordered(execute_task, items), 1):
@@ -580,17 +637,7 @@ def run(config, out_dir, executor=None, quiet=False, functions=None, collect=Tru
             },
             "started": started.isoformat(timespec="seconds"),
             "stages": timings,
-            "outputs": {
-                t.output: {
-                    "task": name,
-                    "key": t.key,
-                    "made_from": [tasks[n].output for n in t.inputs],
-                    "params": t.params,
-                    "seconds": (records.get(name) or {}).get("seconds"),
-                    "result": (records.get(name) or {}).get("result"),
-                }
-                for name, t in tasks.items()
-            },
+            "outputs": _outputs(tasks, records),
         }
         collected = None
         if collect:
@@ -629,8 +676,28 @@ def run(config, out_dir, executor=None, quiet=False, functions=None, collect=Tru
         handler.close()
 
 
-def _input_path(out_dir, task):
-    return task.output if task.kind == "external" else str(Path(out_dir) / task.output)
+def _input_path(out_dir, tasks, reference):
+    path = input_file(tasks, reference)
+    return path if tasks[producer(reference)[0]].kind == "external" else str(Path(out_dir) / path)
+
+
+def _outputs(tasks, records):
+    """The manifest's outputs: each task's output and files, what made them, how long."""
+    outputs = {}
+    for name, t in tasks.items():
+        record = records.get(name) or {}
+        entry = {
+            "task": name,
+            "key": t.key,
+            "made_from": [input_file(tasks, ref) for ref in t.inputs],
+            "params": t.params,
+            "seconds": record.get("seconds"),
+            "result": record.get("result"),
+        }
+        outputs[t.output] = entry
+        for part, path in t.files.items():
+            outputs[path] = {**entry, "part": part}
+    return outputs
 
 
 # --- collecting: the per-slice table, tables, figures --------------------------------
@@ -736,11 +803,10 @@ def collect_outputs(run_dir, config, tasks, records):
             outputs[str(path.relative_to(run_dir))] = {"made_from": ["slice_results.csv"]}
 
     slice_files = {
-        (t.params["model"], t.params["space"], t.params["axis"], t.params["realization"]): str(
-            run_dir / t.output
-        )
+        (t.params["model"], *part.split("/"), t.params["realization"]): str(run_dir / path)
         for t in tasks.values()
         if t.kind == "slices"
+        for part, path in t.files.items()
     }
     point_files = {
         name.split("/", 1)[1]: str(run_dir / t.output)
