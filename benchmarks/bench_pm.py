@@ -48,8 +48,15 @@ def bench_size(n, repeat):
     force.kick(displacement, momentum, 0.0, 0.0)  # compile
     t_step = best_of(lambda: force.kick(displacement, momentum, 1e-3, 1e-3), repeat)
     t_paint = best_of(lambda: force.density(displacement), repeat)
-    meshes = force.forces(displacement)
     t_forces = best_of(lambda: force.forces(displacement), repeat)
+    density = force.density(displacement)
+    t_fwd = best_of(lambda: _fft.rfftn(density), repeat)
+    potential_k = _fft.rfftn(density)
+    t_kernel = best_of(lambda: pm._potential(potential_k, force.terms, 1.0, force.floor), repeat)
+    t_inv = best_of(lambda: _fft.irfftn(potential_k, density.shape), repeat)
+    potential = _fft.irfftn(potential_k, density.shape)
+    meshes = np.empty(potential.shape + (3,), dtype=np.float32)
+    t_gradient = best_of(lambda: pm._gradient(potential, *force.stencil, meshes), repeat)
     t_kick = best_of(
         lambda: _cic.kick_drift_lattice(
             meshes, displacement, n, box, momentum, 1e-3, 1e-3, force.shift
@@ -63,10 +70,12 @@ def bench_size(n, repeat):
     t_random = best_of(lambda: _cic.paint(shuffled, n, box, dtype=np.float32), repeat)
     print(
         f"{n}^3: PM step {t_step:.3f} s | FFT floor (1 fwd + 3 inv, float32) {t_fft:.3f} s "
-        f"| ratio {t_step / t_fft:.2f} | lattice paint (sort+paint) {t_paint:.3f} s "
-        f"| paint + FFTs + kernels {t_forces:.3f} s | fused 3-component readout, kick, drift "
-        f"{t_kick:.3f} s "
-        f"| paint of positions: lattice order {t_sorted:.3f} s, random order {t_random:.3f} s"
+        f"| ratio {t_step / t_fft:.2f}\n"
+        f"  step parts: lattice paint {t_paint:.3f} s, forward FFT {t_fwd:.3f} s, potential "
+        f"kernel {t_kernel:.3f} s, inverse FFT {t_inv:.3f} s, gradient {t_gradient:.3f} s, "
+        f"fused readout + kick + drift {t_kick:.3f} s (paint to force mesh: {t_forces:.3f} s)\n"
+        f"  sorted paint of explicit positions: lattice order {t_sorted:.3f} s, "
+        f"random order {t_random:.3f} s"
     )
 
 

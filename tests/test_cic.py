@@ -88,3 +88,68 @@ def test_paint_bit_identical_for_any_thread_count(particles):
         numba.set_num_threads(saved)
     for other in results[1:]:
         assert np.array_equal(results[0], other)
+
+
+@pytest.mark.parametrize("chunk", [3, 4, 5, 8, 64])
+@pytest.mark.parametrize("mesh_factor", [1, 2])
+def test_chunked_lattice_paint_equals_paint_of_positions(chunk, mesh_factor):
+    # Chunks of a few planes with displacements of several cells and some of 20
+    # cells: many particles fall outside their chunk's window and are painted
+    # afterwards; the mesh must still be the brute CIC sum. spill_fraction huge:
+    # the skipped list overflows and the chunk is rescanned instead.
+    n_side, box = 24, 30.0
+    rng = np.random.default_rng(3)
+    displacement = rng.normal(0, 2.0, (n_side**3, 3)).astype(np.float32)
+    displacement[::97] += 25.0
+    index = np.indices((n_side,) * 3).reshape(3, -1).T
+    offset = 0.25 if mesh_factor == 1 else 0.0
+    positions = (index + 0.5) * (box / n_side) + displacement.astype(np.float64) + offset
+    n_mesh = n_side * mesh_factor
+    reference = _cic.paint(positions, n_mesh, box)
+    mesh = _cic.paint_lattice(
+        displacement, n_side, n_mesh, box, dtype=np.float64, offset=offset, chunk=chunk
+    )
+    np.testing.assert_allclose(mesh, reference, rtol=0, atol=1e-12)
+    step, origin, inv_cell = _cic._lattice_geometry(n_side, n_mesh, box, offset)
+    rescanned = np.zeros_like(mesh)
+    _cic._paint_lattice_chunked(
+        displacement, n_side, step, origin, inv_cell, rescanned, chunk, spill_fraction=10**9
+    )
+    assert np.array_equal(rescanned, mesh)  # same particles, same order
+
+
+def test_lattice_chunk_windows_never_share_a_plane():
+    # The chunks of one pass (even ones, odd ones; an odd count's last chunk alone) run
+    # at once: their written planes [lo, hi + 1] must be pairwise disjoint, periodically,
+    # and together the windows must cover every plane.
+    import itertools
+
+    for n_side, n_mesh, chunk in [(256, 256, 32), (96, 192, 32), (100, 100, 7), (48, 48, 16)]:
+        step, origin, _ = _cic._lattice_geometry(n_side, n_mesh, 100.0, 0.0)
+        _, lo, hi = _cic._lattice_chunks(n_side, n_mesh, step, origin, chunk)
+        n_chunks = len(lo)
+        assert n_chunks >= 3
+        planes = [
+            {int(p) % n_mesh for p in range(int(a), int(b) + 2)}
+            for a, b in zip(lo, hi, strict=True)
+        ]
+        paired = n_chunks - n_chunks % 2
+        for parity in range(2):
+            for a, b in itertools.combinations(range(parity, paired, 2), 2):
+                assert not planes[a] & planes[b], (n_side, a, b)
+        assert set().union(*planes) == set(range(n_mesh))
+
+
+def test_chunked_lattice_paint_bit_identical_for_any_thread_count():
+    n_side, box = 40, 50.0
+    displacement = np.random.default_rng(4).normal(0, 3.0, (n_side**3, 3)).astype(np.float32)
+    saved = numba.get_num_threads()
+    try:
+        results = []
+        for threads in sorted({1, 2, saved}):
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            results.append(_cic.paint_lattice(displacement, n_side, n_side, box, chunk=4))
+    finally:
+        numba.set_num_threads(saved)
+    for other in results[1:]:
+        assert np.array_equal(results[0], other)

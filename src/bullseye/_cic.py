@@ -4,30 +4,33 @@ read a mesh back at particle positions (Hockney & Eastwood 1981, section 5-3).
 Cell ``i`` of an ``n``-cell axis covers ``[i, i+1) * box/n``; its value is
 located at the cell centre ``(i + 1/2) * box/n``.
 
-Painting is threaded and deterministic. Particles are ordered by a stable
-counting sort on their mesh slab (the plane ``i0`` of the lower CIC corner);
-a particle of slab ``i0`` writes only to planes ``i0`` and ``i0 + 1``, so all
-even slabs can be painted at once by different threads, then all odd slabs.
-Every mesh cell therefore receives its contributions in one fixed order (even
-slab, then odd slab, particles in sorted order), for any number of threads:
-the result is bit-identical, and no thread needs a private mesh. Within a
-slab the particles stay in their input (for the N-body solver: Lagrangian)
-order, so reads of the particles stream and the writes stay in the two planes
-(in L2 cache up to 512^3 float32); measured faster than sorting by column.
+Painting is threaded and deterministic, by two schemes that share one rule:
+threads own disjoint groups of mesh planes, and every mesh cell receives its
+contributions in one fixed order for any number of threads, so the result is
+bit-identical and no thread needs a private mesh.
 
-Particles are given either as explicit positions or, for the N-body solver,
-as float32 displacements from a Lagrangian lattice (particle ``p = i*n^2 +
-j*n + k`` starts at ``((i, j, k) + 1/2) * box/n``), so that no position array
-has to be stored.
+- Explicit positions (:func:`paint`): particles are ordered by a stable
+  counting sort on their mesh slab (the plane ``i0`` of the lower CIC corner);
+  a particle of slab ``i0`` writes only to planes ``i0`` and ``i0 + 1``, so all
+  even slabs are painted at once by different threads, then all odd slabs.
+- Lattice particles (:func:`paint_lattice`, the N-body solver): particles are
+  given as float32 displacements from a Lagrangian lattice (particle
+  ``p = i*n^2 + j*n + k`` starts at ``((i, j, k) + 1/2) * box/n``), so no
+  position array has to be stored, and they stay close to their lattice
+  plane. The lattice is cut into fixed chunks of ``_LATTICE_CHUNK`` planes; a
+  chunk paints, in particle order, the particles whose lower CIC plane lies
+  within a margin of less than half a chunk around the chunk's own planes, so
+  even chunks can run at once, then odd chunks. The few particles that moved
+  further (0.1% of a 256^3 paper run at a = 1 with 32-plane chunks) are
+  painted afterwards, chunk by chunk, in particle order. No sort and no
+  gather: the particles stream, and the lattice index is counted along. This
+  is 3x faster than the sorted scheme on the same particles.
 
 Inside the kernels a coordinate is measured in mesh cells from the first
 cell centre, ``u = x / cell - 1/2``, formed in float64 as
 ``u = index * lattice_step + origin + source * inv_cell`` (``lattice_step = 0``
 for explicit positions). The lower CIC corner is ``floor(u)`` wrapped by a
-test rather than a modulo, and a lattice index is either counted along (the
-readout and the sort walk the particles in order) or decoded with a float
-multiply (exact, see :func:`_lattice_index`): integer division and Python's
-modulo dominated the cost of an earlier version.
+test rather than a modulo.
 """
 
 import numba
@@ -72,19 +75,6 @@ def _lattice_index(p, lattice_n, inv_n, inv_n2):
 
 
 @numba.njit(cache=True, inline="always")
-def _next_index(i, j, k, lattice_n):
-    """Lattice index of particle ``p + 1`` from that of ``p`` (any values if not a lattice)."""
-    k += 1
-    if k == lattice_n:
-        k = 0
-        j += 1
-        if j == lattice_n:
-            j = 0
-            i += 1
-    return i, j, k
-
-
-@numba.njit(cache=True, inline="always")
 def _flat(p):
     """Index ``p`` as unsigned: numba then skips its negative-index wraparound, which
     (three selects per subscript) cost more than the CIC arithmetic itself."""
@@ -92,25 +82,21 @@ def _flat(p):
 
 
 @numba.njit(cache=True, parallel=True)
-def _slab_sort(source, lattice_n, step, origin, inv_cell, n, counts, order, slab_start):
+def _slab_sort(source, inv_cell, n, counts, order, slab_start):
     """Stable counting sort of particles by mesh slab ``i0`` (the lower CIC plane).
 
-    ``source`` is the flat (3 N,) view of the (N, 3) particles; ``counts`` is
+    ``source`` is the flat (3 N,) view of the (N, 3) positions; ``counts`` is
     (chunks, n) scratch; ``order`` receives the particle indices, ``slab_start``
     (n + 1) the start of each slab in ``order``.
     """
     n_particles = source.shape[0] // 3
     chunks = counts.shape[0]
     chunk = (n_particles + chunks - 1) // chunks
-    inv_n = 1.0 / max(lattice_n, 1)
     for c in numba.prange(chunks):
         counts[c, :] = 0
-        start = min(c * chunk, n_particles)
-        i, j, k = _lattice_index(start, lattice_n, inv_n, inv_n * inv_n)
-        for p in range(start, min(start + chunk, n_particles)):
-            i0, _ = _corner(i * step + origin + source[_flat(3 * p)] * inv_cell, n)
+        for p in range(min(c * chunk, n_particles), min((c + 1) * chunk, n_particles)):
+            i0, _ = _corner(source[_flat(3 * p)] * inv_cell - 0.5, n)
             counts[c, i0] += 1
-            i, j, k = _next_index(i, j, k, lattice_n)
     running = 0
     for s in range(n):
         slab_start[s] = running
@@ -120,13 +106,10 @@ def _slab_sort(source, lattice_n, step, origin, inv_cell, n, counts, order, slab
             running += count
     slab_start[n] = running
     for c in numba.prange(chunks):
-        start = min(c * chunk, n_particles)
-        i, j, k = _lattice_index(start, lattice_n, inv_n, inv_n * inv_n)
-        for p in range(start, min(start + chunk, n_particles)):
-            i0, _ = _corner(i * step + origin + source[_flat(3 * p)] * inv_cell, n)
+        for p in range(min(c * chunk, n_particles), min((c + 1) * chunk, n_particles)):
+            i0, _ = _corner(source[_flat(3 * p)] * inv_cell - 0.5, n)
             order[counts[c, i0]] = p
             counts[c, i0] += 1
-            i, j, k = _next_index(i, j, k, lattice_n)
 
 
 @numba.njit(cache=True, inline="always")
@@ -163,69 +146,166 @@ def _sum8(mesh, s):
     ) + s[9] * (mesh[s[4]] * s[10] + mesh[s[5]] * s[11] + mesh[s[6]] * s[12] + mesh[s[7]] * s[13])
 
 
+@numba.njit(cache=True, inline="always")
+def _add8(out, s, w):
+    """Add weight ``w`` to the flat mesh ``out`` over a :func:`_stencil` ``s``."""
+    tx0 = s[8] * w
+    tx1 = s[9] * w
+    out[s[0]] += tx0 * s[10]
+    out[s[1]] += tx0 * s[11]
+    out[s[2]] += tx0 * s[12]
+    out[s[3]] += tx0 * s[13]
+    out[s[4]] += tx1 * s[10]
+    out[s[5]] += tx1 * s[11]
+    out[s[6]] += tx1 * s[12]
+    out[s[7]] += tx1 * s[13]
+
+
 @numba.njit(cache=True)
-def _paint_slab(source, lattice_n, step, origin, inv_cell, weights, order, slab_start, s, out):
-    """Add the particles of slab ``s`` (sorted order) to planes ``s`` and ``s + 1``
-    of the flat n^3 mesh ``out``.
+def _paint_slab(source, inv_cell, weights, order, slab_start, slab, out):
+    """Add the particles of slab ``slab`` (sorted order) to planes ``slab`` and
+    ``slab + 1`` of the flat n^3 mesh ``out``.
 
     Weights are formed in the mesh dtype (float32 arithmetic for a float32 mesh:
     the rounding of the sums themselves, ~1e-7, is no smaller).
     """
     n = slab_start.shape[0] - 1
     t = out.dtype.type
-    inv_n = 1.0 / max(lattice_n, 1)
-    inv_n2 = inv_n * inv_n
     weighted = weights.shape[0] != 0
-    i = j = k = 0
-    for q in range(slab_start[s], slab_start[s + 1]):
+    for q in range(slab_start[slab], slab_start[slab + 1]):
         p = order[_flat(q)]
-        if lattice_n != 0:
-            i, j, k = _lattice_index(p, lattice_n, inv_n, inv_n2)
         x = _flat(3 * p)
         s = _stencil(
-            i * step + origin + source[x] * inv_cell,
-            j * step + origin + source[x + _flat(1)] * inv_cell,
-            k * step + origin + source[x + _flat(2)] * inv_cell,
+            source[x] * inv_cell - 0.5,
+            source[x + _flat(1)] * inv_cell - 0.5,
+            source[x + _flat(2)] * inv_cell - 0.5,
             n,
             t,
         )
-        w = t(weights[_flat(p)]) if weighted else t(1)
-        tx0 = s[8] * w
-        tx1 = s[9] * w
-        out[s[0]] += tx0 * s[10]
-        out[s[1]] += tx0 * s[11]
-        out[s[2]] += tx0 * s[12]
-        out[s[3]] += tx0 * s[13]
-        out[s[4]] += tx1 * s[10]
-        out[s[5]] += tx1 * s[11]
-        out[s[6]] += tx1 * s[12]
-        out[s[7]] += tx1 * s[13]
+        _add8(out, s, t(weights[_flat(p)]) if weighted else t(1))
 
 
 @numba.njit(cache=True, parallel=True)
-def _paint_sorted(source, lattice_n, step, origin, inv_cell, weights, order, slab_start, out):
+def _paint_sorted(source, inv_cell, weights, order, slab_start, out):
     # Slabs 2t and 2t+1 write disjoint plane pairs within one parity pass; an
     # odd n leaves the last slab (which wraps onto plane 0) to a pass of its own.
     n = slab_start.shape[0] - 1
     n_even = n - n % 2
     for parity in range(2):
         for t in numba.prange(n_even // 2):
-            _paint_slab(
-                source,
-                lattice_n,
-                step,
-                origin,
-                inv_cell,
-                weights,
-                order,
-                slab_start,
-                2 * t + parity,
-                out,
-            )
+            _paint_slab(source, inv_cell, weights, order, slab_start, 2 * t + parity, out)
     if n % 2:
-        _paint_slab(
-            source, lattice_n, step, origin, inv_cell, weights, order, slab_start, n - 1, out
-        )
+        _paint_slab(source, inv_cell, weights, order, slab_start, n - 1, out)
+
+
+#: Lattice planes per chunk of the lattice paint. Fixed (the summation order must not
+#: depend on the thread count); its margin, 15 planes, covers the displacement of all
+#: but ~0.1% of the particles of the paper's runs at a = 1 (rms 3.7 cells of 1.33 Mpc/h).
+_LATTICE_CHUNK = 32
+
+
+@numba.njit(cache=True)
+def _paint_lattice_chunk(
+    source, lattice_n, step, origin, inv_cell, start, stop, lo, hi, n, out, spill
+):
+    """Paint the particles of lattice planes [start, stop) whose lower CIC plane
+    (unwrapped) lies in [lo, hi]; return how many did not. The first
+    ``len(spill)`` of those are listed in ``spill`` (particle indices)."""
+    t = out.dtype.type
+    skipped = 0
+    capacity = spill.shape[0]
+    for i in range(start, stop):
+        u0 = i * step + origin
+        for j in range(lattice_n):
+            v0 = j * step + origin
+            base = (i * lattice_n + j) * lattice_n
+            for k in range(lattice_n):
+                x = _flat(3 * (base + k))
+                u = u0 + source[x] * inv_cell
+                f = np.floor(u)
+                if f < lo or f > hi:
+                    if skipped < capacity:
+                        spill[skipped] = base + k
+                    skipped += 1
+                    continue
+                s = _stencil(
+                    u,
+                    v0 + source[x + _flat(1)] * inv_cell,
+                    k * step + origin + source[x + _flat(2)] * inv_cell,
+                    n,
+                    t,
+                )
+                _add8(out, s, t(1))
+    return skipped
+
+
+@numba.njit(cache=True)
+def _paint_lattice_spill(
+    source, lattice_n, step, origin, inv_cell, start, stop, lo, hi, n, out, spill, skipped
+):
+    """Paint the particles of one chunk that :func:`_paint_lattice_chunk` skipped, in
+    particle order: from its list, or by a rescan if the list overflowed."""
+    t = out.dtype.type
+    inv_n = 1.0 / lattice_n
+    if skipped <= spill.shape[0]:
+        for q in range(skipped):
+            p = spill[q]
+            i, j, k = _lattice_index(p, lattice_n, inv_n, inv_n * inv_n)
+            x = _flat(3 * p)
+            s = _stencil(
+                i * step + origin + source[x] * inv_cell,
+                j * step + origin + source[x + _flat(1)] * inv_cell,
+                k * step + origin + source[x + _flat(2)] * inv_cell,
+                n,
+                t,
+            )
+            _add8(out, s, t(1))
+        return
+    for i in range(start, stop):
+        for j in range(lattice_n):
+            base = (i * lattice_n + j) * lattice_n
+            for k in range(lattice_n):
+                x = _flat(3 * (base + k))
+                u = i * step + origin + source[x] * inv_cell
+                f = np.floor(u)
+                if lo <= f <= hi:
+                    continue
+                s = _stencil(
+                    u,
+                    j * step + origin + source[x + _flat(1)] * inv_cell,
+                    k * step + origin + source[x + _flat(2)] * inv_cell,
+                    n,
+                    t,
+                )
+                _add8(out, s, t(1))
+
+
+@numba.njit(cache=True, parallel=True)
+def _paint_lattice(
+    source, lattice_n, step, origin, inv_cell, starts, lo, hi, n, out, spill, skipped
+):
+    """Chunked lattice paint (module docstring): even chunks at once, then odd ones,
+    then (odd chunk count) the last, then every chunk's skipped particles in order."""
+    n_chunks = starts.shape[0] - 1
+    n_paired = n_chunks - n_chunks % 2
+    for parity in range(2):
+        for t in numba.prange(n_paired // 2):
+            c = 2 * t + parity
+            skipped[c] = _paint_lattice_chunk(
+                source, lattice_n, step, origin, inv_cell, starts[c], starts[c + 1],
+                lo[c], hi[c], n, out, spill[c],
+            )  # fmt: skip
+    for c in range(n_paired, n_chunks):
+        skipped[c] = _paint_lattice_chunk(
+            source, lattice_n, step, origin, inv_cell, starts[c], starts[c + 1],
+            lo[c], hi[c], n, out, spill[c],
+        )  # fmt: skip
+    for c in range(n_chunks):
+        if skipped[c]:
+            _paint_lattice_spill(
+                source, lattice_n, step, origin, inv_cell, starts[c], starts[c + 1],
+                lo[c], hi[c], n, out, spill[c], skipped[c],
+            )  # fmt: skip
 
 
 @numba.njit(cache=True, parallel=True)
@@ -244,17 +324,33 @@ def _readout(mesh, n, source, inv_cell, out):
         out[_flat(p)] = _sum8(mesh, s)
 
 
+@numba.njit(cache=True, inline="always")
+def _sum8_component(mesh, s, c):
+    """CIC sum of component ``c`` of the flat interleaved (n^3 * 3) ``mesh``."""
+    three = _flat(3)
+    return s[8] * (
+        mesh[three * s[0] + c] * s[10]
+        + mesh[three * s[1] + c] * s[11]
+        + mesh[three * s[2] + c] * s[12]
+        + mesh[three * s[3] + c] * s[13]
+    ) + s[9] * (
+        mesh[three * s[4] + c] * s[10]
+        + mesh[three * s[5] + c] * s[11]
+        + mesh[three * s[6] + c] * s[12]
+        + mesh[three * s[7] + c] * s[13]
+    )
+
+
 @numba.njit(cache=True, parallel=True)
 def _kick_drift_lattice(force, n, source, lattice_n, step, origin, inv_cell, momentum, kick, drift):
     """The fused N-body kick and drift of lattice-displaced particles (flat arrays).
 
-    The three meshes of ``force`` are read at one CIC stencil per particle:
+    The interleaved force mesh (n^3 * 3) is read at one CIC stencil per particle:
     ``momentum[p, c] += kick * F_c(x_p)``; then, if ``drift != 0``,
     ``source[p] += drift * momentum[p]`` (the stored, rounded momentum). float64
     arithmetic; the lattice is walked plane by plane (no index arithmetic).
     """
-    fx, fy, fz = force
-    t = fx.dtype.type
+    t = force.dtype.type
     for i in numba.prange(lattice_n):
         u0 = i * step + origin
         for j in range(lattice_n):
@@ -269,14 +365,15 @@ def _kick_drift_lattice(force, n, source, lattice_n, step, origin, inv_cell, mom
                     n,
                     t,
                 )
-                y, z = x + _flat(1), x + _flat(2)
-                momentum[x] = momentum[x] + kick * np.float64(_sum8(fx, s))
-                momentum[y] = momentum[y] + kick * np.float64(_sum8(fy, s))
-                momentum[z] = momentum[z] + kick * np.float64(_sum8(fz, s))
+                for c in range(3):
+                    y = x + _flat(c)
+                    momentum[y] = momentum[y] + kick * np.float64(
+                        _sum8_component(force, s, _flat(c))
+                    )
                 if drift != 0.0:
-                    source[x] = source[x] + drift * np.float64(momentum[x])
-                    source[y] = source[y] + drift * np.float64(momentum[y])
-                    source[z] = source[z] + drift * np.float64(momentum[z])
+                    for c in range(3):
+                        y = x + _flat(c)
+                        source[y] = source[y] + drift * np.float64(momentum[y])
 
 
 @numba.njit(cache=True, parallel=True)
@@ -322,7 +419,7 @@ def _index_dtype(n_particles):
     return np.int32 if n_particles < 2**31 else np.int64
 
 
-def _paint(source, lattice_n, step, origin, inv_cell, weights, out):
+def _paint(source, inv_cell, weights, out):
     n_mesh = out.shape[0]
     w = np.empty(0) if weights is None else np.ascontiguousarray(weights, dtype=np.float64)
     if w.shape[0] not in (0, len(source)):
@@ -332,9 +429,9 @@ def _paint(source, lattice_n, step, origin, inv_cell, weights, out):
     slab_start = np.empty(n_mesh + 1, dtype=index)
     counts = np.empty((_SORT_CHUNKS, n_mesh), dtype=index)
     flat = source.reshape(-1)
-    _slab_sort(flat, lattice_n, step, origin, inv_cell, n_mesh, counts, order, slab_start)
+    _slab_sort(flat, inv_cell, n_mesh, counts, order, slab_start)
     del counts
-    _paint_sorted(flat, lattice_n, step, origin, inv_cell, w, order, slab_start, _flat_view(out))
+    _paint_sorted(flat, inv_cell, w, order, slab_start, _flat_view(out))
     return out
 
 
@@ -364,7 +461,7 @@ def paint(positions, n_mesh, box_size, weights=None, dtype=np.float64):
     source = _check_source(positions)
     n_mesh = int(n_mesh)
     out = np.zeros((n_mesh, n_mesh, n_mesh), dtype=dtype)
-    return _paint(source, 0, 0.0, -0.5, n_mesh / float(box_size), weights, out)
+    return _paint(source, n_mesh / float(box_size), weights, out)
 
 
 def _lattice_geometry(n_side, n_mesh, box_size, offset):
@@ -374,7 +471,10 @@ def _lattice_geometry(n_side, n_mesh, box_size, offset):
     return lattice_cell * inv_cell, (0.5 * lattice_cell + offset) * inv_cell - 0.5, inv_cell
 
 
-def paint_lattice(displacement, n_side, n_mesh, box_size, out=None, dtype=np.float32, offset=0.0):
+def paint_lattice(
+    displacement, n_side, n_mesh, box_size, out=None, dtype=np.float32, offset=0.0,
+    chunk=_LATTICE_CHUNK,
+):  # fmt: skip
     """CIC paint of unit-mass particles given as displacements from their lattice.
 
     Particle ``p = i*n_side^2 + j*n_side + k`` sits at
@@ -397,6 +497,9 @@ def paint_lattice(displacement, n_side, n_mesh, box_size, out=None, dtype=np.flo
     offset : float
         Shift (Mpc/h) added to every particle along all three axes (equivalently,
         the mesh is shifted by ``-offset``).
+    chunk : int
+        Lattice planes per chunk of the threaded scheme (module docstring); the
+        result depends on it only through the rounding of the sums.
 
     Returns
     -------
@@ -412,7 +515,41 @@ def paint_lattice(displacement, n_side, n_mesh, box_size, out=None, dtype=np.flo
     else:
         out[...] = 0
     step, origin, inv_cell = _lattice_geometry(n_side, n_mesh, box_size, offset)
-    return _paint(source, n_side, step, origin, inv_cell, None, out)
+    return _paint_lattice_chunked(source, n_side, step, origin, inv_cell, out, chunk)
+
+
+def _lattice_chunks(n_side, n_mesh, step, origin, chunk):
+    """Lattice-plane bounds of the chunks and each chunk's window of lower CIC planes.
+
+    Returns ``starts`` (n_chunks + 1 lattice planes) and float64 ``lo``, ``hi``: a
+    chunk paints in its pass the particles whose unwrapped lower plane
+    ``floor(u)`` lies in ``[lo, hi]``. Chunks ``c`` and ``c + 2`` then write disjoint
+    planes (``hi_c + 1 < lo_{c+2}``, periodically). With fewer than three chunks no
+    two chunks share a pass and the windows are unbounded.
+    """
+    n_chunks = max(1, n_side // chunk)
+    starts = (np.arange(n_chunks + 1, dtype=np.int64) * n_side) // n_chunks
+    if n_chunks < 3:
+        return starts, np.full(n_chunks, -np.inf), np.full(n_chunks, np.inf)
+    bounds = np.floor(starts * step + origin)
+    bounds[-1] = bounds[0] + n_mesh  # the periodic image of the first bound, exactly
+    margin = (np.diff(bounds).min() - 1) // 2
+    return starts, bounds[:-1] - margin, bounds[1:] - 1 + margin
+
+
+def _paint_lattice_chunked(source, n_side, step, origin, inv_cell, out, chunk, spill_fraction=16):
+    """:func:`_paint_lattice` with its scratch: per chunk a list of up to
+    1/``spill_fraction`` of its particles that fell outside its window."""
+    starts, lo, hi = _lattice_chunks(n_side, out.shape[0], step, origin, chunk)
+    n_chunks = len(starts) - 1
+    capacity = max(16, int(np.diff(starts).max()) * n_side * n_side // spill_fraction)
+    spill = np.empty((n_chunks, capacity), dtype=np.int64)
+    skipped = np.zeros(n_chunks, dtype=np.int64)
+    _paint_lattice(
+        source.reshape(-1), n_side, step, origin, inv_cell, starts, lo, hi, out.shape[0],
+        _flat_view(out), spill, skipped,
+    )  # fmt: skip
+    return out
 
 
 def readout(mesh, positions, box_size):
@@ -445,15 +582,15 @@ def readout(mesh, positions, box_size):
 def kick_drift_lattice(force, displacement, n_side, box_size, momentum, kick, drift, offset=0.0):
     """The fused N-body kick and drift of lattice-displaced particles, in place.
 
-    ``momentum += kick * F(x)`` with ``F`` the three components ``force`` read
-    by CIC at each particle, then ``displacement += drift * momentum``. Particles
-    (and ``offset``) as in :func:`paint_lattice`; each particle is independent,
-    so the result does not depend on the thread count.
+    ``momentum += kick * F(x)`` with ``F`` the force mesh read by CIC at each
+    particle, then ``displacement += drift * momentum``. Particles (and
+    ``offset``) as in :func:`paint_lattice`; each particle is independent, so the
+    result does not depend on the thread count.
 
     Parameters
     ----------
-    force : tuple of three (n_mesh, n_mesh, n_mesh) arrays of one dtype
-        Force components on the mesh (cell centres).
+    force : (n_mesh, n_mesh, n_mesh, 3) array
+        Force components on the mesh (cell centres), interleaved.
     displacement : (n_side^3, 3) float32 or float64, C-contiguous
         Displacement from the Lagrangian lattice, Mpc/h; updated by the drift.
     n_side : int
@@ -471,13 +608,13 @@ def kick_drift_lattice(force, displacement, n_side, box_size, momentum, kick, dr
     n_side = int(n_side)
     if displacement.shape != (n_side**3, 3) or momentum.shape != displacement.shape:
         raise ValueError(f"displacement and momentum must have shape ({n_side**3}, 3)")
-    force = tuple(np.ascontiguousarray(f) for f in force)
-    if len(force) != 3 or len({(f.shape, f.dtype) for f in force}) != 1:
-        raise ValueError("force must be three meshes of one shape and dtype")
-    n = force[0].shape[0]
+    force = np.ascontiguousarray(force)
+    n = force.shape[0]
+    if force.shape != (n, n, n, 3):
+        raise ValueError(f"force must have shape (n, n, n, 3), got {force.shape}")
     step, origin, inv_cell = _lattice_geometry(n_side, n, box_size, offset)
     _kick_drift_lattice(
-        tuple(f.reshape(-1) for f in force),
+        force.reshape(-1),
         n,
         _flat_view(displacement),
         n_side,
