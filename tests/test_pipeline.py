@@ -470,6 +470,35 @@ def test_slices_task_writes_what_separate_slice_ensemble_calls_write(tiny_run, t
     assert compared == 18
 
 
+def test_point_maps_equal_mapping_every_particle_then_cutting_the_slab(tiny_run):
+    # The points task maps to redshift space only the particles of the slab (picked by
+    # their real z, which a line of sight along x leaves alone); its twin maps them all
+    # and cuts afterwards, as Fig. 2 is defined. Same points, bit for bit.
+    from bullseye.mesh import mesh_size, space_positions
+    from bullseye.snapshot import read_snapshot
+
+    reference, _ = tiny_run
+    tasks = pipeline.plan(TINY)
+    for name, task in tasks.items():
+        if task.kind != "points":
+            continue
+        snapshot = read_snapshot(reference / tasks[task.inputs[0]].output)
+        position = np.asarray(space_positions(snapshot, "redshift", "x"), dtype=np.float64)
+        if len(task.inputs) > 1:
+            with np.load(reference / tasks[task.inputs[1]].output) as f:
+                position = position[f["tags"]]
+        box = float(snapshot.box_size)
+        cell = box / mesh_size(snapshot, task.params["cell_size"])
+        slab = position[position[:, 2] < cell][:, :2]
+        wanted = int(round(task.params["number_density"] * box * box * cell))
+        assert len(slab) > wanted > 100  # a real subsample of a well-filled slab
+        rng = np.random.default_rng(task.params["seed"])
+        slab = slab[np.sort(rng.choice(len(slab), wanted, replace=False))]
+        with np.load(reference / task.output) as f:
+            assert np.array_equal(f["position"], slab.astype(np.float32)), name
+            assert float(f["cell_size"]) == cell and float(f["box_size"]) == box
+
+
 class _Interrupted(Exception):
     pass
 

@@ -350,18 +350,30 @@ def _do_bias(task, inputs, tmp):
 
 
 def _do_points(task, inputs, tmp):
-    from .mesh import mesh_size, space_positions
+    from .mesh import mesh_size
+    from .rsd import axis_index, redshift_space
 
     snapshot = _load_snapshot(inputs[0])
     axis = task.params["axis"]
-    position = np.asarray(space_positions(snapshot, "redshift", axis), dtype=np.float64)
-    if len(inputs) > 1:
-        position = position[_tags(inputs[1])]
+    if axis_index(axis) == 2:
+        raise ValueError("the point map is a plane of constant z: line of sight x or y")
     box = float(snapshot.box_size)
     cell = box / mesh_size(snapshot, task.params["cell_size"])
-    # Line of sight along x: the slice is the plane of constant z of the first mesh layer.
-    in_slab = position[:, 2] < cell
-    slab = position[in_slab][:, :2]
+    # The slice is the plane of constant z of the first mesh layer. Redshift space moves
+    # only the line-of-sight coordinate, so the slab's particles (and tags) are picked by
+    # their real z, and only those ~1/n of them are mapped.
+    chosen = np.asarray(snapshot.position[:, 2], dtype=np.float64) < cell
+    if len(inputs) > 1:
+        chosen &= _tags(inputs[1])
+    position = redshift_space(
+        snapshot.position[chosen],
+        snapshot.velocity[chosen],
+        axis,
+        snapshot.scale_factor,
+        snapshot.cosmology(),
+        snapshot.box_size,
+    )
+    slab = np.asarray(position, dtype=np.float64)[:, :2]
     wanted = int(round(task.params["number_density"] * box * box * cell))
     rng = np.random.default_rng(task.params["seed"])
     if len(slab) > wanted:
