@@ -51,12 +51,14 @@ def bench_size(n, repeat):
     t_forces = best_of(lambda: force.forces(displacement), repeat)
     density = force.density(displacement)
     t_fwd = best_of(lambda: _fft.rfftn(density), repeat)
-    potential_k = _fft.rfftn(density)
-    t_kernel = best_of(lambda: pm._potential(potential_k, force.terms, 1.0, force.floor), repeat)
-    t_inv = best_of(lambda: _fft.irfftn(potential_k, density.shape), repeat)
-    potential = _fft.irfftn(potential_k, density.shape)
-    meshes = np.empty(potential.shape + (3,), dtype=np.float32)
-    t_gradient = best_of(lambda: pm._gradient(potential, *force.stencil, meshes), repeat)
+    delta_k = _fft.rfftn(density)
+    work = [np.empty_like(delta_k) for _ in range(3)]
+    t_kernel = best_of(
+        lambda: pm._force_components(work[2], force.terms, 1.0, force.floor, work[0], work[1]),
+        repeat,
+    )
+    t_inv = best_of(lambda: _fft.irfftn(delta_k, density.shape), repeat)
+    meshes = force.forces(displacement)
     t_kick = best_of(
         lambda: _cic.kick_drift_lattice(
             meshes, displacement, n, box, momentum, 1e-3, 1e-3, force.shift
@@ -71,8 +73,8 @@ def bench_size(n, repeat):
     print(
         f"{n}^3: PM step {t_step:.3f} s | FFT floor (1 fwd + 3 inv, float32) {t_fft:.3f} s "
         f"| ratio {t_step / t_fft:.2f}\n"
-        f"  step parts: lattice paint {t_paint:.3f} s, forward FFT {t_fwd:.3f} s, potential "
-        f"kernel {t_kernel:.3f} s, inverse FFT {t_inv:.3f} s, gradient {t_gradient:.3f} s, "
+        f"  step parts: lattice paint {t_paint:.3f} s, forward FFT {t_fwd:.3f} s, one Fourier "
+        f"pass for 3 components {t_kernel:.3f} s, 3 inverse FFTs {3 * t_inv:.3f} s, "
         f"fused readout + kick + drift {t_kick:.3f} s (paint to force mesh: {t_forces:.3f} s)\n"
         f"  sorted paint of explicit positions: lattice order {t_sorted:.3f} s, "
         f"random order {t_random:.3f} s"

@@ -60,20 +60,6 @@ def test_integrator_with_linear_force_reproduces_zeldovich(model, steps):
     np.testing.assert_allclose(momentum, pm.momentum_growth(cosmology, 1.0) * psi, atol=1e-13)
 
 
-def _lattice_response(mode, n, box):
-    """Force ratio F.psi / (1.5 |psi|^2) that the "lattice" kernel predicts for a
-    longitudinal mode of a half-cell-offset lattice (docs/convergence.md): its
-    gradient g = (8 sin kh - sin 2kh) / 6h replaces k, so the ratio is
-    (g.k)(k.w) / ((g.w) k^2), w_j = sin(k_j h)/h prod_{l != j} cos^2(k_l h/2);
-    exactly 1 when all nonzero |k_j| are equal (axes, diagonals)."""
-    h = box / n
-    k = 2 * np.pi * np.array(mode) / box
-    g = (8 * np.sin(k * h) - np.sin(2 * k * h)) / (6 * h)
-    c2 = np.cos(0.5 * k * h) ** 2
-    w = np.sin(k * h) / h * np.prod(c2) / c2
-    return (g @ k) * (k @ w) / ((g @ w) * (k @ k))
-
-
 @pytest.mark.parametrize("mesh_factor", [1, 2])
 @pytest.mark.parametrize("mode", [(1, 0, 0), (0, 1, 0), (1, 1, 0), (1, -1, 1), (2, 1, 0)])
 def test_pm_force_on_a_displaced_lattice_is_linear_force(mesh_factor, mode):
@@ -86,19 +72,13 @@ def test_pm_force_on_a_displaced_lattice_is_linear_force(mesh_factor, mode):
     momentum = np.zeros((n**3, 3), dtype=np.float64)
     force.kick(psi, momentum, 1.0)  # drift 0: psi unchanged
     ratio = np.sum(momentum * psi) / (1.5 * np.sum(psi.astype(np.float64) ** 2))
-    nonzero = np.abs(np.array(mode))[np.nonzero(mode)]
-    if mesh_factor == 1:
-        # "lattice" kernel: the derived linear response, up to the float32 mesh (~1e-5)
-        # and third order in psi / cell = 8e-3. It is 1 on the axes and diagonals; the
-        # fourth-order gradient leaves 7.1e-5 for (2, 1, 0), where k h = (0.79, 0.39).
-        expected = _lattice_response(mode, n, box)
-        assert (expected == pytest.approx(1, abs=1e-15)) == (nonzero.min() == nonzero.max())
-        assert abs(ratio - expected) < 2e-5
-    else:
-        # "fd" kernel: exact for axis modes; off axis an O((k h)^2) error
-        # (h = 3.1 Mpc/h here; measured -1.9%, -3.8%, -3.0% for the last three modes).
-        tolerance = 2e-5 if len(nonzero) == 1 else 0.05
-        assert abs(ratio - 1) < tolerance
+    # mesh_factor 1 ("lattice" kernel): exact at every k in the linear lattice regime,
+    # up to the float32 mesh (measured < 1e-5) and third order in psi / cell = 8e-3.
+    # mesh_factor 2 ("fd" kernel): exact for axis modes; off axis an O((k h)^2) error
+    # (h = 3.1 Mpc/h here; measured -1.9%, -3.8%, -3.0% for the last three modes).
+    on_axis = np.count_nonzero(mode) == 1
+    tolerance = 2e-5 if mesh_factor == 1 or on_axis else 0.05
+    assert abs(ratio - 1) < tolerance
 
 
 @pytest.mark.parametrize("model", sorted(MODELS))

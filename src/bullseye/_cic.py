@@ -324,33 +324,17 @@ def _readout(mesh, n, source, inv_cell, out):
         out[_flat(p)] = _sum8(mesh, s)
 
 
-@numba.njit(cache=True, inline="always")
-def _sum8_component(mesh, s, c):
-    """CIC sum of component ``c`` of the flat interleaved (n^3 * 3) ``mesh``."""
-    three = _flat(3)
-    return s[8] * (
-        mesh[three * s[0] + c] * s[10]
-        + mesh[three * s[1] + c] * s[11]
-        + mesh[three * s[2] + c] * s[12]
-        + mesh[three * s[3] + c] * s[13]
-    ) + s[9] * (
-        mesh[three * s[4] + c] * s[10]
-        + mesh[three * s[5] + c] * s[11]
-        + mesh[three * s[6] + c] * s[12]
-        + mesh[three * s[7] + c] * s[13]
-    )
-
-
 @numba.njit(cache=True, parallel=True)
 def _kick_drift_lattice(force, n, source, lattice_n, step, origin, inv_cell, momentum, kick, drift):
     """The fused N-body kick and drift of lattice-displaced particles (flat arrays).
 
-    The interleaved force mesh (n^3 * 3) is read at one CIC stencil per particle:
+    The three meshes of ``force`` are read at one CIC stencil per particle:
     ``momentum[p, c] += kick * F_c(x_p)``; then, if ``drift != 0``,
     ``source[p] += drift * momentum[p]`` (the stored, rounded momentum). float64
     arithmetic; the lattice is walked plane by plane (no index arithmetic).
     """
-    t = force.dtype.type
+    fx, fy, fz = force
+    t = fx.dtype.type
     for i in numba.prange(lattice_n):
         u0 = i * step + origin
         for j in range(lattice_n):
@@ -365,15 +349,14 @@ def _kick_drift_lattice(force, n, source, lattice_n, step, origin, inv_cell, mom
                     n,
                     t,
                 )
-                for c in range(3):
-                    y = x + _flat(c)
-                    momentum[y] = momentum[y] + kick * np.float64(
-                        _sum8_component(force, s, _flat(c))
-                    )
+                y, z = x + _flat(1), x + _flat(2)
+                momentum[x] = momentum[x] + kick * np.float64(_sum8(fx, s))
+                momentum[y] = momentum[y] + kick * np.float64(_sum8(fy, s))
+                momentum[z] = momentum[z] + kick * np.float64(_sum8(fz, s))
                 if drift != 0.0:
-                    for c in range(3):
-                        y = x + _flat(c)
-                        source[y] = source[y] + drift * np.float64(momentum[y])
+                    source[x] = source[x] + drift * np.float64(momentum[x])
+                    source[y] = source[y] + drift * np.float64(momentum[y])
+                    source[z] = source[z] + drift * np.float64(momentum[z])
 
 
 @numba.njit(cache=True, parallel=True)
@@ -582,15 +565,15 @@ def readout(mesh, positions, box_size):
 def kick_drift_lattice(force, displacement, n_side, box_size, momentum, kick, drift, offset=0.0):
     """The fused N-body kick and drift of lattice-displaced particles, in place.
 
-    ``momentum += kick * F(x)`` with ``F`` the force mesh read by CIC at each
-    particle, then ``displacement += drift * momentum``. Particles (and
-    ``offset``) as in :func:`paint_lattice`; each particle is independent, so the
-    result does not depend on the thread count.
+    ``momentum += kick * F(x)`` with ``F`` the three components ``force`` read
+    by CIC at each particle, then ``displacement += drift * momentum``. Particles
+    (and ``offset``) as in :func:`paint_lattice`; each particle is independent,
+    so the result does not depend on the thread count.
 
     Parameters
     ----------
-    force : (n_mesh, n_mesh, n_mesh, 3) array
-        Force components on the mesh (cell centres), interleaved.
+    force : tuple of three (n_mesh, n_mesh, n_mesh) arrays of one dtype
+        Force components on the mesh (cell centres).
     displacement : (n_side^3, 3) float32 or float64, C-contiguous
         Displacement from the Lagrangian lattice, Mpc/h; updated by the drift.
     n_side : int
@@ -608,13 +591,13 @@ def kick_drift_lattice(force, displacement, n_side, box_size, momentum, kick, dr
     n_side = int(n_side)
     if displacement.shape != (n_side**3, 3) or momentum.shape != displacement.shape:
         raise ValueError(f"displacement and momentum must have shape ({n_side**3}, 3)")
-    force = np.ascontiguousarray(force)
-    n = force.shape[0]
-    if force.shape != (n, n, n, 3):
-        raise ValueError(f"force must have shape (n, n, n, 3), got {force.shape}")
+    force = tuple(np.ascontiguousarray(f) for f in force)
+    if len(force) != 3 or len({(f.shape, f.dtype) for f in force}) != 1:
+        raise ValueError("force must be three meshes of one shape and dtype")
+    n = force[0].shape[0]
     step, origin, inv_cell = _lattice_geometry(n_side, n, box_size, offset)
     _kick_drift_lattice(
-        force.reshape(-1),
+        tuple(f.reshape(-1) for f in force),
         n,
         _flat_view(displacement),
         n_side,

@@ -28,10 +28,10 @@ float64 inside the kernels; CIC weights in the float32 of the meshes. The
 order never changes, so the particle id is the array index.
 
 Force (see docs/convergence.md for the derivation and the measurements behind
-the choice): CIC paint on a mesh shifted half a cell, the potential from the
-lattice Green's function in Fourier space (one forward and one inverse FFT),
-its gradient by the fourth-order central difference on the mesh, CIC readout
-of the three components (stored interleaved, so one stencil reads all three).
+the choice): CIC paint on a mesh shifted half a cell, the lattice Green's
+function of :func:`_kernels` with the exact gradient i k (zero on the Nyquist
+planes), no window deconvolution, CIC readout. One Fourier pass forms all three
+components; three inverse FFTs bring them to the mesh.
 """
 
 from dataclasses import dataclass
@@ -40,7 +40,6 @@ import numba
 import numpy as np
 
 from . import _cic, _fft
-from ._cic import _flat
 from ._errors import BullseyeError
 
 #: Default box of :class:`SimulationConfig`: 64 cells of the paper's 2 Mpc (h = 2/3).
@@ -151,13 +150,14 @@ def _lpt_state(psi1, psi2, d1, d2, p1, p2):
 
 
 @numba.njit(cache=True, parallel=True)
-def _potential(delta_k, terms, coefficient, floor):
-    """In place: delta_k <- coefficient * w delta_k / K^2, the Fourier potential whose
-    finite-difference gradient is the force (zero at k = 0).
+def _force_components(delta_k, terms, coefficient, floor, out_x, out_y):
+    """The Fourier force of all three axes in one pass (zero at k = 0):
+    ``out_x``, ``out_y`` and, in place, ``delta_k`` receive
+    coefficient * i g_axis w delta_k / K^2.
 
     ``terms[name, axis, index]`` holds per-axis factors: name 0 the true k, 1 the
-    gradient's transfer function g (unused here), 2 and 3 the factors a and b of
-    K^2 = sum_i a_i prod_{l != i} b_l, 4 a window correction w. K^2 is kept above
+    gradient g, 2 and 3 the factors a and b of K^2 = sum_i a_i prod_{l != i} b_l,
+    4 a window correction w (K^2 is divided by prod w). K^2 is kept above
     ``floor * k^2``.
     """
     nx, ny, nz = delta_k.shape
@@ -167,6 +167,8 @@ def _potential(delta_k, terms, coefficient, floor):
                 kx, ky, kz = terms[0, 0, i], terms[0, 1, j], terms[0, 2, l]
                 k2 = kx * kx + ky * ky + kz * kz
                 if k2 == 0.0:
+                    out_x[i, j, l] = 0
+                    out_y[i, j, l] = 0
                     delta_k[i, j, l] = 0
                     continue
                 ax, ay, az = terms[2, 0, i], terms[2, 1, j], terms[2, 2, l]
@@ -174,51 +176,10 @@ def _potential(delta_k, terms, coefficient, floor):
                 green = ax * by * bz + ay * bx * bz + az * bx * by
                 green = max(green, floor * k2)
                 window = terms[4, 0, i] * terms[4, 1, j] * terms[4, 2, l]
-                delta_k[i, j, l] *= coefficient * window / green
-
-
-@numba.njit(cache=True, parallel=True)
-def _gradient(phi, c1, c2, out):
-    """out[i, j, k, axis] = c1 (phi[+1] - phi[-1]) + c2 (phi[+2] - phi[-2]) along axis
-    (periodic): the central difference whose transfer function is
-    i (2 c1 sin(k h) + 2 c2 sin(2 k h)); float64 arithmetic, stored in out's dtype.
-
-    Flat unsigned indexing (see ``_cic._flat``): 2.7x faster than 4-d subscripts.
-    """
-    n = phi.shape[0]
-    t = out.dtype.type
-    f = phi.reshape(-1)
-    o = out.reshape(-1)
-    for i in numba.prange(n):
-        ip1, ip2 = (i + 1) % n, (i + 2) % n
-        im1, im2 = (i - 1) % n, (i - 2) % n
-        for j in range(n):
-            jp1, jp2 = (j + 1) % n, (j + 2) % n
-            jm1, jm2 = (j - 1) % n, (j - 2) % n
-            r = _flat((i * n + j) * n)
-            xp1, xp2 = _flat((ip1 * n + j) * n), _flat((ip2 * n + j) * n)
-            xm1, xm2 = _flat((im1 * n + j) * n), _flat((im2 * n + j) * n)
-            yp1, yp2 = _flat((i * n + jp1) * n), _flat((i * n + jp2) * n)
-            ym1, ym2 = _flat((i * n + jm1) * n), _flat((i * n + jm2) * n)
-            for kk in range(n):
-                k = _flat(kk)
-                kp1 = _flat(kk + 1 if kk + 1 < n else kk + 1 - n)
-                kp2 = _flat(kk + 2 if kk + 2 < n else kk + 2 - n)
-                km1 = _flat(kk - 1 if kk >= 1 else kk - 1 + n)
-                km2 = _flat(kk - 2 if kk >= 2 else kk - 2 + n)
-                b = _flat(3) * (r + k)
-                o[b] = t(
-                    c1 * (np.float64(f[xp1 + k]) - f[xm1 + k])
-                    + c2 * (np.float64(f[xp2 + k]) - f[xm2 + k])
-                )
-                o[b + _flat(1)] = t(
-                    c1 * (np.float64(f[yp1 + k]) - f[ym1 + k])
-                    + c2 * (np.float64(f[yp2 + k]) - f[ym2 + k])
-                )
-                o[b + _flat(2)] = t(
-                    c1 * (np.float64(f[r + kp1]) - f[r + km1])
-                    + c2 * (np.float64(f[r + kp2]) - f[r + km2])
-                )
+                value = delta_k[i, j, l] * (1j * coefficient * window / green)
+                out_x[i, j, l] = value * terms[1, 0, i]
+                out_y[i, j, l] = value * terms[1, 1, j]
+                delta_k[i, j, l] = value * terms[1, 2, l]
 
 
 @numba.njit(cache=True, parallel=True)
@@ -246,58 +207,57 @@ def lattice_positions(displacement, n_side, box_size, out=None):
     return out
 
 
-#: Central-difference coefficients (c1, c2), in units of 1/cell, of each kernel's gradient.
-_STENCILS = {"lattice": (2.0 / 3.0, -1.0 / 12.0), "fd": (0.5, 0.0)}
-
-
 def _kernels(n_mesh, box_size, kernel, deconvolve):
-    """Per-axis factors of the Fourier potential (see :func:`_potential`).
+    """Per-axis factors of the Fourier force kernel (see :func:`_force_component`).
 
-    Both kernels take the gradient as a central difference on the mesh, with
-    transfer function i g(k):
-
-    ``"lattice"`` (default at mesh factor 1): the fourth-order difference,
-    g = (8 sin(k h) - sin(2 k h)) / (6 h) = k (1 - (k h)^4 / 30 + ...), and
-    K^2 = sum_i g_i s_i prod_{l != i} c_l^2, s = sin(k h)/h, c = cos(k h/2), h the
-    cell: the linear response of a CIC-painted, CIC-read particle lattice that
-    sits half a cell off the mesh nodes, so that the force on a slightly
-    displaced lattice is exactly (3/2) Omega_m psi for every mode along an axis or
-    a diagonal, and within (k h)^4 / 30 of it in between (docs/convergence.md).
-    ``"fd"`` (mesh factor 2): the 7-point discrete Laplacian (2 sin(k h/2)/h)^2 and
-    the 2-point difference g = sin(k h)/h.
+    ``"lattice"`` (default): exact gradient i k and
+    K^2 = sum_i k_i s_i prod_{l != i} c_l^2, s = sin(k h)/h, c = cos(k h/2), h the
+    cell: the linear response of a CIC-painted, CIC-read particle lattice that sits
+    half a cell off the mesh nodes, so that the force on a slightly displaced
+    lattice is exactly (3/2) Omega_m psi at every k (docs/convergence.md).
+    ``"exact"``: -1/k^2 and i k. ``"fd"``: the 7-point discrete Laplacian
+    (2 sin(k h/2)/h)^2 and the 2-point central difference sin(k h)/h.
     ``deconvolve`` CIC windows (0, 1 or 2) are divided out.
     """
-    if kernel not in _STENCILS:
-        raise ValueError(f"unknown force kernel {kernel!r}")
     cell = box_size / n_mesh
-    c1, c2 = _STENCILS[kernel]
+    n_half = n_mesh // 2 + 1
     terms = np.ones((5, 3, n_mesh), dtype=np.float64)
     for axis, real in enumerate((False, False, True)):
         k = _fft.wavenumbers(n_mesh, box_size, real=real)
         m = len(k)
-        g = (2 * c1 * np.sin(k * cell) + 2 * c2 * np.sin(2 * k * cell)) / cell
+        g = k.copy()
+        if n_mesh % 2 == 0:
+            # The Nyquist plane has no real-valued i k: zero it.
+            g[np.isclose(np.abs(k) * cell, np.pi)] = 0.0
         if kernel == "lattice":
-            a = g * np.sin(k * cell) / cell
+            a = k * np.sin(k * cell) / cell
             b = np.cos(0.5 * k * cell) ** 2
-        else:
+        elif kernel == "exact":
+            a = k**2
+            b = np.ones(m)
+        elif kernel == "fd":
+            g = np.sin(k * cell) / cell
             a = (2 * np.sin(0.5 * k * cell) / cell) ** 2
             b = np.ones(m)
+        else:
+            raise ValueError(f"unknown force kernel {kernel!r}")
         terms[0, axis, :m] = k
         terms[1, axis, :m] = g
         terms[2, axis, :m] = a
         terms[3, axis, :m] = b
         terms[4, axis, :m] = np.sinc(k * cell / (2 * np.pi)) ** (-2.0 * deconvolve)
+    del n_half
     return terms
 
 
 class _MeshForce:
-    """The PM force: CIC paint, Fourier potential, mesh gradient, CIC readout.
+    """The PM force: CIC paint, Fourier Poisson solve and gradient, CIC readout.
 
-    Memory (n = n_mesh, float32 reals): the density mesh (4 n^3 bytes) lives only
-    until its FFT; the complex64 half mesh (8 n^2 (n/2 + 1) bytes) is turned into
-    the potential in place and lives until its inverse FFT; the real potential
-    then until the gradient, and the interleaved force (12 n^3 bytes) until the
-    kick has read it at one CIC stencil per particle.
+    Memory (n = n_mesh, float32 reals, complex64 half meshes of 8 n^2 (n/2 + 1)
+    bytes): the density mesh lives only until its FFT; one Fourier pass then
+    turns the density's half mesh into the z force in place and fills two more
+    half meshes with the x and y forces, each freed after its inverse FFT; the
+    three real force components are read at one CIC stencil per particle.
     """
 
     def __init__(self, n_side, n_mesh, box_size, omega_m, kernel=None, deconvolve=0):
@@ -310,8 +270,6 @@ class _MeshForce:
             kernel = "lattice" if mesh_factor == 1 else "fd"
         self.kernel = kernel
         self.terms = _kernels(n_mesh, box_size, kernel, deconvolve)
-        cell = box_size / n_mesh
-        self.stencil = tuple(c / cell for c in _STENCILS[kernel])
         self.floor = 0.5 if kernel == "lattice" else 0.0
         # With an odd mesh factor the lattice points fall on mesh nodes, where the
         # CIC weights have a kink; painting on a mesh shifted by half a cell keeps
@@ -325,22 +283,19 @@ class _MeshForce:
         )
 
     def forces(self, displacement):
-        """The force F = -grad Psi, laplacian Psi = 1.5 Omega_m delta (Mpc/h), on the mesh.
-
-        Returns
-        -------
-        (n_mesh, n_mesh, n_mesh, 3) float32
-            The three components, interleaved.
-        """
-        potential_k = _fft.rfftn(self.density(displacement))
+        """The three real force meshes F = -grad Psi, laplacian Psi = 1.5 Omega_m delta (Mpc/h)."""
+        delta_k = _fft.rfftn(self.density(displacement))
         # delta = count / mean - 1; the -1 only touches k = 0, which has no force.
         mean = self.n_side**3 / self.n_mesh**3
-        _potential(potential_k, self.terms, 1.5 * self.omega_m / mean, self.floor)
-        potential = _fft.irfftn(potential_k, (self.n_mesh,) * 3)
-        del potential_k
-        force = np.empty(potential.shape + (3,), dtype=np.float32)
-        _gradient(potential, *self.stencil, force)
-        return force
+        force_k = [np.empty_like(delta_k), np.empty_like(delta_k), delta_k]
+        del delta_k
+        _force_components(
+            force_k[2], self.terms, 1.5 * self.omega_m / mean, self.floor, force_k[0], force_k[1]
+        )
+        force = []
+        for _ in range(3):
+            force.append(_fft.irfftn(force_k.pop(0), (self.n_mesh,) * 3))
+        return tuple(force)
 
     def kick(self, displacement, momentum, factor, drift=0.0):
         """momentum += factor * F(x), then displacement += drift * momentum (one pass)."""
