@@ -41,6 +41,10 @@ def _fake(task, inputs, out):
 FAKE = dict.fromkeys(pipeline.STAGES, _fake)
 
 
+class _Interrupted(Exception):
+    """Stands for a run stopped inside a task."""
+
+
 def run_fake(out, config=TINY, executor=None):
     return pipeline.run(config, out, executor=executor, quiet=True, functions=FAKE, collect=False)
 
@@ -136,6 +140,29 @@ def test_rerun_skips_finished_tasks_and_redoes_changed_ones(tmp_path):
     assert manifest["versions"]["numpy"] == np.__version__
     assert "simulate: 2 of 2 tasks to run" in (out / "run.log").read_text()
     assert (out / "config.toml").exists() and cfg.load(out / "config.toml") == TINY
+
+
+def _fake_interrupted_after_two_files(task, inputs, out):
+    _fake(task, inputs, dict(list(out.items())[:2]))
+    raise _Interrupted
+
+
+def test_task_stopped_under_another_config_is_redone_when_the_first_comes_back(tmp_path):
+    # A run of another config rewrites two files of a finished slices task, then stops. Its
+    # old record must not vouch for them when the first config is run again.
+    out = tmp_path / "run"
+    run_fake(out)
+    files = outputs_of(out)
+    other = dataclasses.replace(
+        TINY, slices=dataclasses.replace(TINY.slices, smoothing_fraction=0.25)
+    )
+    functions = {**FAKE, "slices": _fake_interrupted_after_two_files}
+    with pytest.raises(_Interrupted):
+        pipeline.run(other, out, quiet=True, functions=functions, collect=False)
+    assert outputs_of(out) != files  # the other config's bytes are there now
+    again = run_fake(out)
+    assert again["stages"]["slices"]["ran"] == 1 and again["stages"]["statistics"]["ran"] == 0
+    assert outputs_of(out) == files
 
 
 def test_stale_temporaries_of_dead_writers_are_removed(tmp_path):
@@ -497,10 +524,6 @@ def test_point_maps_equal_mapping_every_particle_then_cutting_the_slab(tiny_run)
         with np.load(reference / task.output) as f:
             assert np.array_equal(f["position"], slab.astype(np.float32)), name
             assert float(f["cell_size"]) == cell and float(f["box_size"]) == box
-
-
-class _Interrupted(Exception):
-    pass
 
 
 def _slices_interrupted_after_two_files(task, inputs, files):

@@ -458,6 +458,9 @@ def execute_task(run_dir, task, input_paths, functions=None):
     functions = functions or TASK_FUNCTIONS
     output = Path(run_dir) / task.output
     output.parent.mkdir(parents=True, exist_ok=True)
+    # An earlier record (another key's) must not vouch for files rewritten from here on:
+    # a run stopped midway then leaves no record, and the task is redone.
+    _record_path(output).unlink(missing_ok=True)
     start = time.perf_counter()
     try:
         if task.files:
