@@ -37,7 +37,6 @@ def bench_size(n, repeat):
         for _ in range(3):
             _fft.irfftn(fk, mesh.shape)
 
-    t_fft = best_of(floor, repeat)
     from bullseye.ic import initial_conditions
 
     ic = initial_conditions(n, box, cosmology, 0, 0.5, 2)  # evolved-looking displacements
@@ -46,7 +45,12 @@ def bench_size(n, repeat):
     del ic
     force = pm._MeshForce(n, n, box, cosmology.omega_m)
     force.kick(displacement, momentum, 0.0, 0.0)  # compile
-    t_step = best_of(lambda: force.kick(displacement, momentum, 1e-3, 1e-3), repeat)
+    # The step and its floor alternate, so that a drift of the (shared, virtual)
+    # machine's speed hits both; best of each.
+    t_fft = t_step = np.inf
+    for _ in range(repeat):
+        t_fft = min(t_fft, best_of(floor, 1))
+        t_step = min(t_step, best_of(lambda: force.kick(displacement, momentum, 1e-3, 1e-3), 1))
     t_paint = best_of(lambda: force.density(displacement), repeat)
     t_forces = best_of(lambda: force.forces(displacement), repeat)
     density = force.density(displacement)

@@ -162,24 +162,26 @@ def _force_components(delta_k, terms, coefficient, floor, out_x, out_y):
     """
     nx, ny, nz = delta_k.shape
     for i in numba.prange(nx):
+        kx, ax, bx, gx = terms[0, 0, i], terms[2, 0, i], terms[3, 0, i], terms[1, 0, i]
         for j in range(ny):
+            ky, ay, by, gy = terms[0, 1, j], terms[2, 1, j], terms[3, 1, j], terms[1, 1, j]
+            kxy = kx * kx + ky * ky
+            wxy = coefficient * terms[4, 0, i] * terms[4, 1, j]
             for l in range(nz):
-                kx, ky, kz = terms[0, 0, i], terms[0, 1, j], terms[0, 2, l]
-                k2 = kx * kx + ky * ky + kz * kz
-                if k2 == 0.0:
-                    out_x[i, j, l] = 0
-                    out_y[i, j, l] = 0
-                    delta_k[i, j, l] = 0
-                    continue
-                ax, ay, az = terms[2, 0, i], terms[2, 1, j], terms[2, 2, l]
-                bx, by, bz = terms[3, 0, i], terms[3, 1, j], terms[3, 2, l]
+                kz, az, bz = terms[0, 2, l], terms[2, 2, l], terms[3, 2, l]
+                k2 = kxy + kz * kz
                 green = ax * by * bz + ay * bx * bz + az * bx * by
                 green = max(green, floor * k2)
-                window = terms[4, 0, i] * terms[4, 1, j] * terms[4, 2, l]
-                value = delta_k[i, j, l] * (1j * coefficient * window / green)
-                out_x[i, j, l] = value * terms[1, 0, i]
-                out_y[i, j, l] = value * terms[1, 1, j]
-                delta_k[i, j, l] = value * terms[1, 2, l]
+                if k2 == 0.0:
+                    green = np.inf  # no force at k = 0
+                scale = wxy * terms[4, 2, l] / green
+                # i * scale * delta in real arithmetic: 5x faster than complex128 products.
+                d = delta_k[i, j, l]
+                re, im = -d.imag * scale, d.real * scale
+                out_x[i, j, l] = complex(re * gx, im * gx)
+                out_y[i, j, l] = complex(re * gy, im * gy)
+                gz = terms[1, 2, l]
+                delta_k[i, j, l] = complex(re * gz, im * gz)
 
 
 @numba.njit(cache=True, parallel=True)
@@ -253,11 +255,13 @@ def _kernels(n_mesh, box_size, kernel, deconvolve):
 class _MeshForce:
     """The PM force: CIC paint, Fourier Poisson solve and gradient, CIC readout.
 
-    Memory (n = n_mesh, float32 reals, complex64 half meshes of 8 n^2 (n/2 + 1)
-    bytes): the density mesh lives only until its FFT; one Fourier pass then
-    turns the density's half mesh into the z force in place and fills two more
-    half meshes with the x and y forces, each freed after its inverse FFT; the
-    three real force components are read at one CIC stencil per particle.
+    Memory (n = n_mesh, float32 reals of 4 n^3 bytes, complex64 half meshes of
+    8 n^2 (n/2 + 1) bytes): the density mesh lives until its FFT; one Fourier
+    pass turns the transform into the z force in place and fills two more half
+    meshes with the x and y forces, each freed after its inverse FFT; the three
+    real force components are read at one CIC stencil per particle. (Keeping
+    the meshes from kick to kick saved ~4% of a 256^3 step, in the noise of
+    this machine, for 200 MB more at the peak: not done.)
     """
 
     def __init__(self, n_side, n_mesh, box_size, omega_m, kernel=None, deconvolve=0):
@@ -276,26 +280,25 @@ class _MeshForce:
         # the lattice's response linear.
         self.shift = 0.5 * box_size / n_mesh if mesh_factor % 2 else 0.0
 
-    def density(self, displacement):
+    def density(self, displacement, out=None):
         """Particle count per cell (float32 mesh) on the shifted mesh."""
         return _cic.paint_lattice(
-            displacement, self.n_side, self.n_mesh, self.box_size, offset=self.shift
+            displacement, self.n_side, self.n_mesh, self.box_size, out=out, offset=self.shift
         )
 
     def forces(self, displacement):
         """The three real force meshes F = -grad Psi, laplacian Psi = 1.5 Omega_m delta (Mpc/h)."""
-        delta_k = _fft.rfftn(self.density(displacement))
+        shape = (self.n_mesh,) * 3
+        force_z = _fft.rfftn(self.density(displacement))
         # delta = count / mean - 1; the -1 only touches k = 0, which has no force.
         mean = self.n_side**3 / self.n_mesh**3
-        force_k = [np.empty_like(delta_k), np.empty_like(delta_k), delta_k]
-        del delta_k
+        force_k = [np.empty_like(force_z), np.empty_like(force_z), force_z]
+        del force_z
         _force_components(
             force_k[2], self.terms, 1.5 * self.omega_m / mean, self.floor, force_k[0], force_k[1]
         )
-        force = []
-        for _ in range(3):
-            force.append(_fft.irfftn(force_k.pop(0), (self.n_mesh,) * 3))
-        return tuple(force)
+        # Each half mesh is freed as soon as its inverse transform exists.
+        return tuple(_fft.irfftn(force_k.pop(0), shape) for _ in range(3))
 
     def kick(self, displacement, momentum, factor, drift=0.0):
         """momentum += factor * F(x), then displacement += drift * momentum (one pass)."""
