@@ -3,6 +3,7 @@ import pytest
 
 from bullseye import BullseyeError
 from bullseye.mesh import density_contrast, mesh_size, snapshot_mesh
+from bullseye.rsd import redshift_space
 from bullseye.snapshot import Snapshot
 
 
@@ -66,6 +67,14 @@ def test_tagged_mesh_uses_only_tagged_particles():
     mesh, cell = snapshot_mesh(snap, "real", "z", tags=tags, cell_size=4.0)
     assert cell == 4.0
     np.testing.assert_allclose(mesh, density_contrast(snap.position[tags], 16.0, 4), atol=1e-14)
+    # Redshift space: the tagged particles alone are mapped; each maps on its own, so
+    # the mesh is that of the whole set mapped, then cut, bit for bit.
+    velocity = rng.normal(0, 300.0, size=(64, 3)).astype(np.float32)
+    moving = _snapshot(position, velocity=velocity)
+    mesh, _ = snapshot_mesh(moving, "redshift", "y", tags=tags, cell_size=4.0)
+    mapped = redshift_space(moving.position, velocity, "y", 1.0, moving.cosmology(), 16.0)
+    assert np.array_equal(mesh, density_contrast(mapped[tags], 16.0, 4))
+    assert not np.array_equal(mapped, moving.position)
     with pytest.raises(BullseyeError, match="no particle"):
         snapshot_mesh(snap, tags=np.zeros(64, dtype=bool))
     with pytest.raises(BullseyeError, match="one boolean per particle"):

@@ -3,6 +3,7 @@ definitions and scipy on fixed samples."""
 
 import itertools
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -133,6 +134,33 @@ def test_block_median_error():
     assert block_median_error(np.ones(6), [0, 0, 1, 1, 2, 2]) == 0.0
     with pytest.raises(BullseyeError):
         block_median_error(values, blocks[:-1])
+
+
+def test_block_median_error_equals_the_loop_over_resamples():
+    # The vectorised bootstrap (padded blocks, one draw, a sort-based nanmedian) against
+    # its definition: one resample at a time, the chosen blocks' rows concatenated, one
+    # nanmedian each. Unequal blocks, NaNs, an all-NaN column: the same bits.
+    rng = np.random.default_rng(8)
+    values = rng.standard_normal((90, 4))
+    values[rng.random(values.shape) < 0.2] = np.nan
+    values[:, 3] = np.nan
+    values[::7, 3] = 1.0
+    blocks = rng.choice(["a", "b", "c", "d", "e"], 90)
+    labels = np.unique(blocks)
+    members = [np.flatnonzero(blocks == label) for label in labels]
+    draw = np.random.default_rng(4)
+    medians = []
+    for _ in range(300):
+        rows = np.concatenate([members[c] for c in draw.integers(0, labels.size, labels.size)])
+        with np.errstate(invalid="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            medians.append(np.nanmedian(values[rows], axis=0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        expected = np.nanstd(np.asarray(medians), axis=0, ddof=1)
+        measured = block_median_error(values, blocks, n_resamples=300, seed=4)
+    assert np.array_equal(measured, expected, equal_nan=True)
+    assert np.isfinite(measured).all()
 
 
 def _u_and_normal_p(a, b):

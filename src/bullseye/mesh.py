@@ -6,6 +6,8 @@ codes need. Mass assignment is the project's one CIC kernel
 (:func:`bullseye._cic.paint`); SCIENCE.md section 3.
 """
 
+from dataclasses import replace
+
 import numpy as np
 
 from ._cic import paint
@@ -127,7 +129,6 @@ def snapshot_mesh(snapshot, space="real", axis="z", tags=None, cell_size=None, d
     """
     axis_index(axis)
     n = mesh_size(snapshot, cell_size)
-    position = space_positions(snapshot, space, axis)
     if tags is not None:
         tags = np.asarray(tags)
         if tags.dtype != bool or tags.shape != (snapshot.n_particles,):
@@ -137,5 +138,8 @@ def snapshot_mesh(snapshot, space="real", axis="z", tags=None, cell_size=None, d
             )
         if not tags.any():
             raise BullseyeError("no particle is tagged: the biased field is empty")
-        position = position[tags]
+        # Map only the tagged particles (each particle maps on its own).
+        snapshot = replace(snapshot, position=snapshot.position[tags],
+                           velocity=snapshot.velocity[tags], id=snapshot.id[tags])  # fmt: skip
+    position = space_positions(snapshot, space, axis)
     return density_contrast(position, snapshot.box_size, n, dtype=dtype), snapshot.box_size / n

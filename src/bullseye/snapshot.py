@@ -197,16 +197,20 @@ def read_snapshot(path, load_initial_conditions=True):
     box = float(attrs.pop("box_size"))
     if not box > 0:
         raise BullseyeError(f"{path}: box_size must be positive, got {box}")
-    for name, arr in (("position", position), ("velocity", velocity)):
-        if not np.all(np.isfinite(arr)):
+    # min and max propagate NaN and keep infinities: one pass each, no temporaries.
+    ranges = {name: (arr.min(), arr.max()) if n else (0.0, 0.0)
+              for name, arr in (("position", position), ("velocity", velocity))}  # fmt: skip
+    for name, (lo, hi) in ranges.items():
+        if not (np.isfinite(lo) and np.isfinite(hi)):
             raise BullseyeError(f"{path}: particles/{name} contains NaN or infinite values")
+    lo, hi = ranges["position"]
     tolerance = np.spacing(np.float32(box))
-    if n and (position.min() < -tolerance or position.max() >= box + tolerance):
+    if lo < -tolerance or hi >= box + tolerance:
         raise BullseyeError(
-            f"{path}: positions outside the box [0, {box}) Mpc/h "
-            f"(range {position.min():.6g} to {position.max():.6g})"
+            f"{path}: positions outside the box [0, {box}) Mpc/h (range {lo:.6g} to {hi:.6g})"
         )
-    wrap_positions(position, box)
+    if lo < 0 or hi >= np.float32(box):  # values within [0, box) are left as they are
+        wrap_positions(position, box)
     if delta is not None:
         if delta.ndim != 3 or len(set(delta.shape)) != 1:
             raise BullseyeError(f"{path}: ic/delta_linear must be a cube, got {delta.shape}")
