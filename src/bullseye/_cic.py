@@ -206,11 +206,12 @@ _LATTICE_CHUNK = 32
 
 @numba.njit(cache=True)
 def _paint_lattice_chunk(
-    source, lattice_n, step, origin, inv_cell, start, stop, lo, hi, n, out, spill
+    source, lattice_n, step, origin, inv_cell, start, stop, lo, hi, n, out, spill, outside
 ):
     """Paint the particles of lattice planes [start, stop) whose lower CIC plane
-    (unwrapped) lies in [lo, hi]; return how many did not. The first
-    ``len(spill)`` of those are listed in ``spill`` (particle indices)."""
+    (unwrapped) lies in [lo, hi] (or, if ``outside``, those whose plane does not);
+    return how many were skipped. The first ``len(spill)`` of those are listed
+    in ``spill`` (particle indices)."""
     t = out.dtype.type
     skipped = 0
     capacity = spill.shape[0]
@@ -223,7 +224,7 @@ def _paint_lattice_chunk(
                 x = _flat(3 * (base + k))
                 u = u0 + source[x] * inv_cell
                 f = np.floor(u)
-                if f < lo or f > hi:
+                if (f < lo or f > hi) != outside:
                     if skipped < capacity:
                         spill[skipped] = base + k
                     skipped += 1
@@ -261,23 +262,9 @@ def _paint_lattice_spill(
             )
             _add8(out, s, t(1))
         return
-    for i in range(start, stop):
-        for j in range(lattice_n):
-            base = (i * lattice_n + j) * lattice_n
-            for k in range(lattice_n):
-                x = _flat(3 * (base + k))
-                u = i * step + origin + source[x] * inv_cell
-                f = np.floor(u)
-                if lo <= f <= hi:
-                    continue
-                s = _stencil(
-                    u,
-                    j * step + origin + source[x + _flat(1)] * inv_cell,
-                    k * step + origin + source[x + _flat(2)] * inv_cell,
-                    n,
-                    t,
-                )
-                _add8(out, s, t(1))
+    _paint_lattice_chunk(
+        source, lattice_n, step, origin, inv_cell, start, stop, lo, hi, n, out, spill[:0], True
+    )
 
 
 @numba.njit(cache=True, parallel=True)
@@ -293,12 +280,12 @@ def _paint_lattice(
             c = 2 * t + parity
             skipped[c] = _paint_lattice_chunk(
                 source, lattice_n, step, origin, inv_cell, starts[c], starts[c + 1],
-                lo[c], hi[c], n, out, spill[c],
+                lo[c], hi[c], n, out, spill[c], False,
             )  # fmt: skip
     for c in range(n_paired, n_chunks):
         skipped[c] = _paint_lattice_chunk(
             source, lattice_n, step, origin, inv_cell, starts[c], starts[c + 1],
-            lo[c], hi[c], n, out, spill[c],
+            lo[c], hi[c], n, out, spill[c], False,
         )  # fmt: skip
     for c in range(n_chunks):
         if skipped[c]:
