@@ -21,10 +21,10 @@ bit-identical and no thread needs a private mesh.
   chunk paints, in particle order, the particles whose lower CIC plane lies
   within a margin of less than half a chunk around the chunk's own planes, so
   even chunks can run at once, then odd chunks. The few particles that moved
-  further (0.1% of a 256^3 paper run at a = 1 with 32-plane chunks) are
+  further (5e-6 of a 256^3 paper run at a = 1 with 32-plane chunks) are
   painted afterwards, chunk by chunk, in particle order. No sort and no
   gather: the particles stream, and the lattice index is counted along. This
-  is 3x faster than the sorted scheme on the same particles.
+  was 2.6x faster than the sorted scheme on the same particles (256^3).
 
 Inside the kernels a coordinate is measured in mesh cells from the first
 cell centre, ``u = x / cell - 1/2``, formed in float64 as
@@ -199,8 +199,8 @@ def _paint_sorted(source, inv_cell, weights, order, slab_start, out):
 
 
 #: Lattice planes per chunk of the lattice paint. Fixed (the summation order must not
-#: depend on the thread count); its margin, 15 planes, covers the displacement of all
-#: but ~0.1% of the particles of the paper's runs at a = 1 (rms 3.7 cells of 1.33 Mpc/h).
+#: depend on the thread count); its margin of 15 planes leaves 5e-6 of the particles
+#: of a 256^3 paper run at a = 1 (rms displacement 4.2 cells) to the serial pass.
 _LATTICE_CHUNK = 32
 
 
