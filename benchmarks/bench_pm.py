@@ -56,9 +56,10 @@ def bench_size(n, repeat):
     density = force.density(displacement)
     t_fwd = best_of(lambda: _fft.rfftn(density), repeat)
     delta_k = _fft.rfftn(density)
-    work = [np.empty_like(delta_k) for _ in range(3)]
+    # The pass writes its z component in place: time it on a copy of the transform.
+    in_place, out_x, out_y = delta_k.copy(), np.empty_like(delta_k), np.empty_like(delta_k)
     t_kernel = best_of(
-        lambda: pm._force_components(work[2], force.terms, 1.0, force.floor, work[0], work[1]),
+        lambda: pm._force_components(in_place, force.terms, 1.0, force.floor, out_x, out_y),
         repeat,
     )
     t_inv = best_of(lambda: _fft.irfftn(delta_k, density.shape), repeat)

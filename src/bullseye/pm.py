@@ -280,10 +280,10 @@ class _MeshForce:
         # the lattice's response linear.
         self.shift = 0.5 * box_size / n_mesh if mesh_factor % 2 else 0.0
 
-    def density(self, displacement, out=None):
+    def density(self, displacement):
         """Particle count per cell (float32 mesh) on the shifted mesh."""
         return _cic.paint_lattice(
-            displacement, self.n_side, self.n_mesh, self.box_size, out=out, offset=self.shift
+            displacement, self.n_side, self.n_mesh, self.box_size, offset=self.shift
         )
 
     def forces(self, displacement):

@@ -274,18 +274,15 @@ def block_median_error(values, blocks, n_resamples=2000, seed=0):
     # Rows of each block, padded with a NaN row to the largest block: a resample is
     # then a fixed-size gather, and many resamples are one nanmedian (NaNs are left
     # out of a median anyway, so the padding changes nothing).
-    order = np.argsort(label_of, kind="stable")
     sizes = np.bincount(label_of, minlength=labels.size)
-    width = int(sizes.max())
     padded = np.concatenate([values, np.full((1,) + values.shape[1:], np.nan)])
-    members = np.full((labels.size, width), len(values))
-    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    members = np.full((labels.size, int(sizes.max())), len(values))
     for b in range(labels.size):
-        members[b, : sizes[b]] = order[starts[b] : starts[b] + sizes[b]]
+        members[b, : sizes[b]] = np.flatnonzero(label_of == b)
     # One draw of all resamples: the same numbers as one draw per resample.
     chosen = np.random.default_rng(seed).integers(0, labels.size, (int(n_resamples), labels.size))
     medians = []
-    batch = max(1, 2**22 // (labels.size * width * max(1, values[0].size)))
+    batch = max(1, 2**22 // (members.size * max(1, values[0].size)))
     for start in range(0, len(chosen), batch):
         picked = chosen[start : start + batch]
         rows = members[picked].reshape(len(picked), -1)
