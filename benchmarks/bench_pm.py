@@ -1,6 +1,7 @@
 """PM benchmark: time per step at 128^3 and 256^3 next to the FFT floor measured in
 the same run (one forward and three inverse real 3-D FFTs of the same float32
-mesh), CIC paint in lattice (near-sorted) vs random particle order, a full run
+mesh, the inverse ones in place as the step runs them; plain scipy.fft calls for
+reference), CIC paint in lattice (near-sorted) vs random particle order, a full run
 with initial conditions, and its peak memory (run it under /usr/bin/time -v).
 
 Usage: python benchmarks/bench_pm.py [--sizes 128 256] [--full 256] [--steps N]
@@ -13,6 +14,7 @@ import resource
 import time
 
 import numpy as np
+import scipy.fft
 
 from bullseye import _cic, _fft, pm
 from bullseye.cosmology import Cosmology
@@ -32,10 +34,25 @@ def bench_size(n, repeat):
     cosmology = Cosmology(omega_m=1.0)
     mesh = np.random.default_rng(0).standard_normal((n, n, n)).astype(np.float32)
 
+    mesh_k = _fft.rfftn(mesh)
+
     def floor():
-        fk = _fft.rfftn(mesh)
+        """The step's own transforms: one forward, three inverse in place (on copies
+        made before the clock starts, as the step's Fourier pass makes its own)."""
+        copies = [mesh_k.copy() for _ in range(3)]
+        t = time.perf_counter()
+        _fft.rfftn(mesh)
         for _ in range(3):
-            _fft.irfftn(fk, mesh.shape)
+            _fft.irfftn(copies.pop(), mesh.shape, overwrite=True)
+        return time.perf_counter() - t
+
+    def floor_scipy():
+        """The same four transforms by plain scipy.fft.rfftn / irfftn calls."""
+        t = time.perf_counter()
+        fk = scipy.fft.rfftn(mesh, workers=_fft.workers())
+        for _ in range(3):
+            scipy.fft.irfftn(fk, mesh.shape, workers=_fft.workers())
+        return time.perf_counter() - t
 
     from bullseye.ic import initial_conditions
 
@@ -47,9 +64,10 @@ def bench_size(n, repeat):
     force.kick(displacement, momentum, 0.0, 0.0)  # compile
     # The step and its floor alternate, so that a drift of the (shared, virtual)
     # machine's speed hits both; best of each.
-    t_fft = t_step = np.inf
+    t_fft = t_scipy = t_step = np.inf
     for _ in range(repeat):
-        t_fft = min(t_fft, best_of(floor, 1))
+        t_fft = min(t_fft, floor())
+        t_scipy = min(t_scipy, floor_scipy())
         t_step = min(t_step, best_of(lambda: force.kick(displacement, momentum, 1e-3, 1e-3), 1))
     t_paint = best_of(lambda: force.density(displacement), repeat)
     t_forces = best_of(lambda: force.forces(displacement), repeat)
@@ -62,7 +80,12 @@ def bench_size(n, repeat):
         lambda: pm._force_components(in_place, force.terms, 1.0, force.floor, out_x, out_y),
         repeat,
     )
-    t_inv = best_of(lambda: _fft.irfftn(delta_k, density.shape), repeat)
+    t_inv = np.inf
+    for _ in range(repeat):
+        work = delta_k.copy()
+        t = time.perf_counter()
+        _fft.irfftn(work, density.shape, overwrite=True)
+        t_inv = min(t_inv, time.perf_counter() - t)
     meshes = force.forces(displacement)
     t_kick = best_of(
         lambda: _cic.kick_drift_lattice(
@@ -77,7 +100,8 @@ def bench_size(n, repeat):
     t_random = best_of(lambda: _cic.paint(shuffled, n, box, dtype=np.float32), repeat)
     print(
         f"{n}^3: PM step {t_step:.3f} s | FFT floor (1 fwd + 3 inv, float32) {t_fft:.3f} s "
-        f"| ratio {t_step / t_fft:.2f}\n"
+        f"| ratio {t_step / t_fft:.2f} (plain scipy.fft calls: {t_scipy:.3f} s, "
+        f"ratio {t_step / t_scipy:.2f})\n"
         f"  step parts: lattice paint {t_paint:.3f} s, forward FFT {t_fwd:.3f} s, one Fourier "
         f"pass for 3 components {t_kernel:.3f} s, 3 inverse FFTs {3 * t_inv:.3f} s, "
         f"fused readout + kick + drift {t_kick:.3f} s (paint to force mesh: {t_forces:.3f} s)\n"
@@ -90,11 +114,31 @@ def bench_full(n, steps):
     cosmology = Cosmology(omega_m=1.0)
     kwargs = {} if steps is None else {"steps": steps}
     config = pm.SimulationConfig(n_side=n, box_size=n * 4.0 / 3.0, **kwargs)
-    t = time.perf_counter()
-    pm.simulate(cosmology, config)
-    t = time.perf_counter() - t
+    from bullseye import ic
+
+    t_ic = []
+    initial = ic.initial_conditions
+
+    def timed_initial_conditions(*args, **kwargs):
+        start = time.perf_counter()
+        result = initial(*args, **kwargs)
+        t_ic.append(time.perf_counter() - start)
+        return result
+
+    ic.initial_conditions = timed_initial_conditions
+    try:
+        t = time.perf_counter()
+        pm.simulate(cosmology, config)
+        t = time.perf_counter() - t
+    finally:
+        ic.initial_conditions = initial
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"full {n}^3 run, {config.steps} steps, ICs included: {t:.1f} s; peak RSS {peak:.0f} MB")
+    forces = config.steps + 1
+    print(
+        f"full {n}^3 run, {config.steps} steps, ICs included: {t:.1f} s; peak RSS {peak:.0f} MB\n"
+        f"  initial conditions {t_ic[0]:.1f} s; the rest over {forces} force evaluations: "
+        f"{(t - t_ic[0]) / forces:.3f} s each"
+    )
 
 
 def _power(field, box, k_max):

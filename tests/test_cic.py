@@ -101,6 +101,7 @@ def test_chunked_lattice_paint_equals_paint_of_positions(chunk, mesh_factor):
     rng = np.random.default_rng(3)
     displacement = rng.normal(0, 2.0, (n_side**3, 3)).astype(np.float32)
     displacement[::97] += 25.0
+    displacement[::89] -= 70.0  # more than two boxes: the general periodic wrap
     index = np.indices((n_side,) * 3).reshape(3, -1).T
     offset = 0.25 if mesh_factor == 1 else 0.0
     positions = (index + 0.5) * (box / n_side) + displacement.astype(np.float64) + offset
@@ -153,3 +154,79 @@ def test_chunked_lattice_paint_bit_identical_for_any_thread_count():
         numba.set_num_threads(saved)
     for other in results[1:]:
         assert np.array_equal(results[0], other)
+
+
+@numba.njit
+def _corners(u, n, select):
+    out = np.empty((len(u), 2))
+    for p in range(len(u)):
+        if select:
+            i, f = _cic._corner_select(u[p], n, 1.0 / n)
+        else:
+            i, f = _cic._corner(u[p], n)
+        out[p, 0] = i
+        out[p, 1] = f
+    return out
+
+
+@numba.njit
+def _stencils(uvw, n, select):
+    out = np.empty((len(uvw), 14))
+    for p in range(len(uvw)):
+        if select:
+            s = _cic._stencil_select(uvw[p, 0], uvw[p, 1], uvw[p, 2], n, 1.0 / n, np.float32)
+        else:
+            s = _cic._stencil(uvw[p, 0], uvw[p, 1], uvw[p, 2], n, np.float32)
+        out[p, 0], out[p, 1], out[p, 2], out[p, 3] = s[0], s[1], s[2], s[3]
+        out[p, 4], out[p, 5], out[p, 6], out[p, 7] = s[4], s[5], s[6], s[7]
+        out[p, 8], out[p, 9], out[p, 10], out[p, 11] = s[8], s[9], s[10], s[11]
+        out[p, 12], out[p, 13] = s[12], s[13]
+    return out
+
+
+@pytest.mark.parametrize("n", [7, 12, 256])
+def test_branch_free_corner_equals_modulo_corner(n):
+    # The vectorizable wrap (quotient from the rounded 1/n, corrected by a cell)
+    # must give the cell of floor(u) mod n and the weight u - floor(u) exactly,
+    # at the awkward values too: multiples of n, just below them, far images.
+    rng = np.random.default_rng(n)
+    edges = np.array([0.0, -0.0, n, -n, 3 * n, n - 1e-13, -1e-13, 1e-300, 2.0**40 * n + 0.5])
+    edges = np.concatenate([edges, -edges, edges + 0.5, np.arange(-3 * n, 3 * n) - 1e-9])
+    u = np.concatenate([edges, rng.uniform(-5 * n, 5 * n, 5000), rng.normal(0, 1e9, 500)])
+    got, ref = _corners(u, n, True), _corners(u, n, False)
+    assert np.array_equal(got, ref)
+    assert np.array_equal(got[:, 0], np.floor(u) % n)
+    uvw = rng.uniform(-2 * n, 3 * n, (3000, 3))
+    assert np.array_equal(_stencils(uvw, n, True), _stencils(uvw, n, False))
+
+
+def test_branch_free_corner_stays_on_the_mesh_for_non_finite_input():
+    # A NaN or inf position must not turn into an index outside the mesh.
+    cells = _corners(np.array([np.nan, np.inf, -np.inf]), 8, True)[:, 0]
+    assert np.array_equal(cells, [0, 0, 0])
+
+
+@pytest.mark.parametrize("mesh_factor", [1, 2])
+def test_kick_drift_lattice_equals_readout_of_positions(mesh_factor):
+    # Brute twin: p += kick * F_c(x) read by the explicit-position CIC, then
+    # x += drift * p, for particles spread over several cells and some beyond a box.
+    n_side, box = 10, 20.0
+    n_mesh = n_side * mesh_factor
+    rng = np.random.default_rng(7)
+    displacement = rng.normal(0, 3.0, (n_side**3, 3))
+    displacement[::37] += 2.5 * box
+    displacement[::41] -= 1.7 * box
+    momentum = rng.normal(0, 1.0, (n_side**3, 3))
+    force = tuple(rng.standard_normal((n_mesh,) * 3) for _ in range(3))
+    offset = 0.25 if mesh_factor == 1 else 0.0
+    index = np.indices((n_side,) * 3).reshape(3, -1).T
+    positions = (index + 0.5) * (box / n_side) + displacement + offset
+    kick, drift = 0.7, -0.3
+    expected_p = momentum + kick * np.stack([_cic.readout(f, positions, box) for f in force], 1)
+    expected_x = displacement + drift * expected_p
+    _cic.kick_drift_lattice(force, displacement, n_side, box, momentum, kick, drift, offset)
+    np.testing.assert_allclose(momentum, expected_p, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(displacement, expected_x, rtol=0, atol=1e-12)
+    before = displacement.copy()
+    _cic.kick_drift_lattice(force, displacement, n_side, box, momentum, kick, 0.0, offset)
+    assert np.array_equal(displacement, before)  # drift 0: positions untouched

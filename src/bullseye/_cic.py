@@ -24,7 +24,14 @@ bit-identical and no thread needs a private mesh.
   further (5e-6 of a 256^3 paper run at a = 1 with 32-plane chunks) are
   painted afterwards, chunk by chunk, in particle order. No sort and no
   gather: the particles stream, and the lattice index is counted along. This
-  was 2.6x faster than the sorted scheme on the same particles (256^3).
+  was 2.6x faster than the sorted scheme on the same particles (256^3). Each
+  lattice row is done in two phases: its stencils in a loop that LLVM
+  vectorizes (:func:`_corner_select`), then the scalar scatter.
+
+The N-body kick (:func:`kick_drift_lattice`) reads the three force meshes at
+each particle in a vectorized loop as well (the mesh reads become gathers).
+Vectorized and scalar stencils are the same numbers, so the meshes and momenta
+are bit-identical to those of the scalar kernels.
 
 Inside the kernels a coordinate is measured in mesh cells from the first
 cell centre, ``u = x / cell - 1/2``, formed in float64 as
@@ -50,6 +57,32 @@ def _corner(u, n):
     if i0 < 0 or i0 >= n:  # rare: a particle across the periodic boundary
         i0 = i0 % n
     return i0, u - f
+
+
+@numba.njit(cache=True, inline="always")
+def _corner_select(u, n, inv_n):
+    """:func:`_corner` without branches, for loops that LLVM vectorizes.
+
+    The lower cell ``floor(u)`` is wrapped as ``f - n floor(f / n)`` with the
+    quotient formed from the rounded ``inv_n = 1/n`` and then corrected by one
+    cell either way (the product errs by far less than one for |u| < 2^40 n), so
+    the cell equals :func:`_corner`'s for every finite ``u``; a non-finite ``u``
+    gives cell 0 (never an index outside the mesh). Its selects compile to
+    vector blends where the branch and modulo of :func:`_corner` stop the
+    vectorizer; in scalar loops :func:`_corner` is the faster one.
+    """
+    f = np.floor(u)
+    r = f - np.floor(f * inv_n) * n
+    r = r + n if r < 0.0 else r
+    r = r - n if r >= n else r
+    r = r if r >= 0.0 and r < n else 0.0  # NaN or inf
+    return np.int64(r), u - f
+
+
+@numba.njit(cache=True, inline="always")
+def _up_select(i0, n):
+    """:func:`_up` as a select (vectorizable)."""
+    return 0 if i0 == n - 1 else i0 + 1
 
 
 @numba.njit(cache=True, inline="always")
@@ -139,6 +172,27 @@ def _stencil(u, v, w, n, t):
 
 
 @numba.njit(cache=True, inline="always")
+def _stencil_select(u, v, w, n, inv_n, t):
+    """:func:`_stencil` built from :func:`_corner_select` (same values, no branches)."""
+    i0, dx = _corner_select(u, n, inv_n)
+    j0, dy = _corner_select(v, n, inv_n)
+    k0, dz = _corner_select(w, n, inv_n)
+    i1, j1 = _up_select(i0, n), _up_select(j0, n)
+    r00 = _flat((i0 * n + j0) * n)
+    r01 = _flat((i0 * n + j1) * n)
+    r10 = _flat((i1 * n + j0) * n)
+    r11 = _flat((i1 * n + j1) * n)
+    c0, c1 = _flat(k0), _flat(_up_select(k0, n))
+    one = t(1)
+    dx, dy, dz = t(dx), t(dy), t(dz)
+    return (
+        r00 + c0, r00 + c1, r01 + c0, r01 + c1, r10 + c0, r10 + c1, r11 + c0, r11 + c1,
+        one - dx, dx,
+        (one - dy) * (one - dz), (one - dy) * dz, dy * (one - dz), dy * dz,
+    )  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
 def _sum8(mesh, s):
     """CIC sum of the flat ``mesh`` over a :func:`_stencil` ``s``."""
     return s[8] * (
@@ -204,6 +258,37 @@ def _paint_sorted(source, inv_cell, weights, order, slab_start, out):
 _LATTICE_CHUNK = 32
 
 
+@numba.njit(cache=True, inline="always")
+def _lattice_row_corners(
+    source, base, u0, v0, step, origin, inv_cell, n, inv_n, lo, hi, outside, row
+):
+    """Phase 1 of the lattice paint, for the lattice row starting at particle
+    ``base``: per particle the flat index of its lower CIC cell (-1 if the
+    particle is to be skipped: its unwrapped lower plane ``floor(u)`` is outside
+    ``[lo, hi]``, or inside if ``outside``), the flat-index steps to the upper
+    cell along x, y and z (periodic), and the three upper weights. Written as
+    seven separate streams of ``row`` with selects only, so that LLVM vectorizes
+    the loop; the scatter of phase 2 cannot be."""
+    rr, di, dj, dk, wx, wy, wz = row
+    nn = n * n
+    for k in range(rr.shape[0]):
+        x = _flat(3 * (base + k))
+        u = u0 + source[x] * inv_cell
+        i0, fx = _corner_select(u, n, inv_n)
+        j0, fy = _corner_select(v0 + source[x + _flat(1)] * inv_cell, n, inv_n)
+        k0, fz = _corner_select(k * step + origin + source[x + _flat(2)] * inv_cell, n, inv_n)
+        f = np.floor(u)
+        skip = (f < lo or f > hi) != outside
+        q = _flat(k)
+        rr[q] = -1 if skip else (i0 * n + j0) * n + k0
+        di[q] = -(n - 1) * nn if i0 == n - 1 else nn
+        dj[q] = -(n - 1) * n if j0 == n - 1 else n
+        dk[q] = -(n - 1) if k0 == n - 1 else 1
+        wx[q] = fx
+        wy[q] = fy
+        wz[q] = fz
+
+
 @numba.njit(cache=True)
 def _paint_lattice_chunk(
     source, lattice_n, step, origin, inv_cell, start, stop, lo, hi, n, out, spill, outside
@@ -211,32 +296,59 @@ def _paint_lattice_chunk(
     """Paint the particles of lattice planes [start, stop) whose lower CIC plane
     (unwrapped) lies in [lo, hi] (or, if ``outside``, those whose plane does not);
     return how many were skipped. The first ``len(spill)`` of those are listed
-    in ``spill`` (particle indices)."""
+    in ``spill`` (particle indices).
+
+    Row by row: :func:`_lattice_row_corners` forms the stencils in vector code,
+    then the eight weights are added in particle order, with the same products
+    as :func:`_add8` (bit-identical to painting by :func:`_stencil`; 25% faster
+    at 256^3, docs/benchmarks.md).
+    """
     t = out.dtype.type
+    inv_n = 1.0 / n
+    one = t(1)
     skipped = 0
     capacity = spill.shape[0]
+    row = (
+        np.empty(lattice_n, np.int64), np.empty(lattice_n, np.int64),
+        np.empty(lattice_n, np.int64), np.empty(lattice_n, np.int64),
+        np.empty(lattice_n, t), np.empty(lattice_n, t), np.empty(lattice_n, t),
+    )  # fmt: skip
+    rr, di, dj, dk, wx, wy, wz = row
     for i in range(start, stop):
         u0 = i * step + origin
         for j in range(lattice_n):
             v0 = j * step + origin
             base = (i * lattice_n + j) * lattice_n
+            _lattice_row_corners(
+                source, base, u0, v0, step, origin, inv_cell, n, inv_n, lo, hi, outside, row
+            )
             for k in range(lattice_n):
-                x = _flat(3 * (base + k))
-                u = u0 + source[x] * inv_cell
-                f = np.floor(u)
-                if (f < lo or f > hi) != outside:
+                q = _flat(k)
+                r = rr[q]
+                if r < 0:
                     if skipped < capacity:
                         spill[skipped] = base + k
                     skipped += 1
                     continue
-                s = _stencil(
-                    u,
-                    v0 + source[x + _flat(1)] * inv_cell,
-                    k * step + origin + source[x + _flat(2)] * inv_cell,
-                    n,
-                    t,
-                )
-                _add8(out, s, t(1))
+                dx, dy, dz = wx[q], wy[q], wz[q]
+                tx0 = one - dx
+                w00 = (one - dy) * (one - dz)
+                w01 = (one - dy) * dz
+                w10 = dy * (one - dz)
+                w11 = dy * dz
+                o00 = _flat(r)
+                o01 = _flat(r + dj[q])
+                o10 = _flat(r + di[q])
+                o11 = _flat(r + di[q] + dj[q])
+                c1 = _flat(dk[q])
+                out[o00] += tx0 * w00
+                out[o00 + c1] += tx0 * w01
+                out[o01] += tx0 * w10
+                out[o01 + c1] += tx0 * w11
+                out[o10] += dx * w00
+                out[o10 + c1] += dx * w01
+                out[o11] += dx * w10
+                out[o11 + c1] += dx * w11
     return skipped
 
 
@@ -319,28 +431,48 @@ def _kick_drift_lattice(force, n, source, lattice_n, step, origin, inv_cell, mom
     ``momentum[p, c] += kick * F_c(x_p)``; then, if ``drift != 0``,
     ``source[p] += drift * momentum[p]`` (the stored, rounded momentum). float64
     arithmetic; the lattice is walked plane by plane (no index arithmetic).
+    The stencil is :func:`_stencil_select` and the drift test is taken out of
+    the row loop, so that LLVM vectorizes it (the 24 mesh reads become gathers):
+    the same values as :func:`_stencil`, 15-20% faster at 256^3.
     """
     fx, fy, fz = force
     t = fx.dtype.type
+    inv_n = 1.0 / n
     for i in numba.prange(lattice_n):
         u0 = i * step + origin
         for j in range(lattice_n):
             v0 = j * step + origin
             base = (i * lattice_n + j) * lattice_n
-            for k in range(lattice_n):
-                x = _flat(3 * (base + k))
-                s = _stencil(
-                    u0 + source[x] * inv_cell,
-                    v0 + source[x + _flat(1)] * inv_cell,
-                    k * step + origin + source[x + _flat(2)] * inv_cell,
-                    n,
-                    t,
-                )
-                y, z = x + _flat(1), x + _flat(2)
-                momentum[x] = momentum[x] + kick * np.float64(_sum8(fx, s))
-                momentum[y] = momentum[y] + kick * np.float64(_sum8(fy, s))
-                momentum[z] = momentum[z] + kick * np.float64(_sum8(fz, s))
-                if drift != 0.0:
+            if drift == 0.0:
+                for k in range(lattice_n):
+                    x = _flat(3 * (base + k))
+                    y, z = x + _flat(1), x + _flat(2)
+                    s = _stencil_select(
+                        u0 + source[x] * inv_cell,
+                        v0 + source[y] * inv_cell,
+                        k * step + origin + source[z] * inv_cell,
+                        n,
+                        inv_n,
+                        t,
+                    )
+                    momentum[x] = momentum[x] + kick * np.float64(_sum8(fx, s))
+                    momentum[y] = momentum[y] + kick * np.float64(_sum8(fy, s))
+                    momentum[z] = momentum[z] + kick * np.float64(_sum8(fz, s))
+            else:
+                for k in range(lattice_n):
+                    x = _flat(3 * (base + k))
+                    y, z = x + _flat(1), x + _flat(2)
+                    s = _stencil_select(
+                        u0 + source[x] * inv_cell,
+                        v0 + source[y] * inv_cell,
+                        k * step + origin + source[z] * inv_cell,
+                        n,
+                        inv_n,
+                        t,
+                    )
+                    momentum[x] = momentum[x] + kick * np.float64(_sum8(fx, s))
+                    momentum[y] = momentum[y] + kick * np.float64(_sum8(fy, s))
+                    momentum[z] = momentum[z] + kick * np.float64(_sum8(fz, s))
                     source[x] = source[x] + drift * np.float64(momentum[x])
                     source[y] = source[y] + drift * np.float64(momentum[y])
                     source[z] = source[z] + drift * np.float64(momentum[z])

@@ -31,9 +31,29 @@ def rfftn(field, axes=None):
     return scipy.fft.rfftn(field, axes=axes, workers=workers())
 
 
-def irfftn(field_k, shape, axes=None):
-    """Inverse real FFT normalised by 1/N, so ``irfftn(rfftn(x), x.shape) == x``."""
-    return scipy.fft.irfftn(field_k, s=shape, axes=axes, workers=workers())
+def irfftn(field_k, shape, axes=None, overwrite=False):
+    """Inverse real FFT normalised by 1/N, so ``irfftn(rfftn(x), x.shape) == x``.
+
+    ``overwrite=True`` lets the transform destroy ``field_k``: the complex
+    passes then run in place in its memory (``scipy.fft.ifftn`` with
+    ``overwrite_x``) and only the last, complex-to-real pass allocates its
+    output, where ``scipy.fft.irfftn`` first copies the whole half mesh
+    (at 256^3 a 68 MB temporary and ~0.025 s of the ~0.12 s transform,
+    docs/benchmarks.md). The result equals ``scipy.fft.irfftn``'s up to the
+    rounding of the 1/N normalisation, which is applied per pass (bit-identical
+    when the sizes are powers of two).
+    """
+    w = workers()
+    if not overwrite:
+        return scipy.fft.irfftn(field_k, s=shape, axes=axes, workers=w)
+    axes = tuple(range(-len(shape), 0)) if axes is None else tuple(axes)
+    if len(axes) != len(shape):
+        raise ValueError("shape and axes must have the same length")
+    if len(axes) > 1:
+        field_k = scipy.fft.ifftn(
+            field_k, s=shape[:-1], axes=axes[:-1], workers=w, overwrite_x=True
+        )
+    return scipy.fft.irfft(field_k, n=shape[-1], axis=axes[-1], workers=w, overwrite_x=True)
 
 
 def wavenumbers(n, box_size, real=False):

@@ -311,7 +311,7 @@ def _displacements_from_k(delta_k, box_size, lpt_order):
 
     def transform(field_k, a, b, scale, imaginary):
         _fourier_multiply(field_k, k_full, k_full, k_half, a, b, scale, imaginary, work)
-        return _fft.irfftn(work, shape)
+        return _fft.irfftn(work, shape, overwrite=True)  # work is scratch
 
     psi2 = np.zeros((n**3, 3), dtype=np.float32)
     if lpt_order == 2:

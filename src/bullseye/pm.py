@@ -258,8 +258,9 @@ class _MeshForce:
     Memory (n = n_mesh, float32 reals of 4 n^3 bytes, complex64 half meshes of
     8 n^2 (n/2 + 1) bytes): the density mesh lives until its FFT; one Fourier
     pass turns the transform into the z force in place and fills two more half
-    meshes with the x and y forces, each freed after its inverse FFT; the three
-    real force components are read at one CIC stencil per particle. (Keeping
+    meshes with the x and y forces; each is inverse-transformed in its own
+    memory (no temporary copy) and freed as soon as its real mesh exists; the
+    three real force components are read at one CIC stencil per particle. (Keeping
     the meshes from kick to kick saved ~4% of a 256^3 step, in the noise of
     this machine, for 200 MB more at the peak: not done.)
     """
@@ -297,8 +298,9 @@ class _MeshForce:
         _force_components(
             force_k[2], self.terms, 1.5 * self.omega_m / mean, self.floor, force_k[0], force_k[1]
         )
-        # Each half mesh is freed as soon as its inverse transform exists.
-        return tuple(_fft.irfftn(force_k.pop(0), shape) for _ in range(3))
+        # Each half mesh is transformed in its own memory and freed as soon as its
+        # real mesh exists.
+        return tuple(_fft.irfftn(force_k.pop(0), shape, overwrite=True) for _ in range(3))
 
     def kick(self, displacement, momentum, factor, drift=0.0):
         """momentum += factor * F(x), then displacement += drift * momentum (one pass)."""
