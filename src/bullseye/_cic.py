@@ -289,6 +289,19 @@ def _lattice_row_corners(
         wz[q] = fz
 
 
+@numba.njit(cache=True, inline="always")
+def _add_pairs(out, o00, o01, o10, o11, c1, tx0, tx1, w00, w01, w10, w11):
+    """The eight adds of :func:`_add8` from the four lower-z cells and the z step ``c1``."""
+    out[o00] += tx0 * w00
+    out[o00 + c1] += tx0 * w01
+    out[o01] += tx0 * w10
+    out[o01 + c1] += tx0 * w11
+    out[o10] += tx1 * w00
+    out[o10 + c1] += tx1 * w01
+    out[o11] += tx1 * w10
+    out[o11 + c1] += tx1 * w11
+
+
 @numba.njit(cache=True)
 def _paint_lattice_chunk(
     source, lattice_n, step, origin, inv_cell, start, stop, lo, hi, n, out, spill, outside
@@ -340,15 +353,13 @@ def _paint_lattice_chunk(
                 o01 = _flat(r + dj[q])
                 o10 = _flat(r + di[q])
                 o11 = _flat(r + di[q] + dj[q])
-                c1 = _flat(dk[q])
-                out[o00] += tx0 * w00
-                out[o00 + c1] += tx0 * w01
-                out[o01] += tx0 * w10
-                out[o01 + c1] += tx0 * w11
-                out[o10] += dx * w00
-                out[o10 + c1] += dx * w01
-                out[o11] += dx * w10
-                out[o11 + c1] += dx * w11
+                # The z neighbour is the next float except at the periodic edge:
+                # with a literal offset LLVM pairs each two adds into one.
+                if dk[q] == 1:
+                    _add_pairs(out, o00, o01, o10, o11, _flat(1), tx0, dx, w00, w01, w10, w11)
+                else:
+                    c1 = _flat(dk[q])
+                    _add_pairs(out, o00, o01, o10, o11, c1, tx0, dx, w00, w01, w10, w11)
     return skipped
 
 
