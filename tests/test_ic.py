@@ -6,7 +6,7 @@ import numba
 import numpy as np
 import pytest
 
-from bullseye import BullseyeError, _cic, _fft
+from bullseye import BullseyeError, _cic, _fft, ic
 from bullseye.cosmology import PAPER_HIGH, PAPER_LOW, tophat_window
 from bullseye.ic import (
     InitialConditions,
@@ -334,3 +334,23 @@ def test_odd_grid_has_no_nyquist_and_works():
     psi = ic.psi1.astype(np.float64).reshape(9, 9, 9, 3)
     div = sum(_fourier_gradient(psi[..., d], 30.0, d) for d in range(3))
     assert np.abs(div + ic.delta_linear).max() < 2e-5 * ic.delta_linear.std()
+
+
+@pytest.mark.parametrize("n", [6, 7])
+def test_amplitude_kernel_equals_its_numpy_twin(n):
+    # The fused kernel of linear_field_k against the slab-by-slab numpy form of
+    # the same rule: F_k *= A(|k|^2) on kept modes, * 0 on k = 0 and the Nyquist planes.
+    rng = np.random.default_rng(n)
+    field_k = rng.standard_normal((n, n, n // 2 + 1)) + 1j * rng.standard_normal((n, n, n // 2 + 1))
+    field_k = field_k.astype(np.complex64)
+    sq_full, sq_half = ic._mode_integers(n)
+    amplitude = rng.uniform(0.5, 2.0, 3 * (n // 2) ** 2 + 1).astype(np.float32)
+    amplitude[0] = 0.0
+    keep_full, keep_half = ic._kept_modes(n)
+    expected = field_k.copy()
+    for i in range(n):
+        m = sq_full[i] + sq_full[:, None] + sq_half[None, :]
+        mask = keep_full[i] & keep_full[:, None] & keep_half[None, :]
+        expected[i] *= np.where(mask, amplitude[m], np.float32(0.0))
+    ic._apply_amplitude(field_k, sq_full, sq_half, amplitude, keep_full, keep_half)
+    assert np.array_equal(field_k, expected)

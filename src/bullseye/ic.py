@@ -236,14 +236,23 @@ def linear_field_k(n_side, box_size, cosmology, seed):
     amplitude = np.sqrt(cosmology.linear_power(k_table) * n**3 / box**3).astype(np.float32)
     amplitude[0] = 0.0
     keep_full, keep_half = _kept_modes(n)
-    plane_mask = keep_full[:, None] & keep_half[None, :]
-    for i in range(n):
-        if not keep_full[i]:
-            field_k[i] = 0
-            continue
-        m = sq_full[i] + sq_full[:, None] + sq_half[None, :]
-        field_k[i] *= np.where(plane_mask, amplitude[m], np.float32(0.0))
+    _apply_amplitude(field_k, sq_full, sq_half, amplitude, keep_full, keep_half)
     return field_k
+
+
+@numba.njit(cache=True, parallel=True)
+def _apply_amplitude(field_k, sq_full, sq_half, amplitude, keep_full, keep_half):
+    """field_k *= amplitude[m] (m = |k|^2 in fundamental units), times 0 off the kept
+    modes; in place, element by element (the thread count cannot change it)."""
+    zero = np.float32(0.0)
+    for i in numba.prange(field_k.shape[0]):
+        for j in range(field_k.shape[1]):
+            row = keep_full[i] and keep_full[j]
+            m_ij = sq_full[i] + sq_full[j]
+            for l in range(field_k.shape[2]):
+                a = amplitude[m_ij + sq_half[l]] if row and keep_half[l] else zero
+                v = field_k[i, j, l]
+                field_k[i, j, l] = complex(v.real * a, v.imag * a)
 
 
 def linear_field(n_side, box_size, cosmology, seed):
@@ -332,7 +341,7 @@ def _displacements_from_k(delta_k, box_size, lpt_order):
         del source
         # psi2 = grad phi2 with phi2_k = -source_k / k^2: psi2_k = -i k source_k / k^2.
         for axis in range(3):
-            psi2[:, axis] = transform(source_k, axis, -1, -1.0, True).reshape(-1)
+            _set_column(psi2, axis, transform(source_k, axis, -1, -1.0, True).reshape(-1))
         del source_k
     elif lpt_order != 1:
         raise BullseyeError(f"lpt_order must be 1 or 2, got {lpt_order!r}")
@@ -340,8 +349,15 @@ def _displacements_from_k(delta_k, box_size, lpt_order):
     # psi1 = -grad phi1 with phi1_k = -delta_k / k^2: psi1_k = i k delta_k / k^2.
     psi1 = np.empty((n**3, 3), dtype=np.float32)
     for axis in range(3):
-        psi1[:, axis] = transform(delta_k, axis, -1, 1.0, True).reshape(-1)
+        _set_column(psi1, axis, transform(delta_k, axis, -1, 1.0, True).reshape(-1))
     return psi1, psi2
+
+
+@numba.njit(cache=True, parallel=True)
+def _set_column(out, column, values):
+    """out[:, column] = values, threaded (numpy's strided copy runs on one core)."""
+    for p in numba.prange(values.shape[0]):
+        out[p, column] = values[p]
 
 
 def lpt_displacements(delta, box_size, lpt_order=2):
