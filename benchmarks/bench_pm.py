@@ -254,13 +254,20 @@ def science_convergence(n, box, seeds, step_counts, a_start):
                 continue
             (r, *_), (d, *_) = results[steps][:2]
             # Per-slice paired changes: how much single slices move.
-            slice_r = np.nanmedian(np.abs(results[steps][2] - results[reference][2]))
+            change_r = results[steps][2] - results[reference][2]
+            change_r = change_r[np.isfinite(change_r)]
+            slice_r = np.median(np.abs(change_r))
             slice_d = np.nanmedian(np.abs(results[steps][3] - results[reference][3]))
+            # The paired mean shift of single slices and its standard error: smoother
+            # than the change of the median, which jumps between order statistics.
+            mean_r = change_r.mean()
+            mean_r_err = change_r.std() / np.sqrt(len(change_r))
             print(
                 f"{name} {steps} -> {reference} steps: void ratio median moves {r_ref - r:+.4f} "
                 f"({abs(r_ref - r) / r_err:.2f} of its error {r_err:.4f}); delta_phi median "
                 f"moves {d_ref - d:+.4f} ({abs(d_ref - d) / d_err:.2f} of its error {d_err:.4f}); "
-                f"median |per-slice change| {slice_r:.4f}, {slice_d:.4f}",
+                f"median |per-slice change| {slice_r:.4f}, {slice_d:.4f}; mean per-slice "
+                f"change of the ratio {mean_r:+.4f} +- {mean_r_err:.4f}",
                 flush=True,
             )
 
