@@ -146,22 +146,14 @@ def _slab_sort(source, inv_cell, n, counts, order, slab_start):
 
 
 @numba.njit(cache=True, inline="always")
-def _stencil(u, v, w, n, t):
-    """CIC stencil at mesh coordinates (u, v, w) (cells, float64) of an n^3 mesh.
-
-    Returns, as one flat tuple, the flat (unsigned) offsets of the 8 cells in the
-    order (i0 j0 k0, i0 j0 k1, i0 j1 k0, i0 j1 k1, i1 ...), the x weights
-    (1 - dx, dx) and the 4 yz weights, in scalar type ``t`` (the mesh dtype).
-    """
-    i0, dx = _corner(u, n)
-    j0, dy = _corner(v, n)
-    k0, dz = _corner(w, n)
-    i1, j1 = _up(i0, n), _up(j0, n)
+def _stencil_of(i0, j0, k0, i1, j1, k1, dx, dy, dz, n, t):
+    """The :func:`_stencil` tuple from the lower cells, their periodic upper
+    neighbours and the upper weights (float64, cast to ``t``)."""
     r00 = _flat((i0 * n + j0) * n)
     r01 = _flat((i0 * n + j1) * n)
     r10 = _flat((i1 * n + j0) * n)
     r11 = _flat((i1 * n + j1) * n)
-    c0, c1 = _flat(k0), _flat(_up(k0, n))
+    c0, c1 = _flat(k0), _flat(k1)
     one = t(1)
     dx, dy, dz = t(dx), t(dy), t(dz)
     return (
@@ -172,24 +164,27 @@ def _stencil(u, v, w, n, t):
 
 
 @numba.njit(cache=True, inline="always")
+def _stencil(u, v, w, n, t):
+    """CIC stencil at mesh coordinates (u, v, w) (cells, float64) of an n^3 mesh.
+
+    Returns, as one flat tuple, the flat (unsigned) offsets of the 8 cells in the
+    order (i0 j0 k0, i0 j0 k1, i0 j1 k0, i0 j1 k1, i1 ...), the x weights
+    (1 - dx, dx) and the 4 yz weights, in scalar type ``t`` (the mesh dtype).
+    """
+    i0, dx = _corner(u, n)
+    j0, dy = _corner(v, n)
+    k0, dz = _corner(w, n)
+    return _stencil_of(i0, j0, k0, _up(i0, n), _up(j0, n), _up(k0, n), dx, dy, dz, n, t)
+
+
+@numba.njit(cache=True, inline="always")
 def _stencil_select(u, v, w, n, inv_n, t):
     """:func:`_stencil` built from :func:`_corner_select` (same values, no branches)."""
     i0, dx = _corner_select(u, n, inv_n)
     j0, dy = _corner_select(v, n, inv_n)
     k0, dz = _corner_select(w, n, inv_n)
-    i1, j1 = _up_select(i0, n), _up_select(j0, n)
-    r00 = _flat((i0 * n + j0) * n)
-    r01 = _flat((i0 * n + j1) * n)
-    r10 = _flat((i1 * n + j0) * n)
-    r11 = _flat((i1 * n + j1) * n)
-    c0, c1 = _flat(k0), _flat(_up_select(k0, n))
-    one = t(1)
-    dx, dy, dz = t(dx), t(dy), t(dz)
-    return (
-        r00 + c0, r00 + c1, r01 + c0, r01 + c1, r10 + c0, r10 + c1, r11 + c0, r11 + c1,
-        one - dx, dx,
-        (one - dy) * (one - dz), (one - dy) * dz, dy * (one - dz), dy * dz,
-    )  # fmt: skip
+    i1, j1, k1 = _up_select(i0, n), _up_select(j0, n), _up_select(k0, n)
+    return _stencil_of(i0, j0, k0, i1, j1, k1, dx, dy, dz, n, t)
 
 
 @numba.njit(cache=True, inline="always")
@@ -434,6 +429,24 @@ def _readout(mesh, n, source, inv_cell, out):
         out[_flat(p)] = _sum8(mesh, s)
 
 
+@numba.njit(cache=True, inline="always")
+def _kick_particle(fx, fy, fz, t, n, inv_n, source, momentum, x, u0, v0, w0, inv_cell, kick):
+    """``momentum[x + c] += kick * F_c`` for the particle whose flat (N, 3) offset is
+    ``x`` and lattice point (u0, v0, w0) (mesh cells); float64 arithmetic."""
+    y, z = x + _flat(1), x + _flat(2)
+    s = _stencil_select(
+        u0 + source[x] * inv_cell,
+        v0 + source[y] * inv_cell,
+        w0 + source[z] * inv_cell,
+        n,
+        inv_n,
+        t,
+    )
+    momentum[x] = momentum[x] + kick * np.float64(_sum8(fx, s))
+    momentum[y] = momentum[y] + kick * np.float64(_sum8(fy, s))
+    momentum[z] = momentum[z] + kick * np.float64(_sum8(fz, s))
+
+
 @numba.njit(cache=True, parallel=True)
 def _kick_drift_lattice(force, n, source, lattice_n, step, origin, inv_cell, momentum, kick, drift):
     """The fused N-body kick and drift of lattice-displaced particles (flat arrays).
@@ -457,33 +470,16 @@ def _kick_drift_lattice(force, n, source, lattice_n, step, origin, inv_cell, mom
             if drift == 0.0:
                 for k in range(lattice_n):
                     x = _flat(3 * (base + k))
-                    y, z = x + _flat(1), x + _flat(2)
-                    s = _stencil_select(
-                        u0 + source[x] * inv_cell,
-                        v0 + source[y] * inv_cell,
-                        k * step + origin + source[z] * inv_cell,
-                        n,
-                        inv_n,
-                        t,
-                    )
-                    momentum[x] = momentum[x] + kick * np.float64(_sum8(fx, s))
-                    momentum[y] = momentum[y] + kick * np.float64(_sum8(fy, s))
-                    momentum[z] = momentum[z] + kick * np.float64(_sum8(fz, s))
+                    w0 = k * step + origin
+                    _kick_particle(fx, fy, fz, t, n, inv_n, source, momentum, x, u0, v0, w0,
+                                   inv_cell, kick)  # fmt: skip
             else:
                 for k in range(lattice_n):
                     x = _flat(3 * (base + k))
+                    w0 = k * step + origin
+                    _kick_particle(fx, fy, fz, t, n, inv_n, source, momentum, x, u0, v0, w0,
+                                   inv_cell, kick)  # fmt: skip
                     y, z = x + _flat(1), x + _flat(2)
-                    s = _stencil_select(
-                        u0 + source[x] * inv_cell,
-                        v0 + source[y] * inv_cell,
-                        k * step + origin + source[z] * inv_cell,
-                        n,
-                        inv_n,
-                        t,
-                    )
-                    momentum[x] = momentum[x] + kick * np.float64(_sum8(fx, s))
-                    momentum[y] = momentum[y] + kick * np.float64(_sum8(fy, s))
-                    momentum[z] = momentum[z] + kick * np.float64(_sum8(fz, s))
                     source[x] = source[x] + drift * np.float64(momentum[x])
                     source[y] = source[y] + drift * np.float64(momentum[y])
                     source[z] = source[z] + drift * np.float64(momentum[z])
