@@ -196,18 +196,24 @@ def _sum8(mesh, s):
 
 
 @numba.njit(cache=True, inline="always")
+def _add_pairs(out, o00, o01, o10, o11, c1, tx0, tx1, w00, w01, w10, w11):
+    """Add the CIC weights to the flat mesh ``out``: the four lower-z cells ``o..``
+    and each one's upper-z neighbour ``o.. + c1`` (unsigned offsets, wrapping)."""
+    out[o00] += tx0 * w00
+    out[o00 + c1] += tx0 * w01
+    out[o01] += tx0 * w10
+    out[o01 + c1] += tx0 * w11
+    out[o10] += tx1 * w00
+    out[o10 + c1] += tx1 * w01
+    out[o11] += tx1 * w10
+    out[o11 + c1] += tx1 * w11
+
+
+@numba.njit(cache=True, inline="always")
 def _add8(out, s, w):
     """Add weight ``w`` to the flat mesh ``out`` over a :func:`_stencil` ``s``."""
-    tx0 = s[8] * w
-    tx1 = s[9] * w
-    out[s[0]] += tx0 * s[10]
-    out[s[1]] += tx0 * s[11]
-    out[s[2]] += tx0 * s[12]
-    out[s[3]] += tx0 * s[13]
-    out[s[4]] += tx1 * s[10]
-    out[s[5]] += tx1 * s[11]
-    out[s[6]] += tx1 * s[12]
-    out[s[7]] += tx1 * s[13]
+    c1 = s[1] - s[0]  # the z step, the same for the four rows (uint64 arithmetic wraps)
+    _add_pairs(out, s[0], s[2], s[4], s[6], c1, s[8] * w, s[9] * w, s[10], s[11], s[12], s[13])
 
 
 @numba.njit(cache=True)
@@ -282,19 +288,6 @@ def _lattice_row_corners(
         wx[q] = fx
         wy[q] = fy
         wz[q] = fz
-
-
-@numba.njit(cache=True, inline="always")
-def _add_pairs(out, o00, o01, o10, o11, c1, tx0, tx1, w00, w01, w10, w11):
-    """The eight adds of :func:`_add8` from the four lower-z cells and the z step ``c1``."""
-    out[o00] += tx0 * w00
-    out[o00 + c1] += tx0 * w01
-    out[o01] += tx0 * w10
-    out[o01 + c1] += tx0 * w11
-    out[o10] += tx1 * w00
-    out[o10 + c1] += tx1 * w01
-    out[o11] += tx1 * w10
-    out[o11 + c1] += tx1 * w11
 
 
 @numba.njit(cache=True)
