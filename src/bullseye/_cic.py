@@ -37,7 +37,8 @@ Inside the kernels a coordinate is measured in mesh cells from the first
 cell centre, ``u = x / cell - 1/2``, formed in float64 as
 ``u = index * lattice_step + origin + source * inv_cell`` (``lattice_step = 0``
 for explicit positions). The lower CIC corner is ``floor(u)`` wrapped by a
-test rather than a modulo.
+test rather than a modulo, or, in the loops LLVM vectorizes, by selects
+(:func:`_corner_select`; the same cell).
 """
 
 import numba
