@@ -23,13 +23,13 @@ import time
 import numpy as np
 
 from bullseye import _fft
-from bullseye._cic import paint
-from bullseye.cosmology import PAPER_HIGH
-from bullseye.ic import initial_conditions
-from bullseye.mesh import snapshot_mesh, space_positions
-from bullseye.multipoles import kaiser_beta, power_multipoles
-from bullseye.slices import slice_ensemble, slice_ensembles
-from bullseye.snapshot import Snapshot
+from bullseye.fields.mesh import snapshot_mesh, space_positions
+from bullseye.fields.multipoles import kaiser_beta, power_multipoles
+from bullseye.fields.slices import slice_ensemble, slice_ensembles
+from bullseye.sim._cic import paint
+from bullseye.sim.cosmology import PAPER_HIGH
+from bullseye.sim.ic import initial_conditions
+from bullseye.sim.snapshot import Snapshot
 
 
 def _timed(fn, *args, **kwargs):
@@ -93,7 +93,7 @@ def main(n=256):
     print(f"slice ensembles, 6 sets ({6 * (n // 4)} slices) and multipoles: 4 meshes")
     print(f"beta at k_max 0.1: {beta['beta_ratio'][1]:.3f} ratio, {beta['beta_fit'][1]:.3f} fit")
     print(f"total per box: {total:.2f} s")
-    print(f"of which 3 redshift mappings (bullseye.rsd.redshift_space, {t_map:.2f} s each)")
+    print(f"of which 3 redshift mappings (bullseye.fields.rsd.redshift_space, {t_map:.2f} s each)")
     print(
         f"floor: 4 CIC paints ({floor_paint:.2f} s each) + one {n}^3 rfft "
         f"({floor_fft:.2f} s) = {floor:.2f} s; ratio {total / floor:.2f}"

@@ -19,8 +19,8 @@ CHILD = r"""
 import json, resource, sys, time
 import numpy as np
 from bullseye import _fft
-from bullseye.cosmology import PAPER_HIGH
-from bullseye.ic import initial_conditions
+from bullseye.sim.cosmology import PAPER_HIGH
+from bullseye.sim.ic import initial_conditions
 
 n = int(sys.argv[1])
 initial_conditions(8, 10.0, PAPER_HIGH, 0, 0.05)  # warm imports and caches

@@ -25,7 +25,7 @@ from _writers import gadget2_blocks, gadget2_header, write_gadget2  # noqa: E402
 
 CHILD = """
 import sys, time
-import bullseye.importers
+import bullseye.snapshots.importers
 
 def status(key):
     for line in open("/proc/self/status"):
@@ -39,7 +39,9 @@ with open("/proc/self/clear_refs", "w") as f:
 base = status("VmRSS:")
 t = time.perf_counter()
 ic = sys.argv[3] if len(sys.argv) > 3 else None
-bullseye.importers.import_snapshot(sys.argv[1], sys.argv[2], initial_conditions=ic, load=False)
+bullseye.snapshots.importers.import_snapshot(
+    sys.argv[1], sys.argv[2], initial_conditions=ic, load=False
+)
 seconds = time.perf_counter() - t
 print(seconds, base, status("VmHWM:"))
 """

@@ -25,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-from bullseye import config as cfg
-from bullseye import pipeline
 from bullseye._fft import irfftn, rfftn
+from bullseye.study import config as cfg
+from bullseye.study import pipeline
 
 
 def rss_mib():

@@ -16,8 +16,9 @@ import time
 import numpy as np
 import scipy.fft
 
-from bullseye import _cic, _fft, pm
-from bullseye.cosmology import Cosmology
+from bullseye import _fft
+from bullseye.sim import _cic, pm
+from bullseye.sim.cosmology import Cosmology
 
 
 def best_of(fn, repeat):
@@ -54,7 +55,7 @@ def bench_size(n, repeat):
             scipy.fft.irfftn(fk, mesh.shape, workers=_fft.workers())
         return time.perf_counter() - t
 
-    from bullseye.ic import initial_conditions
+    from bullseye.sim.ic import initial_conditions
 
     ic = initial_conditions(n, box, cosmology, 0, 0.5, 2)  # evolved-looking displacements
     displacement = ic.displacement
@@ -114,7 +115,7 @@ def bench_full(n, steps):
     cosmology = Cosmology(omega_m=1.0)
     kwargs = {} if steps is None else {"steps": steps}
     config = pm.SimulationConfig(n_side=n, box_size=n * 4.0 / 3.0, **kwargs)
-    from bullseye import ic
+    from bullseye.sim import ic
 
     t_ic = []
     initial = ic.initial_conditions
@@ -161,7 +162,7 @@ def _power(field, box, k_max):
 
 def convergence(n, seeds):
     """P(k < 0.3 h/Mpc) and mesh momentum power against steps and a_start, both models."""
-    from bullseye.cosmology import PAPER_HIGH, PAPER_LOW
+    from bullseye.sim.cosmology import PAPER_HIGH, PAPER_LOW
 
     box = n * 4.0 / 3.0
     grid = [(0.05, 10), (0.05, 20), (0.05, 40), (0.02, 20), (0.02, 40), (0.1, 20)]
@@ -200,8 +201,8 @@ def convergence(n, seeds):
 
 def science_statistics(snapshot):
     """Per-slice void-path ratio (phi = 0.1) and delta_phi, redshift space, x/y/z lines of sight."""
-    from bullseye.slices import slice_ensemble
-    from bullseye.stats import measure_slices, path_length_ratios, spanning_difference
+    from bullseye.fields.slices import slice_ensemble
+    from bullseye.stats.measure import measure_slices, path_length_ratios, spanning_difference
 
     ratios, deltas = [], []
     for axis in "xyz":
@@ -219,8 +220,8 @@ def science_convergence(n, box, seeds, step_counts, a_start):
     The same seeds at every step count, so the change is paired; it is compared
     with the ensemble error of the median (half the 16-84 interval / sqrt(n)).
     """
-    from bullseye.cosmology import PAPER_HIGH, PAPER_LOW
-    from bullseye.stats import ensemble_median
+    from bullseye.sim.cosmology import PAPER_HIGH, PAPER_LOW
+    from bullseye.stats.ensemble import ensemble_median
 
     for name, cosmology in (("high", PAPER_HIGH), ("low", PAPER_LOW)):
         results = {}

@@ -15,10 +15,10 @@ import time
 import numpy as np
 from scipy import ndimage
 
-from bullseye.paths import _curve
-from bullseye.percolation import _descending_order, _spanning_pair
-from bullseye.slices import filling_factor_thresholds
-from bullseye.stats import measure_slices
+from bullseye.stats.measure import measure_slices
+from bullseye.stats.paths import _curve
+from bullseye.stats.percolation import _descending_order, _spanning_pair
+from bullseye.stats.thresholds import filling_factor_thresholds
 
 
 def make_slices(n_slices, n, seed=0):

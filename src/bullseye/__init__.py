@@ -9,45 +9,43 @@ Units throughout: comoving Mpc/h, h/Mpc, peculiar km/s, a = 1 today.
 
 from ._errors import BullseyeError
 from ._version import __version__
-from .bias import find_nu_for_bias, measure_bias, read_tags, tag_particles, write_tags
-from .cosmology import PAPER_HIGH, PAPER_LOW, Cosmology
-from .ic import InitialConditions, initial_conditions, linear_field
-from .importers import import_snapshot, read_foreign
-from .mesh import density_contrast, snapshot_mesh
-from .multipoles import (
+from .fields.bias import find_nu_for_bias, measure_bias, read_tags, tag_particles, write_tags
+from .fields.mesh import density_contrast, snapshot_mesh
+from .fields.multipoles import (
     Multipoles,
     kaiser_beta,
     power_multipoles,
     snapshot_multipoles,
     write_multipoles,
 )
-from .paths import mean_path_length, path_length_curve, path_lengths
-from .percolation import clusters, spanning_filling_factor
-from .pm import SimulationConfig, simulate
-from .rsd import redshift_space, redshift_space_radial
-from .slices import (
+from .fields.rsd import redshift_space, redshift_space_radial
+from .fields.slices import (
     SliceSet,
     correlation_length,
-    filling_factor_threshold,
-    filling_factor_thresholds,
     read_slices,
     slice_ensemble,
     slice_ensembles,
     smooth,
     write_slices,
 )
-from .snapshot import Snapshot, read_snapshot, write_snapshot
-from .stats import (
+from .sim.cosmology import PAPER_HIGH, PAPER_LOW, Cosmology
+from .sim.ic import InitialConditions, initial_conditions, linear_field
+from .sim.pm import SimulationConfig, simulate
+from .sim.snapshot import Snapshot
+from .snapshots.format import read_snapshot, write_snapshot
+from .snapshots.importers import import_snapshot, read_foreign
+from .stats.ensemble import (
     block_median_error,
     block_test,
     ensemble_median,
     ks_two_sample,
-    measure_slices,
-    path_length_ratios,
     signed_rank,
-    spanning_difference,
     wilcoxon_rank_sum,
 )
+from .stats.measure import measure_slices, path_length_ratios, spanning_difference
+from .stats.paths import mean_path_length, path_length_curve, path_lengths
+from .stats.percolation import clusters, spanning_filling_factor
+from .stats.thresholds import filling_factor_threshold, filling_factor_thresholds
 
 __all__ = [
     "BullseyeError",

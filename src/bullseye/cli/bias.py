@@ -40,8 +40,8 @@ def register(subparsers):
 def run(args):
     from .._errors import BullseyeError
     from .._fft import set_workers
-    from ..bias import find_nu_for_bias, measure_bias, read_tags, tag_particles, write_tags
-    from ..snapshot import read_snapshot
+    from ..fields.bias import find_nu_for_bias, measure_bias, read_tags, tag_particles, write_tags
+    from ..snapshots.format import read_snapshot
 
     if args.threads is not None:
         set_workers(args.threads)

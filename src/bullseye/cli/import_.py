@@ -48,7 +48,7 @@ def register(subparsers):
 
 def run(args):
     from .._progress import Progress
-    from ..importers import import_snapshot, open_foreign
+    from ..snapshots.importers import import_snapshot, open_foreign
 
     n = open_foreign(
         args.inputs, args.format, args.species, args.length_unit, args.hubble

@@ -68,7 +68,7 @@ def _read(path):
     import h5py
     import numpy as np
 
-    from ..slices import read_slices
+    from ..fields.slices import read_slices
 
     try:
         f = h5py.File(path, "r")
@@ -105,7 +105,7 @@ def run(args):
     import numpy as np
 
     from .._io import atomic_path
-    from ..stats import COLUMNS, measure_slices
+    from ..stats.measure import COLUMNS, measure_slices
 
     filling_factors = parse_filling_factors(args.filling_factors)
     if args.stride < 1:

@@ -51,7 +51,7 @@ def _k_max_values(text):
 
 
 def run(args):
-    from ..multipoles import kaiser_beta, snapshot_multipoles, write_multipoles
+    from ..fields.multipoles import kaiser_beta, snapshot_multipoles, write_multipoles
 
     k_max_values = _k_max_values(args.k_max)
     check_output(args.output)

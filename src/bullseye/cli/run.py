@@ -36,9 +36,9 @@ def register(subparsers):
 
 
 def handle(args):
-    from .. import config as cfg
-    from ..executor import make_executor
-    from ..pipeline import check_out_dir, run
+    from ..study import config as cfg
+    from ..study.executor import make_executor
+    from ..study.pipeline import check_out_dir, run
 
     base = cfg.preset(args.preset) if args.preset else None
     config = cfg.load(args.config, base=base) if args.config else (base or cfg.preset("quick"))

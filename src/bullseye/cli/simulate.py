@@ -88,9 +88,9 @@ def handle(args):
 
     from .. import _fft
     from .._progress import Progress
-    from ..cosmology import Cosmology
-    from ..pm import SimulationConfig, simulate
-    from ..snapshot import write_snapshot
+    from ..sim.cosmology import Cosmology
+    from ..sim.pm import SimulationConfig, simulate
+    from ..snapshots.format import write_snapshot
 
     values = _settings(args)
     _check_output(args.output)

@@ -54,8 +54,8 @@ def check_output(path):
 def load_field_inputs(args):
     """(snapshot, tags) for the field options of :func:`add_field_arguments`."""
     from .._fft import set_workers
-    from ..bias import select_tags
-    from ..snapshot import read_snapshot
+    from ..fields.bias import select_tags
+    from ..snapshots.format import read_snapshot
 
     if args.threads is not None:
         set_workers(args.threads)
@@ -94,7 +94,7 @@ def register(subparsers):
 def run(args):
     import numpy as np
 
-    from ..slices import slice_ensemble, write_slices
+    from ..fields.slices import slice_ensemble, write_slices
 
     check_output(args.output)
     snapshot, tags = load_field_inputs(args)

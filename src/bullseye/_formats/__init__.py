@@ -1,8 +1,0 @@
-"""Readers of other simulation codes' snapshot files (private; see :mod:`bullseye.importers`).
-
-Each reader opens a set of files as one snapshot and exposes
-:class:`~bullseye._formats.common.ForeignHeader` plus ``chunks(n)``, which
-yields particles in bullseye's units (comoving Mpc/h, peculiar km/s, uint64
-ids) a bounded number at a time, so that a 512^3 snapshot never needs to be
-in memory at once.
-"""

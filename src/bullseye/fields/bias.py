@@ -1,0 +1,375 @@
+"""Bias by Lagrangian tagging, and the measured bias of the tagged field.
+
+Thomas et al. (2003, sec. 2) tag the particles whose initial density,
+CIC-smoothed on R = 1 Mpc, lies 1 sigma above the mean, and use only those for
+the final (biased) density field. R = 1 Mpc is below the paper's 2 Mpc cell, so
+the default tagging field is the linear density ``ic/delta_linear`` on the
+Lagrangian particle grid as it is (one cell, which is the CIC smoothing of the
+grid); a Gaussian smoothing radius is an option (docs/fields.md). A particle
+with id i*n^2 + j*n + k reads cell (i, j, k) of that grid.
+
+The bias is measured on the final real-space meshes: b = sigma8(tagged) /
+sigma8(all), sigma8 from the window-deconvolved power with the tagged set's
+Poisson noise removed, and b = sqrt(P_tagged / P_all) over the modes below a
+k_max (default 0.1 h/Mpc). The full particle set is not noise-subtracted: it
+started on a lattice, and its noise is far below Poisson at low k.
+"""
+
+import h5py
+import numpy as np
+import scipy.optimize
+
+from .._errors import BullseyeError
+from .._fft import irfftn, rfftn, wavenumbers
+from .._io import atomic_path
+from ..sim.cosmology import tophat_window
+
+
+def tagging_field(snapshot, smoothing_radius=None):
+    """The initial density the tags are drawn from: ``delta_linear``, optionally smoothed.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        Must carry ``delta_linear`` (linear density contrast at a = 1 on the
+        Lagrangian grid).
+    smoothing_radius : float, optional
+        Gaussian smoothing radius exp(-r^2 / 2 R^2) in Mpc/h (periodic, in
+        Fourier space); default none (the grid itself, see module doc).
+
+    Returns
+    -------
+    (n, n, n) float64
+        The tagging field (dimensionless).
+    """
+    if snapshot.delta_linear is None:
+        raise BullseyeError(
+            "the snapshot has no initial conditions (ic/delta_linear): give tags from a file"
+        )
+    field = np.asarray(snapshot.delta_linear, dtype=np.float64)
+    if smoothing_radius is None:
+        return field
+    radius = float(smoothing_radius)
+    if not radius >= 0:
+        raise BullseyeError(f"smoothing radius must be >= 0 Mpc/h, got {smoothing_radius}")
+    n = field.shape[0]
+    k = wavenumbers(n, snapshot.box_size)
+    kh = wavenumbers(n, snapshot.box_size, real=True)
+    k2 = k[:, None, None] ** 2 + k[None, :, None] ** 2 + kh[None, None, :] ** 2
+    return irfftn(rfftn(field) * np.exp(-0.5 * k2 * radius**2), field.shape)
+
+
+def _lagrangian_cells(snapshot, n):
+    """Lagrangian grid index of each particle: its id less the snapshot's
+    ``lagrangian_id_offset`` (imported Gadget runs usually count ids from 1)."""
+    offset = int(snapshot.attrs.get("lagrangian_id_offset", 0))
+    cells = np.asarray(snapshot.id).astype(np.int64) - offset
+    if len(cells) and (cells.min() < 0 or cells.max() >= n**3):
+        raise BullseyeError(
+            f"particle ids less their offset {offset} span {cells.min()}..{cells.max()}, "
+            f"outside the {n}^3 Lagrangian grid of ic/delta_linear"
+        )
+    return cells
+
+
+def tag_particles(snapshot, nu=1.0, smoothing_radius=None):
+    """Tag the particles whose initial density exceeds ``nu`` standard deviations.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        With ``delta_linear``.
+    nu : float
+        Threshold in units of the tagging field's standard deviation (about
+        its mean); 1 tags 15.9% of a Gaussian field.
+    smoothing_radius : float, optional
+        Gaussian smoothing of the tagging field, Mpc/h (:func:`tagging_field`).
+
+    Returns
+    -------
+    (N,) bool
+        True for tagged particles, in the snapshot's particle order.
+    """
+    nu = float(nu)
+    if not np.isfinite(nu):
+        raise BullseyeError(f"nu must be finite, got {nu}")
+    field = tagging_field(snapshot, smoothing_radius)
+    above = (field > field.mean() + nu * field.std()).ravel()
+    return above[_lagrangian_cells(snapshot, field.shape[0])]
+
+
+def sigma8_of_mesh(delta, box_size, n_particles=None, window="cic"):
+    """sigma8 of a periodic density mesh: the rms in top-hat spheres of 8 Mpc/h.
+
+    sigma8^2 = (1/V) sum_k P(k) W(8k)^2 over the modes up to the Nyquist
+    frequency (W the top-hat transform), P window-deconvolved and, when
+    ``n_particles`` is given, with the Poisson noise of that many particles removed.
+
+    Parameters
+    ----------
+    delta : (n, n, n) array
+        Density contrast.
+    box_size : float
+        Mpc/h.
+    n_particles : int, optional
+        Particles painted into ``delta``, to remove their shot noise.
+    window : {"cic", None}
+        Mass-assignment window to divide out.
+
+    Returns
+    -------
+    float
+        sigma8 (dimensionless).
+    """
+    from .multipoles import mode_power
+
+    modes = mode_power(
+        delta,
+        box_size,
+        n_particles=n_particles,
+        subtract_shot_noise=n_particles is not None,
+        window=window,
+    )
+    return float(_sigma8_from_modes(modes, box_size))
+
+
+def _sigma8_from_modes(modes, box_size):
+    w = tophat_window(8.0 * modes["k"])
+    # each stored weight-1 mode stands for itself and its conjugate partner
+    variance = np.sum(2 * modes["weight"] * modes["power"] * w**2) / float(box_size) ** 3
+    return np.sqrt(max(variance, 0.0))
+
+
+def _low_k_power(modes, k_max):
+    low = modes["k"] <= k_max
+    if not low.any():
+        raise BullseyeError(f"no Fourier mode below k_max = {k_max} h/Mpc in this box")
+    return np.sum(modes["weight"][low] * modes["power"][low])
+
+
+def bias_from_meshes(delta_all, delta_tagged, box_size, n_tagged=None, k_max=0.1, window="cic"):
+    """b = sigma8(tagged) / sigma8(all) and sqrt(P_tagged / P_all) below ``k_max``.
+
+    Parameters
+    ----------
+    delta_all, delta_tagged : (n, n, n) arrays
+        Density contrast of all and of the tagged particles.
+    box_size : float
+        Mpc/h.
+    n_tagged : int, optional
+        Tagged particles painted, to remove their Poisson noise.
+    k_max : float
+        Upper end of the low-k power ratio, h/Mpc (modes with |k| <= k_max).
+    window : {"cic", None}
+        Mass-assignment window to divide out.
+
+    Returns
+    -------
+    b_sigma8, b_power : float
+    """
+    from .multipoles import mode_power
+
+    all_modes = mode_power(delta_all, box_size, window=window)
+    tagged = mode_power(
+        delta_tagged,
+        box_size,
+        n_particles=n_tagged,
+        subtract_shot_noise=n_tagged is not None,
+        window=window,
+    )
+    b_sigma8 = _sigma8_from_modes(tagged, box_size) / _sigma8_from_modes(all_modes, box_size)
+    ratio = _low_k_power(tagged, k_max) / _low_k_power(all_modes, k_max)
+    return float(b_sigma8), float(np.sqrt(max(ratio, 0.0)))
+
+
+class _BiasMeter:
+    """Measures b for many tag sets of one snapshot, painting the full mesh once."""
+
+    def __init__(self, snapshot, cell_size=None, k_max=0.1, subtract_shot_noise=True):
+        from .mesh import snapshot_mesh
+        from .multipoles import mode_power
+
+        self.snapshot = snapshot
+        self.cell_size = cell_size
+        self.k_max = float(k_max)
+        self.subtract = subtract_shot_noise
+        mesh, _ = snapshot_mesh(snapshot, "real", "z", cell_size=cell_size)
+        modes = mode_power(mesh, snapshot.box_size)
+        self.sigma8_all = _sigma8_from_modes(modes, snapshot.box_size)
+        self.power_all = _low_k_power(modes, self.k_max)
+
+    def __call__(self, tags):
+        from .mesh import snapshot_mesh
+        from .multipoles import mode_power
+
+        n_tagged = int(np.count_nonzero(tags))
+        mesh, _ = snapshot_mesh(self.snapshot, "real", "z", tags=tags, cell_size=self.cell_size)
+        modes = mode_power(
+            mesh,
+            self.snapshot.box_size,
+            n_particles=n_tagged,
+            subtract_shot_noise=self.subtract,
+        )
+        b_sigma8 = _sigma8_from_modes(modes, self.snapshot.box_size) / self.sigma8_all
+        b_power = np.sqrt(max(_low_k_power(modes, self.k_max) / self.power_all, 0.0))
+        return float(b_sigma8), float(b_power), n_tagged
+
+
+def measure_bias(snapshot, tags, nu=None, cell_size=None, k_max=0.1, subtract_shot_noise=True):
+    """The bias of a tagged subset on the final real-space meshes.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        The particles.
+    tags : (N,) bool
+        The tagged subset.
+    nu : float, optional
+        Threshold the tags came from, reported back.
+    cell_size : float, optional
+        Mesh cell, Mpc/h; default the particle grid.
+    k_max : float
+        Upper end of the power ratio, h/Mpc.
+    subtract_shot_noise : bool
+        Remove the tagged set's Poisson noise (default yes).
+
+    Returns
+    -------
+    dict
+        ``tagged_fraction``, ``nu``, ``b_sigma8`` (sigma8 ratio), ``b_power``
+        (sqrt of the power ratio below ``k_max``), ``k_max`` (h/Mpc),
+        ``n_tagged``.
+    """
+    b_sigma8, b_power, n_tagged = _BiasMeter(snapshot, cell_size, k_max, subtract_shot_noise)(tags)
+    return {
+        "tagged_fraction": n_tagged / snapshot.n_particles,
+        "nu": np.nan if nu is None else float(nu),
+        "b_sigma8": b_sigma8,
+        "b_power": b_power,
+        "k_max": float(k_max),
+        "n_tagged": n_tagged,
+    }
+
+
+def find_nu_for_bias(
+    snapshot, target_bias, smoothing_radius=None, cell_size=None, nu_range=(0.0, 3.0)
+):
+    """The threshold nu whose tags give b = sigma8(tagged)/sigma8(all) = ``target_bias``.
+
+    b rises with nu (rarer peaks cluster more); the root is found by Brent's
+    method to 1e-3 in nu, painting the tagged mesh once per trial.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        With ``delta_linear``.
+    target_bias : float
+        Wanted b (the paper's is 1.8).
+    smoothing_radius : float, optional
+        Gaussian smoothing of the tagging field, Mpc/h.
+    cell_size : float, optional
+        Mesh cell, Mpc/h.
+    nu_range : (float, float)
+        Search interval for nu.
+
+    Returns
+    -------
+    float
+        nu.
+    """
+    target = float(target_bias)
+    if not target > 0:
+        raise BullseyeError(f"target bias must be positive, got {target_bias}")
+    field = tagging_field(snapshot, smoothing_radius)
+    mean, std = field.mean(), field.std()
+    cells = _lagrangian_cells(snapshot, field.shape[0])
+    flat = field.ravel()
+    meter = _BiasMeter(snapshot, cell_size)
+
+    def excess(nu):
+        tags = (flat > mean + nu * std)[cells]
+        if not tags.any():
+            raise BullseyeError(f"nu = {nu:.3g} tags no particle")
+        return meter(tags)[0] - target
+
+    lo, hi = (float(v) for v in nu_range)
+    f_lo, f_hi = excess(lo), excess(hi)
+    if f_lo * f_hi > 0:
+        raise BullseyeError(
+            f"b = {target} is outside the range {f_lo + target:.3g} to {f_hi + target:.3g} "
+            f"reached for nu in [{lo}, {hi}]"
+        )
+    return float(scipy.optimize.brentq(excess, lo, hi, xtol=1e-3))
+
+
+# --- tag files -------------------------------------------------------------------
+
+
+def write_tags(path, ids, tags):
+    """Write per-particle tags keyed by id to HDF5 (datasets ``id`` uint64, ``tagged`` bool)."""
+    ids = np.asarray(ids, dtype=np.uint64)
+    tags = np.asarray(tags, dtype=bool)
+    if ids.shape != tags.shape or ids.ndim != 1:
+        raise BullseyeError(f"ids {ids.shape} and tags {tags.shape} must be matching 1-D arrays")
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.create_dataset("id", data=ids)
+        f.create_dataset("tagged", data=tags)
+        f.attrs["description"] = "bullseye particle tags: tagged[i] belongs to particle id[i]"
+
+
+def read_tags(path, ids):
+    """Tags for the particles ``ids`` from a tag file (see :func:`write_tags`).
+
+    Every id must appear in the file exactly once; the file may hold more.
+
+    Returns
+    -------
+    (len(ids),) bool
+        In the order of ``ids``.
+    """
+    try:
+        f = h5py.File(path, "r")
+    except FileNotFoundError:
+        raise BullseyeError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise BullseyeError(f"{path}: not an HDF5 tag file ({exc})") from None
+    with f:
+        if "id" not in f or "tagged" not in f:
+            raise BullseyeError(f"{path}: a tag file needs datasets 'id' and 'tagged'")
+        file_ids = f["id"][...].astype(np.uint64)
+        file_tags = f["tagged"][...]
+    if file_ids.ndim != 1 or file_tags.shape != file_ids.shape:
+        raise BullseyeError(
+            f"{path}: id {file_ids.shape} and tagged {file_tags.shape} must be matching 1-D arrays"
+        )
+    if file_tags.dtype != bool:
+        if not np.all(np.isin(file_tags, (0, 1))):
+            raise BullseyeError(f"{path}: tagged must hold booleans (0 or 1)")
+        file_tags = file_tags.astype(bool)
+    order = np.argsort(file_ids, kind="stable")
+    sorted_ids = file_ids[order]
+    if len(sorted_ids) > 1 and np.any(sorted_ids[1:] == sorted_ids[:-1]):
+        raise BullseyeError(f"{path}: some particle ids appear more than once")
+    ids = np.asarray(ids, dtype=np.uint64)
+    where = np.searchsorted(sorted_ids, ids)
+    found = where < len(sorted_ids)
+    found[found] = sorted_ids[where[found]] == ids[found]
+    if not found.all():
+        missing = ids[~found]
+        raise BullseyeError(
+            f"{path}: {len(missing)} particle id(s) have no tag, e.g. id {int(missing[0])}"
+        )
+    return file_tags[order][where]
+
+
+def select_tags(snapshot, biased=False, tags_file=None, nu=1.0, smoothing_radius=None):
+    """The tags a command asks for: None (all particles), from a file, or by threshold.
+
+    A tag file (keyed by particle id) wins over thresholding, and implies the
+    biased field; otherwise ``biased`` tags by :func:`tag_particles`.
+    """
+    if tags_file is not None:
+        return read_tags(tags_file, snapshot.id)
+    if biased:
+        return tag_particles(snapshot, nu=nu, smoothing_radius=smoothing_radius)
+    return None

@@ -1,0 +1,145 @@
+"""CIC density-contrast meshes of a snapshot's particles, real or redshift space.
+
+The mesh is the particle grid of the run (n^3 cells for n^3 particles, the
+paper's 2 Mpc cell) unless a cell size is chosen, which snapshots from other
+codes need. Mass assignment is the project's one CIC kernel
+(:func:`bullseye.sim._cic.paint`); SCIENCE.md section 3.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+
+from .._errors import BullseyeError
+from ..sim._cic import paint
+from .rsd import axis_index, redshift_space
+
+#: Spaces a mesh can be built in.
+SPACES = ("real", "redshift")
+
+
+def density_contrast(position, box_size, n_mesh, dtype=np.float64):
+    """CIC density contrast delta = rho / mean(rho) - 1 of equal-mass particles.
+
+    Parameters
+    ----------
+    position : (N, 3) array
+        Comoving positions in Mpc/h, in [0, box_size).
+    box_size : float
+        Box side in Mpc/h.
+    n_mesh : int
+        Cells per side.
+    dtype : numpy dtype
+        Of the returned mesh.
+
+    Returns
+    -------
+    (n_mesh, n_mesh, n_mesh) array
+        Density contrast per cell (dimensionless; its mean is zero). Cell i
+        covers [i, i+1) * box/n_mesh along each axis.
+    """
+    n_particles = len(position)
+    if n_particles == 0:
+        raise BullseyeError("cannot build a density mesh from zero particles")
+    mesh = paint(position, int(n_mesh), float(box_size), dtype=dtype)
+    mesh *= n_mesh**3 / n_particles
+    mesh -= 1
+    return mesh
+
+
+def mesh_size(snapshot, cell_size=None):
+    """Cells per side: the run's particle grid, or the nearest to a chosen cell size.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        The particles.
+    cell_size : float, optional
+        Wanted cell side in Mpc/h. The mesh has ``n = round(box / cell_size)``
+        cells, so the actual cell is ``box / n``; a request more than 1% away
+        from any such cell is refused.
+
+    Returns
+    -------
+    int
+        n, cells per side.
+    """
+    box = float(snapshot.box_size)
+    if cell_size is not None:
+        cell_size = float(cell_size)
+        if not cell_size > 0 or not cell_size < box:
+            raise BullseyeError(f"cell size must lie in (0, {box}) Mpc/h, got {cell_size}")
+        n = max(1, round(box / cell_size))
+        if abs(box / n - cell_size) > 0.01 * cell_size:
+            raise BullseyeError(
+                f"cell size {cell_size} Mpc/h does not divide the {box} Mpc/h box; "
+                f"nearest is {box / n:.6g} Mpc/h ({n} cells)"
+            )
+        return n
+    if "n_side" in snapshot.attrs:
+        return int(snapshot.attrs["n_side"])
+    n = round(snapshot.n_particles ** (1 / 3))
+    if n**3 != snapshot.n_particles:
+        raise BullseyeError(
+            f"{snapshot.n_particles} particles are not a cubic grid: choose a cell size (Mpc/h)"
+        )
+    return n
+
+
+def space_positions(snapshot, space, axis):
+    """Particle positions in real space or in redshift space along ``axis`` (Mpc/h)."""
+    if space not in SPACES:
+        raise BullseyeError(f"space must be real or redshift, got {space!r}")
+    if space == "real":
+        return snapshot.position
+    return redshift_space(
+        snapshot.position,
+        snapshot.velocity,
+        axis,
+        snapshot.scale_factor,
+        snapshot.cosmology(),
+        snapshot.box_size,
+    )
+
+
+def snapshot_mesh(snapshot, space="real", axis="z", tags=None, cell_size=None, dtype=np.float64):
+    """Density contrast of all particles, or of the tagged ones, on a periodic mesh.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        The particles.
+    space : {"real", "redshift"}
+        Real positions, or redshift-space positions along ``axis``.
+    axis : {"x", "y", "z"}
+        Line of sight of the redshift-space mapping (unused in real space).
+    tags : (N,) bool array, optional
+        Keep only these particles (the biased field).
+    cell_size : float, optional
+        Cell side in Mpc/h; default the run's particle grid (:func:`mesh_size`).
+    dtype : numpy dtype
+        Of the mesh.
+
+    Returns
+    -------
+    mesh : (n, n, n) array
+        Density contrast (dimensionless).
+    cell : float
+        Actual cell side in Mpc/h.
+    """
+    axis_index(axis)
+    n = mesh_size(snapshot, cell_size)
+    if tags is not None:
+        tags = np.asarray(tags)
+        if tags.dtype != bool or tags.shape != (snapshot.n_particles,):
+            raise BullseyeError(
+                f"tags must be one boolean per particle ({snapshot.n_particles}), "
+                f"got {tags.dtype} {tags.shape}"
+            )
+        if not tags.any():
+            raise BullseyeError("no particle is tagged: the biased field is empty")
+        # Map only the tagged particles (each particle maps on its own).
+        snapshot = replace(snapshot, position=snapshot.position[tags],
+                           velocity=snapshot.velocity[tags], id=snapshot.id[tags])  # fmt: skip
+    position = space_positions(snapshot, space, axis)
+    return density_contrast(position, snapshot.box_size, n, dtype=dtype), snapshot.box_size / n

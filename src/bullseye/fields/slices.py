@@ -1,0 +1,639 @@
+"""Slices of the density mesh, their correlation length, smoothing and thresholds.
+
+See SCIENCE.md section 3, docs/fields.md and Thomas et al. (2003), section 2.
+"""
+
+from dataclasses import dataclass
+
+import h5py
+import numpy as np
+
+from .._errors import BullseyeError
+from .._fft import irfftn, rfftn, wavenumbers
+from .._io import atomic_path, attribute_value
+from .._version import __version__
+
+# --- geometry -------------------------------------------------------------
+
+#: For each line of sight: the axis normal to the slice planes, and which array
+#: axis of a slice is the line of sight. Redshift along x or y: planes of
+#: constant z, slice = mesh[:, :, k] with array axes (x, y); along z: planes of
+#: constant x, slice = mesh[i, :, :] with array axes (y, z) (SCIENCE.md sec. 3).
+GEOMETRY = {"x": ("z", 0), "y": ("z", 1), "z": ("x", 1)}
+
+
+def slice_geometry(line_of_sight_axis):
+    """``(plane_axis, line_of_sight_array_axis)`` of the slices for a line of sight.
+
+    Parameters
+    ----------
+    line_of_sight_axis : {"x", "y", "z"}
+        The redshift direction (or the axis that plays it in real space).
+
+    Returns
+    -------
+    plane_axis : str
+        The axis normal to the slices: ``"z"`` for x or y, ``"x"`` for z.
+    line_of_sight_array_axis : int
+        0 or 1, the array axis of each slice along the line of sight.
+    """
+    if line_of_sight_axis not in GEOMETRY:
+        raise BullseyeError(f"line-of-sight axis must be x, y or z, got {line_of_sight_axis!r}")
+    return GEOMETRY[line_of_sight_axis]
+
+
+def extract_slices(mesh, line_of_sight_axis, stride=4, thickness=1):
+    """Every ``stride``-th plane of a cubic mesh, normal to the slice-plane axis.
+
+    A slice of thickness t starting at plane k is the mean of the t adjacent
+    planes k, k+1, ..., k+t-1 (periodic), so t = 1 is one mesh plane.
+
+    Parameters
+    ----------
+    mesh : (n, n, n) array
+        Density contrast.
+    line_of_sight_axis : {"x", "y", "z"}
+        Fixes the planes (see :func:`slice_geometry`).
+    stride : int
+        Keep planes 0, stride, 2*stride, ... (the paper keeps every 4th).
+    thickness : int
+        Planes averaged into one slice, at least 1 and at most ``stride``
+        would keep slices disjoint (not required).
+
+    Returns
+    -------
+    slices : (n_slices, n, n) float64 array
+        Array axes (x, y) for planes of constant z, (y, z) for constant x.
+    plane_index : (n_slices,) int array
+        First mesh plane of each slice.
+    """
+    mesh = np.asarray(mesh)
+    n = mesh.shape[0]
+    if mesh.ndim != 3 or mesh.shape != (n, n, n):
+        raise BullseyeError(f"mesh must be a cube, got shape {mesh.shape}")
+    stride, thickness = int(stride), int(thickness)
+    if not 1 <= stride <= n:
+        raise BullseyeError(f"stride must lie in [1, {n}] planes, got {stride}")
+    if not 1 <= thickness <= n:
+        raise BullseyeError(f"thickness must lie in [1, {n}] cells, got {thickness}")
+    plane_axis, _ = slice_geometry(line_of_sight_axis)
+    normal = {"x": 0, "z": 2}[plane_axis]
+    plane_index = np.arange(0, n, stride)
+
+    def planes(first):
+        # (plane, a, b) with a, b in x, y, z order; gathered along the mesh's
+        # own axis (planes of constant z are strided: take them all at once)
+        if first == 0:  # planes 0, stride, ...: a view, copied once below
+            picked = mesh[(slice(None),) * normal + (slice(None, None, stride),)]
+        else:
+            picked = np.take(mesh, (plane_index + first) % n, axis=normal)
+        return np.ascontiguousarray(np.moveaxis(picked, normal, 0), dtype=np.float64)
+
+    slices = planes(0)
+    for offset in range(1, thickness):
+        slices += planes(offset)
+    if thickness > 1:
+        slices /= thickness
+    return slices, plane_index
+
+
+# --- correlation length and smoothing -------------------------------------
+
+
+def _separation_bins(shape):
+    """Per-cell bin index round(r) (cells) of the periodic separation, and the bins' mean r."""
+    dx = np.arange(shape[0])
+    dy = np.arange(shape[1])
+    dx = np.minimum(dx, shape[0] - dx).astype(np.float64)
+    dy = np.minimum(dy, shape[1] - dy).astype(np.float64)
+    r = np.sqrt(dx[:, None] ** 2 + dy[None, :] ** 2).ravel()
+    index = np.rint(r).astype(np.int64)
+    counts = np.bincount(index)
+    mean_r = np.bincount(index, weights=r) / np.maximum(counts, 1)
+    return index, mean_r, counts
+
+
+def correlation_functions(slices):
+    """Azimuthally averaged 2-D correlation functions of slices, from FFTs.
+
+    xi(r) = <delta(x) delta(x + r)> over the periodic slice, delta taken about
+    the slice's own mean, computed as the inverse FFT of |delta_k|^2 and then
+    averaged in bins of one cell: bin b holds the separations with
+    round(|r|) = b (b = 0 is r = 0 alone, the variance).
+
+    Parameters
+    ----------
+    slices : (n1, n2) or (m, n1, n2) array
+        Unsmoothed density-contrast slices.
+
+    Returns
+    -------
+    radius : (n_bins,) array
+        Mean separation of each bin, in cells.
+    xi : (n_bins,) or (m, n_bins) array
+        Correlation function per bin (dimensionless).
+    """
+    slices = np.asarray(slices, dtype=np.float64)
+    single = slices.ndim == 2
+    batch = slices[None] if single else slices
+    radius, binned = _binned_correlation(rfftn(batch, axes=(1, 2)), batch.shape[-2:])
+    return radius, binned[0] if single else binned
+
+
+def _binned_correlation(fk, shape):
+    """(radius, xi) of a batch of slices from their 2-D ``rfftn`` (left unchanged)."""
+    power = fk.real**2 + fk.imag**2
+    power[:, 0, 0] = 0.0  # delta about each slice's own mean
+    xi = irfftn(power, shape, axes=(1, 2)) / (shape[0] * shape[1])
+    index, radius, counts = _separation_bins(shape)
+    flat = xi.reshape(len(fk), -1)
+    binned = np.stack([np.bincount(index, weights=row, minlength=len(counts)) for row in flat])
+    binned /= np.maximum(counts, 1)
+    keep = counts > 0
+    return radius[keep], binned[:, keep]
+
+
+def _first_crossing(radius, xi, level=1.0):
+    """Radius where xi first falls below ``level``, linear between bins; NaN if never."""
+    below = np.flatnonzero(xi < level)
+    if len(below) == 0 or below[0] == 0:
+        return np.nan
+    b = below[0]
+    r1, r2, x1, x2 = radius[b - 1], radius[b], xi[b - 1], xi[b]
+    return r1 + (x1 - level) / (x1 - x2) * (r2 - r1)
+
+
+def correlation_length(slice2d, cell_size, fallback="raise", return_fallback=False):
+    """Correlation length r0 of a slice: where its 2-D xi first falls to 1.
+
+    xi is the azimuthal average of :func:`correlation_functions` (unsmoothed
+    slice, FFTs, bins of one cell); r0 is interpolated linearly in r between
+    the last bin with xi >= 1 and the first with xi < 1 (SCIENCE.md sec. 3).
+
+    Parameters
+    ----------
+    slice2d : (n1, n2) or (m, n1, n2) array
+        Unsmoothed density contrast.
+    cell_size : float
+        Cell side in Mpc/h.
+    fallback : {"raise", "median"}
+        For a batch: what a slice whose xi never crosses 1 gets. ``"raise"``
+        stops with an error; ``"median"`` gives it the median r0 of the
+        batch's other slices (a slice through a void of a small box can have
+        a variance below 1, where the paper's rule is silent). Use
+        ``return_fallback`` to see which slices got it.
+    return_fallback : bool
+        Also return a boolean array, True for the slices given the median.
+
+    Returns
+    -------
+    float or (m,) array
+        r0 in Mpc/h (with the boolean fallback array when ``return_fallback``).
+
+    Raises
+    ------
+    BullseyeError
+        When xi never crosses 1 (xi(0), the variance, is below 1: the slice is
+        too smooth to have a correlation length, e.g. cells much larger than
+        r0; or xi stays above 1 out to half the slice).
+    """
+    radius, xi = correlation_functions(slice2d)
+    return _correlation_length_of(radius, xi, cell_size, fallback, return_fallback)
+
+
+def _correlation_length_of(radius, xi, cell_size, fallback="raise", return_fallback=False):
+    """:func:`correlation_length` from the binned xi (one row per slice, or one)."""
+    rows = xi[None] if xi.ndim == 1 else xi
+    r0 = np.array([_first_crossing(radius, row) for row in rows])
+    bad = np.flatnonzero(~np.isfinite(r0))
+    used_fallback = ~np.isfinite(r0)
+    if fallback == "median" and xi.ndim == 2 and 0 < len(bad) < len(r0):
+        r0[bad] = np.median(r0[np.isfinite(r0)])
+        bad = bad[:0]
+    if len(bad):
+        row = rows[bad[0]]
+        why = (
+            f"its variance xi(0) = {row[0]:.3g} is below 1"
+            if row[0] < 1
+            else "xi stays above 1 out to half the slice"
+        )
+        where = f"slice {bad[0]}" if xi.ndim == 2 else "the slice"
+        raise BullseyeError(f"no correlation length for {where}: {why}")
+    r0 *= float(cell_size)
+    out = float(r0[0]) if xi.ndim == 1 else r0
+    return (out, used_fallback) if return_fallback else out
+
+
+def smooth(slice2d, sigma_cells):
+    """Periodic Gaussian smoothing exp(-r^2 / 2 lambda^2) of slices, in Fourier space.
+
+    Each Fourier mode is multiplied by the continuum Gaussian's transform
+    exp(-k^2 lambda^2 / 2), so the kernel integrates to one (the mean is kept)
+    and no real-space kernel is truncated.
+
+    Parameters
+    ----------
+    slice2d : (n1, n2) or (m, n1, n2) array
+        Fields to smooth.
+    sigma_cells : float or (m,) array
+        lambda in cells, one per slice or one for all; 0 leaves a slice as is.
+
+    Returns
+    -------
+    array
+        Smoothed fields, float64, shaped like ``slice2d``.
+    """
+    field = np.asarray(slice2d, dtype=np.float64)
+    single = field.ndim == 2
+    batch = field[None] if single else field
+    sigma = np.broadcast_to(np.asarray(sigma_cells, dtype=np.float64), (len(batch),))
+    if np.any(~(sigma >= 0)):
+        raise BullseyeError(f"smoothing length must be >= 0 cells, got {sigma_cells}")
+    out = _smoothed(rfftn(batch, axes=(1, 2)), batch.shape[-2:], sigma)
+    return out[0] if single else out
+
+
+def _smoothed(fk, shape, sigma):
+    """Inverse transform of a batch's ``rfftn`` (changed in place) times the
+    Gaussian exp(-k^2 lambda^2 / 2), lambda = ``sigma`` cells per slice."""
+    k1 = wavenumbers(shape[0], shape[0])  # rad per cell
+    k2 = wavenumbers(shape[1], shape[1], real=True)
+    k_squared = k1[:, None] ** 2 + k2[None, :] ** 2
+    fk *= np.exp(-0.5 * sigma[:, None, None] ** 2 * k_squared[None])
+    return irfftn(fk, shape, axes=(1, 2))
+
+
+# --- the slice ensemble -----------------------------------------------------
+
+
+@dataclass
+class SliceSet:
+    """Smoothed density slices of one box in one space and geometry.
+
+    Attributes
+    ----------
+    slices : (n_slices, n, n) float32
+        Smoothed density contrast (dimensionless).
+    correlation_length : (n_slices,) float64
+        r0 of each unsmoothed slice, Mpc/h.
+    smoothing_length : (n_slices,) float64
+        Gaussian lambda = smoothing_fraction * r0 used on each slice, Mpc/h.
+    plane_index : (n_slices,) int64
+        First mesh plane of each slice along ``plane_axis``.
+    space : str
+        ``"real"`` or ``"redshift"``.
+    line_of_sight_axis : str
+        ``"x"``, ``"y"`` or ``"z"``: the redshift direction, or the axis that
+        plays it in real space.
+    plane_axis : str
+        Axis normal to the slices.
+    line_of_sight_array_axis : int
+        0 or 1: the array axis of each slice along the line of sight.
+    cell_size : float
+        Mpc/h.
+    stride, thickness : int
+        Planes between kept slices; planes averaged per slice.
+    smoothing_fraction : float
+        lambda / r0.
+    biased : bool
+        Built from tagged particles only.
+    source : str
+        Path of the snapshot the slices come from.
+    correlation_length_fallback : (n_slices,) bool or None
+        True where the slice's xi never reached 1 (variance below 1) and it
+        was given the median r0 of the set's other slices.
+    """
+
+    slices: np.ndarray
+    correlation_length: np.ndarray
+    smoothing_length: np.ndarray
+    plane_index: np.ndarray
+    space: str
+    line_of_sight_axis: str
+    plane_axis: str
+    line_of_sight_array_axis: int
+    cell_size: float
+    stride: int = 4
+    thickness: int = 1
+    smoothing_fraction: float = 0.5
+    biased: bool = False
+    source: str = ""
+    correlation_length_fallback: np.ndarray | None = None
+
+    @property
+    def n_slices(self):
+        return len(self.slices)
+
+
+def slices_from_mesh(
+    mesh, cell_size, space, axis, stride=4, thickness=1, smoothing_fraction=0.5, **extra
+):
+    """The smoothed slice ensemble of a density mesh (see :func:`slice_ensemble`)."""
+    if not smoothing_fraction >= 0:
+        raise BullseyeError(f"smoothing fraction must be >= 0, got {smoothing_fraction}")
+    plane_axis, los_array_axis = slice_geometry(axis)
+    raw, plane_index = extract_slices(mesh, axis, stride, thickness)
+    shape = raw.shape[-2:]
+    # One forward transform serves r0 (through |delta_k|^2) and the smoothing,
+    # exactly as correlation_length(raw) and smooth(raw, ...) would compute them.
+    fk = rfftn(raw, axes=(1, 2))
+    del raw
+    radius, xi = _binned_correlation(fk, shape)
+    r0, fallback = _correlation_length_of(
+        radius, xi, cell_size, fallback="median", return_fallback=True
+    )
+    smoothing = smoothing_fraction * r0
+    smoothed = _smoothed(fk, shape, smoothing / cell_size).astype(np.float32)
+    return SliceSet(
+        slices=smoothed,
+        correlation_length=r0,
+        smoothing_length=smoothing,
+        plane_index=plane_index.astype(np.int64),
+        correlation_length_fallback=fallback,
+        space=space,
+        line_of_sight_axis=axis,
+        plane_axis=plane_axis,
+        line_of_sight_array_axis=los_array_axis,
+        cell_size=float(cell_size),
+        stride=int(stride),
+        thickness=int(thickness),
+        smoothing_fraction=float(smoothing_fraction),
+        **extra,
+    )
+
+
+def slice_ensemble(
+    snapshot,
+    space,
+    axis,
+    tags=None,
+    stride=4,
+    thickness=1,
+    cell_size=None,
+    smoothing_fraction=0.5,
+    source="",
+    mesh=None,
+):
+    """The paper's smoothed slices of one snapshot in one space and geometry.
+
+    Builds the CIC density mesh once (all particles, or the tagged ones), takes
+    every ``stride``-th plane normal to the plane axis (SCIENCE.md sec. 3),
+    measures each slice's correlation length r0 on the unsmoothed slice and
+    smooths it with a Gaussian of lambda = ``smoothing_fraction`` * r0, its own
+    (Thomas et al. 2003, sec. 2). All slices go through batched 2-D FFTs.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        The particles.
+    space : {"real", "redshift"}
+        Real or redshift space.
+    axis : {"x", "y", "z"}
+        Line of sight: the redshift direction, or the axis that plays it in
+        real space.
+    tags : (N,) bool array, optional
+        The biased field: only these particles.
+    stride : int
+        Keep every ``stride``-th plane (paper: 4).
+    thickness : int
+        Planes averaged into each slice (paper: 1).
+    cell_size : float, optional
+        Mesh cell in Mpc/h; default the particle grid.
+    smoothing_fraction : float
+        lambda / r0 (paper: 1/2).
+    source : str
+        Recorded as the slices' origin (the snapshot's path).
+    mesh : (n, n, n) array, optional
+        The density contrast already built for this snapshot, space, tags and
+        cell size (for redshift space, along ``axis``), e.g. by
+        :func:`bullseye.fields.mesh.snapshot_mesh`, to share one mesh between several
+        calls (the three real-space lines of sight, or the multipoles); its
+        cell is ``snapshot.box_size / n``. Default: built here.
+
+    Returns
+    -------
+    SliceSet
+    """
+    from .mesh import snapshot_mesh
+
+    if axis not in GEOMETRY:
+        raise BullseyeError(f"line-of-sight axis must be x, y or z, got {axis!r}")
+    if mesh is None:
+        mesh, cell = snapshot_mesh(snapshot, space, axis, tags=tags, cell_size=cell_size)
+    else:
+        mesh = np.asarray(mesh)
+        n = mesh.shape[0]
+        if mesh.ndim != 3 or mesh.shape != (n, n, n):
+            raise BullseyeError(f"mesh must be a cube, got shape {mesh.shape}")
+        cell = float(snapshot.box_size) / n
+    return slices_from_mesh(
+        mesh,
+        cell,
+        space,
+        axis,
+        stride=stride,
+        thickness=thickness,
+        smoothing_fraction=smoothing_fraction,
+        biased=tags is not None,
+        source=str(source),
+    )
+
+
+def slice_ensembles(
+    snapshot,
+    spaces=("real", "redshift"),
+    axes=("x", "y", "z"),
+    tags=None,
+    stride=4,
+    thickness=1,
+    cell_size=None,
+    smoothing_fraction=0.5,
+    source="",
+):
+    """Every (space, line of sight) slice ensemble of one snapshot, sharing work.
+
+    The same sets as :func:`slice_ensemble` called for each pair, bit for bit,
+    but the real-space mesh is painted once for all real-space lines of sight,
+    and real space along x and along y (both planes of constant z) share one
+    set of smoothed slices; each redshift-space mesh is built once and freed
+    before the next.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        The particles.
+    spaces : sequence of {"real", "redshift"}
+        Spaces wanted.
+    axes : sequence of {"x", "y", "z"}
+        Lines of sight wanted (for real space, the axis that plays it).
+    tags, stride, thickness, cell_size, smoothing_fraction, source
+        As for :func:`slice_ensemble`.
+
+    Returns
+    -------
+    dict
+        ``{(space, axis): SliceSet}`` in the order of ``spaces`` then ``axes``.
+        Sets that share slices share the arrays: copy before changing one.
+    """
+    from dataclasses import replace
+
+    from .mesh import SPACES, snapshot_mesh
+
+    for space in spaces:
+        if space not in SPACES:
+            raise BullseyeError(f"space must be real or redshift, got {space!r}")
+    for axis in axes:
+        if axis not in GEOMETRY:
+            raise BullseyeError(f"line-of-sight axis must be x, y or z, got {axis!r}")
+    options = dict(
+        tags=tags,
+        stride=stride,
+        thickness=thickness,
+        cell_size=cell_size,
+        smoothing_fraction=smoothing_fraction,
+        source=source,
+    )
+    out = {}
+    for space in dict.fromkeys(spaces):
+        if space == "real":
+            mesh, _ = snapshot_mesh(snapshot, "real", "z", tags=tags, cell_size=cell_size)
+            by_plane = {}
+            for axis in dict.fromkeys(axes):
+                plane_axis, los_array_axis = slice_geometry(axis)
+                if plane_axis in by_plane:
+                    # Same planes, same r0 and smoothing; only the named axes differ.
+                    out[space, axis] = replace(
+                        by_plane[plane_axis],
+                        line_of_sight_axis=axis,
+                        line_of_sight_array_axis=los_array_axis,
+                    )
+                else:
+                    out[space, axis] = by_plane[plane_axis] = slice_ensemble(
+                        snapshot, space, axis, mesh=mesh, **options
+                    )
+            del mesh
+        else:
+            for axis in dict.fromkeys(axes):
+                out[space, axis] = slice_ensemble(snapshot, space, axis, **options)
+    return out
+
+
+# --- the slice file ----------------------------------------------------------
+
+_DATASETS = {
+    "slices": "smoothed density contrast, dimensionless",
+    "correlation_length": "Mpc/h",
+    "smoothing_length": "Mpc/h",
+    "plane_index": "mesh plane along plane_axis",
+}
+_ATTRIBUTES = (
+    "space",
+    "line_of_sight_axis",
+    "plane_axis",
+    "line_of_sight_array_axis",
+    "cell_size",
+    "stride",
+    "thickness",
+    "smoothing_fraction",
+    "biased",
+)
+
+
+def write_slices(path, sliceset):
+    """Write a :class:`SliceSet` to HDF5 atomically (temporary name, then rename)."""
+    s = sliceset
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        data = {
+            "slices": np.asarray(s.slices, dtype=np.float32),
+            "correlation_length": np.asarray(s.correlation_length, dtype=np.float64),
+            "smoothing_length": np.asarray(s.smoothing_length, dtype=np.float64),
+            "plane_index": np.asarray(s.plane_index, dtype=np.int64),
+        }
+        for name, units in _DATASETS.items():
+            f.create_dataset(name, data=data[name]).attrs["units"] = units
+        if s.correlation_length_fallback is not None:
+            f.create_dataset(
+                "correlation_length_fallback",
+                data=np.asarray(s.correlation_length_fallback, dtype=bool),
+            ).attrs["meaning"] = "xi never reached 1: r0 is the median of the set's other slices"
+        f.attrs["space"] = s.space
+        f.attrs["line_of_sight_axis"] = s.line_of_sight_axis
+        f.attrs["plane_axis"] = s.plane_axis
+        f.attrs["line_of_sight_array_axis"] = int(s.line_of_sight_array_axis)
+        f.attrs["cell_size"] = float(s.cell_size)
+        f.attrs["cell_size_units"] = "Mpc/h"
+        f.attrs["stride"] = int(s.stride)
+        f.attrs["thickness"] = int(s.thickness)
+        f.attrs["thickness_units"] = "cells"
+        f.attrs["smoothing_fraction"] = float(s.smoothing_fraction)
+        f.attrs["biased"] = bool(s.biased)
+        f.attrs["source"] = str(s.source)
+        f.attrs["bullseye_version"] = __version__
+
+
+def read_slices(path):
+    """Read and validate a slice file written by :func:`write_slices`.
+
+    Raises :class:`BullseyeError` (one line, naming the file) for a missing
+    file, a missing dataset or attribute, inconsistent shapes, NaNs or a
+    geometry that does not match the line of sight.
+    """
+    try:
+        f = h5py.File(path, "r")
+    except FileNotFoundError:
+        raise BullseyeError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise BullseyeError(f"{path}: not an HDF5 slice file ({exc})") from None
+    with f:
+        missing = [k for k in _DATASETS if k not in f]
+        missing += [k for k in _ATTRIBUTES if k not in f.attrs]
+        if missing:
+            raise BullseyeError(f"{path}: not a slice file, missing {', '.join(missing)}")
+        data = {k: f[k][...] for k in _DATASETS}
+        attrs = {k: attribute_value(f.attrs[k]) for k in _ATTRIBUTES}
+        source = attribute_value(f.attrs.get("source", ""))
+        fallback = (
+            f["correlation_length_fallback"][...].astype(bool)
+            if "correlation_length_fallback" in f
+            else None
+        )
+    slices = data["slices"]
+    if slices.ndim != 3 or slices.shape[1] != slices.shape[2] or len(slices) == 0:
+        raise BullseyeError(f"{path}: slices must be (n_slices, n, n), got {slices.shape}")
+    m = len(slices)
+    for name in ("correlation_length", "smoothing_length", "plane_index"):
+        if data[name].shape != (m,):
+            raise BullseyeError(f"{path}: {name} must have {m} entries, got {data[name].shape}")
+    for name in ("slices", "correlation_length", "smoothing_length"):
+        if not np.all(np.isfinite(data[name])):
+            raise BullseyeError(f"{path}: {name} contains NaN or infinite values")
+    if attrs["space"] not in ("real", "redshift"):
+        raise BullseyeError(f"{path}: space must be real or redshift, got {attrs['space']!r}")
+    if attrs["line_of_sight_axis"] not in GEOMETRY:
+        raise BullseyeError(f"{path}: bad line_of_sight_axis {attrs['line_of_sight_axis']!r}")
+    expected = GEOMETRY[attrs["line_of_sight_axis"]]
+    if (attrs["plane_axis"], int(attrs["line_of_sight_array_axis"])) != expected:
+        raise BullseyeError(
+            f"{path}: plane_axis {attrs['plane_axis']!r} and line_of_sight_array_axis "
+            f"{attrs['line_of_sight_array_axis']} do not fit line of sight "
+            f"{attrs['line_of_sight_axis']!r} (expected {expected[0]!r}, {expected[1]})"
+        )
+    if not float(attrs["cell_size"]) > 0:
+        raise BullseyeError(f"{path}: cell_size must be positive, got {attrs['cell_size']}")
+    return SliceSet(
+        slices=slices.astype(np.float32, copy=False),
+        correlation_length=data["correlation_length"].astype(np.float64),
+        smoothing_length=data["smoothing_length"].astype(np.float64),
+        plane_index=data["plane_index"].astype(np.int64),
+        space=attrs["space"],
+        line_of_sight_axis=attrs["line_of_sight_axis"],
+        plane_axis=attrs["plane_axis"],
+        line_of_sight_array_axis=int(attrs["line_of_sight_array_axis"]),
+        cell_size=float(attrs["cell_size"]),
+        stride=int(attrs["stride"]),
+        thickness=int(attrs["thickness"]),
+        smoothing_fraction=float(attrs["smoothing_fraction"]),
+        biased=bool(attrs["biased"]),
+        source=str(source),
+        correlation_length_fallback=fallback,
+    )

@@ -1,0 +1,253 @@
+"""FastPM (and MP-Gadget) bigfile snapshots, read from the on-disk layout.
+
+A bigfile is a directory; each block (``Header``, ``1/Position``, ...) is a
+sub-directory holding a text file ``header`` (``DTYPE: <f4``, ``NMEMB: 3``,
+``NFILE: n`` and one ``XXXXXX: items : checksum : checksum`` line per data
+file), a text file ``attr-v2`` (one attribute a line: name, dtype, count, the
+value's bytes in hexadecimal, then ``#HUMANE`` and a readable copy) and the
+binary data files ``000000``, ``000001``, ... (hexadecimal numbers), whose
+concatenation is the block's array. This module reads that layout itself, so
+no ``bigfile`` package is needed (the tests check it against that package
+when it is installed).
+
+FastPM writes ``Header`` attributes BoxSize, ScalingFactor, OmegaM (all
+matter; its ``Omega0`` is CDM only), OmegaLambda, HubbleParam, RSDFactor
+(= 1 / (100 a E(a)), Mpc/h per km/s) and UsePeculiarVelocity = 1 (then
+``Velocity`` is a dx/dt in km/s). Older FastPM files keep the header in the
+root block, lack HubbleParam and UsePeculiarVelocity, and are read through
+RSDFactor (v = Velocity * RSDFactor * 100 a E(a)). MP-Gadget bigfiles have
+Time and Omega0 (all matter) instead and store Gadget's u = v / sqrt(a)
+unless UsePeculiarVelocity is 1.
+"""
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..._errors import BullseyeError
+from .common import (
+    KMS_CGS,
+    MPC_CM,
+    ForeignHeader,
+    check_cosmology,
+    check_finite,
+    check_length_unit,
+    length_unit_from_box,
+    scalar,
+    snap_unit,
+    to_ids,
+)
+
+
+class BigBlock:
+    """One block of a bigfile: its dtype, item count per data file, attributes."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        header = self.path / "header"
+        if not header.is_file():
+            raise BullseyeError(f"{self.path}: missing bigfile block (no header file)")
+        fields = {}
+        self.file_sizes = []
+        for line in header.read_text().splitlines():
+            key, _, value = line.partition(":")
+            key = key.strip()
+            if key in ("DTYPE", "NMEMB", "NFILE"):
+                fields[key] = value.strip()
+            elif key:
+                try:
+                    self.file_sizes.append((int(key, 16), int(value.split(":")[0])))
+                except ValueError:
+                    raise BullseyeError(f"{header}: malformed line {line!r}") from None
+        try:
+            self.dtype = np.dtype(fields["DTYPE"])
+            self.nmemb = int(fields["NMEMB"])
+            nfile = int(fields["NFILE"])
+        except (KeyError, TypeError, ValueError):
+            raise BullseyeError(f"{header}: malformed bigfile block header") from None
+        if len(self.file_sizes) != nfile:
+            raise BullseyeError(f"{header}: NFILE is {nfile} but {len(self.file_sizes)} listed")
+        self.size = sum(n for _, n in self.file_sizes)
+        self.attrs = read_attrs(self.path)
+
+    def read(self, start, stop):
+        """Items [start, stop) as an array of shape (n,) or (n, nmemb)."""
+        parts = []
+        offset = 0
+        for number, count in self.file_sizes:
+            lo, hi = max(start, offset), min(stop, offset + count)
+            if lo < hi:
+                data = self.path / f"{number:06X}"
+                item = self.dtype.itemsize * self.nmemb
+                if not data.is_file():
+                    raise BullseyeError(f"{data}: missing bigfile data file")
+                if os.path.getsize(data) != count * item:
+                    raise BullseyeError(
+                        f"{data}: truncated file: {os.path.getsize(data)} bytes, the block "
+                        f"header says {count} items of {item} bytes"
+                    )
+                parts.append(
+                    np.fromfile(
+                        data,
+                        dtype=self.dtype,
+                        count=(hi - lo) * self.nmemb,
+                        offset=(lo - offset) * item,
+                    )
+                )
+            offset += count
+        out = np.concatenate(parts) if parts else np.empty(0, self.dtype)
+        return out.reshape(-1, self.nmemb) if self.nmemb > 1 else out
+
+
+def read_attrs(block):
+    """The attributes of a block directory from its ``attr-v2`` file."""
+    path = Path(block) / "attr-v2"
+    attrs = {}
+    if not path.is_file():
+        if (Path(block) / "attr").is_file():
+            raise BullseyeError(f"{block}: old binary 'attr' attribute files are not supported")
+        return attrs
+    for line in path.read_text().splitlines():
+        words = line.split()
+        if len(words) < 4:
+            continue
+        name, dtype, nmemb, hexdata = words[:4]
+        try:
+            # "a1" is bigfile's name for a byte string (numpy calls it "S1").
+            dtype = np.dtype(dtype.replace("a", "S"))
+            value = np.frombuffer(bytes.fromhex(hexdata), dtype=dtype)
+        except (TypeError, ValueError):
+            raise BullseyeError(f"{path}: malformed attribute line for {name}") from None
+        if len(value) != int(nmemb):
+            raise BullseyeError(f"{path}: attribute {name} has {len(value)} values, not {nmemb}")
+        if value.dtype.kind in "SaU":
+            value = b"".join(value.tolist()).decode("ascii", "replace").rstrip("\0")
+        attrs[name] = value
+    return attrs
+
+
+def is_bigfile(path):
+    """True for a directory laid out as a bigfile (a Header block or a root header)."""
+    path = Path(path)
+    return path.is_dir() and ((path / "Header" / "header").is_file() or (path / "header").is_file())
+
+
+class FastPMBigFile:
+    """A FastPM (or MP-Gadget) bigfile directory read as one snapshot."""
+
+    format = "fastpm"
+
+    def __init__(self, paths, species=1, length_unit=None, hubble=None):
+        if len(paths) != 1:
+            raise BullseyeError("a bigfile snapshot is one directory; give exactly one")
+        root = Path(paths[0])
+        self.paths = [str(root)]
+        if not is_bigfile(root):
+            raise BullseyeError(f"{root}: not a bigfile directory (no Header block)")
+        header_dir = root / "Header" if (root / "Header").is_dir() else root
+        attrs = read_attrs(header_dir)
+        where = f"{header_dir}"
+
+        def get(name, default=None):
+            return scalar(attrs[name]) if name in attrs else default
+
+        fastpm = "ScalingFactor" in attrs
+        a = get("ScalingFactor", get("Time"))
+        if a is None:
+            raise BullseyeError(f"{where}: missing header attribute ScalingFactor (or Time)")
+        # FastPM's Omega0 is CDM only; MP-Gadget's is all matter.
+        omega_m = get("OmegaM", None if fastpm else get("Omega0"))
+        if omega_m is None:
+            raise BullseyeError(f"{where}: missing header attribute OmegaM")
+        omega_lambda = get("OmegaLambda")
+        lambda_note = "from header"
+        if omega_lambda is None:
+            omega_lambda = 1.0 - omega_m  # old FastPM: flat by construction
+            lambda_note = "1 - OmegaM (flat; not in header)"
+        h = get("HubbleParam", hubble)
+        if h is None:
+            raise BullseyeError(f"{where}: the header lacks HubbleParam; give it (--hubble)")
+        if hubble is not None and "HubbleParam" in attrs and abs(hubble / h - 1) > 1e-6:
+            raise BullseyeError(f"{where}: HubbleParam is {h}, which contradicts --hubble {hubble}")
+        a, omega_m, omega_lambda, h = (float(x) for x in (a, omega_m, omega_lambda, h))
+        check_cosmology(where, omega_m, omega_lambda, h, a)
+        box = np.atleast_1d(attrs.get("BoxSize", [np.nan])).astype(np.float64)
+        if not np.all(box == box[0]) or not box[0] > 0:
+            raise BullseyeError(f"{where}: BoxSize must be one positive number, got {box}")
+        unit = get("UnitLength_in_cm")
+        if unit is not None:
+            self.length = snap_unit(float(unit) / MPC_CM)
+            check_length_unit(where, self.length, length_unit)
+        elif fastpm:
+            self.length = 1.0  # FastPM works in Mpc/h throughout
+            check_length_unit(where, self.length, length_unit)
+        else:
+            self.length = length_unit_from_box(where, box[0], length_unit)
+
+        self.blocks = {}
+        for name in ("Position", "Velocity", "ID"):
+            block = root / str(species) / name
+            if not (block / "header").is_file():
+                raise BullseyeError(f"{root}: missing block {species}/{name}")
+            self.blocks[name] = BigBlock(block)
+        n = self.blocks["Position"].size
+        for name, block in self.blocks.items():
+            want = 1 if name == "ID" else 3
+            if block.size != n or block.nmemb != want:
+                raise BullseyeError(
+                    f"{block.path}: block has {block.size} x {block.nmemb} items, expected "
+                    f"{n} x {want}"
+                )
+
+        v_unit = snap_unit(float(get("UnitVelocity_in_cm_per_s", KMS_CGS)) / KMS_CGS)
+        if int(get("UsePeculiarVelocity", 0)) == 1:
+            self.velocity = v_unit
+            convention = "peculiar (UsePeculiarVelocity = 1)"
+        elif "RSDFactor" in attrs:
+            from ...sim.cosmology import Cosmology
+
+            efunc = float(Cosmology(omega_m=omega_m, omega_lambda=omega_lambda, h=h).efunc(a))
+            # RSDFactor * Velocity is the redshift-space displacement in Mpc/h,
+            # which is v_peculiar / (a H(a)) with H = 100 E(a) km/s per Mpc/h.
+            self.velocity = float(get("RSDFactor")) * 100.0 * a * efunc
+            convention = "v = Velocity * RSDFactor * 100 a E(a)"
+        elif not fastpm:
+            self.velocity = np.sqrt(a) * v_unit
+            convention = "v = u sqrt(a) (MP-Gadget)"
+        else:
+            raise BullseyeError(
+                f"{where}: cannot tell what Velocity holds (no UsePeculiarVelocity, no RSDFactor)"
+            )
+        self.header = ForeignHeader(
+            format=self.format,
+            files=self.paths,
+            box_size=float(box[0]) * self.length,
+            scale_factor=a,
+            omega_m=omega_m,
+            omega_lambda=omega_lambda,
+            h=h,
+            n_particles=int(n),
+            attrs={
+                "import_code": "FastPM" if fastpm else "MP-Gadget",
+                "import_length_unit_mpc_h": self.length,
+                "import_velocity_convention": convention,
+                "import_omega_lambda": lambda_note,
+            },
+        )
+
+    def chunks(self, chunk):
+        """Yield (path, position Mpc/h, velocity km/s, id uint64) chunks."""
+        n = self.header.n_particles
+        for lo in range(0, n, chunk):
+            hi = min(n, lo + chunk)
+            pos = self.blocks["Position"].read(lo, hi)
+            vel = self.blocks["Velocity"].read(lo, hi)
+            check_finite(self.blocks["Position"].path, "Position", pos)
+            check_finite(self.blocks["Velocity"].path, "Velocity", vel)
+            yield (
+                self.paths[0],
+                np.multiply(pos, self.length, dtype=np.float64).astype(np.float32),
+                np.multiply(vel, self.velocity, dtype=np.float64).astype(np.float32),
+                to_ids(self.blocks["ID"].path, self.blocks["ID"].read(lo, hi)),
+            )

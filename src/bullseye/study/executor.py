@@ -1,0 +1,213 @@
+"""One executor interface for the pipeline's tasks: this process, local processes, or Dask.
+
+The pipeline hands a stage's independent tasks to :meth:`Executor.map_unordered`
+and gets ``(index, result)`` pairs back as they finish. Tasks are plain
+module-level functions whose arguments and results are small (paths, dicts):
+the data travel through files in the run directory, so a Dask cluster needs
+that directory on a file system its workers share.
+
+- :class:`InlineExecutor` (``--workers 1``): one task after another in this process.
+- :class:`ProcessExecutor` (``--workers N``): N local processes (``spawn``, so no
+  thread pool is forked), each given ``cores // N`` threads. A worker killed
+  mid-task (out of memory, ``kill -9``) breaks the pool; the pool is rebuilt
+  and the unfinished tasks are run again, up to ``retries`` times.
+- :class:`DaskExecutor` (``--scheduler ADDRESS`` or ``--dask-local N``): a
+  ``distributed`` client. The scheduler re-runs the tasks of a worker that dies.
+
+Results do not depend on the executor: every task is deterministic given its
+arguments, and the numerical kernels are bit-identical for any thread count.
+"""
+
+import concurrent.futures
+import multiprocessing
+import os
+from concurrent.futures.process import BrokenProcessPool
+
+from .._errors import BullseyeError
+
+
+def _set_threads(threads):
+    """Give this process's numba kernels and FFTs ``threads`` threads."""
+    from .. import _fft
+
+    _fft.set_workers(threads)
+    os.environ["BULLSEYE_THREADS"] = str(threads)
+    try:
+        import numba
+    except ImportError:  # pragma: no cover - numba is a dependency
+        return
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+
+
+def _call(fn, args, threads):
+    """Run one task in a worker with its share of the cores."""
+    if threads:
+        _set_threads(threads)
+    return fn(*args)
+
+
+class Executor:
+    """Base class: runs independent tasks and yields their results as they finish."""
+
+    #: Shown in the log and the manifest.
+    description = "executor"
+
+    def map_unordered(self, fn, items):
+        """Run ``fn(*args)`` for each ``args`` tuple of ``items``.
+
+        Yields ``(index, result)`` in order of completion. An exception raised
+        by a task propagates (a :class:`BullseyeError` stays one).
+        """
+        raise NotImplementedError
+
+    def close(self):
+        """Release workers."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class InlineExecutor(Executor):
+    """Run every task in this process, in order."""
+
+    description = "this process"
+
+    def map_unordered(self, fn, items):
+        for i, args in enumerate(items):
+            yield i, fn(*args)
+
+
+class ProcessExecutor(Executor):
+    """A pool of ``workers`` local processes.
+
+    Parameters
+    ----------
+    workers : int
+        Number of processes.
+    threads : int or None
+        Threads per process (numba and FFT); default ``cpu_count // workers``, at least 1.
+    retries : int
+        How many times the pool is rebuilt after a worker died, before giving up.
+    """
+
+    def __init__(self, workers, threads=None, retries=2):
+        if workers < 1:
+            raise BullseyeError(f"--workers: must be at least 1, got {workers}")
+        self.workers = int(workers)
+        self.threads = threads or max(1, (os.cpu_count() or 1) // self.workers)
+        self.retries = retries
+        self.description = f"{self.workers} local processes x {self.threads} threads"
+        self._pool = None
+
+    def _new_pool(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+        self._pool = concurrent.futures.ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+        )
+        return self._pool
+
+    def map_unordered(self, fn, items):
+        items = list(items)
+        pending = set(range(len(items)))
+        breaks = 0
+        pool = self._pool or self._new_pool()
+        while pending:
+            futures = {pool.submit(_call, fn, items[i], self.threads): i for i in sorted(pending)}
+            try:
+                for future in concurrent.futures.as_completed(futures):
+                    i = futures[future]
+                    result = future.result()
+                    pending.discard(i)
+                    yield i, result
+            except BrokenProcessPool:
+                breaks += 1
+                if breaks > self.retries:
+                    raise BullseyeError(
+                        f"a worker process died {breaks} times (out of memory?); "
+                        "rerun with fewer --workers"
+                    ) from None
+                pool = self._new_pool()
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+class DaskExecutor(Executor):
+    """Tasks on a Dask distributed cluster.
+
+    Parameters
+    ----------
+    scheduler : str or None
+        Address of a running scheduler (``tcp://host:8786``).
+    local_workers : int or None
+        Start a ``LocalCluster`` of this many single-threaded worker processes
+        on 127.0.0.1 instead (closed with the executor).
+    threads : int or None
+        Threads each task may use (numba, FFT); default ``cpu_count // local_workers``
+        for a local cluster, 1 for a remote one.
+    """
+
+    def __init__(self, scheduler=None, local_workers=None, threads=None):
+        try:
+            import distributed
+        except ImportError:
+            raise BullseyeError(
+                'Dask is not installed: pip install -e ".[dask]" (or drop --scheduler/--dask-local)'
+            ) from None
+        self._distributed = distributed
+        self._cluster = None
+        if (scheduler is None) == (local_workers is None):
+            raise ValueError("give exactly one of scheduler and local_workers")
+        if local_workers is not None:
+            if local_workers < 1:
+                raise BullseyeError(f"--dask-local: must be at least 1, got {local_workers}")
+            self._cluster = distributed.LocalCluster(
+                n_workers=int(local_workers),
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address="127.0.0.1:0",  # any free port, loopback only
+                silence_logs=40,
+            )
+            self.threads = threads or max(1, (os.cpu_count() or 1) // int(local_workers))
+            self.description = f"Dask LocalCluster, {local_workers} workers on 127.0.0.1"
+            self.client = distributed.Client(self._cluster)
+        else:
+            self.threads = threads or 1
+            try:
+                self.client = distributed.Client(scheduler, timeout="20s")
+            except OSError as exc:
+                raise BullseyeError(f"--scheduler: cannot reach {scheduler} ({exc})") from None
+            self.description = f"Dask scheduler {scheduler}"
+
+    def map_unordered(self, fn, items):
+        items = list(items)
+        futures = {}
+        for i, args in enumerate(items):
+            future = self.client.submit(_call, fn, args, self.threads, pure=False)
+            futures[future] = i
+        for future in self._distributed.as_completed(futures):
+            yield futures[future], future.result()
+
+    def close(self):
+        self.client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+
+def make_executor(workers=1, scheduler=None, dask_local=None):
+    """The executor the command line asks for (see the module docstring)."""
+    if scheduler is not None and dask_local is not None:
+        raise BullseyeError("give --scheduler or --dask-local, not both")
+    if scheduler is not None or dask_local is not None:
+        return DaskExecutor(scheduler=scheduler, local_workers=dask_local)
+    if workers is None or workers == 1:
+        return InlineExecutor()
+    return ProcessExecutor(workers)

@@ -1,0 +1,358 @@
+"""The paper's Figures 2-5 and a delta_phi figure, as PNG and PDF (matplotlib, Agg).
+
+Each ``*_figure`` function takes plain arrays or table rows and returns a
+matplotlib Figure, so it can be called from a notebook; :func:`make_figures`
+reads a run directory's files and writes them all.
+
+Figures of Thomas et al. (2003): 2, redshift-space point maps of one slice at
+the density of L* galaxies; 3, contours of one smoothed slice at phi = 0.15,
+real and redshift space, three models; 4, example structure and void paths;
+5, median path ratio against phi (void/structure x redshift/real), 68% bars.
+"""
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .._io import atomic_path  # noqa: E402
+from .tables import pretty_model  # noqa: E402
+
+#: Line styles of the paper's Fig. 5: solid high, dash-dot high (biased), long dash low.
+STYLES = {
+    "high": {"color": "tab:blue", "linestyle": "-"},
+    "high_biased": {"color": "tab:red", "linestyle": "-."},
+    "low": {"color": "tab:green", "linestyle": (0, (8, 3))},
+}
+
+
+def _style(model, i=0):
+    return STYLES.get(model, {"color": f"C{i + 3}", "linestyle": ":"})
+
+
+def save(fig, directory, name):
+    """Write ``name``.png (150 dpi) and ``name``.pdf atomically; return both paths.
+
+    The PDF carries no creation date, so the same figure gives the same bytes.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for ext, extra in (("png", {"dpi": 150}), ("pdf", {"metadata": {"CreationDate": None}})):
+        path = directory / f"{name}.{ext}"
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=ext, bbox_inches="tight", **extra)
+        paths.append(path)
+    plt.close(fig)
+    return paths
+
+
+def _los_vertical(slice2d, line_of_sight_array_axis):
+    """The slice as an image array with the line of sight along the image's y axis (rows),
+    vertical as in the paper's figures."""
+    return slice2d if line_of_sight_array_axis == 0 else slice2d.T
+
+
+def point_map_figure(points):
+    """Paper Fig. 2: redshift-space particles of one slice, subsampled to L* density.
+
+    Parameters
+    ----------
+    points : dict
+        model -> (positions (n, 2) Mpc/h with the line of sight first, box_size Mpc/h,
+        slice thickness Mpc/h).
+    """
+    models = list(points)
+    fig, axes = plt.subplots(1, len(models), figsize=(4.2 * len(models), 4.4), squeeze=False)
+    for ax, model in zip(axes[0], models, strict=True):
+        position, box, cell = points[model]
+        ax.scatter(position[:, 1], position[:, 0], s=1.5, color="k", linewidths=0)
+        ax.set(xlim=(0, box), ylim=(0, box), aspect="equal")
+        ax.set_xlabel("y [Mpc/h]")
+        ax.set_ylabel("line of sight x [Mpc/h]")
+        ax.set_title(f"{pretty_model(model)} ({len(position)} points)")
+    fig.suptitle(
+        f"Redshift-space slice, {cell:.3g} Mpc/h thick, at L* density (mean separation 3 Mpc/h)"
+    )
+    return fig
+
+
+def contour_figure(slices, filling_factor=0.15):
+    """Paper Fig. 3: one smoothed slice, regions above the threshold for ``filling_factor``.
+
+    Parameters
+    ----------
+    slices : dict
+        (model, space) -> (slice2d, line_of_sight_array_axis, cell_size Mpc/h).
+    """
+    from ..stats.thresholds import filling_factor_threshold
+
+    models = list(dict.fromkeys(m for m, _ in slices))
+    spaces = [s for s in ("real", "redshift") if any((m, s) in slices for m in models)]
+    fig, axes = plt.subplots(
+        len(spaces),
+        len(models),
+        figsize=(4 * len(models), 4.3 * len(spaces)),
+        squeeze=False,
+        layout="constrained",  # keeps each row's titles clear of the x labels above
+    )
+    for row, space in enumerate(spaces):
+        for col, model in enumerate(models):
+            ax = axes[row, col]
+            if (model, space) not in slices:
+                ax.set_visible(False)
+                continue
+            slice2d, los, cell = slices[model, space]
+            image = _los_vertical(np.asarray(slice2d, dtype=np.float64), los)
+            threshold = filling_factor_threshold(image, filling_factor)
+            extent = image.shape[1] * cell
+            coords = (np.arange(image.shape[1]) + 0.5) * cell
+            ax.contourf(
+                coords, coords, image, levels=[threshold, np.inf], colors=["0.25"], origin="lower"
+            )
+            ax.contour(coords, coords, image, levels=[threshold], colors="k", linewidths=0.5)
+            ax.set(xlim=(0, extent), ylim=(0, extent), aspect="equal")
+            ax.set_xlabel("transverse [Mpc/h]")
+            ax.set_ylabel("line of sight [Mpc/h]")
+            ax.set_title(f"{pretty_model(model)}, {space} space")
+    fig.suptitle(f"Smoothed slice, regions above the threshold for phi = {filling_factor}")
+    return fig
+
+
+def _runs(line, threshold):
+    """(start, stop, above) runs of cells on one periodic line (a picture, not the statistic)."""
+    above = line > threshold
+    edges = np.flatnonzero(above != np.roll(above, 1))
+    if not len(edges):
+        return [(0, len(line), bool(above[0]))]
+    runs = []
+    for i, start in enumerate(edges):
+        stop = edges[(i + 1) % len(edges)]
+        if stop <= start:
+            stop += len(line)
+        runs.append((int(start), int(stop), bool(above[start])))
+    return runs
+
+
+def path_example_figure(slice2d, line_of_sight_array_axis, cell_size, filling_factor=0.15):
+    """Paper Fig. 4: structure (above threshold) and void paths along a few lines.
+
+    Shown along a few columns (line of sight, vertical) and rows (transverse) of one slice;
+    the statistic itself interpolates the crossings (:mod:`bullseye.stats.paths`).
+    """
+    from ..stats.thresholds import filling_factor_threshold
+
+    image = _los_vertical(np.asarray(slice2d, dtype=np.float64), line_of_sight_array_axis)
+    threshold = filling_factor_threshold(image, filling_factor)
+    n = image.shape[0]
+    extent = n * cell_size
+    fig, ax = plt.subplots(figsize=(6.5, 6))
+    ax.imshow(
+        image > threshold,
+        origin="lower",
+        extent=(0, extent, 0, extent),
+        cmap="Greys",
+        vmin=0,
+        vmax=2.5,
+        interpolation="nearest",
+    )
+    step = max(1, n // 6)
+    colours = {True: "tab:red", False: "tab:blue"}
+    for k in range(step // 2, n, step):
+        for start, stop, above in _runs(image[k], threshold):
+            for a, b in ((start, min(stop, n)), (0, stop - n)):
+                if b > a:
+                    y = (k + 0.5) * cell_size
+                    ax.plot([a * cell_size, b * cell_size], [y, y], color=colours[above], lw=1)
+        for start, stop, above in _runs(image[:, k], threshold):
+            for a, b in ((start, min(stop, n)), (0, stop - n)):
+                if b > a:
+                    x = (k + 0.5) * cell_size
+                    ax.plot([x, x], [a * cell_size, b * cell_size], color=colours[above], lw=2)
+    ax.plot([], [], color="tab:red", lw=2, label="structure paths")
+    ax.plot([], [], color="tab:blue", lw=2, label="void paths")
+    ax.legend(loc="upper right", framealpha=0.9)
+    ax.set_xlabel("transverse [Mpc/h] (thin: transverse paths)")
+    ax.set_ylabel("line of sight [Mpc/h] (thick: line-of-sight paths)")
+    ax.set_title(f"Paths at phi = {filling_factor} (grey: above the threshold)")
+    return fig
+
+
+def path_ratio_figure(rows):
+    """Paper Fig. 5: median ratio of mean path lengths (line of sight / transverse) against phi.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of ``tables/path_ratio_medians.csv``.
+    """
+    fig, axes = plt.subplots(2, 2, figsize=(10, 8), sharex=True)
+    models = list(dict.fromkeys(r["model"] for r in rows))
+    for i, kind in enumerate(("void", "structure")):
+        for j, space in enumerate(("redshift", "real")):
+            ax = axes[i, j]
+            for m, model in enumerate(models):
+                sel = [
+                    r for r in rows if (r["kind"], r["space"], r["model"]) == (kind, space, model)
+                ]
+                if not sel:
+                    continue
+                phi = np.array([r["phi"] for r in sel])
+                median = np.array([r["median"] for r in sel])
+                err = np.array([[r["median"] - r["lo68"], r["hi68"] - r["median"]] for r in sel]).T
+                # The error of the median itself (the larger of the sqrt(n) and box-bootstrap
+                # errors) as a band; the single-slice 68% bars, offset a little per model so
+                # that the three models' bars do not hide each other.
+                median_error = np.array(
+                    [np.nanmax([r["median_error"], r["median_error_blocks"]]) for r in sel]
+                )
+                style = _style(model, m)
+                ax.fill_between(
+                    phi,
+                    median - median_error,
+                    median + median_error,
+                    color=style["color"],
+                    alpha=0.2,
+                    linewidth=0,
+                )
+                ax.errorbar(
+                    phi + 0.004 * (m - (len(models) - 1) / 2),
+                    median,
+                    yerr=err,
+                    capsize=2,
+                    elinewidth=0.5,
+                    label=pretty_model(model),
+                    **style,
+                )
+            ax.axhline(1, color="0.5", lw=0.6)
+            ax.axvline(0.03, color="0.4", lw=0.8, ls=":")
+            ax.set_title(f"{kind} paths, {space} space")
+            ax.set_ylabel("median ratio L / T (dimensionless)")
+            if i == 1:
+                ax.set_xlabel("filling factor phi (fraction of cells above threshold)")
+    axes[0, 0].legend()
+    fig.suptitle(
+        "Median ratio of mean path lengths: bars 68% of single slices, bands error of the median"
+    )
+    fig.tight_layout()
+    return fig
+
+
+def delta_phi_figure(results):
+    """Distributions of delta_phi = phi_L - phi_T per model, real and redshift space."""
+    models = list(dict.fromkeys(results["model"].tolist()))
+    first = np.min(results["filling_factor"])
+    one = np.abs(results["filling_factor"] - first) < 1e-12
+    fig, axes = plt.subplots(1, len(models), figsize=(4.2 * len(models), 3.8), squeeze=False)
+    delta_all = results["delta_phi"][one]
+    finite = delta_all[np.isfinite(delta_all)]
+    lim = max(0.05, float(np.max(np.abs(finite)))) if len(finite) else 0.1
+    bins = np.linspace(-lim, lim, 31)
+    for ax, model in zip(axes[0], models, strict=True):
+        for space, colour in (("real", "0.5"), ("redshift", "tab:red")):
+            mask = one & (results["model"] == model) & (results["space"] == space)
+            values = results["delta_phi"][mask]
+            values = values[np.isfinite(values)]
+            if len(values):
+                ax.hist(
+                    values,
+                    bins=bins,
+                    histtype="step",
+                    color=colour,
+                    lw=1.5,
+                    label=f"{space} (median {np.median(values):+.3f})",
+                )
+        ax.axvline(0, color="k", lw=0.5)
+        ax.set_xlabel("delta_phi = phi_L - phi_T (filling factor)")
+        ax.set_ylabel("slices")
+        ax.set_title(pretty_model(model))
+        ax.legend(fontsize=8, loc="upper left")  # the distributions peak near 0
+    fig.suptitle("Percolation: difference of spanning filling factors per slice")
+    fig.tight_layout()
+    return fig
+
+
+def _first_slice(path):
+    from ..fields.slices import read_slices
+
+    s = read_slices(path)
+    return s.slices[0], s.line_of_sight_array_axis, s.cell_size
+
+
+def make_figures(directory, results, path_rows, slice_files, point_files, filling_factor=0.15):
+    """Write every figure of a run into ``directory``.
+
+    Parameters
+    ----------
+    results : dict of arrays
+        The per-slice table.
+    path_rows : list of dict
+        Rows of the path-ratio medians table.
+    slice_files : dict
+        (model, space, axis, realization) -> slice-set file.
+    point_files : dict
+        model -> point-map file of the ``points`` task.
+
+    Returns
+    -------
+    dict
+        name -> (png path, pdf path, caption, source files).
+    """
+    made = {}
+    if point_files:
+        points = {}
+        for model, path in point_files.items():
+            with np.load(path) as f:
+                points[model] = (f["position"], float(f["box_size"]), float(f["cell_size"]))
+        caption = (
+            "Fig. 2: particles of one redshift-space slice (line of sight x), a random subset "
+            "at the density of L* galaxies, n = 0.037 h^3/Mpc^3."
+        )
+        made["fig2_point_maps"] = (
+            *save(point_map_figure(points), directory, "fig2_point_maps"),
+            caption,
+            list(point_files.values()),
+        )
+    # Slice 0 of realization 0, line of sight x (or the first axis there is).
+    axis = sorted({k[2] for k in slice_files})[0] if slice_files else None
+    chosen = {(m, s): p for (m, s, a, r), p in slice_files.items() if a == axis and r == 0}
+    if chosen:
+        slices = {key: _first_slice(path) for key, path in chosen.items()}
+        caption = (
+            f"Fig. 3: one smoothed slice (line of sight {axis}), regions above the threshold "
+            f"that leaves phi = {filling_factor} of the cells above it."
+        )
+        made["fig3_contours"] = (
+            *save(contour_figure(slices, filling_factor), directory, "fig3_contours"),
+            caption,
+            list(chosen.values()),
+        )
+        key = next((k for k in (("high", "redshift"),) if k in slices), next(iter(slices)))
+        caption = (
+            f"Fig. 4: structure (red) and void (blue) paths along lines of one {key[1]}-space "
+            f"slice of model {pretty_model(key[0])} at phi = {filling_factor}."
+        )
+        made["fig4_paths"] = (
+            *save(path_example_figure(*slices[key], filling_factor), directory, "fig4_paths"),
+            caption,
+            [chosen[key]],
+        )
+    if path_rows:
+        caption = (
+            "Fig. 5: median over slices of the ratio of mean path lengths (line of sight / "
+            "transverse) against filling factor; bars: 68% of single slices; bands: the error "
+            "of the median (the larger of sqrt(n) and box-bootstrap errors). Only phi > 0.03 "
+            "(dotted line) is meaningful."
+        )
+        made["fig5_path_ratios"] = (
+            *save(path_ratio_figure(path_rows), directory, "fig5_path_ratios"),
+            caption,
+            [],
+        )
+    caption = "delta_phi = phi_L - phi_T per slice, real and redshift space, per model."
+    made["delta_phi"] = (*save(delta_phi_figure(results), directory, "delta_phi"), caption, [])
+    return made

@@ -1,0 +1,125 @@
+"""The `bullseye slices`, `multipoles` and `bias` commands on a small Zel'dovich snapshot."""
+
+import h5py
+import numpy as np
+import pytest
+
+from bullseye.cli import main
+from bullseye.fields.bias import write_tags
+from bullseye.fields.multipoles import COLUMNS, read_multipoles_csv
+from bullseye.fields.slices import read_slices
+from bullseye.sim.cosmology import Cosmology
+from bullseye.sim.pm import SimulationConfig, simulate
+from bullseye.snapshots.format import write_snapshot
+
+N, BOX = 64, 128.0
+
+
+@pytest.fixture(scope="module")
+def snapshot_path(tmp_path_factory):
+    """A small PM run of the paper's high model: 64^3 in 128 Mpc/h (2 Mpc/h cells)."""
+    snap = simulate(
+        Cosmology(), SimulationConfig(n_side=N, box_size=BOX, seed=5, a_start=0.05, steps=10)
+    )
+    path = tmp_path_factory.mktemp("snap") / "snap.h5"
+    write_snapshot(path, snap)
+    return path
+
+
+def _one_line_error(capsys, argv, match):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[0], err
+
+
+@pytest.mark.parametrize("space, axis", [("redshift", "z"), ("real", "x")])
+def test_slices_command_writes_the_contract_file(tmp_path, snapshot_path, space, axis, capsys):
+    out = tmp_path / "slices.h5"
+    argv = ["slices", str(snapshot_path), "--space", space, "--axis", axis, "--output", str(out)]
+    assert main(argv) == 0
+    assert "r0 median" in capsys.readouterr().out
+    s = read_slices(out)
+    assert s.slices.shape == (N // 4, N, N) and s.slices.dtype == np.float32
+    assert (s.space, s.line_of_sight_axis) == (space, axis)
+    assert (s.plane_axis, s.line_of_sight_array_axis) == {"z": ("x", 1), "x": ("z", 0)}[axis]
+    with h5py.File(out) as f:
+        assert f["correlation_length"].attrs["units"] == "Mpc/h"
+        assert f.attrs["source"] == str(snapshot_path)
+    # r0 of a few 2 Mpc/h cells, as the paper finds
+    assert np.all((s.correlation_length > 2.0) & (s.correlation_length < 20.0))
+
+
+def test_biased_slices_from_threshold_and_from_tag_file_agree(tmp_path, snapshot_path):
+    from bullseye.fields.bias import tag_particles
+    from bullseye.snapshots.format import read_snapshot
+
+    snap = read_snapshot(snapshot_path)
+    write_tags(tmp_path / "tags.h5", snap.id[::-1], tag_particles(snap)[::-1])
+    common = ["slices", str(snapshot_path), "--space", "redshift", "--axis", "y", "--stride", "8"]
+    assert main([*common, "--biased", "--output", str(tmp_path / "a.h5")]) == 0
+    assert main([*common, "--tags", str(tmp_path / "tags.h5"), "-o", str(tmp_path / "b.h5")]) == 0
+    a, b = read_slices(tmp_path / "a.h5"), read_slices(tmp_path / "b.h5")
+    assert a.biased and b.biased and a.n_slices == N // 8
+    np.testing.assert_array_equal(a.slices, b.slices)
+
+
+def test_multipoles_command_writes_columns_and_prints_beta(tmp_path, snapshot_path, capsys):
+    out = tmp_path / "poles.csv"
+    argv = ["multipoles", str(snapshot_path), "--space", "redshift", "--axis", "z", "-o", str(out)]
+    assert main([*argv, "--k-max", "0.2,0.3"]) == 0
+    text = capsys.readouterr().out
+    assert "beta(P2/P0)" in text and "beta(fit)" in text and "0.300" in text
+    table = read_multipoles_csv(out)
+    assert tuple(table) == COLUMNS and len(table["k"]) == N // 2
+    k_f = 2 * np.pi / BOX
+    np.testing.assert_allclose(table["k"] / k_f, np.arange(1, N // 2 + 1), atol=0.3)
+    assert "(Mpc/h)^3" in out.read_text() and np.all(table["p0"][:4] > 0)
+
+
+def test_bias_command_prints_fraction_nu_and_both_b(snapshot_path, tmp_path, capsys):
+    assert main(["bias", str(snapshot_path), "--write-tags", str(tmp_path / "t.h5")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    fraction = float(lines[0].split()[2])
+    assert 0.14 < fraction < 0.18
+    assert lines[1] == "nu 1.0000"
+    b = [float(line.split()[-1]) for line in lines[2:4]]
+    assert all(1.2 < v < 3.5 for v in b)
+    assert main(["bias", str(snapshot_path), "--tags", str(tmp_path / "t.h5")]) == 0
+    again = capsys.readouterr().out.splitlines()
+    assert again[0] == lines[0] and again[2:] == lines[2:] and "tag file" in again[1]
+    assert main(["bias", str(snapshot_path), "--target-bias", "2.0"]) == 0
+    out = capsys.readouterr().out
+    assert "b (sigma8 ratio) 2.0" in out or "b (sigma8 ratio) 1.99" in out
+
+
+def test_errors_are_one_line_exit_2_and_write_nothing(tmp_path, snapshot_path, capsys):
+    out = tmp_path / "x.h5"
+    base = ["--space", "real", "--axis", "z", "--output", str(out)]
+    _one_line_error(capsys, ["slices", str(tmp_path / "missing.h5"), *base], "no such file")
+    bad = tmp_path / "bad.h5"
+    with h5py.File(snapshot_path) as src, h5py.File(bad, "w") as dst:
+        for key, value in src.attrs.items():
+            dst.attrs[key] = value
+        position = src["particles/position"][...]
+        position[3, 1] = np.nan
+        dst["particles/position"] = position
+        dst["particles/velocity"] = src["particles/velocity"][...]
+        dst["particles/id"] = src["particles/id"][...]
+    _one_line_error(capsys, ["slices", str(bad), *base], "NaN")
+    _one_line_error(capsys, ["multipoles", str(bad), *base], "NaN")
+    _one_line_error(capsys, ["bias", str(bad)], "NaN")
+    with h5py.File(bad, "a") as f:
+        del f["particles/velocity"]
+    _one_line_error(capsys, ["slices", str(bad), *base], "missing dataset")
+    _one_line_error(capsys, ["slices", str(snapshot_path), *base, "--stride", "0"], "stride")
+    _one_line_error(
+        capsys, ["slices", str(snapshot_path), *base, "--cell-size", "3.5"], "does not divide"
+    )
+    _one_line_error(capsys, ["multipoles", str(snapshot_path), *base, "--k-max", "a"], "--k-max")
+    _one_line_error(
+        capsys,
+        ["slices", str(snapshot_path), "--space", "real", "--axis", "z", "-o", "/nonexistent/x"],
+        "does not exist",
+    )
+    assert not out.exists()
+    assert list(tmp_path.glob(".*tmp")) == []

@@ -1,0 +1,190 @@
+import numpy as np
+import pytest
+
+from bullseye import BullseyeError
+from bullseye.fields.bias import (
+    bias_from_meshes,
+    find_nu_for_bias,
+    measure_bias,
+    read_tags,
+    sigma8_of_mesh,
+    tag_particles,
+    tagging_field,
+    write_tags,
+)
+from bullseye.fields.mesh import density_contrast
+from bullseye.sim.cosmology import Cosmology, tophat_window
+from bullseye.sim.ic import linear_field, lpt_displacements
+from bullseye.sim.snapshot import Snapshot
+
+
+def _snapshot(delta_linear, box, displacement_scale=0.0, order=None):
+    """Particles on the Lagrangian lattice moved by Zel'dovich displacements of
+    ``delta_linear`` times ``displacement_scale`` (Mpc/h), ids in lattice order
+    (or permuted by ``order``)."""
+    n = delta_linear.shape[0]
+    q = (np.indices((n, n, n)).reshape(3, -1).T + 0.5) * (box / n)
+    ids = np.arange(n**3, dtype=np.uint64)
+    if displacement_scale:
+        psi1, _ = lpt_displacements(delta_linear, box, lpt_order=1)
+        q = q + displacement_scale * psi1
+    if order is not None:
+        q, ids = q[order], ids[order]
+    position = np.mod(q, box).astype(np.float32)
+    return Snapshot(
+        box_size=box,
+        scale_factor=1.0,
+        omega_m=1.0,
+        omega_lambda=0.0,
+        h=2 / 3,
+        position=position,
+        velocity=np.zeros_like(position),
+        id=ids,
+        delta_linear=delta_linear.astype(np.float32),
+        attrs={"n_side": n},
+    )
+
+
+def test_tagged_fraction_for_nu_1_on_a_gaussian_field():
+    field = np.random.default_rng(13).normal(size=(64, 64, 64))
+    tags = tag_particles(_snapshot(field, 100.0), nu=1.0)
+    # P(x > 1 sigma) = 0.158655 for a Gaussian; binomial error with 64^3 cells is 7e-4
+    assert tags.mean() == pytest.approx(0.158655, abs=4 * 7.2e-4)
+
+
+def test_tags_follow_particle_ids_not_storage_order():
+    field = np.random.default_rng(14).normal(size=(8, 8, 8))
+    order = np.random.default_rng(15).permutation(512)
+    snap = _snapshot(field, 16.0, order=order)
+    tags = tag_particles(snap, nu=0.5)
+    expected = field.ravel()[snap.id.astype(np.int64)] > field.mean() + 0.5 * field.std()
+    np.testing.assert_array_equal(tags, expected)
+
+
+def test_ids_counted_from_one_use_the_recorded_offset():
+    field = np.random.default_rng(16).normal(size=(8, 8, 8))
+    plain = _snapshot(field, 16.0)
+    shifted = _snapshot(field, 16.0)
+    shifted.id = shifted.id + np.uint64(1)  # Gadget-style ids 1..n^3
+    with pytest.raises(BullseyeError, match="outside the 8\\^3 Lagrangian grid"):
+        tag_particles(shifted)
+    shifted.attrs["lagrangian_id_offset"] = 1
+    np.testing.assert_array_equal(tag_particles(shifted), tag_particles(plain))
+
+
+def test_smoothed_tagging_field_is_the_gaussian_convolution():
+    field = np.random.default_rng(16).normal(size=(64, 64, 64))
+    snap = _snapshot(field, 128.0)
+    smooth = tagging_field(snap, smoothing_radius=2.0)
+    # a Gaussian filter keeps the mean; white noise of unit variance per cell keeps
+    # the variance (1/N) sum_k exp(-k^2 R^2) over the grid's modes k != 0 (the
+    # continuum value cell^3 / (8 pi^1.5 R^3) = 0.0224 is 4% off at R = 1 cell)
+    assert smooth.mean() == pytest.approx(snap.delta_linear.astype(float).mean(), abs=1e-12)
+    k = 2 * np.pi * np.fft.fftfreq(64, 2.0)
+    k2 = k[:, None, None] ** 2 + k[None, :, None] ** 2 + k[None, None, :] ** 2
+    expected = (np.exp(-k2 * 4.0).sum() - 1) / 64**3
+    # a variance measured from ~64^3 * 0.0224 = 5900 independent volumes scatters
+    # by sqrt(2 / 5900) = 1.8%: allow 3 of those
+    assert smooth.var() == pytest.approx(expected, rel=0.055)
+    tags = tag_particles(snap, nu=1.0, smoothing_radius=2.0)
+    np.testing.assert_array_equal(tags, (smooth > smooth.mean() + smooth.std()).ravel())
+
+
+def test_bias_of_a_known_multiple_is_that_multiple():
+    delta = linear_field(32, 200.0, Cosmology(), seed=1)
+    b_sigma8, b_power = bias_from_meshes(delta, 1.8 * delta, 200.0, window=None)
+    assert b_sigma8 == pytest.approx(1.8, rel=1e-12)
+    assert b_power == pytest.approx(1.8, rel=1e-12)
+
+
+def test_bias_of_a_clustered_subset_among_a_uniform_lattice():
+    # Population A: an undisplaced lattice (uniform, no noise at all on the mesh).
+    # Population B (tagged): a lattice moved by small displacements. CIC is
+    # linear, so delta_all = delta_B * N_B / (N_A + N_B): b = (N_A + N_B) / N_B = 2.
+    n, box = 16, 64.0
+    field = linear_field(n, box, Cosmology(), seed=2)
+    clustered = _snapshot(field, box, displacement_scale=0.3)
+    uniform = _snapshot(field, box)
+    both = Snapshot(
+        box_size=box,
+        scale_factor=1.0,
+        omega_m=1.0,
+        omega_lambda=0.0,
+        h=2 / 3,
+        position=np.vstack([uniform.position, clustered.position]),
+        velocity=np.zeros((2 * n**3, 3), dtype=np.float32),
+        id=np.arange(2 * n**3, dtype=np.uint64),
+        attrs={"n_side": n},
+    )
+    tags = np.arange(2 * n**3) >= n**3
+    result = measure_bias(both, tags, subtract_shot_noise=False, k_max=0.3)
+    # float32 positions: the "uniform" lattice is exact to ~1e-7 of a cell
+    assert result["b_sigma8"] == pytest.approx(2.0, rel=1e-5)
+    assert result["b_power"] == pytest.approx(2.0, rel=1e-5)
+    assert result["tagged_fraction"] == 0.5
+
+
+def test_sigma8_of_a_linear_field_is_its_spectrum_on_the_grid():
+    cosmology = Cosmology(sigma8=0.93)
+    n, box = 64, 256.0
+    delta = linear_field(n, box, cosmology, seed=3)
+    # expectation: the discrete sum (1/V) sum_k P(k) W(8k)^2 over the grid's modes
+    # (Nyquist planes excluded, as linear_field drops them)
+    k1 = 2 * np.pi * np.fft.fftfreq(n, box / n)
+    kk = np.sqrt(k1[:, None, None] ** 2 + k1[None, :, None] ** 2 + k1[None, None, :] ** 2)
+    nyq = np.abs(np.fft.fftfreq(n) * n) == n // 2
+    keep = ~(nyq[:, None, None] | nyq[None, :, None] | nyq[None, None, :])
+    keep[0, 0, 0] = False
+    expected = np.sqrt(
+        np.sum(cosmology.linear_power(kk[keep]) * tophat_window(8 * kk[keep]) ** 2) / box**3
+    )
+    # sample variance of sigma8^2 from ~4000 modes dominating it: about 2%
+    assert sigma8_of_mesh(delta, box, window=None) == pytest.approx(expected, rel=0.04)
+    # and the grid misses the modes above its Nyquist frequency: below 0.93
+    assert expected < 0.93
+
+
+def test_zeldovich_peaks_are_biased_and_find_nu_inverts_measure_bias():
+    n, box = 32, 128.0
+    field = linear_field(n, box, Cosmology(), seed=4)
+    snap = _snapshot(field, box, displacement_scale=1.0)
+    tags = tag_particles(snap, nu=1.0)
+    result = measure_bias(snap, tags, nu=1.0)
+    assert result["nu"] == 1.0 and 0.14 < result["tagged_fraction"] < 0.18
+    # linear Lagrangian bias of > 1 sigma peaks is well above 1 (about 2 here)
+    assert 1.3 < result["b_sigma8"] < 3.0 and 1.3 < result["b_power"] < 3.0
+    nu = find_nu_for_bias(snap, result["b_sigma8"])
+    # b(nu) is a step function on a finite lattice: nu comes back to the root's tolerance
+    assert nu == pytest.approx(1.0, abs=0.02)
+    with pytest.raises(BullseyeError, match="outside the range"):
+        find_nu_for_bias(snap, 50.0)
+
+
+def test_no_initial_conditions_is_a_user_error():
+    snap = _snapshot(np.zeros((4, 4, 4)), 8.0)
+    snap.delta_linear = None
+    with pytest.raises(BullseyeError, match="tags from a file"):
+        tag_particles(snap)
+
+
+def test_tag_file_round_trip_by_id(tmp_path):
+    ids = np.random.default_rng(17).permutation(1000).astype(np.uint64)
+    tags = np.random.default_rng(18).random(1000) < 0.3
+    write_tags(tmp_path / "t.h5", ids, tags)
+    query = np.arange(1000, dtype=np.uint64)[::-1]
+    got = read_tags(tmp_path / "t.h5", query)
+    lookup = dict(zip(ids.tolist(), tags.tolist(), strict=True))
+    np.testing.assert_array_equal(got, [lookup[i] for i in query.tolist()])
+    with pytest.raises(BullseyeError, match="have no tag"):
+        read_tags(tmp_path / "t.h5", np.array([5000], dtype=np.uint64))
+    write_tags(tmp_path / "dup.h5", np.array([1, 1], dtype=np.uint64), np.array([True, False]))
+    with pytest.raises(BullseyeError, match="more than once"):
+        read_tags(tmp_path / "dup.h5", np.array([1], dtype=np.uint64))
+    with pytest.raises(BullseyeError, match="no such file"):
+        read_tags(tmp_path / "none.h5", query)
+
+
+def test_density_contrast_mean_is_zero_for_tagged_mesh():
+    # guards the normalisation measure_bias relies on
+    position = np.random.default_rng(19).uniform(0, 10.0, size=(5000, 3))
+    assert density_contrast(position, 10.0, 8).mean() == pytest.approx(0.0, abs=1e-12)

@@ -1,0 +1,124 @@
+"""Per-slice tables of path lengths and spanning filling factors, against the
+single-slice functions and brute-force definitions."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from bullseye import (
+    BullseyeError,
+    ensemble_median,
+    measure_slices,
+    path_length_curve,
+    path_length_ratios,
+    spanning_difference,
+    spanning_filling_factor,
+    wilcoxon_rank_sum,
+)
+from bullseye.stats.measure import COLUMNS
+
+
+def smooth_slices(n_slices, shape, sigma, seed):
+    rng = np.random.default_rng(seed)
+    return np.stack(
+        [
+            ndimage.gaussian_filter(rng.standard_normal(shape), sigma, mode="wrap")
+            for _ in range(n_slices)
+        ]
+    ).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def slices():
+    return smooth_slices(5, (48, 40), 2.0, seed=0)
+
+
+@pytest.mark.parametrize("line_of_sight", [0, 1])
+def test_measure_slices_matches_the_single_slice_functions(slices, line_of_sight):
+    phi = np.array([0.3, 0.05, 0.5])
+    table = measure_slices(slices, line_of_sight, phi, stride=3, threads=1)
+    assert tuple(table) == COLUMNS
+    assert all(len(table[name]) == len(slices) * phi.size for name in COLUMNS)
+    transverse = 1 - line_of_sight
+    for s, field in enumerate(slices):
+        rows = slice(s * phi.size, (s + 1) * phi.size)
+        assert (table["slice"][rows] == s).all()
+        np.testing.assert_array_equal(table["filling_factor"][rows], phi)
+        for kind in ("void", "structure"):
+            for direction, axis in (("los", line_of_sight), ("transverse", transverse)):
+                means, counts = path_length_curve(field, phi, axis, kind, stride=3)
+                np.testing.assert_array_equal(table[f"{kind}_mean_{direction}_cells"][rows], means)
+                np.testing.assert_array_equal(table[f"{kind}_count_{direction}"][rows], counts)
+        for direction, axis in (("los", line_of_sight), ("transverse", transverse)):
+            expected = spanning_filling_factor(field, axis)
+            assert (table[f"spanning_phi_{direction}"][rows] == expected).all()
+
+
+def test_measure_slices_does_not_depend_on_threads(slices):
+    phi = np.linspace(0.01, 0.5, 11)
+    one = measure_slices(slices, 0, phi, threads=1)
+    for threads in (2, 3):
+        other = measure_slices(slices, 0, phi, threads=threads, periodic=False)
+        for name in COLUMNS:
+            np.testing.assert_array_equal(one[name], other[name])
+    periodic = measure_slices(slices, 0, phi, periodic=True, threads=2)
+    expected = [spanning_filling_factor(f, 0, periodic=True) for f in slices]
+    np.testing.assert_array_equal(periodic["spanning_phi_los"][:: phi.size], expected)
+
+
+def test_measure_slices_bad_input(slices):
+    with pytest.raises(BullseyeError):
+        measure_slices(slices[0], 0, [0.1])
+    with pytest.raises(BullseyeError):
+        measure_slices(slices, 2, [0.1])
+    with pytest.raises(BullseyeError):
+        measure_slices(slices, 0, [0.0, 0.1])
+    with pytest.raises(BullseyeError):
+        measure_slices(slices, 0, [0.1], stride=0)
+    bad = slices.copy()
+    bad[1, 2, 3] = np.nan
+    with pytest.raises(BullseyeError):
+        measure_slices(bad, 0, [0.1])
+
+
+def test_ratios_leave_out_slices_without_paths():
+    table = {
+        "slice": np.repeat([0, 1, 2], 2),
+        "filling_factor": np.tile([0.1, 0.2], 3),
+        "structure_mean_los_cells": np.array([2.0, 4.0, np.nan, 3.0, 1.0, 1.0]),
+        "structure_mean_transverse_cells": np.array([1.0, 2.0, 5.0, np.nan, 2.0, 4.0]),
+        "spanning_phi_los": np.array([0.5, 0.5, 0.4, 0.4, 0.45, 0.45]),
+        "spanning_phi_transverse": np.array([0.4, 0.4, 0.5, 0.5, 0.45, 0.45]),
+    }
+    phi, ratios, left_out = path_length_ratios(table, "structure")
+    np.testing.assert_array_equal(phi, [0.1, 0.2])
+    np.testing.assert_array_equal(ratios, [[2.0, 2.0], [np.nan, np.nan], [0.5, 0.25]])
+    np.testing.assert_array_equal(left_out, [1, 1])
+    median, lo, hi, error = ensemble_median(ratios)
+    np.testing.assert_array_equal(median, [1.25, 1.125])
+    np.testing.assert_allclose(spanning_difference(table), [0.1, -0.1, 0.0], atol=1e-15)
+
+
+def test_isotropic_ensemble_ratio_is_one_and_anisotropy_is_seen():
+    phi = np.array([0.1, 0.3])
+    iso = measure_slices(smooth_slices(12, (64, 64), 2.0, seed=8), 0, phi, stride=2)
+    _, ratios, left_out = path_length_ratios(iso, "void")
+    assert left_out.tolist() == [0, 0]
+    median, lo, hi, error = ensemble_median(ratios)
+    # Ratio 1 within 4 errors of the median (error from the spread of single slices,
+    # inflated by sqrt(pi/2) for the median of a near-Gaussian sample).
+    assert np.all(np.abs(median - 1) < 4 * error * math.sqrt(math.pi / 2))
+    delta = spanning_difference(iso)
+    assert abs(delta.mean()) < 4 * delta.std(ddof=1) / math.sqrt(delta.size)
+    rng = np.random.default_rng(9)
+    stretched = np.stack(
+        [
+            ndimage.gaussian_filter(rng.standard_normal((64, 64)), (4.0, 2.0), mode="wrap")
+            for _ in range(6)
+        ]
+    )
+    _, ratios, _ = path_length_ratios(measure_slices(stretched, 0, phi, stride=2), "void")
+    assert wilcoxon_rank_sum(ratios[:, 0], np.ones(6)) < 0.01
+    assert np.all(ratios > 1.3)

@@ -1,0 +1,94 @@
+import numpy as np
+import pytest
+from test_tables import stats, synthetic_results  # noqa: F401 (fixture)
+
+from bullseye.fields.slices import SliceSet, smooth, write_slices
+from bullseye.study import figures, tables
+
+
+def random_slices(n=32, n_slices=2, seed=0, los=0):
+    rng = np.random.default_rng(seed)
+    fields = np.array([smooth(rng.normal(size=(n, n)), 2.0) for _ in range(n_slices)])
+    return SliceSet(
+        slices=fields.astype(np.float32),
+        correlation_length=np.full(n_slices, 4.0),
+        smoothing_length=np.full(n_slices, 2.0),
+        plane_index=np.arange(n_slices) * 4,
+        space="redshift",
+        line_of_sight_axis="x",
+        plane_axis="z",
+        line_of_sight_array_axis=los,
+        cell_size=1.3333,
+    )
+
+
+def inputs(tmp_path):
+    slice_files, point_files = {}, {}
+    rng = np.random.default_rng(3)
+    for i, model in enumerate(("high", "high_biased", "low")):
+        for j, space in enumerate(("real", "redshift")):
+            path = tmp_path / f"{model}_{space}.h5"
+            write_slices(path, random_slices(seed=10 * i + j))
+            slice_files[model, space, "x", 0] = str(path)
+        path = tmp_path / f"points_{model}.npz"
+        np.savez(
+            path,
+            position=rng.uniform(0, 42.667, (60, 2)).astype(np.float32),
+            box_size=42.667,
+            cell_size=1.3333,
+            line_of_sight="x",
+        )
+        point_files[model] = str(path)
+    return slice_files, point_files
+
+
+@pytest.mark.usefixtures("stats")
+def test_every_figure_is_written_as_png_and_pdf(tmp_path):
+    results = synthetic_results()
+    slice_files, point_files = inputs(tmp_path)
+    made = figures.make_figures(
+        tmp_path / "figures", results, tables.path_ratio_medians(results), slice_files, point_files
+    )
+    assert set(made) == {
+        "fig2_point_maps",
+        "fig3_contours",
+        "fig4_paths",
+        "fig5_path_ratios",
+        "delta_phi",
+    }
+    for png, pdf, caption, _sources in made.values():
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and pdf.read_bytes()[:5] == b"%PDF-"
+        assert caption
+    # Reproducible bytes: no creation date in the PDF.
+    again = figures.make_figures(
+        tmp_path / "again", results, tables.path_ratio_medians(results), slice_files, point_files
+    )
+    assert made["fig5_path_ratios"][1].read_bytes() == again["fig5_path_ratios"][1].read_bytes()
+
+
+@pytest.mark.usefixtures("stats")
+def test_axes_are_labelled_with_units():
+    results = synthetic_results()
+    fig = figures.path_ratio_figure(tables.path_ratio_medians(results))
+    for ax in fig.axes:
+        assert "dimensionless" in ax.get_ylabel()
+    assert "filling factor" in fig.axes[2].get_xlabel()
+    fig = figures.contour_figure({("high", "real"): (random_slices().slices[0], 1, 1.3333)})
+    assert "Mpc/h" in fig.axes[0].get_xlabel() and "Mpc/h" in fig.axes[0].get_ylabel()
+
+
+@pytest.mark.parametrize("los", [0, 1])
+def test_line_of_sight_is_drawn_vertically_as_in_the_paper(los):
+    s = np.zeros((8, 8))
+    s[:, 2] = 1.0  # a wall normal to array axis 1
+    image = figures._los_vertical(s, los)
+    # Along the image's y axis (rows, i.e. down a column) lies array axis `los`.
+    assert (image[:, 0] == (s[:, 0] if los == 0 else s[0])).all()
+
+
+def test_runs_cover_a_periodic_line_exactly_once():
+    line = np.array([0.0, 2, 2, 0, 0, 3, 0, 0.0])
+    runs = figures._runs(line, 1.0)
+    assert sum(stop - start for start, stop, _ in runs) == len(line)
+    assert [(a, b, up) for a, b, up in runs if up] == [(1, 3, True), (5, 6, True)]
+    assert figures._runs(np.zeros(5), 1.0) == [(0, 5, False)]

@@ -1,0 +1,145 @@
+import math
+import re
+import shutil
+import subprocess
+
+import pytest
+from test_figures import inputs
+from test_tables import stats, synthetic_results  # noqa: F401 (fixture)
+
+from bullseye.study import config as cfg
+from bullseye.study import figures, report, tables
+
+
+def collected(tmp_path):
+    results = synthetic_results()
+    specs = {
+        "wilcoxon": (tables.WILCOXON_COLUMNS, tables.paper_tests(results, 0.1), "Tests"),
+        "path_ratio_medians": (
+            tables.PATH_RATIO_COLUMNS,
+            tables.path_ratio_medians(results),
+            "Medians",
+        ),
+        "percolation": (tables.PERCOLATION_COLUMNS, tables.percolation(results), "Percolation"),
+    }
+    slice_files, point_files = inputs(tmp_path)
+    made = figures.make_figures(
+        tmp_path / "figures", results, specs["path_ratio_medians"][1], slice_files, point_files
+    )
+    return {"results": results, "tables": specs, "figures": made, "outputs": {}}
+
+
+MANIFEST = {
+    "config_hash": "0123456789abcdef" * 4,
+    "executor": "this process",
+    "cpu_count": 2,
+    "stages": {"simulate": {"seconds": 1.5, "tasks": 2, "ran": 2}},
+    "wall_seconds": 3.0,
+    "peak_rss_mib": {"this_process": 200.0, "largest_child": 0.0, "largest_task_process": 180.0},
+    "started": "2026-01-01T00:00:00+00:00",
+    "finished": "2026-01-01T00:00:03+00:00",
+    "versions": {"bullseye": "0.1.0"},
+}
+
+
+def test_rank_test_floor_and_realizations_needed():
+    assert report.rank_test_floor(3) == pytest.approx(0.05)  # 1/C(6,3), SCIENCE.md sec. 6
+    assert report.rank_test_floor(7) == pytest.approx(1 / 3432)  # about 3e-4
+    assert report.boxes_needed(1e-3) == 7 and report.boxes_needed(0.05) == 4
+    assert report.rank_test_floor(report.boxes_needed(1e-7)) < 1e-7
+    assert report.rank_test_floor(report.boxes_needed(1e-7) - 1) >= 1e-7
+
+
+def test_agreement_sentences():
+    row = {
+        "table": 1,
+        "statistic": "wilcoxon",
+        "comparison": "High vs Low",
+        "p_value": 1e-9,
+        "p_value_paper": 1e-7,
+        "p_value_paper_is_upper_bound": True,
+    }
+    assert report.agreement(row)[0] == "agree"
+    assert report.agreement({**row, "p_value": 0.3})[0] == "disagree"
+    # The paper's 0.1118 is "no significant difference"; 0.9995 a difference the other way.
+    assert (
+        report.agreement(
+            {**row, "p_value": 0.4, "p_value_paper": 0.1118, "p_value_paper_is_upper_bound": False}
+        )[0]
+        == "agree"
+    )
+    assert (
+        report.agreement(
+            {**row, "p_value": 0.01, "p_value_paper": 0.9995, "p_value_paper_is_upper_bound": False}
+        )[0]
+        == "disagree"
+    )
+    assert report.agreement({**row, "p_value": math.nan})[0] == "neutral"
+
+
+def chromium():
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.skip("Debian's chromium is not installed (.ci/run installs it)")
+    return exe
+
+
+@pytest.mark.usefixtures("stats")
+def test_report_renders_in_headless_chromium(tmp_path):
+    config = cfg.preset("tiny")
+    data = collected(tmp_path)
+    path = report.write_report(tmp_path / "report.html", config, MANIFEST, data)
+    text = path.read_text()
+    assert 'src="http' not in text and "<link" not in text  # self-contained
+    assert text.count("data:image/png;base64,") == 5
+    assert "1/C(2m, m)" in text and "0.05" in text
+    exe = chromium()
+    flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'profile'}",
+    ]
+    dom = subprocess.run(
+        [exe, *flags, "--dump-dom", path.as_uri()], capture_output=True, text=True, timeout=120
+    ).stdout
+    # The page's own script counts figures that decoded (naturalWidth > 0) after load.
+    assert 'data-figures-rendered="5/5"' in dom, dom[:500]
+    assert dom.count("<table") >= 5 and "Tests between ensembles" in dom
+    assert len(re.findall(r"<li class=\"agree\">", dom)) >= 3
+    shot = tmp_path / "shot.png"
+    subprocess.run(
+        [exe, *flags, f"--screenshot={shot}", "--window-size=1200,2000", path.as_uri()],
+        capture_output=True,
+        timeout=120,
+    )
+    assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.usefixtures("stats")
+def test_summary_counts_and_direction_sentences_are_computed(tmp_path):
+    data = collected(tmp_path)
+    text = report.render(cfg.preset("tiny"), MANIFEST, data)
+    agree = text.count("<li class='agree'>")
+    disagree = text.count("<li class='disagree'>")
+    assert agree + disagree > 0
+    assert f"<b>{agree} of {agree + disagree}</b>" in text
+    # Changing the numbers changes the verdict: a redshift-space void ratio of exactly 1 at
+    # the lowest meaningful filling factor no longer shows the paper's longer voids.
+    rows = data["tables"]["path_ratio_medians"][1]
+    low = min(r["phi"] for r in rows if r["phi"] > 0.03)
+    flat = [
+        {**r, "median": 1.0}
+        if (r["space"], r["kind"], r["phi"]) == ("redshift", "void", low)
+        else r
+        for r in rows
+    ]
+    sentences = report._direction_sentences(flat, 0.1)
+    redshift = [(css, s) for css, s in sentences if "redshift space" in s]
+    assert redshift and all(css == "disagree" for css, _ in redshift)
+    assert all(f"phi = {low:g}" in s and "0.0 errors" in s for _, s in redshift)

@@ -1,0 +1,150 @@
+import math
+
+import numpy as np
+import pytest
+
+from bullseye.study import tables
+
+COLUMNS = (
+    "void_mean_los_cells",
+    "void_mean_transverse_cells",
+    "structure_mean_los_cells",
+    "structure_mean_transverse_cells",
+    "spanning_phi_los",
+    "spanning_phi_transverse",
+)
+
+
+@pytest.fixture
+def stats():
+    import bullseye.stats.ensemble
+
+    return bullseye.stats.ensemble
+
+
+#: Synthetic truth: void ratio and delta_phi per (model, space), in the paper's directions.
+VOID_RATIO = {
+    ("high", "redshift"): 1.35,
+    ("high_biased", "redshift"): 1.33,
+    ("low", "redshift"): 1.12,
+}
+DELTA_PHI = {
+    ("high", "redshift"): 0.08,
+    ("high_biased", "redshift"): 0.03,
+    ("low", "redshift"): 0.05,
+}
+
+
+def synthetic_results(realizations=2, n_slices=12, phis=(0.05, 0.1, 0.15), seed=1):
+    """A per-slice table as collect_outputs builds it, with known medians."""
+    rng = np.random.default_rng(seed)
+    rows = {
+        k: []
+        for k in ("model", "space", "realization", "axis", "slice", "filling_factor", *COLUMNS)
+    }
+    for model in ("high", "high_biased", "low"):
+        for space in ("real", "redshift"):
+            for r in range(realizations):
+                for axis in "xyz":
+                    for s in range(n_slices):
+                        dphi = DELTA_PHI.get((model, space), 0.0) + 0.01 * rng.normal()
+                        ratio0 = VOID_RATIO.get((model, space), 1.0)
+                        for phi in phis:
+                            ratio = ratio0 + 0.05 * rng.normal()
+                            for k, v in zip(rows, (model, space, r, axis, s, phi), strict=False):
+                                rows[k].append(v)
+                            rows["void_mean_transverse_cells"].append(10.0)
+                            rows["void_mean_los_cells"].append(10.0 * ratio)
+                            rows["structure_mean_transverse_cells"].append(4.0)
+                            rows["structure_mean_los_cells"].append(
+                                np.nan if s == 0 else 4.0 * (1 + 0.05 * rng.normal())
+                            )
+                            rows["spanning_phi_transverse"].append(0.45)
+                            rows["spanning_phi_los"].append(0.45 + dphi)
+    results = {k: np.array(v) for k, v in rows.items()}
+    results["void_ratio"] = results["void_mean_los_cells"] / results["void_mean_transverse_cells"]
+    results["structure_ratio"] = (
+        results["structure_mean_los_cells"] / results["structure_mean_transverse_cells"]
+    )
+    results["delta_phi"] = results["spanning_phi_los"] - results["spanning_phi_transverse"]
+    return results
+
+
+def test_wilcoxon_rows_cover_the_paper_and_follow_the_contract(stats):
+    results = synthetic_results()
+    rows = tables.paper_tests(results, 0.1)
+    assert all(tuple(r) == tables.WILCOXON_COLUMNS for r in rows)
+    by = {
+        (r["table"], r["statistic"], r["model_a"], r["space_a"], r["model_b"], r["space_b"]): r
+        for r in rows
+    }
+    # Every published P value has its row.
+    assert set(tables.PAPER_P_VALUES) <= set(by)
+    t1 = by[1, "wilcoxon", "high", "redshift", "low", "redshift"]
+    assert t1["phi"] == 0.1 and t1["n_a"] == t1["n_b"] == 72
+    assert t1["p_value"] < 1e-10 and t1["p_value_paper_is_upper_bound"] is True
+    assert t1["p_value_paper"] == 1e-7
+    # The paper's value that is a number, not a bound.
+    t1b = by[1, "wilcoxon", "high", "redshift", "high_biased", "redshift"]
+    assert t1b["p_value_paper"] == 0.1118 and t1b["p_value_paper_is_upper_bound"] is False
+    # Paired test where the samples share particles, none where they do not.
+    assert (1, "signed_rank", "high", "redshift", "high_biased", "redshift") in by
+    assert not any(k[1] == "signed_rank" and "low" in (k[2], k[4]) and k[0] != 2 for k in by)
+    signed = by[1, "signed_rank", "high", "redshift", "high_biased", "redshift"]
+    assert signed["p_value_paper"] is None and signed["n_a"] == signed["n_b"] == 72
+    # Table 2 on delta_phi: one value per slice, redshift above real for every model.
+    t2 = by[2, "wilcoxon", "low", "redshift", "low", "real"]
+    assert t2["phi"] is None and t2["n_a"] == 72 and t2["p_value"] < 1e-10
+    # Table 3 in the synthetic truth's direction: biased below low, as the paper found.
+    assert by[3, "wilcoxon", "high_biased", "redshift", "low", "redshift"]["p_value"] > 0.99
+    # Correlation-aware P on 6 boxes per model: floor 1/C(12, 6).
+    assert t1["p_value_blocks"] >= 1 / math.comb(12, 6) - 1e-15
+    assert all(math.isnan(r["p_value_blocks"]) for r in rows if r["statistic"] == "ks")
+
+
+def test_medians_percolation_and_bias_tables(stats):
+    results = synthetic_results()
+    rows = tables.path_ratio_medians(results)
+    assert all(tuple(r) == tables.PATH_RATIO_COLUMNS for r in rows)
+    high = next(
+        r
+        for r in rows
+        if (r["space"], r["model"], r["kind"], r["phi"]) == ("redshift", "high", "void", 0.1)
+    )
+    # 72 slices with scatter 0.05: the median lies within ~4 errors of the truth.
+    assert high["n_slices"] == 72 and abs(high["median"] - 1.35) < 4 * high["median_error"]
+    assert high["lo68"] < high["median"] < high["hi68"]
+    structure = next(r for r in rows if r["kind"] == "structure")
+    assert structure["n_slices"] == 66  # slice 0 of each box has no structure path
+    perc = tables.percolation(results)
+    assert all(tuple(r) == tables.PERCOLATION_COLUMNS for r in perc)
+    p = next(r for r in perc if (r["space"], r["model"]) == ("redshift", "high"))
+    assert p["n_slices"] == 72 and abs(p["median_delta_phi"] - 0.08) < 0.005
+    assert abs(p["median_phi_l"] - p["median_phi_t"] - 0.08) < 0.005
+    bias = tables.bias_rows({0: {"tagged_fraction": 0.16, "b_sigma8": 1.7, "b_power": 1.75}}, 1.0)
+    assert bias == [
+        {
+            "realization": 0,
+            "nu": 1.0,
+            "tagged_fraction": 0.16,
+            "b_sigma8": 1.7,
+            "b_power": 1.75,
+            "b_paper": 1.8,
+        }
+    ]
+
+
+def test_writers_csv_markdown_latex(tmp_path, stats):
+    rows = tables.paper_tests(synthetic_results(), 0.1)
+    paths = tables.write_table(tmp_path, "wilcoxon", tables.WILCOXON_COLUMNS, rows, "Tests 100%")
+    assert [p.name for p in paths] == ["wilcoxon.csv", "wilcoxon.md", "wilcoxon.tex"]
+    back = tables.read_csv(tmp_path / "wilcoxon.csv")
+    assert tuple(back[0]) == tables.WILCOXON_COLUMNS and len(back) == len(rows)
+    assert float(back[0]["p_value"]) == rows[0]["p_value"]  # exact round trip
+    assert {r["p_value_paper_is_upper_bound"] for r in back} == {"true", "false", ""}
+    assert back[0]["phi"] == "0.1"
+    md = (tmp_path / "wilcoxon.md").read_text()
+    assert md.count("\n| ") == len(rows) + 1
+    tex = (tmp_path / "wilcoxon.tex").read_text()
+    assert r"p\_value" in tex and r"100\%" in tex and tex.count(r"\\") == len(rows) + 1
+    assert not list(tmp_path.glob(".*"))

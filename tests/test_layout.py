@@ -1,0 +1,65 @@
+"""The package layout shows the data flow: stage subpackages import only from
+earlier stages (and the shared private modules at the top), never forwards."""
+
+import ast
+from pathlib import Path
+
+import bullseye
+
+#: The stages in data-flow order; the shared ``bullseye._*`` modules come before all.
+STAGES = ("sim", "snapshots", "fields", "stats", "study", "cli")
+PACKAGE = Path(bullseye.__file__).parent
+
+
+def _imported_modules(path):
+    """Absolute ``bullseye...`` names a module imports (relative imports resolved)."""
+    module = ["bullseye", *path.relative_to(PACKAGE).with_suffix("").parts]
+    package = module[:-1] if module[-1] != "__init__" else module[:-1]
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package[: len(package) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            if target == "bullseye" or (node.level and not node.module):
+                yield from (f"{target}.{alias.name}" for alias in node.names)
+            else:
+                yield target
+        elif isinstance(node, ast.Import):
+            yield from (alias.name for alias in node.names)
+
+
+def _stage(name):
+    parts = name.split(".")
+    if parts[0] != "bullseye" or len(parts) < 2:
+        return None
+    return STAGES.index(parts[1]) if parts[1] in STAGES else -1
+
+
+def test_stages_import_only_backwards():
+    forward = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        own = _stage("bullseye." + ".".join(path.relative_to(PACKAGE).parts))
+        if own is None or own < 0:
+            continue  # the package root and the shared private modules
+        for target in _imported_modules(path):
+            stage = _stage(target)
+            if stage is not None and stage > own:
+                forward.append(f"{path.relative_to(PACKAGE)} imports {target}")
+    assert not forward, "\n".join(forward)
+
+
+def test_shared_private_modules_import_no_stage():
+    for path in PACKAGE.glob("_*.py"):
+        if path.name in ("__init__.py", "__main__.py"):
+            continue  # the public face re-exports every stage
+        stages = [
+            t for t in _imported_modules(path) if (_stage(t) if _stage(t) is not None else -1) >= 0
+        ]
+        assert not stages, f"{path.name} imports {stages}"
+
+
+def test_every_stage_is_a_package_of_the_flow():
+    found = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").exists()}
+    assert found == set(STAGES)
