@@ -188,3 +188,45 @@ def test_density_contrast_mean_is_zero_for_tagged_mesh():
     # guards the normalisation measure_bias relies on
     position = np.random.default_rng(19).uniform(0, 10.0, size=(5000, 3))
     assert density_contrast(position, 10.0, 8).mean() == pytest.approx(0.0, abs=1e-12)
+
+
+# --- the k_max of the power ratio (issue 11) ----------------------------------------
+
+
+def test_bias_k_max_is_0_1_or_the_lowest_shells_of_a_small_box():
+    from bullseye.fields.bias import bias_k_max
+
+    # the paper's box has hundreds of modes below 0.1 h/Mpc: the rule keeps 0.1
+    assert bias_k_max(341.333) == 0.1
+    # 64 Mpc/h (the tiny preset): 1.5 k_f = 3 pi / 64 h/Mpc
+    assert bias_k_max(64.0) == pytest.approx(1.5 * 2 * np.pi / 64.0, rel=1e-15)
+    assert bias_k_max(64.0) == pytest.approx(0.147262, abs=1e-6)
+    # up to 1.5 k_f holds the |k| = k_f and sqrt(2) k_f modes, not sqrt(3) k_f
+    k_f = 2 * np.pi / 40.0
+    assert k_f * np.sqrt(2) <= bias_k_max(40.0) < k_f * np.sqrt(3)
+    with pytest.raises(BullseyeError, match="box size"):
+        bias_k_max(0.0)
+
+
+def test_search_and_measurement_share_the_k_max_of_a_40_mpc_box(monkeypatch):
+    import bullseye.fields.bias as bias
+
+    n, box = 20, 40.0  # no mode below 0.1 h/Mpc: k_f = 0.157 h/Mpc
+    snap = _snapshot(linear_field(n, box, Cosmology(), seed=6), box, displacement_scale=1.0)
+    built = []
+    meter = bias._BiasMeter
+
+    class Recording(meter):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            built.append(self.k_max)
+
+    monkeypatch.setattr(bias, "_BiasMeter", Recording)
+    result = measure_bias(snap, tag_particles(snap, nu=1.0), nu=1.0)
+    assert result["k_max"] == bias.bias_k_max(box) and built == [result["k_max"]]
+    nu = find_nu_for_bias(snap, result["b_sigma8"])
+    assert nu == pytest.approx(1.0, abs=0.05)
+    assert built == [bias.bias_k_max(box)] * 2
+    # an explicit k_max reaches the search's meter too
+    find_nu_for_bias(snap, result["b_sigma8"], k_max=0.3)
+    assert built[-1] == 0.3

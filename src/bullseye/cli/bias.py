@@ -27,7 +27,11 @@ def register(subparsers):
         help="Gaussian smoothing of the tagging field, Mpc/h (default none)",
     )
     parser.add_argument(
-        "--k-max", type=float, default=0.1, help="upper end of the power ratio, h/Mpc (0.1)"
+        "--k-max",
+        type=float,
+        default=None,
+        help="upper end of the power ratio, h/Mpc, for the measurement and the --target-bias "
+        "search (default 0.1, or 1.5 k_f = 3 pi / L in a box under 94.2 Mpc/h)",
     )
     parser.add_argument("--cell-size", type=float, default=None, metavar="MPC_H")
     parser.add_argument(
@@ -55,7 +59,11 @@ def run(args):
         nu = args.nu
         if args.target_bias is not None:
             nu = find_nu_for_bias(
-                snapshot, args.target_bias, args.smoothing_radius, cell_size=args.cell_size
+                snapshot,
+                args.target_bias,
+                args.smoothing_radius,
+                cell_size=args.cell_size,
+                k_max=args.k_max,
             )
         tags = tag_particles(snapshot, nu, args.smoothing_radius)
     if not tags.any():
@@ -66,5 +74,5 @@ def run(args):
     print(f"tagged fraction {result['tagged_fraction']:.4f} ({result['n_tagged']} particles)")
     print(f"nu {'from tag file' if nu is None else f'{nu:.4f}'}")
     print(f"b (sigma8 ratio) {result['b_sigma8']:.4f}")
-    print(f"b (sqrt P ratio, k <= {args.k_max:g} h/Mpc) {result['b_power']:.4f}")
+    print(f"b (sqrt P ratio, k <= {result['k_max']:.4g} h/Mpc) {result['b_power']:.4f}")
     return 0

@@ -11,8 +11,9 @@ with id i*n^2 + j*n + k reads cell (i, j, k) of that grid.
 The bias is measured on the final real-space meshes: b = sigma8(tagged) /
 sigma8(all), sigma8 from the window-deconvolved power with the tagged set's
 Poisson noise removed, and b = sqrt(P_tagged / P_all) over the modes below a
-k_max (default 0.1 h/Mpc). The full particle set is not noise-subtracted: it
-started on a lattice, and its noise is far below Poisson at low k.
+k_max (default :func:`bias_k_max`: 0.1 h/Mpc, or the lowest shells of a small
+box). The full particle set is not noise-subtracted: it started on a lattice,
+and its noise is far below Poisson at low k.
 """
 
 import h5py
@@ -140,6 +141,33 @@ def _sigma8_from_modes(modes, box_size):
     return np.sqrt(max(variance, 0.0))
 
 
+def bias_k_max(box_size):
+    """The default upper end of the low-k power ratio b = sqrt(P_tagged / P_all), h/Mpc.
+
+    k_max = max(0.1 h/Mpc, 1.5 k_f), k_f = 2 pi / L the fundamental mode. 0.1
+    h/Mpc keeps the ratio on linear scales, where a Lagrangian bias is scale
+    independent. A box under 30 pi = 94.2 Mpc/h (the tiny preset's 64 Mpc/h)
+    has fewer modes below 0.1 h/Mpc than its lowest shell, and one under
+    2 pi / 0.1 = 62.8 Mpc/h none at all, so it takes that shell instead: the
+    modes up to 1.5 k_f, those of |k| = k_f and sqrt(2) k_f (18 modes, 9
+    independent). The one rule of ``bullseye bias`` and ``bullseye run``.
+
+    Parameters
+    ----------
+    box_size : float
+        Box side, Mpc/h.
+
+    Returns
+    -------
+    float
+        k_max in h/Mpc.
+    """
+    box = float(box_size)
+    if not box > 0:
+        raise BullseyeError(f"box size must be positive Mpc/h, got {box_size}")
+    return max(0.1, 1.5 * 2 * np.pi / box)
+
+
 def _low_k_power(modes, k_max):
     low = modes["k"] <= k_max
     if not low.any():
@@ -147,7 +175,7 @@ def _low_k_power(modes, k_max):
     return np.sum(modes["weight"][low] * modes["power"][low])
 
 
-def bias_from_meshes(delta_all, delta_tagged, box_size, n_tagged=None, k_max=0.1, window="cic"):
+def bias_from_meshes(delta_all, delta_tagged, box_size, n_tagged=None, k_max=None, window="cic"):
     """b = sigma8(tagged) / sigma8(all) and sqrt(P_tagged / P_all) below ``k_max``.
 
     Parameters
@@ -158,8 +186,9 @@ def bias_from_meshes(delta_all, delta_tagged, box_size, n_tagged=None, k_max=0.1
         Mpc/h.
     n_tagged : int, optional
         Tagged particles painted, to remove their Poisson noise.
-    k_max : float
-        Upper end of the low-k power ratio, h/Mpc (modes with |k| <= k_max).
+    k_max : float, optional
+        Upper end of the low-k power ratio, h/Mpc (modes with |k| <= k_max);
+        default :func:`bias_k_max` of the box.
     window : {"cic", None}
         Mass-assignment window to divide out.
 
@@ -177,21 +206,23 @@ def bias_from_meshes(delta_all, delta_tagged, box_size, n_tagged=None, k_max=0.1
         subtract_shot_noise=n_tagged is not None,
         window=window,
     )
+    k_max = bias_k_max(box_size) if k_max is None else float(k_max)
     b_sigma8 = _sigma8_from_modes(tagged, box_size) / _sigma8_from_modes(all_modes, box_size)
     ratio = _low_k_power(tagged, k_max) / _low_k_power(all_modes, k_max)
     return float(b_sigma8), float(np.sqrt(max(ratio, 0.0)))
 
 
 class _BiasMeter:
-    """Measures b for many tag sets of one snapshot, painting the full mesh once."""
+    """Measures b for many tag sets of one snapshot, painting the full mesh once;
+    ``k_max`` (h/Mpc) None is :func:`bias_k_max` of the box."""
 
-    def __init__(self, snapshot, cell_size=None, k_max=0.1, subtract_shot_noise=True):
+    def __init__(self, snapshot, cell_size=None, k_max=None, subtract_shot_noise=True):
         from .mesh import snapshot_mesh
         from .multipoles import mode_power
 
         self.snapshot = snapshot
         self.cell_size = cell_size
-        self.k_max = float(k_max)
+        self.k_max = bias_k_max(snapshot.box_size) if k_max is None else float(k_max)
         self.subtract = subtract_shot_noise
         mesh, _ = snapshot_mesh(snapshot, "real", "z", cell_size=cell_size)
         modes = mode_power(mesh, snapshot.box_size)
@@ -215,7 +246,7 @@ class _BiasMeter:
         return float(b_sigma8), float(b_power), n_tagged
 
 
-def measure_bias(snapshot, tags, nu=None, cell_size=None, k_max=0.1, subtract_shot_noise=True):
+def measure_bias(snapshot, tags, nu=None, cell_size=None, k_max=None, subtract_shot_noise=True):
     """The bias of a tagged subset on the final real-space meshes.
 
     Parameters
@@ -228,8 +259,8 @@ def measure_bias(snapshot, tags, nu=None, cell_size=None, k_max=0.1, subtract_sh
         Threshold the tags came from, reported back.
     cell_size : float, optional
         Mesh cell, Mpc/h; default the particle grid.
-    k_max : float
-        Upper end of the power ratio, h/Mpc.
+    k_max : float, optional
+        Upper end of the power ratio, h/Mpc; default :func:`bias_k_max` of the box.
     subtract_shot_noise : bool
         Remove the tagged set's Poisson noise (default yes).
 
@@ -240,24 +271,26 @@ def measure_bias(snapshot, tags, nu=None, cell_size=None, k_max=0.1, subtract_sh
         (sqrt of the power ratio below ``k_max``), ``k_max`` (h/Mpc),
         ``n_tagged``.
     """
-    b_sigma8, b_power, n_tagged = _BiasMeter(snapshot, cell_size, k_max, subtract_shot_noise)(tags)
+    meter = _BiasMeter(snapshot, cell_size, k_max, subtract_shot_noise)
+    b_sigma8, b_power, n_tagged = meter(tags)
     return {
         "tagged_fraction": n_tagged / snapshot.n_particles,
         "nu": np.nan if nu is None else float(nu),
         "b_sigma8": b_sigma8,
         "b_power": b_power,
-        "k_max": float(k_max),
+        "k_max": meter.k_max,
         "n_tagged": n_tagged,
     }
 
 
 def find_nu_for_bias(
-    snapshot, target_bias, smoothing_radius=None, cell_size=None, nu_range=(0.0, 3.0)
+    snapshot, target_bias, smoothing_radius=None, cell_size=None, nu_range=(0.0, 3.0), k_max=None
 ):
     """The threshold nu whose tags give b = sigma8(tagged)/sigma8(all) = ``target_bias``.
 
     b rises with nu (rarer peaks cluster more); the root is found by Brent's
-    method to 1e-3 in nu, painting the tagged mesh once per trial.
+    method to 1e-3 in nu, painting the tagged mesh once per trial. Each trial
+    is measured as :func:`measure_bias` measures, at the same ``k_max``.
 
     Parameters
     ----------
@@ -271,6 +304,10 @@ def find_nu_for_bias(
         Mesh cell, Mpc/h.
     nu_range : (float, float)
         Search interval for nu.
+    k_max : float, optional
+        Upper end of the power ratio, h/Mpc; default :func:`bias_k_max` of the
+        box. The search matches b_sigma8; a box with no mode below ``k_max``
+        is refused here as in :func:`measure_bias`.
 
     Returns
     -------
@@ -284,7 +321,7 @@ def find_nu_for_bias(
     mean, std = field.mean(), field.std()
     cells = _lagrangian_cells(snapshot, field.shape[0])
     flat = field.ravel()
-    meter = _BiasMeter(snapshot, cell_size)
+    meter = _BiasMeter(snapshot, cell_size, k_max)
 
     def excess(nu):
         tags = (flat > mean + nu * std)[cells]

@@ -332,16 +332,14 @@ def _do_simulate(task, inputs, tmp):
 
 
 def _do_bias(task, inputs, tmp):
-    from ..fields.bias import find_nu_for_bias, measure_bias, tag_particles
+    from ..fields.bias import bias_k_max, find_nu_for_bias, measure_bias, tag_particles
 
     snapshot = _load_snapshot(inputs[0], initial_conditions=True)
     nu = task.params["nu"]
     if task.params.get("target_bias"):
         nu = find_nu_for_bias(snapshot, task.params["target_bias"])
     tags = np.asarray(tag_particles(snapshot, nu=nu), dtype=bool)
-    # b from the power below k_max = 0.1 h/Mpc; a small box (tiny preset) has no mode
-    # there, so its lowest shell (up to 1.5 k_fundamental) is used instead.
-    k_max = max(0.1, 1.5 * 2 * np.pi / float(snapshot.box_size))
+    k_max = bias_k_max(snapshot.box_size)  # the search's default k_max too
     measured = measure_bias(snapshot, tags, nu=nu, k_max=k_max)
     measured = {k: float(v) for k, v in measured.items()}
     measured["k_max_h_mpc"] = k_max
