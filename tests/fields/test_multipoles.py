@@ -265,3 +265,21 @@ def test_one_pass_multipoles_match_the_per_mode_twin(n, options):
         np.testing.assert_allclose(
             poles.covariance, covariance, rtol=0, atol=1e-13 * np.abs(covariance).max()
         )
+
+
+def test_k_max_below_the_fundamental_is_a_user_error_not_a_nan_row():
+    n, box = 16, 40.0  # k_f = 0.157 h/Mpc
+    poles = power_multipoles(np.random.default_rng(5).normal(size=(n, n, n)), box, "z")
+    with pytest.raises(BullseyeError, match=r"k_max 0\.1 h/Mpc is below the box's fundamental"):
+        kaiser_beta(poles, [0.1, 0.3])
+    with pytest.raises(BullseyeError, match=r"2 pi / L = 0\.157 h/Mpc"):
+        kaiser_beta(poles, [0.05])
+    # k_max = k_f itself keeps the first shell
+    at_fundamental = kaiser_beta(poles, [poles.fundamental])
+    # shell 1, 0.5 <= |k| / k_f < 1.5: 6 + 12 modes of |k| = k_f, sqrt(2) k_f, in pairs
+    assert at_fundamental["n_modes"][0] == poles.n_modes[0] == 9
+    assert np.isfinite(at_fundamental["ratio"][0])
+    # the default k_max values of a small box skip those below its fundamental
+    default = kaiser_beta(poles)
+    assert default["k_max"].min() >= poles.fundamental
+    assert np.all(default["n_modes"] > 0) and np.all(np.isfinite(default["ratio"]))

@@ -23,8 +23,8 @@ def register(subparsers):
         "--k-max",
         default=None,
         metavar="K1,K2,...",
-        help="upper ends (h/Mpc) for the beta estimates (default 0.05, 0.1, ... to half "
-        "the Nyquist frequency)",
+        help="upper ends (h/Mpc) for the beta estimates, none below the fundamental mode "
+        "2 pi / L (default 0.05, 0.1, ... to half the Nyquist frequency, from 2 pi / L)",
     )
     parser.add_argument(
         "--damping",
@@ -51,11 +51,13 @@ def _k_max_values(text):
 
 
 def run(args):
-    from ..fields.multipoles import kaiser_beta, snapshot_multipoles, write_multipoles
+    from ..fields.multipoles import check_k_max, kaiser_beta, snapshot_multipoles, write_multipoles
 
     k_max_values = _k_max_values(args.k_max)
     check_output(args.output)
     snapshot, tags = load_field_inputs(args)
+    if k_max_values is not None:  # before any work: a k_max below every shell is refused
+        k_max_values = check_k_max(k_max_values, snapshot.box_size, name="--k-max")
     poles = snapshot_multipoles(
         snapshot,
         args.space,

@@ -67,10 +67,6 @@ def _legendre2(mu2):
     return 1.5 * mu2 - 0.5
 
 
-def _legendre4(mu2):
-    return (35.0 * mu2 * mu2 - 30.0 * mu2 + 3.0) / 8.0
-
-
 @dataclass
 class Multipoles:
     """Shell-averaged power-spectrum multipoles of one field.
@@ -378,17 +374,8 @@ def power_multipoles(
         factors = np.zeros((4, n))
         factors[0], factors[2] = full
         factors[1, : len(k_half)], factors[3, : len(k_half)] = half
-    geometry = (
-        n,
-        k_full,
-        k_half,
-        k_f,
-        top,
-        los,
-        factors,
-        float(shot_noise),
-        bool(subtract_shot_noise),
-    )
+    noise = float(shot_noise), bool(subtract_shot_noise)
+    geometry = (n, k_full, k_half, k_f, top, los, factors, *noise)
     counts, k_sum, sums = _shell_sums(rfftn(delta), *geometry, volume / float(n) ** 3, volume)
     n_shells = top + 1
     present = counts > 0
@@ -540,13 +527,7 @@ def _fit_kaiser(poles, upto, geometry, damping):
     upper = np.concatenate([[_BETA_RANGE[1], np.inf], np.full(n_shells, np.inf)])
     scale = np.concatenate([[1.0, 1.0], np.abs(poles.p0[upto]) + 1e-30])
     fit = scipy.optimize.least_squares(
-        residuals,
-        start,
-        jac=jacobian,
-        bounds=(lower, upper),
-        x_scale=scale,
-        xtol=1e-12,
-        ftol=1e-12,
+        residuals, start, jac=jacobian, bounds=(lower, upper), x_scale=scale, xtol=1e-12, ftol=1e-12
     )
     chi2 = float(np.sum(fit.fun**2))
     try:
@@ -566,6 +547,20 @@ def _shell_numbers(poles):
     return np.floor(poles.k / poles.fundamental + 0.5).astype(np.int64)
 
 
+def check_k_max(k_max_values, box_size, name="k_max"):
+    """``k_max_values`` (h/Mpc, one or more) as a float64 array, or a one-line
+    :class:`BullseyeError` starting with ``name`` for one below the fundamental
+    mode k_f = 2 pi / L (Mpc/h): the first shell is centred on k_f, so such a
+    k_max holds no shell and its beta would be a row of NaN."""
+    values = np.atleast_1d(np.asarray(k_max_values, dtype=np.float64)).ravel()
+    k_f = 2 * np.pi / float(box_size)
+    low = values[~(values * (1 + 1e-12) >= k_f)]  # kaiser_beta's shell test; NaN is low
+    if len(low) or not len(values):
+        below = f"{low[0]:g} h/Mpc is below" if len(low) else "has no value above"
+        raise BullseyeError(f"{name} {below} the box's fundamental mode 2 pi / L = {k_f:.3g} h/Mpc")
+    return values
+
+
 def kaiser_beta(poles, k_max_values=None, damping="lorentzian"):
     """beta from P2/P0 and from a Kaiser x Fingers-of-God fit, against k_max.
 
@@ -575,9 +570,11 @@ def kaiser_beta(poles, k_max_values=None, damping="lorentzian"):
         Redshift-space multipoles (shot noise subtracted when it matters).
     k_max_values : array of float, optional
         Upper ends in h/Mpc; a shell is used when its centre (a multiple of
-        k_f) is at most k_max. Default 0.05, 0.1, ... up to 0.5 h/Mpc or half
-        the Nyquist frequency, whichever is lower (beyond, neither linear
-        Kaiser nor a one-parameter damping describes the field).
+        k_f) is at most k_max, so none may lie below k_f (:func:`check_k_max`).
+        Default 0.05, 0.1, ... up to 0.5 h/Mpc or half the Nyquist frequency,
+        whichever is lower (beyond, neither linear Kaiser nor a one-parameter
+        damping describes the field), less those below k_f (k_f alone if none
+        is left).
     damping : {"lorentzian", "gaussian"}
         Fingers-of-God factor of the fit.
 
@@ -594,7 +591,10 @@ def kaiser_beta(poles, k_max_values=None, damping="lorentzian"):
     nyquist = np.pi * poles.n_mesh / poles.box_size
     if k_max_values is None:
         k_max_values = np.arange(0.05, min(0.5, 0.5 * nyquist) + 1e-9, 0.05)
-    k_max_values = np.atleast_1d(np.asarray(k_max_values, dtype=np.float64))
+        k_max_values = k_max_values[k_max_values * (1 + 1e-12) >= poles.fundamental]
+        if not len(k_max_values):
+            k_max_values = [poles.fundamental]
+    k_max_values = check_k_max(k_max_values, poles.box_size)
     centres = _shell_numbers(poles) * poles.fundamental
     k, mu2, weight, shell, _, _ = _mode_geometry(
         poles.n_mesh, poles.box_size, poles.line_of_sight_axis, k_max_values.max(), compact=True
