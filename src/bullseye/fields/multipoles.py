@@ -377,10 +377,8 @@ def power_multipoles(
     noise = float(shot_noise), bool(subtract_shot_noise)
     geometry = (n, k_full, k_half, k_f, top, los, factors, *noise)
     counts, k_sum, sums = _shell_sums(rfftn(delta), *geometry, volume / float(n) ** 3, volume)
-    n_shells = top + 1
     present = counts > 0
     norm = np.where(present, counts, 1.0)
-    mean_k = k_sum / norm
     ell = np.array([1.0, 5.0, 9.0])
     poles = ell[:, None] * sums / norm
     # Gaussian covariance: independent modes, variance P_total(k, mu)^2. The
@@ -390,13 +388,13 @@ def power_multipoles(
     # of neighbouring shells.
     ratios = _smoothed_ratios(poles, counts)
     s = _covariance_sums(*geometry, poles[0], ratios[0], ratios[1])
-    covariance = np.empty((n_shells, 3, 3))
+    covariance = np.empty((top + 1, 3, 3))
     for i in range(3):
         for j in range(i, 3):
             covariance[:, i, j] = covariance[:, j, i] = ell[i] * ell[j] * s[:, i, j] / norm**2
     sel = np.flatnonzero(present)  # shell 0 (k = 0) is never kept
     return Multipoles(
-        k=mean_k[sel],
+        k=(k_sum / norm)[sel],
         p0=poles[0, sel],
         p2=poles[1, sel],
         p4=poles[2, sel],
