@@ -123,3 +123,91 @@ def test_errors_are_one_line_exit_2_and_write_nothing(tmp_path, snapshot_path, c
     )
     assert not out.exists()
     assert list(tmp_path.glob(".*tmp")) == []
+
+
+# --- faults met on real files (issue 11) ---------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_box_path(tmp_path_factory):
+    """A PM run of 20^3 particles in 40 Mpc/h: k_f = 0.157 h/Mpc, no mode below 0.1."""
+    snap = simulate(
+        Cosmology(), SimulationConfig(n_side=20, box_size=40.0, seed=7, a_start=0.05, steps=5)
+    )
+    path = tmp_path_factory.mktemp("small") / "small.h5"
+    write_snapshot(path, snap)
+    return path
+
+
+def test_bias_of_a_40_mpc_box_searches_and_measures_at_one_k_max(
+    small_box_path, capsys, monkeypatch
+):
+    import bullseye.fields.bias as bias
+
+    built = []  # the k_max of every bias meter: the search's and the measurement's
+
+    class Recording(bias._BiasMeter):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            built.append(self.k_max)
+
+    monkeypatch.setattr(bias, "_BiasMeter", Recording)
+    k_max = bias.bias_k_max(40.0)
+    assert main(["bias", str(small_box_path)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[3].startswith(f"b (sqrt P ratio, k <= {k_max:.4g} h/Mpc)") and built == [k_max]
+    b = float(lines[2].split()[-1])
+    built.clear()
+    assert main(["bias", str(small_box_path), "--target-bias", f"{b:.4f}"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert built == [k_max, k_max]  # the search's meter, then the measurement's
+    # b(nu) steps on a 20^3 lattice: nu comes back near 1, b to its step
+    assert float(lines[1].split()[1]) == pytest.approx(1.0, abs=0.05)
+    assert float(lines[2].split()[-1]) == pytest.approx(b, abs=0.02)
+    built.clear()
+    assert main(["bias", str(small_box_path), "--target-bias", f"{b:.4f}", "--k-max", "0.3"]) == 0
+    assert built == [0.3, 0.3] and "k <= 0.3 h/Mpc" in capsys.readouterr().out
+
+
+def test_multipoles_refuses_a_k_max_below_the_fundamental(tmp_path, snapshot_path, capsys):
+    out = tmp_path / "poles.csv"
+    argv = ["multipoles", str(snapshot_path), "--space", "redshift", "--axis", "z", "-o", str(out)]
+    _one_line_error(
+        capsys,
+        [*argv, "--k-max", "0.2,0.01"],
+        "--k-max 0.01 h/Mpc is below the box's fundamental mode 2 pi / L = 0.0491 h/Mpc",
+    )
+    assert not out.exists() and list(tmp_path.glob(".*tmp")) == []
+
+
+def test_slices_warn_once_when_r0_is_below_one_cell(tmp_path, capsys, caplog):
+    import logging
+
+    from bullseye.sim.snapshot import Snapshot
+
+    # Poisson particles, 0.19 per cell of a 28^3 mesh: the CIC noise correlates little
+    # beyond a cell, so r0 falls inside the first bin of xi.
+    box, n = 64.0, 28
+    position = np.random.default_rng(21).uniform(0, box, size=(4096, 3)).astype(np.float32)
+    snap = Snapshot(
+        box_size=box,
+        scale_factor=1.0,
+        omega_m=1.0,
+        omega_lambda=0.0,
+        h=2 / 3,
+        position=position,
+        velocity=np.zeros_like(position),
+        id=np.arange(4096, dtype=np.uint64),
+    )
+    write_snapshot(tmp_path / "poisson.h5", snap)
+    caplog.set_level(logging.WARNING, logger="bullseye.fields.slices")
+    out = tmp_path / "s.h5"
+    argv = ["slices", str(tmp_path / "poisson.h5"), "--space", "real", "--axis", "z"]
+    assert main([*argv, "--cell-size", f"{box / n}", "-o", str(out)]) == 0
+    warned = [r.getMessage() for r in caplog.records if r.name == "bullseye.fields.slices"]
+    s = read_slices(out)
+    below = int(np.sum(s.correlation_length < s.cell_size))
+    assert below > 0 and s.correlation_length_below_cell.sum() == below
+    assert len(warned) == 1 and f"r0 below one cell in {below} of {s.n_slices} slices" in warned[0]
+    with h5py.File(out) as f:
+        assert f.attrs["n_slices_r0_below_cell"] == below

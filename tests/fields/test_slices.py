@@ -297,3 +297,64 @@ def test_slice_with_variance_below_one_gets_the_median_r0_of_its_set():
     r0, fallback = correlation_length(batch, 1.0, fallback="median", return_fallback=True)
     assert fallback.tolist() == [False, False, True, False]
     assert r0[2] == np.median(r0[[0, 1, 3]])
+
+
+# --- r0 below one cell (issue 11) ---------------------------------------------------
+
+
+def _white_noise_mesh(sigma, n=32, seed=12):
+    """White noise of variance sigma^2: xi(0) = sigma^2 and xi(r >= 1 cell) = 0, so r0
+    lies in the first bin, (1 - 1/sigma^2) of the way to its mean radius, 1.207 cells
+    (r = 1 and sqrt(2), four each): 0.91 cells for sigma = 2, 1.13 for sigma = 4."""
+    return sigma * np.random.default_rng(seed).normal(size=(n, n, n))
+
+
+def _slice_warnings(caplog):
+    return [r.getMessage() for r in caplog.records if r.name == "bullseye.fields.slices"]
+
+
+def test_r0_below_one_cell_is_flagged_and_warned_once_per_set(caplog):
+    import logging
+
+    caplog.set_level(logging.WARNING, logger="bullseye.fields.slices")
+    below = slices_from_mesh(_white_noise_mesh(2.0), 2.0, "redshift", "z", stride=4)
+    r0_cells = below.correlation_length / below.cell_size
+    # the white-noise r0, to the few per cent the sampled xi(0) and xi(1) allow
+    np.testing.assert_allclose(r0_cells, 0.75 * 1.2071, rtol=0.05)
+    assert below.correlation_length_below_cell.tolist() == [True] * 8
+    assert _slice_warnings(caplog) == [
+        f"slices (redshift space, line of sight z): r0 below one cell in 8 of 8 slices "
+        f"(min {r0_cells.min():.2g} cells): their smoothing length is under 0.5 cell, "
+        f"nearly the raw CIC mesh"
+    ]
+    caplog.clear()
+    above = slices_from_mesh(_white_noise_mesh(4.0), 2.0, "redshift", "z", stride=4)
+    np.testing.assert_allclose(above.correlation_length / 2.0, 15 / 16 * 1.2071, rtol=0.05)
+    assert not above.correlation_length_below_cell.any()
+    assert _slice_warnings(caplog) == []
+
+
+def test_slice_file_records_r0_below_one_cell_and_old_files_read_as_before(tmp_path):
+    import h5py
+
+    # real space, line of sight z: slices are the planes of constant x, 0, 4, 8, 12, ...
+    mesh = _white_noise_mesh(4.0)
+    mesh[4] = _white_noise_mesh(2.0, seed=13)[4]
+    mesh[12] = _white_noise_mesh(2.0, seed=14)[12]
+    s = slices_from_mesh(mesh, 2.0, "real", "z", stride=4)
+    flags = np.isin(s.plane_index, [4, 12])
+    np.testing.assert_array_equal(s.correlation_length_below_cell, flags)
+    np.testing.assert_array_equal(s.correlation_length < s.cell_size, flags)
+    write_slices(tmp_path / "s.h5", s)
+    with h5py.File(tmp_path / "s.h5") as f:
+        assert f.attrs["n_slices_r0_below_cell"] == 2
+        assert "one cell" in f["correlation_length_below_cell"].attrs["meaning"]
+    np.testing.assert_array_equal(
+        read_slices(tmp_path / "s.h5").correlation_length_below_cell, flags
+    )
+    with h5py.File(tmp_path / "s.h5", "a") as f:  # a file from before the flag
+        del f["correlation_length_below_cell"]
+        del f.attrs["n_slices_r0_below_cell"]
+    old = read_slices(tmp_path / "s.h5")
+    assert old.correlation_length_below_cell is None
+    np.testing.assert_array_equal(old.correlation_length, s.correlation_length)

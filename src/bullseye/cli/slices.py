@@ -74,7 +74,8 @@ def register(subparsers):
         "planes of constant z; along z: planes of constant x), measure each slice's "
         "correlation length r0 and smooth it with a Gaussian of lambda = FRACTION * r0. "
         "Writes datasets slices (n_slices, n, n), correlation_length, smoothing_length "
-        "(Mpc/h) and plane_index, with the geometry as attributes.",
+        "(Mpc/h) and plane_index, with the geometry as attributes. Slices whose r0 is below "
+        "one cell (sub-cell smoothing) are flagged in the file and named in one line on stderr.",
     )
     add_field_arguments(parser)
     parser.add_argument("--stride", type=int, default=4, help="keep every STRIDE-th plane")

@@ -3,6 +3,7 @@
 See SCIENCE.md section 3, docs/fields.md and Thomas et al. (2003), section 2.
 """
 
+import logging
 from dataclasses import dataclass
 
 import h5py
@@ -12,6 +13,9 @@ from .._errors import BullseyeError
 from .._fft import irfftn, rfftn, wavenumbers
 from .._io import atomic_path, attribute_value
 from .._version import __version__
+
+#: Reports slice sets whose r0 falls below one cell (one line per set).
+log = logging.getLogger(__name__)
 
 # --- geometry -------------------------------------------------------------
 
@@ -302,6 +306,10 @@ class SliceSet:
     correlation_length_fallback : (n_slices,) bool or None
         True where the slice's xi never reached 1 (variance below 1) and it
         was given the median r0 of the set's other slices.
+    correlation_length_below_cell : (n_slices,) bool or None
+        True where r0 is below one cell, so that the smoothing is a sub-cell
+        Gaussian (nearly the raw CIC mesh; docs/fields.md). None for sets
+        read from files written before this flag.
     """
 
     slices: np.ndarray
@@ -319,6 +327,7 @@ class SliceSet:
     biased: bool = False
     source: str = ""
     correlation_length_fallback: np.ndarray | None = None
+    correlation_length_below_cell: np.ndarray | None = None
 
     @property
     def n_slices(self):
@@ -344,12 +353,16 @@ def slices_from_mesh(
     )
     smoothing = smoothing_fraction * r0
     smoothed = _smoothed(fk, shape, smoothing / cell_size).astype(np.float32)
+    below_cell = r0 < cell_size
+    if below_cell.any():
+        _report_below_cell(r0 / cell_size, space, axis, smoothing_fraction, **extra)
     return SliceSet(
         slices=smoothed,
         correlation_length=r0,
         smoothing_length=smoothing,
         plane_index=plane_index.astype(np.int64),
         correlation_length_fallback=fallback,
+        correlation_length_below_cell=below_cell,
         space=space,
         line_of_sight_axis=axis,
         plane_axis=plane_axis,
@@ -359,6 +372,20 @@ def slices_from_mesh(
         thickness=int(thickness),
         smoothing_fraction=float(smoothing_fraction),
         **extra,
+    )
+
+
+def _report_below_cell(r0_cells, space, axis, smoothing_fraction, biased=False, source=""):
+    """One warning line for a slice set some of whose r0 (in cells) are below one cell:
+    their Gaussian is narrower than ``smoothing_fraction`` of a cell, which leaves the
+    CIC mesh nearly as it is, so their path statistics measure cell-scale structure."""
+    below = r0_cells < 1
+    origin = f"{source}: " if source else ""
+    log.warning(
+        f"slices ({origin}{space} space, line of sight {axis}{', biased' if biased else ''}): "
+        f"r0 below one cell in {np.count_nonzero(below)} of {len(r0_cells)} slices "
+        f"(min {r0_cells.min():.2g} cells): their smoothing length is under "
+        f"{smoothing_fraction:g} cell, nearly the raw CIC mesh"
     )
 
 
@@ -526,6 +553,12 @@ _DATASETS = {
     "smoothing_length": "Mpc/h",
     "plane_index": "mesh plane along plane_axis",
 }
+#: Optional per-slice flags of the file (absent from older files), and their meaning.
+_FLAGS = {
+    "correlation_length_fallback": "xi never reached 1: r0 is the median of the set's other slices",
+    "correlation_length_below_cell": "r0 below one cell: the Gaussian lambda is under "
+    "smoothing_fraction of a cell, nearly the raw CIC mesh",
+}
 _ATTRIBUTES = (
     "space",
     "line_of_sight_axis",
@@ -551,11 +584,13 @@ def write_slices(path, sliceset):
         }
         for name, units in _DATASETS.items():
             f.create_dataset(name, data=data[name]).attrs["units"] = units
-        if s.correlation_length_fallback is not None:
-            f.create_dataset(
-                "correlation_length_fallback",
-                data=np.asarray(s.correlation_length_fallback, dtype=bool),
-            ).attrs["meaning"] = "xi never reached 1: r0 is the median of the set's other slices"
+        for name, meaning in _FLAGS.items():
+            if getattr(s, name) is not None:
+                flag = np.asarray(getattr(s, name), dtype=bool)
+                f.create_dataset(name, data=flag).attrs["meaning"] = meaning
+        if s.correlation_length_below_cell is not None:
+            below = np.count_nonzero(s.correlation_length_below_cell)
+            f.attrs["n_slices_r0_below_cell"] = int(below)
         f.attrs["space"] = s.space
         f.attrs["line_of_sight_axis"] = s.line_of_sight_axis
         f.attrs["plane_axis"] = s.plane_axis
@@ -592,11 +627,7 @@ def read_slices(path):
         data = {k: f[k][...] for k in _DATASETS}
         attrs = {k: attribute_value(f.attrs[k]) for k in _ATTRIBUTES}
         source = attribute_value(f.attrs.get("source", ""))
-        fallback = (
-            f["correlation_length_fallback"][...].astype(bool)
-            if "correlation_length_fallback" in f
-            else None
-        )
+        flags = {name: f[name][...].astype(bool) if name in f else None for name in _FLAGS}
     slices = data["slices"]
     if slices.ndim != 3 or slices.shape[1] != slices.shape[2] or len(slices) == 0:
         raise BullseyeError(f"{path}: slices must be (n_slices, n, n), got {slices.shape}")
@@ -604,6 +635,9 @@ def read_slices(path):
     for name in ("correlation_length", "smoothing_length", "plane_index"):
         if data[name].shape != (m,):
             raise BullseyeError(f"{path}: {name} must have {m} entries, got {data[name].shape}")
+    for name, flag in flags.items():
+        if flag is not None and flag.shape != (m,):
+            raise BullseyeError(f"{path}: {name} must have {m} entries, got {flag.shape}")
     for name in ("slices", "correlation_length", "smoothing_length"):
         if not np.all(np.isfinite(data[name])):
             raise BullseyeError(f"{path}: {name} contains NaN or infinite values")
@@ -635,5 +669,5 @@ def read_slices(path):
         smoothing_fraction=float(attrs["smoothing_fraction"]),
         biased=bool(attrs["biased"]),
         source=str(source),
-        correlation_length_fallback=fallback,
+        **flags,
     )
