@@ -272,13 +272,11 @@ def import_snapshot(
         delta, offset = linear_field_from_ic(ic_reader, head, id_offset, chunk)
     elif id_offset is not None:
         offset = int(id_offset)
-    n = head.n_particles
-    id_min, id_max = None, None
     with atomic_path(output) as tmp, h5py.File(tmp, "w") as f:
         imported = (
             head.files[0] if len(head.files) == 1 else f"{head.files[0]} (+{len(head.files) - 1})"
         )
-        dpos, dvel, did = create_layout(
+        datasets = create_layout(
             f,
             box_size=head.box_size,
             scale_factor=head.scale_factor,
@@ -287,30 +285,43 @@ def import_snapshot(
             h=head.h,
             source=head.format,
             attrs={"import_files": imported, **head.attrs},
-            n_particles=n,
+            n_particles=head.n_particles,
         )
-        start = 0
-        for path, pos, vel, ids in _checked_chunks(reader, chunk):
-            stop = start + len(ids)
-            if stop > n:
-                raise BullseyeError(f"{path}: more particles than the header's total {n}")
-            dpos[start:stop], dvel[start:stop], did[start:stop] = pos, vel, ids
-            if len(ids):
-                lo, hi = int(ids.min()), int(ids.max())
-                id_min = lo if id_min is None else min(id_min, lo)
-                id_max = hi if id_max is None else max(id_max, hi)
-            start = stop
-            if progress is not None:
-                progress.update(len(ids))
-        if start != n:
-            raise BullseyeError(f"{head.files[0]}: the files hold {start} particles, header {n}")
+        id_min, id_max = _stream_particles(reader, datasets, chunk, progress)
         if offset is None:
-            offset = _lattice_offset(id_min, id_max, n)
+            offset = _lattice_offset(id_min, id_max, head.n_particles)
         if offset is not None:
             f.attrs["lagrangian_id_offset"] = int(offset)
         if delta is not None:
             write_linear_field(f, delta)
     return read_snapshot(output) if load else None
+
+
+def _stream_particles(reader, datasets, chunk, progress=None):
+    """Copy the reader's particles into the (position, velocity, id) datasets, chunk by chunk.
+
+    Returns the smallest and largest id written (None, None for no particles).
+    """
+    head = reader.header
+    n = head.n_particles
+    dpos, dvel, did = datasets
+    id_min, id_max = None, None
+    start = 0
+    for path, pos, vel, ids in _checked_chunks(reader, chunk):
+        stop = start + len(ids)
+        if stop > n:
+            raise BullseyeError(f"{path}: more particles than the header's total {n}")
+        dpos[start:stop], dvel[start:stop], did[start:stop] = pos, vel, ids
+        if len(ids):
+            lo, hi = int(ids.min()), int(ids.max())
+            id_min = lo if id_min is None else min(id_min, lo)
+            id_max = hi if id_max is None else max(id_max, hi)
+        start = stop
+        if progress is not None:
+            progress.update(len(ids))
+    if start != n:
+        raise BullseyeError(f"{head.files[0]}: the files hold {start} particles, header {n}")
+    return id_min, id_max
 
 
 def linear_field_from_ic(ic_reader, head, id_offset=None, chunk=common.CHUNK):
@@ -331,6 +342,20 @@ def linear_field_from_ic(ic_reader, head, id_offset=None, chunk=common.CHUNK):
         (n, n, n) float32 linear contrast at a = 1 (n^3 = particles) and the offset used.
     """
     ic = ic_reader.header
+    side = _check_ic_header(ic, head)
+    offset = _smallest_id(ic_reader, chunk) if id_offset is None else int(id_offset)
+    psi = _lattice_displacements(ic_reader, side, offset, chunk)
+    delta = _minus_divergence(psi, ic.box_size)
+    del psi
+    from ..sim.cosmology import Cosmology
+
+    cosmology = Cosmology(omega_m=ic.omega_m, omega_lambda=ic.omega_lambda, h=ic.h)
+    delta /= float(cosmology.growth(ic.scale_factor))  # D(1) = 1
+    return delta.astype(np.float32), offset
+
+
+def _check_ic_header(ic, head):
+    """Particles per side of the IC lattice, after checking the IC header against the run's."""
     where = ic.files[0]
     n_total = ic.n_particles
     side = round(n_total ** (1 / 3))
@@ -351,23 +376,37 @@ def linear_field_from_ic(ic_reader, head, id_offset=None, chunk=common.CHUNK):
             f"{where}: the IC scale factor {ic.scale_factor} is not before the snapshot's "
             f"{head.scale_factor}"
         )
+    return side
+
+
+def _smallest_id(ic_reader, chunk):
+    """The smallest IC id, the default Lagrangian id offset (a pass over the ids only)."""
+    id_min = None
+    for _path, _pos, _vel, ids in ic_reader.chunks(chunk):
+        if len(ids):
+            id_min = int(ids.min()) if id_min is None else min(id_min, int(ids.min()))
+    if id_min not in (0, 1):
+        raise BullseyeError(
+            f"{ic_reader.header.files[0]}: the smallest IC id is {id_min}; ids must count the "
+            "lattice from 0 or 1 (or give id_offset)"
+        )
+    return id_min
+
+
+def _lattice_displacements(ic_reader, side, offset, chunk):
+    """psi = x - q, (3, n, n, n) float32 Mpc/h, q the lattice site of index id - offset.
+
+    Each displacement is taken to the nearest periodic image of its site; ids must
+    cover the lattice once each, and psi must be small against a cell (a lattice,
+    not a glass).
+    """
+    ic = ic_reader.header
+    where = ic.files[0]
+    n_total = side**3
     box = ic.box_size
     cell = box / side
     psi = np.zeros((3, side, side, side), np.float32)
     seen = np.zeros(n_total, np.uint8)
-    offset = None if id_offset is None else int(id_offset)
-    if offset is None:
-        # The offset is the smallest id, so look at all ids first (ids only).
-        id_min = None
-        for _path, _pos, _vel, ids in ic_reader.chunks(chunk):
-            if len(ids):
-                id_min = int(ids.min()) if id_min is None else min(id_min, int(ids.min()))
-        offset = id_min
-        if offset not in (0, 1):
-            raise BullseyeError(
-                f"{where}: the smallest IC id is {offset}; ids must count the lattice from 0 "
-                "or 1 (or give id_offset)"
-            )
     for path, pos, _vel, ids in ic_reader.chunks(chunk):
         index = ids.astype(np.int64) - offset
         if len(index) and (index.min() < 0 or index.max() >= n_total):
@@ -385,13 +424,18 @@ def linear_field_from_ic(ic_reader, head, id_offset=None, chunk=common.CHUNK):
             psi[axis].reshape(-1)[index] = d
     if not np.all(seen):
         raise BullseyeError(f"{where}: IC ids leave {int(np.sum(seen == 0))} lattice sites empty")
-    del seen
     rms = float(np.sqrt(np.mean(psi.astype(np.float64) ** 2)))
     if rms > 1.5 * cell:
         raise BullseyeError(
             f"{where}: IC particles lie {rms / cell:.2g} cells (rms) from the lattice sites "
             "their ids give: not a Lagrangian lattice (glass ICs, or ids not i*n^2+j*n+k)"
         )
+    return psi
+
+
+def _minus_divergence(psi, box):
+    """-div psi by spectral derivatives: the Zel'dovich delta, (n, n, n) in psi's precision."""
+    side = psi.shape[1]
     delta_k = None
     for axis in range(3):
         k = _fft.wavenumbers(side, box, real=axis == 2)
@@ -406,10 +450,4 @@ def linear_field_from_ic(ic_reader, head, id_offset=None, chunk=common.CHUNK):
         else:
             delta_k += term
         del term
-    del psi
-    delta = _fft.irfftn(delta_k, (side, side, side))
-    from ..sim.cosmology import Cosmology
-
-    cosmology = Cosmology(omega_m=ic.omega_m, omega_lambda=ic.omega_lambda, h=ic.h)
-    delta /= float(cosmology.growth(ic.scale_factor))  # D(1) = 1
-    return delta.astype(np.float32), offset
+    return _fft.irfftn(delta_k, (side, side, side))

@@ -148,77 +148,17 @@ class FastPMBigFile:
         header_dir = root / "Header" if (root / "Header").is_dir() else root
         attrs = read_attrs(header_dir)
         where = f"{header_dir}"
-
-        def get(name, default=None):
-            return scalar(attrs[name]) if name in attrs else default
-
+        # FastPM writes ScalingFactor; MP-Gadget writes Time instead.
         fastpm = "ScalingFactor" in attrs
-        a = get("ScalingFactor", get("Time"))
-        if a is None:
-            raise BullseyeError(f"{where}: missing header attribute ScalingFactor (or Time)")
-        # FastPM's Omega0 is CDM only; MP-Gadget's is all matter.
-        omega_m = get("OmegaM", None if fastpm else get("Omega0"))
-        if omega_m is None:
-            raise BullseyeError(f"{where}: missing header attribute OmegaM")
-        omega_lambda = get("OmegaLambda")
-        lambda_note = "from header"
-        if omega_lambda is None:
-            omega_lambda = 1.0 - omega_m  # old FastPM: flat by construction
-            lambda_note = "1 - OmegaM (flat; not in header)"
-        h = get("HubbleParam", hubble)
-        if h is None:
-            raise BullseyeError(f"{where}: the header lacks HubbleParam; give it (--hubble)")
-        if hubble is not None and "HubbleParam" in attrs and abs(hubble / h - 1) > 1e-6:
-            raise BullseyeError(f"{where}: HubbleParam is {h}, which contradicts --hubble {hubble}")
-        a, omega_m, omega_lambda, h = (float(x) for x in (a, omega_m, omega_lambda, h))
-        check_cosmology(where, omega_m, omega_lambda, h, a)
+        a, omega_m, omega_lambda, h, lambda_note = _cosmology(where, attrs, fastpm, hubble)
         box = np.atleast_1d(attrs.get("BoxSize", [np.nan])).astype(np.float64)
         if not np.all(box == box[0]) or not box[0] > 0:
             raise BullseyeError(f"{where}: BoxSize must be one positive number, got {box}")
-        unit = get("UnitLength_in_cm")
-        if unit is not None:
-            self.length = snap_unit(float(unit) / MPC_CM)
-            check_length_unit(where, self.length, length_unit)
-        elif fastpm:
-            self.length = 1.0  # FastPM works in Mpc/h throughout
-            check_length_unit(where, self.length, length_unit)
-        else:
-            self.length = length_unit_from_box(where, box[0], length_unit)
-
-        self.blocks = {}
-        for name in ("Position", "Velocity", "ID"):
-            block = root / str(species) / name
-            if not (block / "header").is_file():
-                raise BullseyeError(f"{root}: missing block {species}/{name}")
-            self.blocks[name] = BigBlock(block)
-        n = self.blocks["Position"].size
-        for name, block in self.blocks.items():
-            want = 1 if name == "ID" else 3
-            if block.size != n or block.nmemb != want:
-                raise BullseyeError(
-                    f"{block.path}: block has {block.size} x {block.nmemb} items, expected "
-                    f"{n} x {want}"
-                )
-
-        v_unit = snap_unit(float(get("UnitVelocity_in_cm_per_s", KMS_CGS)) / KMS_CGS)
-        if int(get("UsePeculiarVelocity", 0)) == 1:
-            self.velocity = v_unit
-            convention = "peculiar (UsePeculiarVelocity = 1)"
-        elif "RSDFactor" in attrs:
-            from ...sim.cosmology import Cosmology
-
-            efunc = float(Cosmology(omega_m=omega_m, omega_lambda=omega_lambda, h=h).efunc(a))
-            # RSDFactor * Velocity is the redshift-space displacement in Mpc/h,
-            # which is v_peculiar / (a H(a)) with H = 100 E(a) km/s per Mpc/h.
-            self.velocity = float(get("RSDFactor")) * 100.0 * a * efunc
-            convention = "v = Velocity * RSDFactor * 100 a E(a)"
-        elif not fastpm:
-            self.velocity = np.sqrt(a) * v_unit
-            convention = "v = u sqrt(a) (MP-Gadget)"
-        else:
-            raise BullseyeError(
-                f"{where}: cannot tell what Velocity holds (no UsePeculiarVelocity, no RSDFactor)"
-            )
+        self.length = _length_unit(where, attrs, fastpm, box[0], length_unit)
+        self.blocks = _particle_blocks(root, species)
+        self.velocity, convention = _velocity_factor(
+            where, attrs, fastpm, a, omega_m, omega_lambda, h
+        )
         self.header = ForeignHeader(
             format=self.format,
             files=self.paths,
@@ -227,7 +167,7 @@ class FastPMBigFile:
             omega_m=omega_m,
             omega_lambda=omega_lambda,
             h=h,
-            n_particles=int(n),
+            n_particles=int(self.blocks["Position"].size),
             attrs={
                 "import_code": "FastPM" if fastpm else "MP-Gadget",
                 "import_length_unit_mpc_h": self.length,
@@ -251,3 +191,83 @@ class FastPMBigFile:
                 np.multiply(vel, self.velocity, dtype=np.float64).astype(np.float32),
                 to_ids(self.blocks["ID"].path, self.blocks["ID"].read(lo, hi)),
             )
+
+
+def _get(attrs, name, default=None):
+    """A header attribute as a Python number or string, or ``default`` when absent."""
+    return scalar(attrs[name]) if name in attrs else default
+
+
+def _cosmology(where, attrs, fastpm, hubble):
+    """(a, Omega_m, Omega_Lambda, h, note on Omega_Lambda) from the header attributes."""
+    a = _get(attrs, "ScalingFactor", _get(attrs, "Time"))
+    if a is None:
+        raise BullseyeError(f"{where}: missing header attribute ScalingFactor (or Time)")
+    # FastPM's Omega0 is CDM only; MP-Gadget's is all matter.
+    omega_m = _get(attrs, "OmegaM", None if fastpm else _get(attrs, "Omega0"))
+    if omega_m is None:
+        raise BullseyeError(f"{where}: missing header attribute OmegaM")
+    omega_lambda = _get(attrs, "OmegaLambda")
+    lambda_note = "from header"
+    if omega_lambda is None:
+        omega_lambda = 1.0 - omega_m  # old FastPM: flat by construction
+        lambda_note = "1 - OmegaM (flat; not in header)"
+    h = _get(attrs, "HubbleParam", hubble)
+    if h is None:
+        raise BullseyeError(f"{where}: the header lacks HubbleParam; give it (--hubble)")
+    if hubble is not None and "HubbleParam" in attrs and abs(hubble / h - 1) > 1e-6:
+        raise BullseyeError(f"{where}: HubbleParam is {h}, which contradicts --hubble {hubble}")
+    a, omega_m, omega_lambda, h = (float(x) for x in (a, omega_m, omega_lambda, h))
+    check_cosmology(where, omega_m, omega_lambda, h, a)
+    return a, omega_m, omega_lambda, h, lambda_note
+
+
+def _length_unit(where, attrs, fastpm, box, length_unit):
+    """Mpc/h per stored length: UnitLength_in_cm, else Mpc/h for FastPM, else from the box."""
+    unit = _get(attrs, "UnitLength_in_cm")
+    if unit is not None:
+        length = snap_unit(float(unit) / MPC_CM)
+    elif fastpm:
+        length = 1.0  # FastPM works in Mpc/h throughout
+    else:
+        return length_unit_from_box(where, box, length_unit)
+    check_length_unit(where, length, length_unit)
+    return length
+
+
+def _particle_blocks(root, species):
+    """The species' Position, Velocity and ID blocks, checked to hold one row per particle."""
+    blocks = {}
+    for name in ("Position", "Velocity", "ID"):
+        block = root / str(species) / name
+        if not (block / "header").is_file():
+            raise BullseyeError(f"{root}: missing block {species}/{name}")
+        blocks[name] = BigBlock(block)
+    n = blocks["Position"].size
+    for name, block in blocks.items():
+        want = 1 if name == "ID" else 3
+        if block.size != n or block.nmemb != want:
+            raise BullseyeError(
+                f"{block.path}: block has {block.size} x {block.nmemb} items, expected {n} x {want}"
+            )
+    return blocks
+
+
+def _velocity_factor(where, attrs, fastpm, a, omega_m, omega_lambda, h):
+    """(km/s peculiar per stored Velocity unit, the convention in words)."""
+    v_unit = snap_unit(float(_get(attrs, "UnitVelocity_in_cm_per_s", KMS_CGS)) / KMS_CGS)
+    if int(_get(attrs, "UsePeculiarVelocity", 0)) == 1:
+        return v_unit, "peculiar (UsePeculiarVelocity = 1)"
+    if "RSDFactor" in attrs:
+        from ...sim.cosmology import Cosmology
+
+        efunc = float(Cosmology(omega_m=omega_m, omega_lambda=omega_lambda, h=h).efunc(a))
+        # RSDFactor * Velocity is the redshift-space displacement in Mpc/h,
+        # which is v_peculiar / (a H(a)) with H = 100 E(a) km/s per Mpc/h.
+        factor = float(_get(attrs, "RSDFactor")) * 100.0 * a * efunc
+        return factor, "v = Velocity * RSDFactor * 100 a E(a)"
+    if not fastpm:
+        return np.sqrt(a) * v_unit, "v = u sqrt(a) (MP-Gadget)"
+    raise BullseyeError(
+        f"{where}: cannot tell what Velocity holds (no UsePeculiarVelocity, no RSDFactor)"
+    )
