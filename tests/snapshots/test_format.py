@@ -79,3 +79,34 @@ def test_failed_write_leaves_nothing(tmp_path):
     with pytest.raises(TypeError):
         write_snapshot(tmp_path / "s.h5", snap)
     assert list(tmp_path.iterdir()) == []
+
+
+def _datasets(f):
+    names = []
+    f.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
+    return sorted(names)
+
+
+def test_every_dataset_carries_its_units(tmp_path):
+    """docs/snapshot-format.md: each dataset has a ``units`` attribute, the ids included."""
+    write_snapshot(tmp_path / "s.h5", _snapshot())
+    with h5py.File(tmp_path / "s.h5") as f:
+        names = _datasets(f)
+        assert names == [
+            "ic/delta_linear",
+            "particles/id",
+            "particles/position",
+            "particles/velocity",
+        ]
+        units = {name: f[name].attrs.get("units") for name in names}
+    assert all(isinstance(u, str) and u for u in units.values()), units
+    assert units["particles/id"] == "dimensionless particle id"
+
+
+def test_files_without_units_attributes_still_read(tmp_path):
+    """Files written before the ids had units (or by hand, with none) read the same."""
+    snap = _snapshot()
+    path = _corrupt(tmp_path, lambda f: [f[n].attrs.pop("units", None) for n in _datasets(f)])
+    back = read_snapshot(path)
+    for name in ("position", "velocity", "id", "delta_linear"):
+        assert np.array_equal(getattr(back, name), getattr(snap, name))

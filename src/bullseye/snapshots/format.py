@@ -37,6 +37,10 @@ RUN_ATTRIBUTES = (
 )
 
 
+#: The ``units`` attribute of ``particles/id`` (0.3.0 files lack it and read the same).
+ID_UNITS = "dimensionless particle id"
+
+
 def create_layout(
     f, *, box_size, scale_factor, omega_m, omega_lambda, h, source, attrs, n_particles
 ):
@@ -62,6 +66,7 @@ def create_layout(
     velocity = g.create_dataset("velocity", shape=(n_particles, 3), dtype=np.float32)
     velocity.attrs["units"] = "km/s, peculiar (a dx/dt)"
     ids = g.create_dataset("id", shape=(n_particles,), dtype=np.uint64)
+    ids.attrs["units"] = ID_UNITS
     return position, velocity, ids
 
 
