@@ -7,7 +7,9 @@ Gadget-3/4 and AREPO HDF5 from their user guides' snapshot tables (/Header,
 /Parameters, /PartTypeN and the a_scaling/h_scaling/to_cgs dataset
 attributes); SWIFT from its snapshot documentation (Code, /Cosmology, /Units,
 "a-scale exponent" ...); bigfile from its layout (a directory per block with
-``header``, ``attr-v2`` and hexadecimal-numbered data files).
+``header``, ``attr-v2`` and hexadecimal-numbered data files). Initial
+conditions are Zel'dovich displacements of a lattice from a known field
+(``lattice_ic``, ``known_field``), written as IC generators write them.
 """
 
 from pathlib import Path
@@ -15,7 +17,42 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from bullseye._fft import irfftn, rfftn, wavenumbers
+
 KPC_CM = 3.085678e21  # Gadget's kpc
+
+
+# --- sample particles and headers (the importer tests' known values) ---------
+
+BOX_KPC = 100000.0  # 100 Mpc/h in Gadget's kpc/h
+
+
+def particles(n, box=BOX_KPC, seed=0):
+    """n uniform positions in [0, box), normal 300 km/s velocities, ids 1..n shuffled."""
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0, box, (n, 3)).astype(np.float32)
+    vel = rng.normal(0, 300, (n, 3)).astype(np.float32)
+    ids = rng.permutation(n).astype(np.uint64) + 1
+    return pos, vel, ids
+
+
+def header(n, num_files=1, total=None, a=0.25, box=BOX_KPC, massarr=1.0, npart0=0):
+    """A Gadget-2 header of n type-1 particles (Omega0 0.3, OmegaLambda 0.7, h 0.7)."""
+    npart = [npart0, n, 0, 0, 0, 0]
+    tot = [npart0, n if total is None else total, 0, 0, 0, 0]
+    return gadget2_header(npart, tot, [0, massarr, 0, 0, 0, 0], a, box, 0.3, 0.7, 0.7, num_files)
+
+
+FASTPM_HEADER = dict(
+    BoxSize=np.array([100.0]),
+    ScalingFactor=np.array([0.5]),
+    OmegaM=np.array([0.3]),
+    Omega0=np.array([0.25]),  # FastPM: CDM only, must not be used
+    OmegaLambda=np.array([0.7]),
+    HubbleParam=np.array([0.7]),
+    UsePeculiarVelocity=np.array([1], np.int32),
+    UnitLength_in_cm=np.array([3.085678e24]),
+)
 
 
 def gadget2_header(npart, npart_total, massarr, time, box, omega0, omega_lambda, h, num_files):
@@ -75,6 +112,38 @@ def write_gadget2(path, head, blocks, fmt=1, order="<", record_overrides=None):
             f.write(np.asarray([len(raw)], u4).tobytes())
             f.write(raw)
             f.write(np.asarray([record_overrides.get(label, len(raw))], u4).tobytes())
+
+
+def write_gadget2_ic(path, gas_pos, dm_pos, *, time=0.0, masses=(0.1, 0.5), u=100.0, order="<"):
+    """A gas + dark-matter Gadget-2 IC file as IC generators write one (format 1).
+
+    The header leaves NumFiles, BoxSize, Omega0, OmegaLambda and HubbleParam 0 (the
+    code takes them from its parameter file), and Time as given (0: unset too). Gas
+    (type 0) has ids 1..N_gas, the dark matter (type 1) N_gas + 1..N_gas + N_dm in the
+    order of ``dm_pos``; velocities are zero, the masses are in Massarr (no MASS
+    block), and the gas's internal energy ``u`` follows as the U block (user guide,
+    section 6.1: blocks POS, VEL, ID, MASS for types without a Massarr entry, then
+    U for the gas).
+    """
+    n_gas, n_dm = len(gas_pos), len(dm_pos)
+    npart = [n_gas, n_dm, 0, 0, 0, 0]
+    head = dict(
+        npart=npart,
+        npart_total=npart,
+        massarr=[masses[0], masses[1], 0, 0, 0, 0],
+        time=time,
+        redshift=1 / time - 1 if time else 0.0,
+        box=0.0,
+        omega0=0.0,
+        omega_lambda=0.0,
+        h=0.0,
+        num_files=0,
+    )
+    pos = np.concatenate([gas_pos, dm_pos])
+    ids = np.arange(1, n_gas + n_dm + 1, dtype=np.uint32)
+    blocks = gadget2_blocks(pos, np.zeros_like(pos), ids, order)
+    blocks.append(("U", np.full(n_gas, u, order + "f4")))
+    write_gadget2(path, head, blocks, order=order)
 
 
 def gadget2_blocks(pos, vel, ids, order="<", id_dtype="u4", masses=None):
@@ -270,3 +339,68 @@ def write_fastpm(root, pos, vel, ids, header, species=1, nfile=1, header_block="
     write_bigfile_block(root, f"{species}/Position", np.asarray(pos, np.float32), nfile=nfile)
     write_bigfile_block(root, f"{species}/Velocity", np.asarray(vel, np.float32), nfile=nfile)
     write_bigfile_block(root, f"{species}/ID", np.asarray(ids, np.int64), nfile=nfile)
+
+
+# --- initial conditions on a lattice -----------------------------------------
+
+
+def lattice_ic(delta, box, a_ic, cosmology, offset_cells=0.0):
+    """Zel'dovich IC positions: x = q + D(a_ic) psi with psi_k = i k delta_k / k^2."""
+    n = delta.shape[0]
+    delta_k = rfftn(delta)
+    k = [wavenumbers(n, box), wavenumbers(n, box), wavenumbers(n, box, real=True)]
+    kx, ky, kz = np.meshgrid(*k, indexing="ij")
+    k2 = kx**2 + ky**2 + kz**2
+    k2[0, 0, 0] = 1
+    growth = cosmology.growth(a_ic)
+    q = (np.indices((n, n, n)).reshape(3, -1).T + offset_cells) * (box / n)
+    psi = np.stack([irfftn(1j * kd / k2 * delta_k, delta.shape).ravel() for kd in (kx, ky, kz)], 1)
+    return ((q + growth * psi) % box).astype(np.float32)
+
+
+def known_field(n, seed=3):
+    """A random field with its Nyquist planes removed (they have no gradient)."""
+    rng = np.random.default_rng(seed)
+    delta_k = rfftn(rng.normal(0, 1, (n, n, n)))
+    delta_k[n // 2], delta_k[:, n // 2], delta_k[:, :, n // 2] = 0, 0, 0
+    delta_k[0, 0, 0] = 0
+    return irfftn(delta_k, (n, n, n))
+
+
+def gas_and_dark_matter_ic(path, n=8, box=64.0, a_ic=0.02, time=None, cosmology=None):
+    """Write a gas + DM Gadget-2 IC file at ``path`` (write_gadget2_ic); return its field.
+
+    The dark matter is a Zel'dovich lattice at ``a_ic`` of ``known_field(n)`` in a box of
+    ``box`` Mpc/h, written in kpc/h, with ids N_gas + 1 + lattice index (N_gas = n^3);
+    the gas sits on the lattice shifted by half a cell. The header's Time is ``a_ic``
+    unless ``time`` is given (0: unset). Returns the (n, n, n) field at a = 1.
+    """
+    from bullseye.sim.cosmology import Cosmology
+
+    cosmology = cosmology or Cosmology(omega_m=0.3, omega_lambda=0.7, h=0.7)
+    delta = known_field(n)
+    dm = lattice_ic(delta, box, a_ic, cosmology) * 1000
+    gas = ((np.indices((n, n, n)).reshape(3, -1).T + 0.5) * (box / n) * 1000).astype(np.float32)
+    write_gadget2_ic(path, gas, dm, time=a_ic if time is None else time)
+    return delta
+
+
+def write_gadget4_dark_matter(path, n, box_kpc, first_id, seed=9):
+    """An evolved Gadget-4 HDF5 snapshot (a = 1, Omega0 0.3, OmegaLambda 0.7, h 0.7) of
+    n^3 dark-matter particles at random, ids first_id..first_id + n^3 - 1 shuffled."""
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(0, box_kpc, (n**3, 3)).astype(np.float32)
+    vel = rng.normal(0, 300, (n**3, 3)).astype(np.float32)
+    ids = rng.permutation(n**3).astype(np.uint64) + first_id
+    write_gadget_hdf5(
+        path,
+        pos,
+        vel,
+        ids,
+        time=1.0,
+        box=box_kpc,
+        omega0=0.3,
+        omega_lambda=0.7,
+        h=0.7,
+        flavour="gadget4",
+    )

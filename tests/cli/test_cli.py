@@ -1,7 +1,10 @@
 import subprocess
 import sys
 
-from bullseye import __version__
+import numpy as np
+
+from _writers import gas_and_dark_matter_ic, write_gadget4_dark_matter
+from bullseye import __version__, read_snapshot
 from bullseye.cli import main
 
 
@@ -20,3 +23,52 @@ def test_unknown_command_is_one_line_exit_2():
     )
     assert out.returncode == 2
     assert len(out.stderr.strip().splitlines()) == 1
+
+
+# --- bullseye import: Gadget ICs as IC generators write them ---------------------
+
+
+def test_import_gas_and_dark_matter_ics_end_to_end(tmp_path, capsys):
+    """Gadget-4 outputs with Gadget-2 gas + DM ICs (NumFiles, BoxSize, cosmology and Time
+    all 0; DM ids from N_gas + 1): the options supply the header, ic/delta_linear comes back."""
+    n, box_kpc = 8, 64000.0
+    delta = gas_and_dark_matter_ic(tmp_path / "ics", n, box_kpc / 1000, a_ic=0.02, time=0.0)
+    write_gadget4_dark_matter(tmp_path / "snap_005.hdf5", n, box_kpc, first_id=n**3 + 1)
+    base = [
+        "import",
+        str(tmp_path / "snap_005.hdf5"),
+        "--initial-conditions",
+        str(tmp_path / "ics"),
+        "-o",
+        str(tmp_path / "out.h5"),
+    ]
+    assert main(base) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    for word in ("ics", "BoxSize", "--box-size", "--omega-m", "--omega-lambda", "--h"):
+        assert word in err, err
+    assert not (tmp_path / "out.h5").exists()
+    header = ["--box-size", "64000", "--omega-m", "0.3", "--omega-lambda", "0.7", "--h", "0.7"]
+    assert main([*base, *header]) == 2
+    assert "--ic-redshift" in capsys.readouterr().err
+    assert main([*base, *header, "--ic-redshift", "49"]) == 0
+    assert capsys.readouterr().err == ""  # the values agree with the snapshot's header: no note
+    snap = read_snapshot(tmp_path / "out.h5")
+    assert snap.box_size == 64.0 and snap.scale_factor == 1.0
+    assert (snap.omega_m, snap.omega_lambda, snap.h) == (0.3, 0.7, 0.7)
+    assert snap.attrs["lagrangian_id_offset"] == n**3 + 1
+    # float32 positions: 1e-4 of the field, as in tests/snapshots/test_importers.py
+    assert np.abs(snap.delta_linear - delta).max() / delta.std() < 1e-3
+    explicit = [*base[:-1], str(tmp_path / "explicit.h5"), *header, "--ic-redshift", "49"]
+    assert main([*explicit, "--id-offset", str(n**3 + 1)]) == 0
+    again = read_snapshot(tmp_path / "explicit.h5")
+    np.testing.assert_array_equal(again.delta_linear, snap.delta_linear)
+
+
+def test_import_note_when_an_option_replaces_a_header_value(tmp_path, capsys):
+    write_gadget4_dark_matter(tmp_path / "snap.hdf5", 3, 64000.0, first_id=1)
+    out = tmp_path / "o.h5"
+    assert main(["import", str(tmp_path / "snap.hdf5"), "-o", str(out), "--omega-m", "0.31"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "note" in err[0] and "Omega0" in err[0] and "0.31" in err[0], err
+    assert read_snapshot(out).omega_m == 0.31

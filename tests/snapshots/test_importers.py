@@ -15,37 +15,28 @@ import numpy as np
 import pytest
 
 from _writers import (
+    BOX_KPC,
+    FASTPM_HEADER,
     gadget2_blocks,
     gadget2_header,
+    gas_and_dark_matter_ic,
+    header,
+    known_field,
+    lattice_ic,
+    particles,
     write_bigfile_block,
     write_fastpm,
     write_gadget2,
+    write_gadget4_dark_matter,
     write_gadget_hdf5,
     write_swift,
 )
 from bullseye import BullseyeError, Snapshot, read_snapshot, write_snapshot
-from bullseye._fft import irfftn, rfftn, wavenumbers
 from bullseye.cli import main
 from bullseye.sim.cosmology import Cosmology
 from bullseye.snapshots.importers import expand_inputs, import_snapshot, read_foreign
 
 F32 = 1e-7  # one float32 rounding
-
-BOX_KPC = 100000.0  # 100 Mpc/h in Gadget's kpc/h
-
-
-def particles(n, box=BOX_KPC, seed=0):
-    rng = np.random.default_rng(seed)
-    pos = rng.uniform(0, box, (n, 3)).astype(np.float32)
-    vel = rng.normal(0, 300, (n, 3)).astype(np.float32)
-    ids = rng.permutation(n).astype(np.uint64) + 1
-    return pos, vel, ids
-
-
-def header(n, num_files=1, total=None, a=0.25, box=BOX_KPC, massarr=1.0, npart0=0):
-    npart = [npart0, n, 0, 0, 0, 0]
-    tot = [npart0, n if total is None else total, 0, 0, 0, 0]
-    return gadget2_header(npart, tot, [0, massarr, 0, 0, 0, 0], a, box, 0.3, 0.7, 0.7, num_files)
 
 
 def expected(values, factor):
@@ -268,17 +259,6 @@ def test_swift_h_free_units_and_exponents(tmp_path):
 
 # --- FastPM bigfile -------------------------------------------------------------
 
-FASTPM_HEADER = dict(
-    BoxSize=np.array([100.0]),
-    ScalingFactor=np.array([0.5]),
-    OmegaM=np.array([0.3]),
-    Omega0=np.array([0.25]),  # FastPM: CDM only, must not be used
-    OmegaLambda=np.array([0.7]),
-    HubbleParam=np.array([0.7]),
-    UsePeculiarVelocity=np.array([1], np.int32),
-    UnitLength_in_cm=np.array([3.085678e24]),
-)
-
 
 def test_fastpm_round_trip(tmp_path):
     pos, vel, ids = particles(70, box=100.0)
@@ -381,29 +361,6 @@ def test_import_writes_the_snapshot_layout(tmp_path):
     np.testing.assert_array_equal(again.position, snap.position)
 
 
-def lattice_ic(delta, box, a_ic, cosmology, offset_cells=0.0):
-    """Zel'dovich IC positions: x = q + D(a_ic) psi with psi_k = i k delta_k / k^2."""
-    n = delta.shape[0]
-    delta_k = rfftn(delta)
-    k = [wavenumbers(n, box), wavenumbers(n, box), wavenumbers(n, box, real=True)]
-    kx, ky, kz = np.meshgrid(*k, indexing="ij")
-    k2 = kx**2 + ky**2 + kz**2
-    k2[0, 0, 0] = 1
-    growth = cosmology.growth(a_ic)
-    q = (np.indices((n, n, n)).reshape(3, -1).T + offset_cells) * (box / n)
-    psi = np.stack([irfftn(1j * kd / k2 * delta_k, delta.shape).ravel() for kd in (kx, ky, kz)], 1)
-    return ((q + growth * psi) % box).astype(np.float32)
-
-
-def known_field(n, seed=3):
-    """A random field with its Nyquist planes removed (they have no gradient)."""
-    rng = np.random.default_rng(seed)
-    delta_k = rfftn(rng.normal(0, 1, (n, n, n)))
-    delta_k[n // 2], delta_k[:, n // 2], delta_k[:, :, n // 2] = 0, 0, 0
-    delta_k[0, 0, 0] = 0
-    return irfftn(delta_k, (n, n, n))
-
-
 @pytest.mark.parametrize("offset_cells", [0.0, 0.5])
 def test_initial_conditions_give_the_field_back(tmp_path, offset_cells):
     """-div psi of an IC made from a known field, scaled by 1/D(a_ic), is that field."""
@@ -452,6 +409,93 @@ def test_initial_conditions_wrong_ids_refused(tmp_path):
     with pytest.raises(BullseyeError, match="not a Lagrangian lattice"):
         import_snapshot(tmp_path / "snap", tmp_path / "o.h5", initial_conditions=tmp_path / "ics")
     assert not (tmp_path / "o.h5").exists()
+
+
+# --- initial conditions as IC generators write them ------------------------------
+
+COSMOLOGY = dict(omega_m=0.3, omega_lambda=0.7, h=0.7)
+
+
+def test_ids_counted_from_n_gas_plus_one(tmp_path):
+    """Gadget gas + DM ICs number the DM from N_gas + 1: the offset is any smallest id."""
+    n, box = 8, 64.0
+    ics = tmp_path / "ics"
+    delta = gas_and_dark_matter_ic(ics, n, box)
+    write_gadget4_dark_matter(tmp_path / "snap.hdf5", n, box * 1000, first_id=n**3 + 1)
+    given = dict(box_size=box * 1000, **COSMOLOGY)
+    # The evolved snapshot is Gadget-4 HDF5, its ICs Gadget-2 binary: each format is
+    # detected on its own, also when the snapshot's is named.
+    snap = import_snapshot(
+        tmp_path / "snap.hdf5",
+        tmp_path / "out.h5",
+        format="gadget-hdf5",
+        initial_conditions=ics,
+        **given,
+    )
+    assert snap.attrs["lagrangian_id_offset"] == n**3 + 1
+    err = np.abs(snap.delta_linear - delta).max() / delta.std()
+    assert err < 1e-3, err  # float32 positions, as in test_initial_conditions_give_the_field_back
+    again = import_snapshot(
+        tmp_path / "snap.hdf5",
+        tmp_path / "again.h5",
+        initial_conditions=ics,
+        id_offset=n**3 + 1,
+        **given,
+    )
+    np.testing.assert_array_equal(again.delta_linear, snap.delta_linear)
+    with pytest.raises(BullseyeError, match="not a lattice index"):
+        import_snapshot(
+            tmp_path / "snap.hdf5",
+            tmp_path / "bad.h5",
+            initial_conditions=ics,
+            id_offset=1,
+            **given,
+        )
+    assert not (tmp_path / "bad.h5").exists()
+
+
+def test_id_offset_is_any_integer(tmp_path):
+    """A full header, DM ids from N_gas + 1 = 513: the default offset is that smallest id."""
+    n, box, a_ic = 8, 64.0, 0.02
+    delta = known_field(n)
+    pos = lattice_ic(delta, box, a_ic, Cosmology(omega_m=0.3, omega_lambda=0.7, h=0.7)) * 1000
+    ids = np.arange(n**3, dtype=np.uint64) + n**3 + 1
+    write_gadget2(
+        tmp_path / "ics",
+        header(n**3, a=a_ic, box=box * 1000),
+        gadget2_blocks(pos, np.zeros_like(pos), ids),
+    )
+    final, fvel, _ = particles(n**3, box=box * 1000, seed=9)
+    write_gadget2(
+        tmp_path / "snap", header(n**3, a=1.0, box=box * 1000), gadget2_blocks(final, fvel, ids)
+    )
+    for offset in (None, n**3 + 1):
+        snap = import_snapshot(
+            tmp_path / "snap",
+            tmp_path / "o.h5",
+            initial_conditions=tmp_path / "ics",
+            id_offset=offset,
+        )
+        assert snap.attrs["lagrangian_id_offset"] == n**3 + 1
+        err = np.abs(snap.delta_linear - delta).max() / delta.std()
+        assert err < 1e-3, err
+
+
+def test_ic_redshift_for_ics_without_time(tmp_path):
+    """--redshift belongs to the snapshot; an IC header without Time takes --ic-redshift."""
+    n, box = 8, 64.0
+    ics = tmp_path / "ics"
+    delta = gas_and_dark_matter_ic(ics, n, box, time=0.0)
+    write_gadget4_dark_matter(tmp_path / "snap.hdf5", n, box * 1000, first_id=n**3 + 1)
+    given = dict(box_size=box * 1000, **COSMOLOGY)
+    with pytest.raises(BullseyeError, match=r"ics: .*Time.*--ic-redshift"):
+        import_snapshot(tmp_path / "snap.hdf5", tmp_path / "o.h5", initial_conditions=ics, **given)
+    snap = import_snapshot(
+        tmp_path / "snap.hdf5", tmp_path / "o.h5", initial_conditions=ics, ic_redshift=49.0, **given
+    )
+    assert snap.scale_factor == 1.0
+    err = np.abs(snap.delta_linear - delta).max() / delta.std()
+    assert err < 1e-3, err
 
 
 # --- errors: one line naming the file, exit status 2, no output -----------------

@@ -1,5 +1,8 @@
 """``bullseye import``: convert another code's snapshot to a bullseye snapshot."""
 
+import sys
+import warnings
+
 
 def register(subparsers):
     parser = subparsers.add_parser(
@@ -26,7 +29,8 @@ def register(subparsers):
         "--initial-conditions",
         nargs="+",
         metavar="IC_INPUT",
-        help="the run's initial-conditions snapshot, to rebuild ic/delta_linear at a = 1",
+        help="the run's initial-conditions snapshot (any format), to rebuild ic/delta_linear "
+        "at a = 1",
     )
     parser.add_argument(
         "--length-unit",
@@ -35,34 +39,73 @@ def register(subparsers):
         "(default: from BoxSize when unambiguous)",
     )
     parser.add_argument(
-        "--hubble", type=float, help="H0/(100 km/s/Mpc) for old FastPM files lacking HubbleParam"
-    )
-    parser.add_argument(
         "--id-offset",
         type=int,
-        choices=(0, 1),
-        help="Lagrangian index = id - offset (default: the smallest IC id)",
+        help="Lagrangian index = id - offset (default: the smallest IC id; Gadget ICs with "
+        "gas number the dark matter from N_gas + 1)",
+    )
+    header = parser.add_argument_group(
+        "header values",
+        "for headers that leave them 0 (initial-conditions files) or to replace the file's "
+        "(a note says where they differ); they apply to the initial conditions too",
+    )
+    header.add_argument(
+        "--box-size", type=float, help="box side in the file's own length unit (its BoxSize)"
+    )
+    header.add_argument("--omega-m", type=float, help="Omega_m today")
+    header.add_argument("--omega-lambda", type=float, help="Omega_Lambda today")
+    header.add_argument(
+        "--h", "--hubble", dest="h", type=float, help="H0 / (100 km/s/Mpc) (--hubble: older name)"
+    )
+    header.add_argument("--redshift", type=float, help="redshift of the snapshot")
+    header.add_argument(
+        "--ic-redshift",
+        type=float,
+        help="redshift of the initial conditions, if not in their header",
     )
     parser.set_defaults(handler=run)
 
 
 def run(args):
     from .._progress import Progress
-    from ..snapshots.importers import import_snapshot, open_foreign
+    from ..snapshots.importers import HeaderNote, import_snapshot, open_foreign
 
-    n = open_foreign(
-        args.inputs, args.format, args.species, args.length_unit, args.hubble
-    ).header.n_particles
-    import_snapshot(
-        args.inputs,
-        args.output,
-        format=args.format,
-        species=args.species,
-        initial_conditions=args.initial_conditions,
-        length_unit=args.length_unit,
-        hubble=args.hubble,
-        id_offset=args.id_offset,
-        progress=Progress(n, "import"),
-        load=False,
+    header = dict(
+        box_size=args.box_size,
+        omega_m=args.omega_m,
+        omega_lambda=args.omega_lambda,
+        h=args.h,
+        redshift=args.redshift,
     )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", HeaderNote)  # said once, by the import below
+        reader = open_foreign(args.inputs, args.format, args.species, args.length_unit, **header)
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", HeaderNote)
+        warnings.showwarning = _note_printer(warnings.showwarning, HeaderNote)
+        import_snapshot(
+            args.inputs,
+            args.output,
+            format=args.format,
+            species=args.species,
+            initial_conditions=args.initial_conditions,
+            length_unit=args.length_unit,
+            id_offset=args.id_offset,
+            progress=Progress(reader.header.n_particles, "import"),
+            load=False,
+            ic_redshift=args.ic_redshift,
+            **header,
+        )
     return 0
+
+
+def _note_printer(show, category):
+    """A ``warnings.showwarning`` printing ``category`` as one ``note:`` line on stderr."""
+
+    def note(message, kind, *rest, **kwargs):
+        if issubclass(kind, category):
+            print(f"bullseye import: note: {message}", file=sys.stderr)
+        else:
+            show(message, kind, *rest, **kwargs)
+
+    return note

@@ -23,6 +23,7 @@ lattice's offset within a cell, and adds no shot noise.
 """
 
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import h5py
@@ -39,6 +40,10 @@ from ._formats.gadget_binary import num_files as gadget2_num_files
 from ._formats.gadget_binary import sniff as gadget2_sniff
 from ._formats.hdf5 import GadgetHDF5, file_count, is_swift
 from .format import create_layout, read_snapshot, write_linear_field
+
+#: The warning a reader gives when a value the user gave replaces a different one in
+#: the header (the CLI prints it as a one-line note).
+HeaderNote = common.HeaderNote
 
 #: The formats ``format=`` accepts (``"auto"`` detects one of the others).
 FORMATS = ("auto", "gadget2", "gadget-hdf5", "swift", "fastpm")
@@ -122,8 +127,42 @@ def expand_inputs(inputs, format="auto"):
     return files, kind
 
 
-def open_foreign(inputs, format="auto", species=1, length_unit=None, hubble=None):
-    """A reader for a foreign snapshot: ``.header`` and ``.chunks(n)`` (private API)."""
+def open_foreign(
+    inputs,
+    format="auto",
+    species=1,
+    length_unit=None,
+    hubble=None,
+    *,
+    box_size=None,
+    omega_m=None,
+    omega_lambda=None,
+    h=None,
+    redshift=None,
+):
+    """A reader for a foreign snapshot: ``.header`` and ``.chunks(n)`` (private API).
+
+    The arguments are :func:`read_foreign`'s.
+    """
+    given = _given_header(hubble, box_size, omega_m, omega_lambda, h, redshift)
+    return _open(inputs, format, species, length_unit, given)
+
+
+def _given_header(
+    hubble=None, box_size=None, omega_m=None, omega_lambda=None, h=None, redshift=None
+):
+    """The user's header values as a :class:`~._formats.common.GivenHeader`.
+
+    ``hubble`` is the older name of ``h`` (for FastPM files without HubbleParam).
+    """
+    if hubble is not None and h is not None and hubble != h:
+        raise BullseyeError(f"hubble {hubble} and h {h} contradict each other; give one")
+    h = h if hubble is None else hubble
+    return common.GivenHeader(box_size, omega_m, omega_lambda, h, redshift)
+
+
+def _open(inputs, format, species, length_unit, given):
+    """The reader of ``inputs`` with the header values ``given`` (a GivenHeader)."""
     files, kind = expand_inputs(inputs, format)
     species = int(species)
     if not 0 <= species < 6:
@@ -131,10 +170,10 @@ def open_foreign(inputs, format="auto", species=1, length_unit=None, hubble=None
     if length_unit is not None:
         common.length_unit_factor(length_unit)
     if kind == "gadget2":
-        return GadgetBinary(files, species, length_unit)
+        return GadgetBinary(files, species, length_unit, given)
     if kind in ("gadget-hdf5", "swift"):
-        return GadgetHDF5(files, species, length_unit, swift=kind == "swift")
-    return FastPMBigFile(files, species, length_unit, hubble)
+        return GadgetHDF5(files, species, length_unit, swift=kind == "swift", given=given)
+    return FastPMBigFile(files, species, length_unit, given)
 
 
 def _checked_chunks(reader, chunk):
@@ -152,7 +191,18 @@ def _checked_chunks(reader, chunk):
 
 
 def read_foreign(
-    inputs, format="auto", species=1, length_unit=None, hubble=None, chunk=common.CHUNK
+    inputs,
+    format="auto",
+    species=1,
+    length_unit=None,
+    hubble=None,
+    chunk=common.CHUNK,
+    *,
+    box_size=None,
+    omega_m=None,
+    omega_lambda=None,
+    h=None,
+    redshift=None,
 ):
     """Read a foreign snapshot into memory as a :class:`~bullseye.Snapshot`.
 
@@ -170,9 +220,17 @@ def read_foreign(
         Unit of positions and BoxSize for files that do not say (Gadget-2
         binary, plain Gadget-3 HDF5); guessed from BoxSize when unambiguous.
     hubble : float, optional
-        H0 / 100 km/s/Mpc for old FastPM files without HubbleParam.
+        The older name of ``h``.
     chunk : int
         Particles converted at a time.
+    box_size : float, optional
+        Box side in the file's own length unit (what its BoxSize would hold).
+    omega_m, omega_lambda, h, redshift : float, optional
+        Omega_m and Omega_Lambda today, H0 / (100 km/s/Mpc), the snapshot's
+        redshift (a = 1 / (1 + z)). Each given value is used instead of the
+        header's (a :class:`HeaderNote` warning says so where the header's is
+        set and differs); a header that leaves one unset (0, as IC generators
+        write them) needs it given.
 
     Returns
     -------
@@ -181,7 +239,8 @@ def read_foreign(
         the source's ids (uint64), ``source`` the format name, no
         ``delta_linear``.
     """
-    reader = open_foreign(inputs, format, species, length_unit, hubble)
+    given = _given_header(hubble, box_size, omega_m, omega_lambda, h, redshift)
+    reader = _open(inputs, format, species, length_unit, given)
     head = reader.header
     n = head.n_particles
     position = np.empty((n, 3), np.float32)
@@ -211,9 +270,12 @@ def read_foreign(
 
 
 def _lattice_offset(id_min, id_max, n):
-    """0 or 1 if ids id_min..id_max can be a lattice index (+ offset) of n particles."""
+    """id_min if ids id_min..id_max can be a lattice index + id_min of n particles, else None.
+
+    Gadget ICs count from 0 or 1, or, with gas, number the dark matter from N_gas + 1.
+    """
     side = round(n ** (1 / 3)) if n else 0
-    if n and side**3 == n and int(id_min) in (0, 1) and int(id_max) - int(id_min) + 1 == n:
+    if n and side**3 == n and int(id_max) - int(id_min) + 1 == n:
         return int(id_min)
     return None
 
@@ -230,24 +292,35 @@ def import_snapshot(
     chunk=common.CHUNK,
     progress=None,
     load=True,
+    *,
+    box_size=None,
+    omega_m=None,
+    omega_lambda=None,
+    h=None,
+    redshift=None,
+    ic_redshift=None,
 ):
     """Convert a foreign snapshot to a bullseye snapshot file, streaming.
 
     Parameters
     ----------
-    inputs, format, species, length_unit, hubble
-        As for :func:`read_foreign`.
+    inputs, format, species, length_unit, hubble, box_size, omega_m, omega_lambda, h, redshift
+        As for :func:`read_foreign`; the box and cosmology apply to the initial
+        conditions too.
     output : str or path
         The bullseye snapshot (HDF5) to write; written atomically.
     initial_conditions : str, path or list, optional
-        The same run's initial-conditions snapshot (same format, any of the
-        input forms). Its displacements from the Lagrangian lattice give
-        ``ic/delta_linear`` at a = 1 (see the module docstring), so that
-        Lagrangian bias tagging works on the imported run.
-    id_offset : {0, 1}, optional
+        The same run's initial-conditions snapshot (any format, detected on its
+        own; any of the input forms). Its displacements from the Lagrangian
+        lattice give ``ic/delta_linear`` at a = 1 (see the module docstring), so
+        that Lagrangian bias tagging works on the imported run.
+    ic_redshift : float, optional
+        Redshift of the initial conditions, for IC headers without Time.
+    id_offset : int, optional
         Lagrangian index = id - id_offset, the lattice index i n^2 + j n + k
         along x, y, z. Default: the smallest id of the IC snapshot (Gadget ICs
-        usually count from 1). Recorded as the ``lagrangian_id_offset`` attribute.
+        count from 0 or 1, or from N_gas + 1 with gas). Recorded as the
+        ``lagrangian_id_offset`` attribute.
     chunk : int
         Particles converted at a time (memory ~ 40 bytes per particle of chunk).
     progress : callable, optional
@@ -262,16 +335,28 @@ def import_snapshot(
     Snapshot or None
         The written snapshot (``source`` the format name).
     """
-    reader = open_foreign(inputs, format, species, length_unit, hubble)
+    given = _given_header(hubble, box_size, omega_m, omega_lambda, h, redshift)
+    reader = _open(inputs, format, species, length_unit, given)
     head = reader.header
     if not head.n_particles:
         raise BullseyeError(f"{head.files[0]}: no particles of type {species}")
     delta, offset = None, None
     if initial_conditions is not None:
-        ic_reader = open_foreign(initial_conditions, format, species, length_unit, hubble)
+        ic_given = replace(given, redshift=ic_redshift, redshift_option="--ic-redshift")
+        ic_reader = _open(initial_conditions, "auto", species, length_unit, ic_given)
         delta, offset = linear_field_from_ic(ic_reader, head, id_offset, chunk)
     elif id_offset is not None:
         offset = int(id_offset)
+    _write_output(reader, output, delta, offset, chunk, progress)
+    return read_snapshot(output) if load else None
+
+
+def _write_output(reader, output, delta_linear, id_offset, chunk, progress):
+    """Stream the reader's particles into the snapshot file ``output``, atomically.
+
+    ``id_offset`` None records the offset the ids show (:func:`_lattice_offset`), if any.
+    """
+    head = reader.header
     with atomic_path(output) as tmp, h5py.File(tmp, "w") as f:
         imported = (
             head.files[0] if len(head.files) == 1 else f"{head.files[0]} (+{len(head.files) - 1})"
@@ -288,13 +373,12 @@ def import_snapshot(
             n_particles=head.n_particles,
         )
         id_min, id_max = _stream_particles(reader, datasets, chunk, progress)
-        if offset is None:
-            offset = _lattice_offset(id_min, id_max, head.n_particles)
-        if offset is not None:
-            f.attrs["lagrangian_id_offset"] = int(offset)
-        if delta is not None:
-            write_linear_field(f, delta)
-    return read_snapshot(output) if load else None
+        if id_offset is None:
+            id_offset = _lattice_offset(id_min, id_max, head.n_particles)
+        if id_offset is not None:
+            f.attrs["lagrangian_id_offset"] = int(id_offset)
+        if delta_linear is not None:
+            write_linear_field(f, delta_linear)
 
 
 def _stream_particles(reader, datasets, chunk, progress=None):
@@ -333,7 +417,7 @@ def linear_field_from_ic(ic_reader, head, id_offset=None, chunk=common.CHUNK):
         An :func:`open_foreign` reader of the initial-conditions snapshot.
     head : ForeignHeader
         The evolved snapshot's header: box, particle count and cosmology must match.
-    id_offset : {0, 1}, optional
+    id_offset : int, optional
         Lagrangian index = id - id_offset; default the smallest IC id.
 
     Returns
@@ -385,11 +469,6 @@ def _smallest_id(ic_reader, chunk):
     for _path, _pos, _vel, ids in ic_reader.chunks(chunk):
         if len(ids):
             id_min = int(ids.min()) if id_min is None else min(id_min, int(ids.min()))
-    if id_min not in (0, 1):
-        raise BullseyeError(
-            f"{ic_reader.header.files[0]}: the smallest IC id is {id_min}; ids must count the "
-            "lattice from 0 or 1 (or give id_offset)"
-        )
     return id_min
 
 

@@ -30,10 +30,12 @@ from .common import (
     KMS_CGS,
     MPC_CM,
     ForeignHeader,
+    GivenHeader,
     check_cosmology,
     check_finite,
     check_length_unit,
     length_unit_from_box,
+    resolve_header,
     scalar,
     snap_unit,
     to_ids,
@@ -138,7 +140,8 @@ class FastPMBigFile:
 
     format = "fastpm"
 
-    def __init__(self, paths, species=1, length_unit=None, hubble=None):
+    def __init__(self, paths, species=1, length_unit=None, given=None):
+        given = GivenHeader() if given is None else given
         if len(paths) != 1:
             raise BullseyeError("a bigfile snapshot is one directory; give exactly one")
         root = Path(paths[0])
@@ -150,30 +153,35 @@ class FastPMBigFile:
         where = f"{header_dir}"
         # FastPM writes ScalingFactor; MP-Gadget writes Time instead.
         fastpm = "ScalingFactor" in attrs
-        a, omega_m, omega_lambda, h, lambda_note = _cosmology(where, attrs, fastpm, hubble)
-        box = np.atleast_1d(attrs.get("BoxSize", [np.nan])).astype(np.float64)
-        if not np.all(box == box[0]) or not box[0] > 0:
-            raise BullseyeError(f"{where}: BoxSize must be one positive number, got {box}")
-        self.length = _length_unit(where, attrs, fastpm, box[0], length_unit)
+        values, lambda_note = _header_values(where, attrs, fastpm, given)
+        a, omega_m, omega_lambda, h = (
+            values[k] for k in ("scale_factor", "omega_m", "omega_lambda", "h")
+        )
+        self.length = _length_unit(where, attrs, fastpm, values["box_size"], length_unit)
         self.blocks = _particle_blocks(root, species)
         self.velocity, convention = _velocity_factor(
             where, attrs, fastpm, a, omega_m, omega_lambda, h
         )
+        provenance = {
+            "import_code": "FastPM" if fastpm else "MP-Gadget",
+            "import_length_unit_mpc_h": self.length,
+            "import_velocity_convention": convention,
+            "import_omega_lambda": lambda_note,
+        }
+        if given.redshift is not None:
+            provenance["import_redshift"] = float(given.redshift)
+        if given.names:
+            provenance["import_header_given"] = given.names
         self.header = ForeignHeader(
             format=self.format,
             files=self.paths,
-            box_size=float(box[0]) * self.length,
+            box_size=values["box_size"] * self.length,
             scale_factor=a,
             omega_m=omega_m,
             omega_lambda=omega_lambda,
             h=h,
             n_particles=int(self.blocks["Position"].size),
-            attrs={
-                "import_code": "FastPM" if fastpm else "MP-Gadget",
-                "import_length_unit_mpc_h": self.length,
-                "import_velocity_convention": convention,
-                "import_omega_lambda": lambda_note,
-            },
+            attrs=provenance,
         )
 
     def chunks(self, chunk):
@@ -198,28 +206,42 @@ def _get(attrs, name, default=None):
     return scalar(attrs[name]) if name in attrs else default
 
 
-def _cosmology(where, attrs, fastpm, hubble):
-    """(a, Omega_m, Omega_Lambda, h, note on Omega_Lambda) from the header attributes."""
+def _header_values(where, attrs, fastpm, given):
+    """The box (stored unit), a and cosmology with the given values; the Omega_Lambda note."""
     a = _get(attrs, "ScalingFactor", _get(attrs, "Time"))
-    if a is None:
-        raise BullseyeError(f"{where}: missing header attribute ScalingFactor (or Time)")
     # FastPM's Omega0 is CDM only; MP-Gadget's is all matter.
     omega_m = _get(attrs, "OmegaM", None if fastpm else _get(attrs, "Omega0"))
-    if omega_m is None:
-        raise BullseyeError(f"{where}: missing header attribute OmegaM")
     omega_lambda = _get(attrs, "OmegaLambda")
-    lambda_note = "from header"
-    if omega_lambda is None:
-        omega_lambda = 1.0 - omega_m  # old FastPM: flat by construction
+    lambda_note = "from header" if given.omega_lambda is None else "given"
+    flat_from = omega_m if given.omega_m is None else given.omega_m
+    if omega_lambda is None and given.omega_lambda is None and flat_from is not None:
+        omega_lambda = 1.0 - float(flat_from)  # old FastPM: flat by construction
         lambda_note = "1 - OmegaM (flat; not in header)"
-    h = _get(attrs, "HubbleParam", hubble)
-    if h is None:
-        raise BullseyeError(f"{where}: the header lacks HubbleParam; give it (--hubble)")
-    if hubble is not None and "HubbleParam" in attrs and abs(hubble / h - 1) > 1e-6:
-        raise BullseyeError(f"{where}: HubbleParam is {h}, which contradicts --hubble {hubble}")
-    a, omega_m, omega_lambda, h = (float(x) for x in (a, omega_m, omega_lambda, h))
-    check_cosmology(where, omega_m, omega_lambda, h, a)
-    return a, omega_m, omega_lambda, h, lambda_note
+    box = np.atleast_1d(attrs.get("BoxSize", [0.0])).astype(np.float64)
+    if not np.all(box == box[0]):
+        raise BullseyeError(f"{where}: BoxSize must be one number, got {box}")
+    header = {
+        "box_size": float(box[0]),
+        "scale_factor": a,
+        "omega_m": omega_m,
+        "omega_lambda": omega_lambda,
+        "h": _get(attrs, "HubbleParam"),
+    }
+    header = {key: None if value is None else float(value) for key, value in header.items()}
+    names = {
+        "box_size": "BoxSize",
+        "scale_factor": "ScalingFactor" if fastpm or "Time" not in attrs else "Time",
+        "omega_m": "OmegaM" if fastpm else "Omega0",
+        "omega_lambda": "OmegaLambda",
+        "h": "HubbleParam",
+    }
+    values = resolve_header(where, header, names, given)
+    if not values["box_size"] > 0:
+        raise BullseyeError(f"{where}: BoxSize must be positive, got {values['box_size']}")
+    check_cosmology(
+        where, values["omega_m"], values["omega_lambda"], values["h"], values["scale_factor"]
+    )
+    return values, lambda_note
 
 
 def _length_unit(where, attrs, fastpm, box, length_unit):

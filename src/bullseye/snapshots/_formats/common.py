@@ -1,6 +1,7 @@
 """What every foreign-format reader shares: the header record, unit helpers, checks."""
 
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,6 +18,17 @@ LENGTH_UNITS = {"kpc/h": 1e-3, "Mpc/h": 1.0}
 
 #: Default number of particles read and converted at a time (~32 MB of data).
 CHUNK = 1 << 20
+
+#: The header values a user may give, in the order of :attr:`GivenHeader.names`.
+GIVEN_NAMES = ("box_size", "omega_m", "omega_lambda", "h", "redshift")
+
+#: The command-line option that gives each header value.
+OPTIONS = {
+    "box_size": "--box-size",
+    "omega_m": "--omega-m",
+    "omega_lambda": "--omega-lambda",
+    "h": "--h",
+}
 
 
 @dataclass
@@ -50,6 +62,129 @@ class ForeignHeader:
     h: float
     n_particles: int
     attrs: dict = field(default_factory=dict)
+
+
+class HeaderNote(UserWarning):
+    """A header value replaced by a different one the user gave (the CLI prints it as a note)."""
+
+
+@dataclass(frozen=True)
+class GivenHeader:
+    """Header values the user gives (``--box-size`` ...); None keeps the file's own.
+
+    IC generators leave BoxSize, the cosmology, NumFiles and sometimes Time at 0 (Gadget
+    takes them from its parameter file); these values fill such headers, and replace
+    a file's own values where both are set.
+
+    Attributes
+    ----------
+    box_size : float, optional
+        Box side in the file's own length unit (kpc/h for most Gadget runs).
+    omega_m, omega_lambda : float, optional
+        Matter and cosmological-constant densities today.
+    h : float, optional
+        H0 / (100 km/s/Mpc).
+    redshift : float, optional
+        Redshift of the snapshot: a = 1 / (1 + z).
+    redshift_option : str
+        The option messages name for the redshift (``--ic-redshift`` for the ICs).
+    """
+
+    box_size: float | None = None
+    omega_m: float | None = None
+    omega_lambda: float | None = None
+    h: float | None = None
+    redshift: float | None = None
+    redshift_option: str = "--redshift"
+
+    def __post_init__(self):
+        rules = (
+            ("box_size", "box size", "positive", lambda v: v > 0),
+            ("omega_m", "Omega_m", "positive", lambda v: v > 0),
+            ("omega_lambda", "Omega_Lambda", "finite", lambda v: True),
+            ("h", "h", "positive", lambda v: v > 0),
+            ("redshift", "redshift", "above -1", lambda v: v > -1),
+        )
+        for name, words, rule, holds in rules:
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and holds(value)):
+                raise BullseyeError(f"the given {words} must be {rule}, got {value}")
+
+    @property
+    def scale_factor(self):
+        """a = 1 / (1 + z) of the given redshift, or None."""
+        return None if self.redshift is None else 1.0 / (1.0 + float(self.redshift))
+
+    @property
+    def names(self):
+        """The values given, space separated (the ``import_header_given`` attribute)."""
+        return " ".join(name for name in GIVEN_NAMES if getattr(self, name) is not None)
+
+
+def resolve_header(path, header, names, given):
+    """A file's box, a and cosmology with the user's given values applied.
+
+    Parameters
+    ----------
+    path : str
+        The file, named in messages.
+    header : dict
+        The file's own ``box_size`` (in its length unit), ``scale_factor``,
+        ``omega_m``, ``omega_lambda`` and ``h``; None where the file has none. 0 is
+        unset too (IC generators write 0), except Omega_Lambda = 0 beside a set
+        Omega_m, which is an open model.
+    names : dict
+        The file's name for each value (``BoxSize``, ``Time``, ...), for messages.
+    given : GivenHeader
+        The user's values.
+
+    Returns
+    -------
+    dict
+        The five values as floats. A given value wins; where the header's is set
+        and differs (relative 1e-6) a :class:`HeaderNote` warning says so. A value
+        neither set nor given is an error naming it and its option.
+    """
+    ours = {
+        "box_size": given.box_size,
+        "scale_factor": given.scale_factor,
+        "omega_m": given.omega_m,
+        "omega_lambda": given.omega_lambda,
+        "h": given.h,
+    }
+    options = {**OPTIONS, "scale_factor": given.redshift_option}
+    unset = {key: value is None or value == 0 for key, value in header.items()}
+    unset["omega_lambda"] = header["omega_lambda"] is None or (
+        header["omega_lambda"] == 0 and unset["omega_m"]
+    )
+    values, missing = {}, []
+    for key, mine in ours.items():
+        theirs = header[key]
+        if mine is None and unset[key]:
+            missing.append(key)
+        elif mine is None:
+            values[key] = float(theirs)
+        else:
+            values[key] = float(mine)
+            if not unset[key] and not math.isclose(values[key], theirs, rel_tol=1e-6):
+                warnings.warn(_note(path, key, names[key], theirs, given), HeaderNote, 2)
+    if missing:
+        raise BullseyeError(
+            f"{path}: the header leaves {', '.join(names[k] for k in missing)} unset (0 or "
+            "absent, as in initial-conditions files); give "
+            + ", ".join(options[k] for k in missing)
+        )
+    return values
+
+
+def _note(path, key, name, theirs, given):
+    """One line: the header's value and the given one that replaces it."""
+    if key == "scale_factor":
+        header = f"{theirs:g} (z = {1 / theirs - 1:g})"
+        option, value = given.redshift_option, given.redshift
+    else:
+        header, option, value = f"{theirs:g}", OPTIONS[key], getattr(given, key)
+    return f"{path}: header {name} is {header}; using the given {option} {value:g}"
 
 
 def scalar(value):
@@ -134,9 +269,12 @@ def check_consistent(paths, name, values, rtol=1e-6):
     """All files of a set must agree on ``name``; name the first that does not."""
     first = values[0]
     for path, value in zip(paths[1:], values[1:], strict=True):
-        same = (
-            np.allclose(value, first, rtol=rtol, atol=0) if rtol else np.array_equal(value, first)
-        )
+        if value is None or first is None:  # an attribute absent from some files only
+            same = value is first
+        elif rtol:
+            same = np.allclose(value, first, rtol=rtol, atol=0)
+        else:
+            same = np.array_equal(value, first)
         if not same:
             raise BullseyeError(
                 f"{path}: inconsistent headers: {name} is {value} here but {first} in {paths[0]}"

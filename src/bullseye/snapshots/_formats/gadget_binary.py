@@ -18,11 +18,13 @@ import numpy as np
 from ..._errors import BullseyeError
 from .common import (
     ForeignHeader,
+    GivenHeader,
     MassCheck,
     check_consistent,
     check_cosmology,
     check_finite,
     length_unit_from_box,
+    resolve_header,
     to_ids,
 )
 
@@ -49,6 +51,15 @@ HEADER_DTYPE = np.dtype(
     ]
 )
 assert HEADER_DTYPE.itemsize == 256
+
+#: The header's names of the values a user may give instead (messages name them).
+HEADER_NAMES = {
+    "box_size": "BoxSize",
+    "scale_factor": "Time",
+    "omega_m": "Omega0",
+    "omega_lambda": "OmegaLambda",
+    "h": "HubbleParam",
+}
 
 #: Block order of format 1 (which has no labels).
 FORMAT1_ORDER = ("HEAD", "POS", "VEL", "ID", "MASS")
@@ -133,29 +144,61 @@ class GadgetBinary:
 
     format = "gadget2"
 
-    def __init__(self, paths, species=1, length_unit=None):
+    def __init__(self, paths, species=1, length_unit=None, given=None):
+        given = GivenHeader() if given is None else given
         self.paths = [str(p) for p in paths]
         self.species = species
-        self.files = []
-        for path in self.paths:
-            kind = sniff(path)
-            if kind is None:
-                raise BullseyeError(f"{path}: not a Gadget-2 binary file (bad first record)")
-            fmt, order = kind
-            blocks = scan_blocks(path, fmt, order)
-            if "HEAD" not in blocks:
-                raise BullseyeError(f"{path}: missing header block")
-            start, nbytes = blocks["HEAD"]
-            if nbytes != 256:
-                raise BullseyeError(f"{path}: wrong block size: header has {nbytes} bytes, not 256")
-            header = np.fromfile(
-                path, dtype=HEADER_DTYPE.newbyteorder(order), count=1, offset=start
-            )
-            self.files.append((path, fmt, order, blocks, header[0]))
+        self.files = [_open_file(path) for path in self.paths]
         headers = [h for *_, h in self.files]
         first = headers[0]
+        total = self._check_set(headers)
+        values = resolve_header(
+            self.paths[0],
+            {
+                "box_size": float(first["box_size"]),
+                "scale_factor": float(first["time"]),
+                "omega_m": float(first["omega0"]),
+                "omega_lambda": float(first["omega_lambda"]),
+                "h": float(first["hubble_param"]),
+            },
+            HEADER_NAMES,
+            given,
+        )
+        box, a = values["box_size"], values["scale_factor"]
+        if not box > 0:
+            raise BullseyeError(f"{self.paths[0]}: header BoxSize must be positive, got {box}")
+        self.length = length_unit_from_box(self.paths[0], box, length_unit)
+        check_cosmology(self.paths[0], values["omega_m"], values["omega_lambda"], values["h"], a)
+        self.velocity = np.sqrt(a)
+        attrs = {
+            "import_redshift": float(
+                first["redshift"] if given.redshift is None else given.redshift
+            ),
+            "import_gadget_format": int(self.files[0][1]),
+            "import_byte_order": "little" if self.files[0][2] == "<" else "big",
+            "import_length_unit_mpc_h": self.length,
+            "import_velocity_convention": "v = u sqrt(a)",
+        }
+        if given.names:
+            attrs["import_header_given"] = given.names
+        self.header = ForeignHeader(
+            format=self.format,
+            files=self.paths,
+            box_size=box * self.length,
+            scale_factor=a,
+            omega_m=values["omega_m"],
+            omega_lambda=values["omega_lambda"],
+            h=values["h"],
+            n_particles=total,
+            attrs=attrs,
+        )
+
+    def _check_set(self, headers):
+        """The species' total, after checking the files' headers agree with each other."""
+        first, species = headers[0], self.species
         num_files = int(first["num_files"])
-        if num_files != len(self.paths):
+        # IC generators leave NumFiles 0: the files given are then the set.
+        if num_files not in (0, len(self.paths)):
             raise BullseyeError(
                 f"{self.paths[0]}: header says the snapshot has {num_files} file(s), "
                 f"{len(self.paths)} given"
@@ -170,36 +213,7 @@ class GadgetBinary:
                 f"{self.paths[0]}: inconsistent headers: Nall[{species}] = {total} but the "
                 f"files hold {in_files} particles of type {species}"
             )
-        box = float(first["box_size"])
-        if not box > 0:
-            raise BullseyeError(f"{self.paths[0]}: header BoxSize must be positive, got {box}")
-        self.length = length_unit_from_box(self.paths[0], box, length_unit)
-        a = float(first["time"])
-        check_cosmology(
-            self.paths[0],
-            float(first["omega0"]),
-            float(first["omega_lambda"]),
-            float(first["hubble_param"]),
-            a,
-        )
-        self.velocity = np.sqrt(a)
-        self.header = ForeignHeader(
-            format=self.format,
-            files=self.paths,
-            box_size=box * self.length,
-            scale_factor=a,
-            omega_m=float(first["omega0"]),
-            omega_lambda=float(first["omega_lambda"]),
-            h=float(first["hubble_param"]),
-            n_particles=total,
-            attrs={
-                "import_redshift": float(first["redshift"]),
-                "import_gadget_format": int(self.files[0][1]),
-                "import_byte_order": "little" if self.files[0][2] == "<" else "big",
-                "import_length_unit_mpc_h": self.length,
-                "import_velocity_convention": "v = u sqrt(a)",
-            },
-        )
+        return total
 
     def chunks(self, chunk):
         """Yield (path, position Mpc/h, velocity km/s, id uint64) chunks in file order."""
@@ -262,6 +276,22 @@ class GadgetBinary:
                         np.multiply(vel, self.velocity, dtype=np.float64).astype(np.float32),
                         to_ids(path, ids),
                     )
+
+
+def _open_file(path):
+    """(path, format, byte order, blocks, header record) of one Gadget-2 file."""
+    kind = sniff(path)
+    if kind is None:
+        raise BullseyeError(f"{path}: not a Gadget-2 binary file (bad first record)")
+    fmt, order = kind
+    blocks = scan_blocks(path, fmt, order)
+    if "HEAD" not in blocks:
+        raise BullseyeError(f"{path}: missing header block")
+    start, nbytes = blocks["HEAD"]
+    if nbytes != 256:
+        raise BullseyeError(f"{path}: wrong block size: header has {nbytes} bytes, not 256")
+    header = np.fromfile(path, dtype=HEADER_DTYPE.newbyteorder(order), count=1, offset=start)
+    return path, fmt, order, blocks, header[0]
 
 
 def _total(header):

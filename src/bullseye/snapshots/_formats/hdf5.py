@@ -31,12 +31,14 @@ from .common import (
     KMS_CGS,
     MPC_CM,
     ForeignHeader,
+    GivenHeader,
     MassCheck,
     check_consistent,
     check_cosmology,
     check_finite,
     check_length_unit,
     length_unit_from_box,
+    resolve_header,
     scalar,
     snap_unit,
     to_ids,
@@ -52,6 +54,22 @@ UNIT_ATTRIBUTES = (
         "Conversion factor to CGS (not including cosmological corrections)",
     ),
 )
+
+#: Each format's names of the values a user may give instead (messages name them).
+GADGET_NAMES = {
+    "box_size": "BoxSize",
+    "scale_factor": "Time",
+    "omega_m": "Omega0",
+    "omega_lambda": "OmegaLambda",
+    "h": "HubbleParam",
+}
+SWIFT_NAMES = {
+    "box_size": "BoxSize",
+    "scale_factor": "Scale-factor",
+    "omega_m": "Omega_m",
+    "omega_lambda": "Omega_lambda",
+    "h": "h",
+}
 
 _MISSING = object()
 
@@ -94,24 +112,63 @@ def _dataset_units(dset):
 class GadgetHDF5:
     """A set of Gadget-3/4, AREPO or SWIFT HDF5 files read as one snapshot."""
 
-    def __init__(self, paths, species=1, length_unit=None, swift=False):
+    def __init__(self, paths, species=1, length_unit=None, swift=False, given=None):
+        given = GivenHeader() if given is None else given
         self.paths = [str(p) for p in paths]
         self.species = species
         self.swift = swift
         self.format = "swift" if swift else "gadget-hdf5"
         self.group = f"PartType{species}"
         first = self.paths[0]
-        headers = []
-        for path in self.paths:
-            try:
-                with h5py.File(path, "r") as f:
-                    if "Header" not in f:
-                        raise BullseyeError(f"{path}: missing group /Header")
-                    headers.append(self._read_header(f))
-            except OSError as exc:
-                raise BullseyeError(f"{path}: not a readable HDF5 file ({exc})") from None
+        headers = [self._read_header(path) for path in self.paths]
         head = headers[0]
-        if head["num_files"] != len(self.paths):
+        total = self._check_set(headers)
+        values = resolve_header(
+            first,
+            {
+                key: head[key]
+                for key in ("box_size", "scale_factor", "omega_m", "omega_lambda", "h")
+            },
+            SWIFT_NAMES if swift else GADGET_NAMES,
+            given,
+        )
+        a = values["scale_factor"]
+        if not values["box_size"] > 0:
+            raise BullseyeError(
+                f"{first}: header BoxSize must be positive, got {values['box_size']}"
+            )
+        check_cosmology(first, values["omega_m"], values["omega_lambda"], values["h"], a)
+        self.mass_table = head["mass_table"]
+        self.length, self.velocity = self._units(length_unit, values)
+        if given.redshift is not None:
+            redshift = float(given.redshift)
+        else:
+            redshift = head["redshift"] if head["redshift"] is not None else 1 / a - 1
+        attrs = {
+            "import_code": head["code"],
+            "import_redshift": redshift,
+            "import_length_unit_mpc_h": self.length,
+            "import_velocity_factor": self.velocity,
+        }
+        if given.names:
+            attrs["import_header_given"] = given.names
+        self.header = ForeignHeader(
+            format=self.format,
+            files=self.paths,
+            box_size=values["box_size"] * self.length,
+            scale_factor=a,
+            omega_m=values["omega_m"],
+            omega_lambda=values["omega_lambda"],
+            h=values["h"],
+            n_particles=total,
+            attrs=attrs,
+        )
+
+    def _check_set(self, headers):
+        """The species' total, after checking the files' headers agree with each other."""
+        first, head, species = self.paths[0], headers[0], self.species
+        # IC generators leave the file count 0: the files given are then the set.
+        if head["num_files"] not in (0, len(self.paths)):
             raise BullseyeError(
                 f"{first}: header says the snapshot has {head['num_files']} file(s), "
                 f"{len(self.paths)} given"
@@ -126,33 +183,22 @@ class GadgetHDF5:
                 f"{first}: inconsistent headers: NumPart_Total[{species}] = {total} but the "
                 f"files hold {sum(self.counts)} particles of type {species}"
             )
-        check_cosmology(
-            first, head["omega_m"], head["omega_lambda"], head["h"], head["scale_factor"]
-        )
-        self.mass_table = head["mass_table"]
-        self.length, self.velocity = self._units(length_unit, head)
-        box = head["box_size"]
-        self.header = ForeignHeader(
-            format=self.format,
-            files=self.paths,
-            box_size=box * self.length,
-            scale_factor=head["scale_factor"],
-            omega_m=head["omega_m"],
-            omega_lambda=head["omega_lambda"],
-            h=head["h"],
-            n_particles=total,
-            attrs={
-                "import_code": head["code"],
-                "import_redshift": head["redshift"],
-                "import_length_unit_mpc_h": self.length,
-                "import_velocity_factor": self.velocity,
-            },
-        )
+        return total
 
-    def _read_header(self, f):
+    def _read_header(self, path):
+        """One file's header values; None for a box, a or cosmology the file lacks."""
+        try:
+            with h5py.File(path, "r") as f:
+                if "Header" not in f:
+                    raise BullseyeError(f"{path}: missing group /Header")
+                return self._header_values(f)
+        except OSError as exc:
+            raise BullseyeError(f"{path}: not a readable HDF5 file ({exc})") from None
+
+    def _header_values(self, f):
         s = self.species
         attrs = f["Header"].attrs
-        for name in ("NumPart_ThisFile", "NumPart_Total", "BoxSize"):
+        for name in ("NumPart_ThisFile", "NumPart_Total"):
             if name not in attrs:
                 raise BullseyeError(f"{f.filename}: missing header attribute {name}")
         this_file = np.atleast_1d(attrs["NumPart_ThisFile"]).astype(np.int64)
@@ -161,24 +207,23 @@ class GadgetHDF5:
         total = total + (high.astype(np.uint64) << np.uint64(32))
         if s >= len(this_file):
             raise BullseyeError(f"{f.filename}: no particle type {s} in this file")
-        box = np.atleast_1d(attrs["BoxSize"]).astype(np.float64)
+        box = np.atleast_1d(attrs.get("BoxSize", [0.0])).astype(np.float64)
         if not np.all(box == box[0]):
             raise BullseyeError(f"{f.filename}: the box is not a cube (BoxSize {box})")
         if self.swift:
             if "Cosmology" not in f:
                 raise BullseyeError(f"{f.filename}: not a cosmological SWIFT run (no /Cosmology)")
-            groups = ("Cosmology", "Header")
-            a = float(_find(f, "Scale-factor", ("Header", "Cosmology")))
-            omega_m = float(_find(f, "Omega_m", groups))
-            omega_lambda = float(_find(f, "Omega_lambda", groups))
-            h = float(_find(f, "h", groups))
+            where, cosmology = ("Header", "Cosmology"), ("Cosmology", "Header")
             mass_table = np.zeros(len(this_file))
         else:
-            a = float(_find(f, "Time", ("Header",)))
-            omega_m = float(_find(f, "Omega0", ("Header", "Parameters")))
-            omega_lambda = float(_find(f, "OmegaLambda", ("Header", "Parameters")))
-            h = float(_find(f, "HubbleParam", ("Header", "Parameters")))
+            where, cosmology = ("Header",), ("Header", "Parameters")
             mass_table = np.atleast_1d(attrs.get("MassTable", np.zeros(len(this_file))))
+        names = SWIFT_NAMES if self.swift else GADGET_NAMES
+        values = {
+            key: _find(f, names[key], where if key == "scale_factor" else cosmology, None)
+            for key in ("scale_factor", "omega_m", "omega_lambda", "h")
+        }
+        redshift = attrs.get("Redshift")
         return {
             "this_file": int(this_file[s]),
             "total": int(total[s]),
@@ -188,11 +233,8 @@ class GadgetHDF5:
                 else 1
             ),
             "box_size": float(box[0]),
-            "scale_factor": a,
-            "redshift": float(scalar(attrs.get("Redshift", 1 / a - 1))),
-            "omega_m": omega_m,
-            "omega_lambda": omega_lambda,
-            "h": h,
+            **{key: None if v is None else float(v) for key, v in values.items()},
+            "redshift": None if redshift is None else float(scalar(redshift)),
             "mass_table": np.asarray(mass_table, dtype=np.float64),
             "code": str(scalar(attrs.get("Code", "SWIFT" if self.swift else "Gadget"))),
         }
@@ -204,7 +246,7 @@ class GadgetHDF5:
         return self.paths[0]
 
     def _units(self, length_unit, head):
-        """(Mpc/h per stored length, km/s per stored velocity)."""
+        """(Mpc/h per stored length, km/s per stored velocity); ``head`` the resolved header."""
         path = self._first_with_particles()
         a, h = head["scale_factor"], head["h"]
         with h5py.File(path, "r") as f:
