@@ -1,4 +1,5 @@
-"""What every foreign-format reader shares: the header record, unit helpers, checks."""
+"""What every foreign-format reader shares: the header record, the header values a user
+gives, unit helpers, checks."""
 
 import math
 import warnings
