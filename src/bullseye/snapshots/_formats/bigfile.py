@@ -30,10 +30,12 @@ from .common import (
     KMS_CGS,
     MPC_CM,
     ForeignHeader,
+    GivenHeader,
     check_cosmology,
     check_finite,
     check_length_unit,
     length_unit_from_box,
+    resolve_header,
     scalar,
     snap_unit,
     to_ids,
@@ -138,7 +140,8 @@ class FastPMBigFile:
 
     format = "fastpm"
 
-    def __init__(self, paths, species=1, length_unit=None, hubble=None):
+    def __init__(self, paths, species=1, length_unit=None, given=None):
+        given = GivenHeader() if given is None else given
         if len(paths) != 1:
             raise BullseyeError("a bigfile snapshot is one directory; give exactly one")
         root = Path(paths[0])
@@ -148,92 +151,37 @@ class FastPMBigFile:
         header_dir = root / "Header" if (root / "Header").is_dir() else root
         attrs = read_attrs(header_dir)
         where = f"{header_dir}"
-
-        def get(name, default=None):
-            return scalar(attrs[name]) if name in attrs else default
-
+        # FastPM writes ScalingFactor; MP-Gadget writes Time instead.
         fastpm = "ScalingFactor" in attrs
-        a = get("ScalingFactor", get("Time"))
-        if a is None:
-            raise BullseyeError(f"{where}: missing header attribute ScalingFactor (or Time)")
-        # FastPM's Omega0 is CDM only; MP-Gadget's is all matter.
-        omega_m = get("OmegaM", None if fastpm else get("Omega0"))
-        if omega_m is None:
-            raise BullseyeError(f"{where}: missing header attribute OmegaM")
-        omega_lambda = get("OmegaLambda")
-        lambda_note = "from header"
-        if omega_lambda is None:
-            omega_lambda = 1.0 - omega_m  # old FastPM: flat by construction
-            lambda_note = "1 - OmegaM (flat; not in header)"
-        h = get("HubbleParam", hubble)
-        if h is None:
-            raise BullseyeError(f"{where}: the header lacks HubbleParam; give it (--hubble)")
-        if hubble is not None and "HubbleParam" in attrs and abs(hubble / h - 1) > 1e-6:
-            raise BullseyeError(f"{where}: HubbleParam is {h}, which contradicts --hubble {hubble}")
-        a, omega_m, omega_lambda, h = (float(x) for x in (a, omega_m, omega_lambda, h))
-        check_cosmology(where, omega_m, omega_lambda, h, a)
-        box = np.atleast_1d(attrs.get("BoxSize", [np.nan])).astype(np.float64)
-        if not np.all(box == box[0]) or not box[0] > 0:
-            raise BullseyeError(f"{where}: BoxSize must be one positive number, got {box}")
-        unit = get("UnitLength_in_cm")
-        if unit is not None:
-            self.length = snap_unit(float(unit) / MPC_CM)
-            check_length_unit(where, self.length, length_unit)
-        elif fastpm:
-            self.length = 1.0  # FastPM works in Mpc/h throughout
-            check_length_unit(where, self.length, length_unit)
-        else:
-            self.length = length_unit_from_box(where, box[0], length_unit)
-
-        self.blocks = {}
-        for name in ("Position", "Velocity", "ID"):
-            block = root / str(species) / name
-            if not (block / "header").is_file():
-                raise BullseyeError(f"{root}: missing block {species}/{name}")
-            self.blocks[name] = BigBlock(block)
-        n = self.blocks["Position"].size
-        for name, block in self.blocks.items():
-            want = 1 if name == "ID" else 3
-            if block.size != n or block.nmemb != want:
-                raise BullseyeError(
-                    f"{block.path}: block has {block.size} x {block.nmemb} items, expected "
-                    f"{n} x {want}"
-                )
-
-        v_unit = snap_unit(float(get("UnitVelocity_in_cm_per_s", KMS_CGS)) / KMS_CGS)
-        if int(get("UsePeculiarVelocity", 0)) == 1:
-            self.velocity = v_unit
-            convention = "peculiar (UsePeculiarVelocity = 1)"
-        elif "RSDFactor" in attrs:
-            from ...sim.cosmology import Cosmology
-
-            efunc = float(Cosmology(omega_m=omega_m, omega_lambda=omega_lambda, h=h).efunc(a))
-            # RSDFactor * Velocity is the redshift-space displacement in Mpc/h,
-            # which is v_peculiar / (a H(a)) with H = 100 E(a) km/s per Mpc/h.
-            self.velocity = float(get("RSDFactor")) * 100.0 * a * efunc
-            convention = "v = Velocity * RSDFactor * 100 a E(a)"
-        elif not fastpm:
-            self.velocity = np.sqrt(a) * v_unit
-            convention = "v = u sqrt(a) (MP-Gadget)"
-        else:
-            raise BullseyeError(
-                f"{where}: cannot tell what Velocity holds (no UsePeculiarVelocity, no RSDFactor)"
-            )
+        values, lambda_note = _header_values(where, attrs, fastpm, given)
+        a, omega_m, omega_lambda, h = (
+            values[k] for k in ("scale_factor", "omega_m", "omega_lambda", "h")
+        )
+        self.length = _length_unit(where, attrs, fastpm, values["box_size"], length_unit)
+        self.blocks = _particle_blocks(root, species)
+        self.velocity, convention = _velocity_factor(
+            where, attrs, fastpm, a, omega_m, omega_lambda, h
+        )
+        provenance = {
+            "import_code": "FastPM" if fastpm else "MP-Gadget",
+            "import_length_unit_mpc_h": self.length,
+            "import_velocity_convention": convention,
+            "import_omega_lambda": lambda_note,
+        }
+        if given.redshift is not None:
+            provenance["import_redshift"] = float(given.redshift)
+        if given.names:
+            provenance["import_header_given"] = given.names
         self.header = ForeignHeader(
             format=self.format,
             files=self.paths,
-            box_size=float(box[0]) * self.length,
+            box_size=values["box_size"] * self.length,
             scale_factor=a,
             omega_m=omega_m,
             omega_lambda=omega_lambda,
             h=h,
-            n_particles=int(n),
-            attrs={
-                "import_code": "FastPM" if fastpm else "MP-Gadget",
-                "import_length_unit_mpc_h": self.length,
-                "import_velocity_convention": convention,
-                "import_omega_lambda": lambda_note,
-            },
+            n_particles=int(self.blocks["Position"].size),
+            attrs=provenance,
         )
 
     def chunks(self, chunk):
@@ -251,3 +199,97 @@ class FastPMBigFile:
                 np.multiply(vel, self.velocity, dtype=np.float64).astype(np.float32),
                 to_ids(self.blocks["ID"].path, self.blocks["ID"].read(lo, hi)),
             )
+
+
+def _get(attrs, name, default=None):
+    """A header attribute as a Python number or string, or ``default`` when absent."""
+    return scalar(attrs[name]) if name in attrs else default
+
+
+def _header_values(where, attrs, fastpm, given):
+    """The box (stored unit), a and cosmology with the given values; the Omega_Lambda note."""
+    a = _get(attrs, "ScalingFactor", _get(attrs, "Time"))
+    # FastPM's Omega0 is CDM only; MP-Gadget's is all matter.
+    omega_m = _get(attrs, "OmegaM", None if fastpm else _get(attrs, "Omega0"))
+    omega_lambda = _get(attrs, "OmegaLambda")
+    lambda_note = "from header" if given.omega_lambda is None else "given"
+    flat_from = omega_m if given.omega_m is None else given.omega_m
+    if omega_lambda is None and given.omega_lambda is None and flat_from is not None:
+        omega_lambda = 1.0 - float(flat_from)  # old FastPM: flat by construction
+        lambda_note = "1 - OmegaM (flat; not in header)"
+    box = np.atleast_1d(attrs.get("BoxSize", [0.0])).astype(np.float64)
+    if not np.all(box == box[0]):
+        raise BullseyeError(f"{where}: BoxSize must be one number, got {box}")
+    header = {
+        "box_size": float(box[0]),
+        "scale_factor": a,
+        "omega_m": omega_m,
+        "omega_lambda": omega_lambda,
+        "h": _get(attrs, "HubbleParam"),
+    }
+    header = {key: None if value is None else float(value) for key, value in header.items()}
+    names = {
+        "box_size": "BoxSize",
+        "scale_factor": "ScalingFactor" if fastpm or "Time" not in attrs else "Time",
+        "omega_m": "OmegaM" if fastpm else "Omega0",
+        "omega_lambda": "OmegaLambda",
+        "h": "HubbleParam",
+    }
+    values = resolve_header(where, header, names, given)
+    if not values["box_size"] > 0:
+        raise BullseyeError(f"{where}: BoxSize must be positive, got {values['box_size']}")
+    check_cosmology(
+        where, values["omega_m"], values["omega_lambda"], values["h"], values["scale_factor"]
+    )
+    return values, lambda_note
+
+
+def _length_unit(where, attrs, fastpm, box, length_unit):
+    """Mpc/h per stored length: UnitLength_in_cm, else Mpc/h for FastPM, else from the box."""
+    unit = _get(attrs, "UnitLength_in_cm")
+    if unit is not None:
+        length = snap_unit(float(unit) / MPC_CM)
+    elif fastpm:
+        length = 1.0  # FastPM works in Mpc/h throughout
+    else:
+        return length_unit_from_box(where, box, length_unit)
+    check_length_unit(where, length, length_unit)
+    return length
+
+
+def _particle_blocks(root, species):
+    """The species' Position, Velocity and ID blocks, checked to hold one row per particle."""
+    blocks = {}
+    for name in ("Position", "Velocity", "ID"):
+        block = root / str(species) / name
+        if not (block / "header").is_file():
+            raise BullseyeError(f"{root}: missing block {species}/{name}")
+        blocks[name] = BigBlock(block)
+    n = blocks["Position"].size
+    for name, block in blocks.items():
+        want = 1 if name == "ID" else 3
+        if block.size != n or block.nmemb != want:
+            raise BullseyeError(
+                f"{block.path}: block has {block.size} x {block.nmemb} items, expected {n} x {want}"
+            )
+    return blocks
+
+
+def _velocity_factor(where, attrs, fastpm, a, omega_m, omega_lambda, h):
+    """(km/s peculiar per stored Velocity unit, the convention in words)."""
+    v_unit = snap_unit(float(_get(attrs, "UnitVelocity_in_cm_per_s", KMS_CGS)) / KMS_CGS)
+    if int(_get(attrs, "UsePeculiarVelocity", 0)) == 1:
+        return v_unit, "peculiar (UsePeculiarVelocity = 1)"
+    if "RSDFactor" in attrs:
+        from ...sim.cosmology import Cosmology
+
+        efunc = float(Cosmology(omega_m=omega_m, omega_lambda=omega_lambda, h=h).efunc(a))
+        # RSDFactor * Velocity is the redshift-space displacement in Mpc/h,
+        # which is v_peculiar / (a H(a)) with H = 100 E(a) km/s per Mpc/h.
+        factor = float(_get(attrs, "RSDFactor")) * 100.0 * a * efunc
+        return factor, "v = Velocity * RSDFactor * 100 a E(a)"
+    if not fastpm:
+        return np.sqrt(a) * v_unit, "v = u sqrt(a) (MP-Gadget)"
+    raise BullseyeError(
+        f"{where}: cannot tell what Velocity holds (no UsePeculiarVelocity, no RSDFactor)"
+    )
