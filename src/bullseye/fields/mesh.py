@@ -12,10 +12,9 @@ import numpy as np
 
 from .._errors import BullseyeError
 from ..sim._cic import paint
-from .rsd import axis_index, redshift_space
+from .geometry import SPACES, as_geometry
 
-#: Spaces a mesh can be built in.
-SPACES = ("real", "redshift")
+__all__ = ["SPACES", "density_contrast", "mesh_size", "snapshot_mesh", "space_positions"]
 
 
 def density_contrast(position, box_size, n_mesh, dtype=np.float64):
@@ -87,19 +86,12 @@ def mesh_size(snapshot, cell_size=None):
 
 
 def space_positions(snapshot, space, axis):
-    """Particle positions in real space or in redshift space along ``axis`` (Mpc/h)."""
-    if space not in SPACES:
-        raise BullseyeError(f"space must be real or redshift, got {space!r}")
-    if space == "real":
-        return snapshot.position
-    return redshift_space(
-        snapshot.position,
-        snapshot.velocity,
-        axis,
-        snapshot.scale_factor,
-        snapshot.cosmology(),
-        snapshot.box_size,
-    )
+    """Particle positions in real space, or in redshift space as a geometry sees them (Mpc/h).
+
+    ``axis`` is a :class:`bullseye.fields.geometry.Geometry`, or an axis name ``"x"``, ``"y"``,
+    ``"z"`` for the plane-parallel geometry along it (:meth:`Geometry.positions`).
+    """
+    return as_geometry(axis).positions(snapshot, space)
 
 
 def snapshot_mesh(snapshot, space="real", axis="z", tags=None, cell_size=None, dtype=np.float64):
@@ -110,9 +102,11 @@ def snapshot_mesh(snapshot, space="real", axis="z", tags=None, cell_size=None, d
     snapshot : Snapshot
         The particles.
     space : {"real", "redshift"}
-        Real positions, or redshift-space positions along ``axis``.
-    axis : {"x", "y", "z"}
-        Line of sight of the redshift-space mapping (unused in real space).
+        Real positions, or redshift-space positions seen by the geometry ``axis``.
+    axis : {"x", "y", "z"} or Geometry
+        The observer of the redshift-space mapping (unused in real space): a
+        :class:`bullseye.fields.geometry.Geometry`, or a line-of-sight axis name for the
+        plane-parallel geometry along it.
     tags : (N,) bool array, optional
         Keep only these particles (the biased field).
     cell_size : float, optional
@@ -127,7 +121,7 @@ def snapshot_mesh(snapshot, space="real", axis="z", tags=None, cell_size=None, d
     cell : float
         Actual cell side in Mpc/h.
     """
-    axis_index(axis)
+    geometry = as_geometry(axis)
     n = mesh_size(snapshot, cell_size)
     if tags is not None:
         tags = np.asarray(tags)
@@ -141,5 +135,5 @@ def snapshot_mesh(snapshot, space="real", axis="z", tags=None, cell_size=None, d
         # Map only the tagged particles (each particle maps on its own).
         snapshot = replace(snapshot, position=snapshot.position[tags],
                            velocity=snapshot.velocity[tags], id=snapshot.id[tags])  # fmt: skip
-    position = space_positions(snapshot, space, axis)
+    position = geometry.positions(snapshot, space)
     return density_contrast(position, snapshot.box_size, n, dtype=dtype), snapshot.box_size / n

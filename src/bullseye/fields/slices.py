@@ -1,6 +1,8 @@
 """Slices of the density mesh, their correlation length, smoothing and thresholds.
 
-See SCIENCE.md section 3, docs/fields.md and Thomas et al. (2003), section 2.
+Which planes are cut, and which lines cross a slice, is the slice set's geometry
+(:mod:`bullseye.fields.geometry`, where :func:`extract_slices` lives). See SCIENCE.md
+section 3, docs/fields.md and Thomas et al. (2003), section 2.
 """
 
 from dataclasses import dataclass
@@ -12,89 +14,29 @@ from .._errors import BullseyeError
 from .._fft import irfftn, rfftn, wavenumbers
 from .._io import atomic_path, attribute_value
 from .._version import __version__
+from .geometry import Geometry, as_geometry, check_space, extract_slices, geometry_from_attributes
 
-# --- geometry -------------------------------------------------------------
-
-#: For each line of sight: the axis normal to the slice planes, and which array
-#: axis of a slice is the line of sight. Redshift along x or y: planes of
-#: constant z, slice = mesh[:, :, k] with array axes (x, y); along z: planes of
-#: constant x, slice = mesh[i, :, :] with array axes (y, z) (SCIENCE.md sec. 3).
-GEOMETRY = {"x": ("z", 0), "y": ("z", 1), "z": ("x", 1)}
+# --- the slice planes -----------------------------------------------------
 
 
-def slice_geometry(line_of_sight_axis):
+def slice_geometry(line_of_sight_axis, space="redshift"):
     """``(plane_axis, line_of_sight_array_axis)`` of the slices for a line of sight.
 
     Parameters
     ----------
-    line_of_sight_axis : {"x", "y", "z"}
-        The redshift direction (or the axis that plays it in real space).
+    line_of_sight_axis : {"x", "y", "z"} or Geometry
+        The redshift direction (or the axis that plays it in real space), or a geometry.
+    space : {"real", "redshift"}
+        The space of the slices.
 
     Returns
     -------
-    plane_axis : str
-        The axis normal to the slices: ``"z"`` for x or y, ``"x"`` for z.
-    line_of_sight_array_axis : int
-        0 or 1, the array axis of each slice along the line of sight.
+    SlicePlanes
+        A named pair: ``plane_axis`` (the axis normal to the slices: ``"z"`` for a line of
+        sight x or y, ``"x"`` for z) and ``line_of_sight_array_axis`` (0 or 1, the array axis
+        of each slice along the line of sight); see :meth:`Geometry.slice_planes`.
     """
-    if line_of_sight_axis not in GEOMETRY:
-        raise BullseyeError(f"line-of-sight axis must be x, y or z, got {line_of_sight_axis!r}")
-    return GEOMETRY[line_of_sight_axis]
-
-
-def extract_slices(mesh, line_of_sight_axis, stride=4, thickness=1):
-    """Every ``stride``-th plane of a cubic mesh, normal to the slice-plane axis.
-
-    A slice of thickness t starting at plane k is the mean of the t adjacent
-    planes k, k+1, ..., k+t-1 (periodic), so t = 1 is one mesh plane.
-
-    Parameters
-    ----------
-    mesh : (n, n, n) array
-        Density contrast.
-    line_of_sight_axis : {"x", "y", "z"}
-        Fixes the planes (see :func:`slice_geometry`).
-    stride : int
-        Keep planes 0, stride, 2*stride, ... (the paper keeps every 4th).
-    thickness : int
-        Planes averaged into one slice, at least 1 and at most ``stride``
-        would keep slices disjoint (not required).
-
-    Returns
-    -------
-    slices : (n_slices, n, n) float64 array
-        Array axes (x, y) for planes of constant z, (y, z) for constant x.
-    plane_index : (n_slices,) int array
-        First mesh plane of each slice.
-    """
-    mesh = np.asarray(mesh)
-    n = mesh.shape[0]
-    if mesh.ndim != 3 or mesh.shape != (n, n, n):
-        raise BullseyeError(f"mesh must be a cube, got shape {mesh.shape}")
-    stride, thickness = int(stride), int(thickness)
-    if not 1 <= stride <= n:
-        raise BullseyeError(f"stride must lie in [1, {n}] planes, got {stride}")
-    if not 1 <= thickness <= n:
-        raise BullseyeError(f"thickness must lie in [1, {n}] cells, got {thickness}")
-    plane_axis, _ = slice_geometry(line_of_sight_axis)
-    normal = {"x": 0, "z": 2}[plane_axis]
-    plane_index = np.arange(0, n, stride)
-
-    def planes(first):
-        # (plane, a, b) with a, b in x, y, z order; gathered along the mesh's
-        # own axis (planes of constant z are strided: take them all at once)
-        if first == 0:  # planes 0, stride, ...: a view, copied once below
-            picked = mesh[(slice(None),) * normal + (slice(None, None, stride),)]
-        else:
-            picked = np.take(mesh, (plane_index + first) % n, axis=normal)
-        return np.ascontiguousarray(np.moveaxis(picked, normal, 0), dtype=np.float64)
-
-    slices = planes(0)
-    for offset in range(1, thickness):
-        slices += planes(offset)
-    if thickness > 1:
-        slices /= thickness
-    return slices, plane_index
+    return as_geometry(line_of_sight_axis).slice_planes(space)
 
 
 # --- correlation length and smoothing -------------------------------------
@@ -284,9 +226,9 @@ class SliceSet:
         ``"real"`` or ``"redshift"``.
     line_of_sight_axis : str
         ``"x"``, ``"y"`` or ``"z"``: the redshift direction, or the axis that
-        plays it in real space.
+        plays it in real space (``geometry.line_of_sight``).
     plane_axis : str
-        Axis normal to the slices.
+        Axis normal to the slices (``geometry.slice_planes(space)``).
     line_of_sight_array_axis : int
         0 or 1: the array axis of each slice along the line of sight.
     cell_size : float
@@ -302,6 +244,10 @@ class SliceSet:
     correlation_length_fallback : (n_slices,) bool or None
         True where the slice's xi never reached 1 (variance below 1) and it
         was given the median r0 of the set's other slices.
+    geometry : Geometry
+        How the slices were cut and which lines cross them
+        (:mod:`bullseye.fields.geometry`); default the plane-parallel geometry along
+        ``line_of_sight_axis``.
     """
 
     slices: np.ndarray
@@ -319,10 +265,32 @@ class SliceSet:
     biased: bool = False
     source: str = ""
     correlation_length_fallback: np.ndarray | None = None
+    geometry: Geometry | None = None
+
+    def __post_init__(self):
+        if self.geometry is None:
+            self.geometry = as_geometry(self.line_of_sight_axis)
 
     @property
     def n_slices(self):
         return len(self.slices)
+
+    def line_families(self, stride=4, offset=0):
+        """The lines the path statistics sample on these slices (:meth:`Geometry.line_families`).
+
+        Parameters
+        ----------
+        stride : int
+            Cells between neighbouring lines (the paper's 4).
+        offset : int
+            First line, in [0, stride).
+
+        Returns
+        -------
+        dict
+            ``{"line_of_sight": LineFamily, "transverse": LineFamily}``.
+        """
+        return self.geometry.line_families(self.space, stride, offset)
 
 
 def slices_from_mesh(
@@ -331,8 +299,9 @@ def slices_from_mesh(
     """The smoothed slice ensemble of a density mesh (see :func:`slice_ensemble`)."""
     if not smoothing_fraction >= 0:
         raise BullseyeError(f"smoothing fraction must be >= 0, got {smoothing_fraction}")
-    plane_axis, los_array_axis = slice_geometry(axis)
-    raw, plane_index = extract_slices(mesh, axis, stride, thickness)
+    geometry = as_geometry(axis)
+    planes = geometry.slice_planes(space)
+    raw, plane_index = extract_slices(mesh, geometry, stride, thickness, space)
     shape = raw.shape[-2:]
     # One forward transform serves r0 (through |delta_k|^2) and the smoothing,
     # exactly as correlation_length(raw) and smooth(raw, ...) would compute them.
@@ -351,9 +320,10 @@ def slices_from_mesh(
         plane_index=plane_index.astype(np.int64),
         correlation_length_fallback=fallback,
         space=space,
-        line_of_sight_axis=axis,
-        plane_axis=plane_axis,
-        line_of_sight_array_axis=los_array_axis,
+        line_of_sight_axis=geometry.line_of_sight,
+        plane_axis=planes.plane_axis,
+        line_of_sight_array_axis=planes.line_of_sight_array_axis,
+        geometry=geometry,
         cell_size=float(cell_size),
         stride=int(stride),
         thickness=int(thickness),
@@ -388,9 +358,10 @@ def slice_ensemble(
         The particles.
     space : {"real", "redshift"}
         Real or redshift space.
-    axis : {"x", "y", "z"}
+    axis : {"x", "y", "z"} or Geometry
         Line of sight: the redshift direction, or the axis that plays it in
-        real space.
+        real space, for the plane-parallel geometry along it; or any
+        :class:`bullseye.fields.geometry.Geometry`.
     tags : (N,) bool array, optional
         The biased field: only these particles.
     stride : int
@@ -416,10 +387,9 @@ def slice_ensemble(
     """
     from .mesh import snapshot_mesh
 
-    if axis not in GEOMETRY:
-        raise BullseyeError(f"line-of-sight axis must be x, y or z, got {axis!r}")
+    geometry = as_geometry(axis)
     if mesh is None:
-        mesh, cell = snapshot_mesh(snapshot, space, axis, tags=tags, cell_size=cell_size)
+        mesh, cell = snapshot_mesh(snapshot, space, geometry, tags=tags, cell_size=cell_size)
     else:
         mesh = np.asarray(mesh)
         n = mesh.shape[0]
@@ -430,7 +400,7 @@ def slice_ensemble(
         mesh,
         cell,
         space,
-        axis,
+        geometry,
         stride=stride,
         thickness=thickness,
         smoothing_fraction=smoothing_fraction,
@@ -464,8 +434,8 @@ def slice_ensembles(
         The particles.
     spaces : sequence of {"real", "redshift"}
         Spaces wanted.
-    axes : sequence of {"x", "y", "z"}
-        Lines of sight wanted (for real space, the axis that plays it).
+    axes : sequence of {"x", "y", "z"} or Geometry
+        Lines of sight wanted (for real space, the axis that plays it), or geometries.
     tags, stride, thickness, cell_size, smoothing_fraction, source
         As for :func:`slice_ensemble`.
 
@@ -477,14 +447,11 @@ def slice_ensembles(
     """
     from dataclasses import replace
 
-    from .mesh import SPACES, snapshot_mesh
+    from .mesh import snapshot_mesh
 
     for space in spaces:
-        if space not in SPACES:
-            raise BullseyeError(f"space must be real or redshift, got {space!r}")
-    for axis in axes:
-        if axis not in GEOMETRY:
-            raise BullseyeError(f"line-of-sight axis must be x, y or z, got {axis!r}")
+        check_space(space)
+    geometries = {axis: as_geometry(axis) for axis in axes}
     options = dict(
         tags=tags,
         stride=stride,
@@ -498,23 +465,24 @@ def slice_ensembles(
         if space == "real":
             mesh, _ = snapshot_mesh(snapshot, "real", "z", tags=tags, cell_size=cell_size)
             by_plane = {}
-            for axis in dict.fromkeys(axes):
-                plane_axis, los_array_axis = slice_geometry(axis)
-                if plane_axis in by_plane:
-                    # Same planes, same r0 and smoothing; only the named axes differ.
+            for axis, geometry in geometries.items():
+                planes = geometry.slice_planes(space)
+                if planes.plane_axis in by_plane:
+                    # Same planes, same r0 and smoothing; only the line of sight differs.
                     out[space, axis] = replace(
-                        by_plane[plane_axis],
-                        line_of_sight_axis=axis,
-                        line_of_sight_array_axis=los_array_axis,
+                        by_plane[planes.plane_axis],
+                        line_of_sight_axis=geometry.line_of_sight,
+                        line_of_sight_array_axis=planes.line_of_sight_array_axis,
+                        geometry=geometry,
                     )
                 else:
-                    out[space, axis] = by_plane[plane_axis] = slice_ensemble(
-                        snapshot, space, axis, mesh=mesh, **options
+                    out[space, axis] = by_plane[planes.plane_axis] = slice_ensemble(
+                        snapshot, space, geometry, mesh=mesh, **options
                     )
             del mesh
         else:
-            for axis in dict.fromkeys(axes):
-                out[space, axis] = slice_ensemble(snapshot, space, axis, **options)
+            for axis, geometry in geometries.items():
+                out[space, axis] = slice_ensemble(snapshot, space, geometry, **options)
     return out
 
 
@@ -568,15 +536,45 @@ def write_slices(path, sliceset):
         f.attrs["smoothing_fraction"] = float(s.smoothing_fraction)
         f.attrs["biased"] = bool(s.biased)
         f.attrs["source"] = str(s.source)
+        for name, value in s.geometry.attributes().items():
+            f.attrs[name] = value
         f.attrs["bullseye_version"] = __version__
+
+
+def _file_geometry(path, geometry_attrs, attrs):
+    """The geometry of a slice file, checked against its planes and line of sight.
+
+    ``geometry_attrs`` are the file's ``geometry*`` attributes; a file without them (written
+    before geometries were recorded) is plane-parallel along its ``line_of_sight_axis``.
+    """
+    try:
+        if geometry_attrs:
+            geometry = geometry_from_attributes(geometry_attrs)
+        else:
+            geometry = as_geometry(attrs["line_of_sight_axis"])
+    except BullseyeError as exc:
+        raise BullseyeError(f"{path}: {exc}") from None
+    if geometry.line_of_sight != attrs["line_of_sight_axis"]:
+        raise BullseyeError(
+            f"{path}: line_of_sight_axis {attrs['line_of_sight_axis']!r} does not fit "
+            f"the {geometry.kind} geometry along {geometry.line_of_sight!r}"
+        )
+    expected = geometry.slice_planes(attrs["space"])
+    if (attrs["plane_axis"], int(attrs["line_of_sight_array_axis"])) != expected:
+        raise BullseyeError(
+            f"{path}: plane_axis {attrs['plane_axis']!r} and line_of_sight_array_axis "
+            f"{attrs['line_of_sight_array_axis']} do not fit line of sight "
+            f"{attrs['line_of_sight_axis']!r} (expected {expected[0]!r}, {expected[1]})"
+        )
+    return geometry
 
 
 def read_slices(path):
     """Read and validate a slice file written by :func:`write_slices`.
 
     Raises :class:`BullseyeError` (one line, naming the file) for a missing
-    file, a missing dataset or attribute, inconsistent shapes, NaNs or a
-    geometry that does not match the line of sight.
+    file, a missing dataset or attribute, inconsistent shapes, NaNs, an unknown
+    geometry or planes that do not match the geometry and line of sight.
     """
     try:
         f = h5py.File(path, "r")
@@ -592,6 +590,9 @@ def read_slices(path):
         data = {k: f[k][...] for k in _DATASETS}
         attrs = {k: attribute_value(f.attrs[k]) for k in _ATTRIBUTES}
         source = attribute_value(f.attrs.get("source", ""))
+        geometry_attrs = {
+            k: attribute_value(v) for k, v in f.attrs.items() if k.startswith("geometry")
+        }
         fallback = (
             f["correlation_length_fallback"][...].astype(bool)
             if "correlation_length_fallback" in f
@@ -609,15 +610,7 @@ def read_slices(path):
             raise BullseyeError(f"{path}: {name} contains NaN or infinite values")
     if attrs["space"] not in ("real", "redshift"):
         raise BullseyeError(f"{path}: space must be real or redshift, got {attrs['space']!r}")
-    if attrs["line_of_sight_axis"] not in GEOMETRY:
-        raise BullseyeError(f"{path}: bad line_of_sight_axis {attrs['line_of_sight_axis']!r}")
-    expected = GEOMETRY[attrs["line_of_sight_axis"]]
-    if (attrs["plane_axis"], int(attrs["line_of_sight_array_axis"])) != expected:
-        raise BullseyeError(
-            f"{path}: plane_axis {attrs['plane_axis']!r} and line_of_sight_array_axis "
-            f"{attrs['line_of_sight_array_axis']} do not fit line of sight "
-            f"{attrs['line_of_sight_axis']!r} (expected {expected[0]!r}, {expected[1]})"
-        )
+    geometry = _file_geometry(path, geometry_attrs, attrs)
     if not float(attrs["cell_size"]) > 0:
         raise BullseyeError(f"{path}: cell_size must be positive, got {attrs['cell_size']}")
     return SliceSet(
@@ -636,4 +629,5 @@ def read_slices(path):
         biased=bool(attrs["biased"]),
         source=str(source),
         correlation_length_fallback=fallback,
+        geometry=geometry,
     )

@@ -7,19 +7,27 @@ path counts and spanning filling factors; :func:`path_length_ratios` and
 :func:`spanning_difference` derive the per-slice ratio line of sight /
 transverse and delta_phi = phi_L - phi_T from it.
 
-"Line of sight" paths run along the slice's line-of-sight array axis; the
-spanning filling factor ``spanning_phi_los`` is the one at which the largest
-cluster spans that axis (touches both faces normal to it).
+"Line of sight" paths run along the lines of the ``"line_of_sight"`` family of
+the slices' geometry (:meth:`bullseye.fields.slices.SliceSet.line_families`), by
+default every ``stride``-th line along the slice's line-of-sight array axis;
+"transverse" paths along the ``"transverse"`` family. The spanning filling factor
+``spanning_phi_los`` is the one at which the largest cluster spans the
+line-of-sight array axis (touches both faces normal to it).
 """
 
 import os
+from collections.abc import Mapping
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from .._errors import BullseyeError
-from .paths import _curve
+from ..fields.geometry import LINE_FAMILIES, LineFamily, plane_parallel_lines
+from .paths import _curve, _line_values
 from .percolation import _descending_order, _spanning_pair
+
+#: Column infix of each line family.
+_DIRECTIONS = {"line_of_sight": "los", "transverse": "transverse"}
 
 #: Columns of :func:`measure_slices`, in order; lengths in cells.
 COLUMNS = (
@@ -38,7 +46,7 @@ COLUMNS = (
 )
 
 
-def _measure_one(field, line_of_sight_array_axis, filling_factors, stride, periodic, stored=None):
+def _measure_one(field, line_of_sight_array_axis, filling_factors, lines, periodic, stored=None):
     """Columns (except slice and filling factor) for one float64 slice, as a dict of arrays.
 
     ``stored``: the slice as given, when float32 (its order is the same and
@@ -49,10 +57,9 @@ def _measure_one(field, line_of_sight_array_axis, filling_factors, stride, perio
     # Thresholds exactly as bullseye.stats.thresholds.filling_factor_thresholds, from this one sort.
     k = np.clip(np.rint(filling_factors * n).astype(np.int64), 1, n - 1)
     thresholds = 0.5 * (descending[k - 1] + descending[k])
-    transverse_axis = 1 - line_of_sight_array_axis
     out = {}
-    for direction, axis in (("los", line_of_sight_array_axis), ("transverse", transverse_axis)):
-        totals, counts = _curve(field, thresholds, axis, stride)
+    for family, direction in _DIRECTIONS.items():
+        totals, counts = _curve(_line_values(field, lines[family]), thresholds)
         with np.errstate(invalid="ignore", divide="ignore"):
             means = np.where(counts > 0, totals / np.maximum(counts, 1), np.nan)
         for row, kind in enumerate(("void", "structure")):
@@ -60,12 +67,33 @@ def _measure_one(field, line_of_sight_array_axis, filling_factors, stride, perio
             out[f"{kind}_count_{direction}"] = counts[row]
     spanning = _spanning_pair(field, periodic, order)
     out["spanning_phi_los"] = np.full(k.size, spanning[line_of_sight_array_axis])
-    out["spanning_phi_transverse"] = np.full(k.size, spanning[transverse_axis])
+    out["spanning_phi_transverse"] = np.full(k.size, spanning[1 - line_of_sight_array_axis])
     return out
 
 
+def _checked_lines(lines, line_of_sight_array_axis, stride):
+    """The two line families of :func:`measure_slices`: as given, or rows and columns."""
+    if lines is None:
+        return plane_parallel_lines(line_of_sight_array_axis, 4 if stride is None else stride)
+    if stride is not None:
+        raise BullseyeError("give line families or a stride, not both")
+    if (
+        not isinstance(lines, Mapping)
+        or set(lines) != set(LINE_FAMILIES)
+        or not all(isinstance(family, LineFamily) for family in lines.values())
+    ):
+        raise BullseyeError(f"lines must map {' and '.join(LINE_FAMILIES)} to line families")
+    return dict(lines)
+
+
 def measure_slices(
-    slices, line_of_sight_array_axis, filling_factors, stride=4, periodic=False, threads=None
+    slices,
+    line_of_sight_array_axis,
+    filling_factors,
+    stride=None,
+    periodic=False,
+    threads=None,
+    lines=None,
 ):
     """Path-length and percolation statistics of every slice, as table columns.
 
@@ -74,16 +102,22 @@ def measure_slices(
     slices : (n_slices, n0, n1) array_like
         The smoothed slices (density contrast, or any field).
     line_of_sight_array_axis : {0, 1}
-        Array axis of each slice along the line of sight.
+        Array axis of each slice along the line of sight (of the spanning, and of
+        the default lines).
     filling_factors : array_like of float
         Filling factors in (0, 1) at which to measure paths.
-    stride : int
-        Use every ``stride``-th line in each direction (the paper's 4).
+    stride : int, optional
+        Without ``lines``: use every ``stride``-th row and column (default the paper's 4).
     periodic : bool
         Spanning by winding round the periodic slice instead of touching faces.
     threads : int, optional
         Slices measured in parallel; default the number of CPUs. Results do not
         depend on it: each slice is measured on its own.
+    lines : dict, optional
+        ``{"line_of_sight": LineFamily, "transverse": LineFamily}``, the lines the
+        paths run along, e.g. a slice set's ``line_families(stride)``
+        (:mod:`bullseye.fields.geometry`). Default: every ``stride``-th line along and
+        across ``line_of_sight_array_axis``.
 
     Returns
     -------
@@ -95,7 +129,6 @@ def measure_slices(
         ``spanning_phi_{los,transverse}`` (filling factor at which the largest
         cluster first spans that direction, in (0, 1]; repeated on each row of a slice).
     """
-    from .paths import _check_line_args
     from .percolation import _check_field
 
     slices = np.asarray(slices)
@@ -105,7 +138,7 @@ def measure_slices(
         raise BullseyeError(
             f"line_of_sight_array_axis must be 0 or 1, got {line_of_sight_array_axis!r}"
         )
-    _check_line_args(line_of_sight_array_axis, "void", stride)
+    lines = _checked_lines(lines, line_of_sight_array_axis, stride)
     phi = np.atleast_1d(np.asarray(filling_factors, dtype=np.float64))
     if phi.ndim != 1 or phi.size == 0 or np.any(~(phi > 0) | ~(phi < 1)):
         raise BullseyeError(f"filling factors must lie in (0, 1), got {filling_factors}")
@@ -114,9 +147,7 @@ def measure_slices(
     def one(s):
         field = _check_field(slices[s])
         stored = slices[s] if slices.dtype == np.float32 else None
-        return _measure_one(
-            field, line_of_sight_array_axis, phi, int(stride), bool(periodic), stored
-        )
+        return _measure_one(field, line_of_sight_array_axis, phi, lines, bool(periodic), stored)
 
     workers = threads or os.cpu_count() or 1
     if workers > 1 and n_slices > 1:

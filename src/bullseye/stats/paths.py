@@ -11,14 +11,17 @@ the paper's rule for empty columns; otherwise it contributes nothing.
 
 All lengths are in cells (multiply by the slice's cell size for Mpc/h).
 
-Line ``l`` along ``axis=0`` is ``field[:, l * stride]``, along ``axis=1`` it
-is ``field[l * stride, :]``.
+The lines are a :class:`bullseye.fields.geometry.LineFamily`, whose sampled
+sequences the path kernels walk: an array axis and a stride stand for
+:class:`~bullseye.fields.geometry.ArrayLines`, where line ``l`` along ``axis=0`` is
+``field[:, l * stride]`` and along ``axis=1`` it is ``field[l * stride, :]``.
 """
 
 import numba
 import numpy as np
 
 from .._errors import BullseyeError
+from ..fields.geometry import ArrayLines, LineFamily
 from .thresholds import filling_factor_thresholds
 
 KINDS = ("void", "structure")
@@ -33,18 +36,33 @@ def _check_field(field):
     return field
 
 
-def _check_line_args(axis, kind, stride):
-    if axis not in (0, 1):
-        raise BullseyeError(f"axis must be 0 or 1, got {axis!r}")
+def _check_kind(kind):
     if kind not in KINDS:
         raise BullseyeError(f"kind must be 'void' or 'structure', got {kind!r}")
-    if int(stride) != stride or stride < 1:
-        raise BullseyeError(f"stride must be a positive integer, got {stride!r}")
 
 
-def _lines(field, axis, stride):
-    """The used lines (every ``stride``-th along ``axis``) as a contiguous (n_lines, n)."""
-    return np.ascontiguousarray(field[:, ::stride].T if axis == 0 else field[::stride])
+def _line_family(axis, stride):
+    """The lines of a call: a :class:`LineFamily` as given, or every ``stride``-th line
+    (default 4) along array axis ``axis``."""
+    if isinstance(axis, LineFamily):
+        if stride is not None:
+            raise BullseyeError("give a line family or a stride, not both")
+        return axis
+    return ArrayLines(axis, 4 if stride is None else stride)
+
+
+def _line_values(field, lines):
+    """The values of ``field`` along a family's lines, a contiguous (n_lines, n) float64
+    array of closed loops as the path kernels take them."""
+    sampled = lines.sample(field)
+    if not sampled.periodic:
+        raise BullseyeError("path lengths along open lines are not implemented yet")
+    if sampled.valid is not None and not np.all(sampled.valid):
+        raise BullseyeError("path lengths along masked lines are not implemented yet")
+    values = np.ascontiguousarray(sampled.values, dtype=np.float64)
+    if values.ndim != 2 or values.shape[1] == 0:
+        raise BullseyeError(f"lines must be (n_lines, n) with n >= 1, got {values.shape}")
+    return values
 
 
 @numba.njit(cache=True, nogil=True)
@@ -93,8 +111,8 @@ def _path_lengths(lines, threshold, structure):
     return out[:n_out].copy()
 
 
-def path_lengths(field, threshold, axis, kind, stride=4):
-    """Lengths of all paths of one kind along one array axis of a 2-D field.
+def path_lengths(field, threshold, axis, kind, stride=None):
+    """Lengths of all paths of one kind along a family of lines of a 2-D field.
 
     Parameters
     ----------
@@ -102,12 +120,15 @@ def path_lengths(field, threshold, axis, kind, stride=4):
         The slice (e.g. smoothed density contrast); any finite values.
     threshold : float
         Contour level, in the units of ``field``; "above" means ``> threshold``.
-    axis : {0, 1}
-        Array axis the lines run along: lines ``field[:, j]`` for ``axis=0``.
+    axis : {0, 1} or LineFamily
+        Array axis the lines run along (lines ``field[:, j]`` for ``axis=0``), or
+        a :class:`bullseye.fields.geometry.LineFamily` (e.g. ``ArrayLines(0, 4, offset=2)``,
+        or a slice set's ``line_families()``).
     kind : {"void", "structure"}
         "void": down-crossing to the next up-crossing; "structure": up to down.
-    stride : int
-        Use every ``stride``-th line (0, stride, 2 stride, ...); the paper's 4.
+    stride : int, optional
+        With an array axis: use every ``stride``-th line (0, stride, 2 stride, ...);
+        default the paper's 4. Not with a family, which has its own.
 
     Returns
     -------
@@ -117,8 +138,8 @@ def path_lengths(field, threshold, axis, kind, stride=4):
         ``2 * n`` cells (``n`` the line length); one wholly on the other side none.
     """
     field = _check_field(field)
-    _check_line_args(axis, kind, stride)
-    lines = _lines(field, axis, int(stride))
+    _check_kind(kind)
+    lines = _line_values(field, _line_family(axis, stride))
     return _path_lengths(lines, float(threshold), kind == "structure")
 
 
@@ -231,13 +252,14 @@ def _curve_sums(lines, thresholds, totals, counts):
         counts[1, j] = run_crossings // 2 + run_empty_above
 
 
-def _curve(field, thresholds, axis, stride):
-    """(totals, counts), each (2, K): voids then structures, for any threshold order."""
+def _curve(lines, thresholds):
+    """(totals, counts), each (2, K): voids then structures, for any threshold order,
+    of the sampled ``lines`` (from :func:`_line_values`)."""
     thresholds = np.asarray(thresholds, dtype=np.float64)
     order = np.argsort(thresholds, kind="stable")
     totals = np.empty((2, thresholds.size))
     counts = np.empty((2, thresholds.size), dtype=np.int64)
-    _curve_sums(_lines(field, axis, int(stride)), thresholds[order], totals, counts)
+    _curve_sums(lines, thresholds[order], totals, counts)
     totals_out = np.empty_like(totals)
     counts_out = np.empty_like(counts)
     totals_out[:, order] = totals
@@ -245,7 +267,7 @@ def _curve(field, thresholds, axis, stride):
     return totals_out, counts_out
 
 
-def path_length_curve(field, filling_factors, axis, kind, stride=4):
+def path_length_curve(field, filling_factors, axis, kind, stride=None):
     """Mean path length and number of paths for many filling factors at once.
 
     The thresholds for all filling factors come from one sort of the field, and
@@ -258,12 +280,12 @@ def path_length_curve(field, filling_factors, axis, kind, stride=4):
     filling_factors : array_like of float
         Fractions of cells above the threshold, in (0, 1); see
         :func:`bullseye.stats.thresholds.filling_factor_thresholds`.
-    axis : {0, 1}
-        Array axis the lines run along.
+    axis : {0, 1} or LineFamily
+        Array axis the lines run along, or a family of lines (see :func:`path_lengths`).
     kind : {"void", "structure"}
         Path kind.
-    stride : int
-        Use every ``stride``-th line.
+    stride : int, optional
+        With an array axis: use every ``stride``-th line (default 4).
 
     Returns
     -------
@@ -273,16 +295,17 @@ def path_length_curve(field, filling_factors, axis, kind, stride=4):
         Number of paths per filling factor.
     """
     field = _check_field(field)
-    _check_line_args(axis, kind, stride)
+    _check_kind(kind)
+    lines = _line_values(field, _line_family(axis, stride))
     thresholds = np.atleast_1d(filling_factor_thresholds(field, filling_factors))
-    totals, counts = _curve(field, thresholds, axis, stride)
+    totals, counts = _curve(lines, thresholds)
     row = KINDS.index(kind)
     with np.errstate(invalid="ignore", divide="ignore"):
         means = np.where(counts[row] > 0, totals[row] / counts[row], np.nan)
     return means, counts[row].copy()
 
 
-def mean_path_length(field, filling_factor, axis, kind, stride=4):
+def mean_path_length(field, filling_factor, axis, kind, stride=None):
     """Mean length (cells) of the ``kind`` paths at one filling factor.
 
     The threshold leaves ``filling_factor`` of the cells strictly above it
@@ -295,12 +318,12 @@ def mean_path_length(field, filling_factor, axis, kind, stride=4):
         The slice.
     filling_factor : float
         Fraction of cells above the threshold, in (0, 1).
-    axis : {0, 1}
-        Array axis the lines run along.
+    axis : {0, 1} or LineFamily
+        Array axis the lines run along, or a family of lines (see :func:`path_lengths`).
     kind : {"void", "structure"}
         Path kind.
-    stride : int
-        Use every ``stride``-th line.
+    stride : int, optional
+        With an array axis: use every ``stride``-th line (default 4).
 
     Returns
     -------

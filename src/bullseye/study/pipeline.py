@@ -425,7 +425,7 @@ def _do_statistics(task, inputs, tmp):
         sliceset.slices,
         sliceset.line_of_sight_array_axis,
         p["filling_factors"],
-        stride=p["path_stride"],
+        lines=sliceset.line_families(p["path_stride"]),
         threads=_fft.workers(),
     )
     columns = {k: np.asarray(v) for k, v in columns.items()}
