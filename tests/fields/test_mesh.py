@@ -81,3 +81,28 @@ def test_tagged_mesh_uses_only_tagged_particles():
         snapshot_mesh(snap, tags=tags[:10])
     with pytest.raises(BullseyeError, match="real or redshift"):
         snapshot_mesh(snap, space="fourier")
+
+
+def test_the_mesh_is_built_in_the_space_its_geometry_sees():
+    from _geometries import DiagonalGeometry
+    from bullseye.fields.geometry import PlaneParallel
+    from bullseye.fields.mesh import space_positions
+
+    rng = np.random.default_rng(13)
+    position = rng.uniform(0, 16.0, size=(200, 3))
+    velocity = rng.normal(0, 300.0, size=(200, 3)).astype(np.float32)
+    snap = _snapshot(position, velocity=velocity)
+    for axis in ("x", "y", "z"):
+        named, _ = snapshot_mesh(snap, "redshift", axis, cell_size=4.0)
+        given, _ = snapshot_mesh(snap, "redshift", PlaneParallel(axis), cell_size=4.0)
+        assert np.array_equal(named, given)
+        mapped = redshift_space(snap.position, velocity, axis, 1.0, snap.cosmology(), 16.0)
+        assert np.array_equal(space_positions(snap, "redshift", PlaneParallel(axis)), mapped)
+    # A geometry defined only in the tests maps along x: the mesh of those positions.
+    mesh, _ = snapshot_mesh(snap, "redshift", DiagonalGeometry(), cell_size=4.0)
+    mapped = redshift_space(snap.position, velocity, "x", 1.0, snap.cosmology(), 16.0)
+    assert np.array_equal(mesh, density_contrast(mapped, 16.0, 4))
+    real, _ = snapshot_mesh(snap, "real", DiagonalGeometry(), cell_size=4.0)
+    assert np.array_equal(real, density_contrast(snap.position, 16.0, 4))
+    with pytest.raises(BullseyeError, match="x, y or z"):
+        snapshot_mesh(snap, "redshift", "w")

@@ -259,6 +259,50 @@ def test_slice_file_round_trip(tmp_path):
     assert back.cell_size == 2.0 and back.smoothing_fraction == 0.5
 
 
+def test_slice_sets_carry_their_geometry_to_the_file_and_back(tmp_path):
+    import h5py
+
+    from bullseye.fields.geometry import PlaneParallel, plane_parallel_lines
+
+    mesh = np.random.default_rng(12).normal(scale=2.0, size=(16, 16, 16))
+    named = slices_from_mesh(mesh, 2.0, "real", "z", stride=8)
+    given = slices_from_mesh(mesh, 2.0, "real", PlaneParallel("z"), stride=8)
+    assert named.geometry == given.geometry == PlaneParallel("z")
+    assert np.array_equal(named.slices, given.slices)
+    assert named.line_families(3, offset=1) == plane_parallel_lines(1, 3, 1)
+    write_slices(tmp_path / "s.h5", named)
+    with h5py.File(tmp_path / "s.h5", "r") as f:
+        assert f.attrs["geometry"] == "plane-parallel" and f.attrs["geometry_axis"] == "z"
+    assert read_slices(tmp_path / "s.h5").geometry == PlaneParallel("z")
+    # A file written before geometries were recorded is plane-parallel along its line of sight.
+    with h5py.File(tmp_path / "s.h5", "a") as f:
+        del f.attrs["geometry"], f.attrs["geometry_axis"]
+    old = read_slices(tmp_path / "s.h5")
+    assert old.geometry == PlaneParallel("z") and np.array_equal(old.slices, named.slices)
+    with h5py.File(tmp_path / "s.h5", "a") as f:
+        f.attrs["geometry"] = "plane-parallel"
+        f.attrs["geometry_axis"] = "y"
+    with pytest.raises(BullseyeError, match="does not fit the plane-parallel geometry along 'y'"):
+        read_slices(tmp_path / "s.h5")
+    with h5py.File(tmp_path / "s.h5", "a") as f:
+        f.attrs["geometry"] = "observer"
+    with pytest.raises(BullseyeError, match="s.h5: unknown geometry 'observer'"):
+        read_slices(tmp_path / "s.h5")
+
+
+def test_ensembles_take_geometries_for_axes():
+    from bullseye.fields.geometry import PlaneParallel
+
+    snap = _clustered_snapshot()
+    options = dict(stride=4, cell_size=1.0)
+    by_name = slice_ensembles(snap, axes=("x", "z"), **options)
+    by_geometry = slice_ensembles(snap, axes=(PlaneParallel("x"), PlaneParallel("z")), **options)
+    assert list(by_geometry) == [(s, PlaneParallel(a)) for s in ("real", "redshift") for a in "xz"]
+    for (space, axis), got in by_geometry.items():
+        assert got.geometry == axis
+        assert np.array_equal(got.slices, by_name[space, axis.axis].slices)
+
+
 def test_reading_a_broken_slice_file_is_one_line_error(tmp_path):
     import h5py
 

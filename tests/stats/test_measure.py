@@ -1,5 +1,6 @@
 """Per-slice tables of path lengths and spanning filling factors, against the
-single-slice functions and brute-force definitions."""
+single-slice functions and brute-force definitions, on the paper's rows and columns
+and on the lines of a geometry that exists only in the tests."""
 
 import math
 
@@ -17,6 +18,7 @@ from bullseye import (
     spanning_filling_factor,
     wilcoxon_rank_sum,
 )
+from bullseye.fields.geometry import plane_parallel_lines
 from bullseye.stats.measure import COLUMNS
 
 
@@ -122,3 +124,77 @@ def test_isotropic_ensemble_ratio_is_one_and_anisotropy_is_seen():
     _, ratios, _ = path_length_ratios(measure_slices(stretched, 0, phi, stride=2), "void")
     assert wilcoxon_rank_sum(ratios[:, 0], np.ones(6)) < 0.01
     assert np.all(ratios > 1.3)
+
+
+# --- lines from the geometry ------------------------------------------------------------
+
+
+def test_explicit_rows_and_columns_are_the_default_lines(slices):
+    phi = np.array([0.05, 0.25])
+    for line_of_sight in (0, 1):
+        default = measure_slices(slices, line_of_sight, phi, stride=3, threads=1)
+        given = measure_slices(
+            slices, line_of_sight, phi, lines=plane_parallel_lines(line_of_sight, 3), threads=1
+        )
+        for name in COLUMNS:
+            np.testing.assert_array_equal(default[name], given[name])
+    lines = plane_parallel_lines(0, 3)
+    with pytest.raises(BullseyeError, match="not both"):
+        measure_slices(slices, 0, phi, stride=3, lines=lines)
+    with pytest.raises(BullseyeError, match="line families"):
+        measure_slices(slices, 0, phi, lines={"line_of_sight": lines["line_of_sight"]})
+    with pytest.raises(BullseyeError, match="line families"):
+        measure_slices(slices, 0, phi, lines={"line_of_sight": 0, "transverse": 1})
+
+
+def test_a_geometry_defined_only_in_the_tests_reaches_the_table(tmp_path, monkeypatch):
+    # The geometry's planes (constant y) and lines (diagonals, anti-diagonals) pass through
+    # the slices, the slice file and measure_slices; the table must hold the brute-force
+    # path statistics of the walked diagonals, which rows and columns would not give.
+    from _geometries import DiagonalGeometry, twin_line_path_lengths, walk_diagonals
+    from bullseye.fields import geometry as geometry_module
+    from bullseye.fields.slices import read_slices, slices_from_mesh, write_slices
+    from bullseye.stats.thresholds import filling_factor_threshold
+
+    geometry = DiagonalGeometry()
+    noise = np.random.default_rng(12).standard_normal((16, 16, 16))
+    mesh = 40 * ndimage.gaussian_filter(noise, 1.5, mode="wrap")
+    sliceset = slices_from_mesh(mesh, 2.0, "redshift", geometry, stride=4)
+    assert sliceset.geometry == geometry
+    assert (sliceset.line_of_sight_axis, sliceset.plane_axis) == ("x", "y")
+    assert sliceset.line_of_sight_array_axis == 0 and list(sliceset.plane_index) == [0, 4, 8, 12]
+    unsmoothed = slices_from_mesh(mesh, 2.0, "redshift", geometry, smoothing_fraction=0)
+    planes = np.stack([mesh[:, k, :] for k in (0, 4, 8, 12)])
+    np.testing.assert_allclose(unsmoothed.slices, planes, rtol=1e-6, atol=1e-5)  # float32
+
+    phi = np.array([0.05, 0.2, 0.4])
+    table = measure_slices(sliceset.slices, 0, phi, lines=sliceset.line_families(3), threads=2)
+    for s, field in enumerate(sliceset.slices.astype(np.float64)):
+        for direction, step in (("los", 1), ("transverse", -1)):
+            walked = walk_diagonals(field, step, 3)
+            for i, p in enumerate(phi):
+                row = s * phi.size + i
+                threshold = filling_factor_threshold(field, p)
+                for kind in ("void", "structure"):
+                    lengths = twin_line_path_lengths(walked, threshold, kind)
+                    assert table[f"{kind}_count_{direction}"][row] == lengths.size
+                    mean = table[f"{kind}_mean_{direction}_cells"][row]
+                    if lengths.size:  # the table sums per segment: rounding only
+                        assert mean == pytest.approx(lengths.mean(), rel=1e-12)
+                    else:
+                        assert np.isnan(mean)
+        rows = slice(s * phi.size, (s + 1) * phi.size)
+        assert (table["spanning_phi_los"][rows] == spanning_filling_factor(field, 0)).all()
+    rows_and_columns = measure_slices(sliceset.slices, 0, phi, stride=3, threads=2)
+    assert not np.array_equal(table["void_mean_los_cells"], rows_and_columns["void_mean_los_cells"])
+
+    # The file records the geometry; it reads back once its kind is known.
+    write_slices(tmp_path / "diagonal.h5", sliceset)
+    with pytest.raises(BullseyeError, match="unknown geometry 'test-diagonal'"):
+        read_slices(tmp_path / "diagonal.h5")
+    monkeypatch.setitem(geometry_module.GEOMETRIES, DiagonalGeometry.kind, DiagonalGeometry)
+    back = read_slices(tmp_path / "diagonal.h5")
+    assert back.geometry == geometry
+    again = measure_slices(back.slices, 0, phi, lines=back.line_families(3), threads=1)
+    for name in COLUMNS:
+        np.testing.assert_array_equal(again[name], table[name])

@@ -1,45 +1,26 @@
 """Path lengths between contour crossings: a pure-Python twin, fields with known
-answers, and the exact lattice crossing statistics of a Gaussian sequence."""
+answers, the exact lattice crossing statistics of a Gaussian sequence, and lines of
+any family (offset rows, diagonals) against the twin on the same lines."""
 
 import numpy as np
 import pytest
 from scipy import integrate, stats
 
+from _geometries import Diagonals, twin_line_path_lengths, walk_diagonals
 from bullseye import BullseyeError, mean_path_length, path_length_curve, path_lengths
+from bullseye.fields.geometry import ArrayLines, LineFamily, SampledLines
 from bullseye.stats.thresholds import filling_factor_threshold
 
 
-def twin_path_lengths(field, threshold, axis, kind, stride):
-    """Obviously-correct path lengths: walk each line from every starting crossing
-    to the next crossing of the other type, one segment at a time."""
+def twin_path_lengths(field, threshold, axis, kind, stride, offset=0):
+    """Obviously-correct path lengths along every ``stride``-th row or column from ``offset``
+    (:func:`_geometries.twin_line_path_lengths` on the lines picked one by one)."""
     field = np.asarray(field, dtype=float)
-    lines = [field[:, j] for j in range(0, field.shape[1], stride)] if axis == 0 else None
-    if axis == 1:
-        lines = [field[i, :] for i in range(0, field.shape[0], stride)]
-    want_up = kind == "structure"
-    lengths = []
-    for line in lines:
-        values = [float(v) for v in line]
-        n = len(values)
-        crossings = {}  # segment index -> (position, is_up)
-        for i in range(n):
-            a, b = values[i], values[(i + 1) % n]
-            if (a > threshold) != (b > threshold):
-                crossings[i] = (i + (threshold - a) / (b - a), b > threshold)
-        if not crossings:
-            if (values[0] > threshold) == want_up:
-                lengths.append(2.0 * n)
-            continue
-        for i, (start, is_up) in crossings.items():
-            if is_up != want_up:
-                continue
-            for step in range(1, n + 1):
-                seg = i + step
-                if seg % n in crossings:
-                    end = crossings[seg % n][0]
-                    lengths.append((end - start) + n if seg >= n else end - start)
-                    break
-    return np.array(lengths)
+    if axis == 0:
+        lines = [field[:, j] for j in range(offset, field.shape[1], stride)]
+    else:
+        lines = [field[i, :] for i in range(offset, field.shape[0], stride)]
+    return twin_line_path_lengths(lines, threshold, kind)
 
 
 def smooth_gaussian_field(shape, sigma, rng):
@@ -193,6 +174,94 @@ def test_bad_arguments():
         path_lengths(np.full((3, 3), np.nan), 0.0, 0, "void")
     with pytest.raises(BullseyeError):
         mean_path_length(field, 1.0, 0, "void")
+
+
+# --- lines of any family ---------------------------------------------------------
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_offset_rows_and_columns_match_the_twin(seed):
+    rng = np.random.default_rng(200 + seed)
+    field = rng.standard_normal((rng.integers(3, 12), rng.integers(3, 12)))
+    stride = int(rng.integers(1, 5))
+    offset = int(rng.integers(0, min(stride, *field.shape)))
+    phi = [0.1, 0.3, 0.5]
+    for threshold in [filling_factor_threshold(field, p) for p in phi]:
+        for axis in (0, 1):
+            lines = ArrayLines(axis, stride, offset)
+            for kind in ("void", "structure"):
+                fast = path_lengths(field, threshold, lines, kind)
+                slow = twin_path_lengths(field, threshold, axis, kind, stride, offset)
+                assert np.array_equal(np.sort(fast), np.sort(slow))
+                # offset 0 is today's lines, bit for bit
+                if offset == 0:
+                    assert np.array_equal(fast, path_lengths(field, threshold, axis, kind, stride))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_diagonal_lines_match_the_twin_on_the_walked_diagonals(seed):
+    rng = np.random.default_rng(300 + seed)
+    field = smooth_gaussian_field((int(rng.integers(6, 16)), int(rng.integers(6, 16))),
+                                  (1.5, 1.5), rng)  # fmt: skip
+    phi = rng.uniform(0.05, 0.6, 5)
+    for step in (1, -1):
+        family = Diagonals(step, stride=3)
+        walked = walk_diagonals(field, step, 3)
+        assert np.array_equal(family.sample(field).values, walked)
+        for p in phi:
+            threshold = filling_factor_threshold(field, p)
+            for kind in ("void", "structure"):
+                fast = path_lengths(field, threshold, family, kind)
+                slow = twin_line_path_lengths(walked, threshold, kind)
+                assert np.array_equal(np.sort(fast), np.sort(slow))
+        for kind in ("void", "structure"):
+            means, counts = path_length_curve(field, phi, family, kind)
+            for p, mean, count in zip(phi, means, counts, strict=True):
+                slow = twin_line_path_lengths(walked, filling_factor_threshold(field, p), kind)
+                assert count == slow.size
+                # the curve sums per segment, not per path: rounding only
+                assert mean == pytest.approx(slow.mean(), rel=1e-12)
+                assert mean_path_length(field, p, family, kind) == pytest.approx(mean, rel=1e-12)
+
+
+def test_the_default_lines_are_every_fourth_row_or_column():
+    field = smooth_gaussian_field((24, 20), (2.0, 2.0), np.random.default_rng(5))
+    threshold = filling_factor_threshold(field, 0.2)
+    for axis in (0, 1):
+        for kind in ("void", "structure"):
+            default = path_lengths(field, threshold, axis, kind)
+            assert np.array_equal(default, path_lengths(field, threshold, ArrayLines(axis), kind))
+            assert np.array_equal(default, twin_path_lengths(field, threshold, axis, kind, 4))
+
+
+class _OpenRows(LineFamily):
+    """Rows of the image taken as open lines (a survey's rays end at both ends)."""
+
+    def sample(self, image, mask=None):
+        return SampledLines(np.ascontiguousarray(image, dtype=np.float64), False)
+
+
+class _MaskedRows(LineFamily):
+    """Rows of the image, the first cell of each outside the survey."""
+
+    def sample(self, image, mask=None):
+        valid = np.ones(np.shape(image), dtype=bool)
+        valid[:, 0] = False
+        return SampledLines(np.ascontiguousarray(image, dtype=np.float64), True, valid)
+
+
+def test_lines_the_path_rules_do_not_cover_yet_are_refused():
+    field = np.random.default_rng(1).standard_normal((6, 6))
+    with pytest.raises(BullseyeError, match="open lines"):
+        path_lengths(field, 0.0, _OpenRows(), "void")
+    with pytest.raises(BullseyeError, match="masked lines"):
+        path_length_curve(field, [0.2], _MaskedRows(), "void")
+    with pytest.raises(BullseyeError, match="not both"):
+        path_lengths(field, 0.0, ArrayLines(0), "void", stride=2)
+    with pytest.raises(BullseyeError, match="offset"):
+        path_lengths(field, 0.0, ArrayLines(0, stride=4, offset=4), "void")
+    with pytest.raises(BullseyeError, match="no line"):
+        path_lengths(field[:, :2], 0.0, ArrayLines(0, stride=4, offset=3), "void")
 
 
 @pytest.mark.parametrize(("rho", "u"), [(0.9, 0.0), (0.8, 1.0), (0.95, -0.7)])
