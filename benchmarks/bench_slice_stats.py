@@ -15,8 +15,9 @@ import time
 import numpy as np
 from scipy import ndimage
 
+from bullseye.fields.geometry import ArrayLines
 from bullseye.stats.measure import measure_slices
-from bullseye.stats.paths import _curve
+from bullseye.stats.paths import _curve, _line_values
 from bullseye.stats.percolation import _descending_order, _spanning_pair
 from bullseye.stats.thresholds import filling_factor_thresholds
 
@@ -66,7 +67,9 @@ def main():
     parts = {
         "argsort": lambda: np.argsort(field, axis=None),
         "packed-key order": lambda: _descending_order(field),
-        "path curves (2 directions)": lambda: [_curve(field, thresholds, a, 4) for a in (0, 1)],
+        "path curves (2 directions)": lambda: [
+            _curve(_line_values(field, ArrayLines(a, 4)), thresholds) for a in (0, 1)
+        ],
         "spanning sweep": lambda: _spanning_pair(field, False, order),
     }
     for name, fn in parts.items():
