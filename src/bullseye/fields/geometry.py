@@ -120,8 +120,9 @@ class ArrayLines(LineFamily):
     stride : int
         Cells between neighbouring lines (the paper's 4).
     offset : int
-        Index of the first line, in [0, stride) (0: the lines of the slice planes' own multiples
-        of ``stride``).
+        Index of the first line, in [0, stride). 0 (the default, today's lines) puts the lines
+        on the multiples of ``stride``, where the slice planes also sit; SCIENCE.md section 4
+        asks for ``stride // 2``.
     """
 
     axis: int
