@@ -726,9 +726,12 @@ def slice_results(run_dir, tasks):
 
     One row per model, space, realization, axis, slice and filling factor, with
     the columns of :func:`bullseye.stats.measure.measure_slices`, the slice's plane,
-    r0 and lambda (Mpc/h), and the derived ``void_ratio``, ``structure_ratio``
-    (line of sight / transverse mean path) and ``delta_phi`` (phi_L - phi_T).
+    r0 and lambda (Mpc/h), and a column per statistic of :mod:`bullseye.stats.registry`
+    (``void_ratio``, ``structure_ratio``: line of sight / transverse mean path;
+    ``delta_phi``: phi_L - phi_T).
     """
+    from ..stats import registry
+
     parts = []
     for task in tasks.values():
         if task.kind != "statistics":
@@ -744,14 +747,7 @@ def slice_results(run_dir, tasks):
     results = {k: np.concatenate([p[k] for p in parts]) for k in names}
     for k in RESULT_KEYS:
         results[k] = results[k].astype(str if k != "realization" else np.int64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        results["void_ratio"] = (
-            results["void_mean_los_cells"] / results["void_mean_transverse_cells"]
-        )
-        results["structure_ratio"] = (
-            results["structure_mean_los_cells"] / results["structure_mean_transverse_cells"]
-        )
-    results["delta_phi"] = results["spanning_phi_los"] - results["spanning_phi_transverse"]
+    results.update(registry.derive(results))
     return results
 
 
