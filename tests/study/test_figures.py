@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from test_tables import stats, synthetic_results  # noqa: F401 (fixture)
+from test_tables import _register_test_statistics, stats, synthetic_results  # noqa: F401 (fixture)
 
 from bullseye.fields.slices import SliceSet, smooth, write_slices
 from bullseye.study import figures, tables
@@ -92,3 +92,37 @@ def test_runs_cover_a_periodic_line_exactly_once():
     assert sum(stop - start for start, stop, _ in runs) == len(line)
     assert [(a, b, up) for a, b, up in runs if up] == [(1, 3, True), (5, 6, True)]
     assert figures._runs(np.zeros(5), 1.0) == [(0, 5, False)]
+
+
+@pytest.mark.usefixtures("stats")
+def test_a_registered_statistic_is_drawn(tmp_path, monkeypatch):
+    registry = _register_test_statistics(monkeypatch)
+    results = synthetic_results()
+    results.update(registry.derive(results))
+    rows = tables.path_ratio_medians(results)
+    # Fig. 5: a row of panels per per-filling-factor statistic, the new one last.
+    fig = figures.path_ratio_figure(rows)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles == [
+        f"{label}, {space} space"
+        for label in ("void paths", "structure paths", "void path difference")
+        for space in ("redshift", "real")
+    ]
+    assert fig.axes[4].get_ylabel() == "median void_difference"
+    assert "filling factor" in fig.axes[4].get_xlabel() and not fig.axes[2].get_xlabel()
+    # A histogram figure per per-slice statistic, named after it.
+    slice_files, point_files = inputs(tmp_path)
+    made = figures.make_figures(tmp_path / "figures", results, rows, slice_files, point_files)
+    assert {"delta_phi", "spanning_mean"} <= set(made)
+    png, pdf, caption, _ = made["spanning_mean"]
+    assert png.name == "spanning_mean.png" and pdf.exists() and "spanning_mean" in caption
+    fig = figures.per_slice_figure(results, "spanning_mean")
+    assert fig.axes[0].get_xlabel() == "spanning_mean" and fig.axes[0].get_title() == "High"
+    # Its legend quotes the median of the statistic's own values, one per slice.
+    one = (results["model"] == "high") & (results["filling_factor"] == 0.05)
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    real, redshift = (
+        np.median(results["spanning_mean"][one & (results["space"] == space)])
+        for space in ("real", "redshift")
+    )
+    assert labels == [f"real (median {real:+.3f})", f"redshift (median {redshift:+.3f})"]

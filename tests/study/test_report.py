@@ -1,18 +1,20 @@
-import math
 import re
 import shutil
 import subprocess
 
 import pytest
 from test_figures import inputs
-from test_tables import stats, synthetic_results  # noqa: F401 (fixture)
+from test_tables import _register_test_statistics, stats, synthetic_results  # noqa: F401 (fixture)
 
 from bullseye.study import config as cfg
-from bullseye.study import figures, report, tables
+from bullseye.study import figures, paper, report, tables
 
 
 def collected(tmp_path):
+    from bullseye.stats import registry
+
     results = synthetic_results()
+    results.update(registry.derive(results))  # as pipeline.slice_results does
     specs = {
         "wilcoxon": (tables.WILCOXON_COLUMNS, tables.paper_tests(results, 0.1), "Tests"),
         "path_ratio_medians": (
@@ -20,7 +22,7 @@ def collected(tmp_path):
             tables.path_ratio_medians(results),
             "Medians",
         ),
-        "percolation": (tables.PERCOLATION_COLUMNS, tables.percolation(results), "Percolation"),
+        "percolation": (tables.percolation_columns(), tables.percolation(results), "Percolation"),
     }
     slice_files, point_files = inputs(tmp_path)
     made = figures.make_figures(
@@ -40,41 +42,6 @@ MANIFEST = {
     "finished": "2026-01-01T00:00:03+00:00",
     "versions": {"bullseye": "0.1.0"},
 }
-
-
-def test_rank_test_floor_and_realizations_needed():
-    assert report.rank_test_floor(3) == pytest.approx(0.05)  # 1/C(6,3), SCIENCE.md sec. 6
-    assert report.rank_test_floor(7) == pytest.approx(1 / 3432)  # about 3e-4
-    assert report.boxes_needed(1e-3) == 7 and report.boxes_needed(0.05) == 4
-    assert report.rank_test_floor(report.boxes_needed(1e-7)) < 1e-7
-    assert report.rank_test_floor(report.boxes_needed(1e-7) - 1) >= 1e-7
-
-
-def test_agreement_sentences():
-    row = {
-        "table": 1,
-        "statistic": "wilcoxon",
-        "comparison": "High vs Low",
-        "p_value": 1e-9,
-        "p_value_paper": 1e-7,
-        "p_value_paper_is_upper_bound": True,
-    }
-    assert report.agreement(row)[0] == "agree"
-    assert report.agreement({**row, "p_value": 0.3})[0] == "disagree"
-    # The paper's 0.1118 is "no significant difference"; 0.9995 a difference the other way.
-    assert (
-        report.agreement(
-            {**row, "p_value": 0.4, "p_value_paper": 0.1118, "p_value_paper_is_upper_bound": False}
-        )[0]
-        == "agree"
-    )
-    assert (
-        report.agreement(
-            {**row, "p_value": 0.01, "p_value_paper": 0.9995, "p_value_paper_is_upper_bound": False}
-        )[0]
-        == "disagree"
-    )
-    assert report.agreement({**row, "p_value": math.nan})[0] == "neutral"
 
 
 def chromium():
@@ -139,7 +106,19 @@ def test_summary_counts_and_direction_sentences_are_computed(tmp_path):
         else r
         for r in rows
     ]
-    sentences = report._direction_sentences(flat, 0.1)
+    sentences = paper.direction_agreement(flat, 0.1)
     redshift = [(css, s) for css, s in sentences if "redshift space" in s]
     assert redshift and all(css == "disagree" for css, _ in redshift)
     assert all(f"phi = {low:g}" in s and "0.0 errors" in s for _, s in redshift)
+
+
+@pytest.mark.usefixtures("stats")
+def test_a_registered_statistic_is_reported(tmp_path, monkeypatch):
+    _register_test_statistics(monkeypatch)
+    data = collected(tmp_path)
+    text = report.render(cfg.preset("tiny"), MANIFEST, data)
+    # Its medians in the pivot, its percolation-table columns, its figure.
+    assert "<td class='text'>void_difference</td>" in text
+    assert "<th>median_spanning_mean</th>" in text and "<th>n_slices_spanning_mean</th>" in text
+    assert text.count("data:image/png;base64,") == 6
+    assert "spanning_mean per slice" in text

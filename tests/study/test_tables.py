@@ -75,7 +75,7 @@ def test_wilcoxon_rows_cover_the_paper_and_follow_the_contract(stats):
     rows = tables.paper_tests(results, 0.1)
     assert all(tuple(r) == tables.WILCOXON_COLUMNS for r in rows)
     by = {
-        (r["table"], r["statistic"], r["model_a"], r["space_a"], r["model_b"], r["space_b"]): r
+        (int(r["table"]), r["statistic"], r["model_a"], r["space_a"], r["model_b"], r["space_b"]): r
         for r in rows
     }
     # Every published P value has its row.
@@ -148,3 +148,65 @@ def test_writers_csv_markdown_latex(tmp_path, stats):
     tex = (tmp_path / "wilcoxon.tex").read_text()
     assert r"p\_value" in tex and r"100\%" in tex and tex.count(r"\\") == len(rows) + 1
     assert not list(tmp_path.glob(".*"))
+
+
+def _register_test_statistics(monkeypatch):
+    """A per-filling-factor and a per-slice statistic of the tests' own, registered for one test."""
+    from bullseye.stats import registry
+
+    monkeypatch.setattr(registry, "STATISTICS", dict(registry.STATISTICS))
+    registry.register(
+        registry.Statistic(
+            "void_difference",
+            lambda c: c["void_mean_los_cells"] - c["void_mean_transverse_cells"],
+            per_filling_factor=True,
+            unit="cells, mean void path along the line of sight minus across",
+            description="a test statistic (not the paper's)",
+            label="void path difference",
+        )
+    )
+    registry.register(
+        registry.Statistic(
+            "spanning_mean",
+            lambda c: 0.5 * (c["spanning_phi_los"] + c["spanning_phi_transverse"]),
+            per_filling_factor=False,
+            unit="dimensionless filling factor, mean of line of sight and transverse",
+            description="a test statistic (not the paper's)",
+        )
+    )
+    return registry
+
+
+def test_a_registered_statistic_is_picked_up_by_the_tables(monkeypatch):
+    registry = _register_test_statistics(monkeypatch)
+    results = synthetic_results()
+    results.update(registry.derive(results))  # as pipeline.slice_results does
+    # Median table: rows of the new kind, with the medians of its values (10 * (ratio - 1)).
+    rows = tables.path_ratio_medians(results)
+    new = [r for r in rows if r["kind"] == "void_difference"]
+    assert len(new) == len([r for r in rows if r["kind"] == "void"]) == 2 * 3 * 3
+    high = next(r for r in new if (r["space"], r["model"], r["phi"]) == ("redshift", "high", 0.1))
+    # 72 slices with scatter 10 * 0.05: the median lies within ~4 errors of the truth.
+    assert abs(high["median"] - 3.5) < 4 * high["median_error"]
+    assert high["n_slices"] == 72
+    # Percolation table: the new per-slice statistic's columns, after delta_phi's.
+    columns = tables.percolation_columns()
+    assert columns[: len(tables.PERCOLATION_COLUMNS)] == tables.PERCOLATION_COLUMNS
+    assert columns[len(tables.PERCOLATION_COLUMNS) :] == (
+        "median_spanning_mean",
+        "lo68_spanning_mean",
+        "hi68_spanning_mean",
+        "n_slices_spanning_mean",
+    )
+    perc = tables.percolation(results)
+    assert all(tuple(r) == columns for r in perc)
+    p = next(r for r in perc if (r["space"], r["model"]) == ("redshift", "high"))
+    assert abs(p["median_spanning_mean"] - (0.45 + 0.08 / 2)) < 0.005
+    assert p["lo68_spanning_mean"] < p["median_spanning_mean"] < p["hi68_spanning_mean"]
+    assert p["n_slices_spanning_mean"] == 72
+    # And a study's comparison of it.
+    from bullseye.study.comparisons import Comparison, comparison_rows
+
+    c = Comparison("mine", "spanning_mean", "high", "redshift", "low", "redshift")
+    wilcoxon, _ks = comparison_rows(results, [c])
+    assert wilcoxon["n_a"] == 72 and wilcoxon["p_value"] < 1e-10  # 0.49 against 0.475

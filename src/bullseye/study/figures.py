@@ -8,6 +8,10 @@ Figures of Thomas et al. (2003): 2, redshift-space point maps of one slice at
 the density of L* galaxies; 3, contours of one smoothed slice at phi = 0.15,
 real and redshift space, three models; 4, example structure and void paths;
 5, median path ratio against phi (void/structure x redshift/real), 68% bars.
+Fig. 5 has a row of panels per per-filling-factor statistic of
+:mod:`bullseye.stats.registry`, and every per-slice statistic (delta_phi) gets
+a histogram figure of its own, so a registered statistic is drawn without a
+change here.
 """
 
 from pathlib import Path
@@ -20,7 +24,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .._io import atomic_path  # noqa: E402
-from .tables import pretty_model  # noqa: E402
+from ..stats import registry  # noqa: E402
+from .paper import MEANINGFUL_FILLING_FACTOR, pretty_model  # noqa: E402
 
 #: Line styles of the paper's Fig. 5: solid high, dash-dot high (biased), long dash low.
 STYLES = {
@@ -182,58 +187,69 @@ def path_example_figure(slice2d, line_of_sight_array_axis, cell_size, filling_fa
     return fig
 
 
+def _median_panel(ax, rows, models, statistic, space):
+    """One panel of Fig. 5: each model's median of ``statistic`` in ``space`` against phi."""
+    for m, model in enumerate(models):
+        sel = [
+            r for r in rows if (r["kind"], r["space"], r["model"]) == (statistic.kind, space, model)
+        ]
+        if not sel:
+            continue
+        phi = np.array([r["phi"] for r in sel])
+        median = np.array([r["median"] for r in sel])
+        err = np.array([[r["median"] - r["lo68"], r["hi68"] - r["median"]] for r in sel]).T
+        # The error of the median itself (the larger of the sqrt(n) and box-bootstrap
+        # errors) as a band; the single-slice 68% bars, offset a little per model so
+        # that the three models' bars do not hide each other.
+        median_error = np.array(
+            [np.nanmax([r["median_error"], r["median_error_blocks"]]) for r in sel]
+        )
+        style = _style(model, m)
+        ax.fill_between(
+            phi,
+            median - median_error,
+            median + median_error,
+            color=style["color"],
+            alpha=0.2,
+            linewidth=0,
+        )
+        ax.errorbar(
+            phi + 0.004 * (m - (len(models) - 1) / 2),
+            median,
+            yerr=err,
+            capsize=2,
+            elinewidth=0.5,
+            label=pretty_model(model),
+            **style,
+        )
+    ax.axhline(1, color="0.5", lw=0.6)
+    ax.axvline(MEANINGFUL_FILLING_FACTOR, color="0.4", lw=0.8, ls=":")
+    ax.set_title(f"{statistic.label}, {space} space")
+    ax.set_ylabel(f"median {statistic.symbol}")
+
+
 def path_ratio_figure(rows):
     """Paper Fig. 5: median ratio of mean path lengths (line of sight / transverse) against phi.
+
+    One row of panels per per-filling-factor statistic of the registry that has
+    rows (void paths, structure paths), redshift space left, real space right.
 
     Parameters
     ----------
     rows : list of dict
         Rows of ``tables/path_ratio_medians.csv``.
     """
-    fig, axes = plt.subplots(2, 2, figsize=(10, 8), sharex=True)
+    kinds = {r["kind"] for r in rows}
+    statistics = [s for s in registry.per_filling_factor() if s.kind in kinds]
+    fig, axes = plt.subplots(
+        len(statistics), 2, figsize=(10, 4 * len(statistics)), sharex=True, squeeze=False
+    )
     models = list(dict.fromkeys(r["model"] for r in rows))
-    for i, kind in enumerate(("void", "structure")):
+    for i, statistic in enumerate(statistics):
         for j, space in enumerate(("redshift", "real")):
-            ax = axes[i, j]
-            for m, model in enumerate(models):
-                sel = [
-                    r for r in rows if (r["kind"], r["space"], r["model"]) == (kind, space, model)
-                ]
-                if not sel:
-                    continue
-                phi = np.array([r["phi"] for r in sel])
-                median = np.array([r["median"] for r in sel])
-                err = np.array([[r["median"] - r["lo68"], r["hi68"] - r["median"]] for r in sel]).T
-                # The error of the median itself (the larger of the sqrt(n) and box-bootstrap
-                # errors) as a band; the single-slice 68% bars, offset a little per model so
-                # that the three models' bars do not hide each other.
-                median_error = np.array(
-                    [np.nanmax([r["median_error"], r["median_error_blocks"]]) for r in sel]
-                )
-                style = _style(model, m)
-                ax.fill_between(
-                    phi,
-                    median - median_error,
-                    median + median_error,
-                    color=style["color"],
-                    alpha=0.2,
-                    linewidth=0,
-                )
-                ax.errorbar(
-                    phi + 0.004 * (m - (len(models) - 1) / 2),
-                    median,
-                    yerr=err,
-                    capsize=2,
-                    elinewidth=0.5,
-                    label=pretty_model(model),
-                    **style,
-                )
-            ax.axhline(1, color="0.5", lw=0.6)
-            ax.axvline(0.03, color="0.4", lw=0.8, ls=":")
-            ax.set_title(f"{kind} paths, {space} space")
-            ax.set_ylabel("median ratio L / T (dimensionless)")
-            if i == 1:
-                ax.set_xlabel("filling factor phi (fraction of cells above threshold)")
+            _median_panel(axes[i, j], rows, models, statistic, space)
+    for ax in axes[-1]:
+        ax.set_xlabel("filling factor phi (fraction of cells above threshold)")
     axes[0, 0].legend()
     fig.suptitle(
         "Median ratio of mean path lengths: bars 68% of single slices, bands error of the median"
@@ -242,20 +258,29 @@ def path_ratio_figure(rows):
     return fig
 
 
-def delta_phi_figure(results):
-    """Distributions of delta_phi = phi_L - phi_T per model, real and redshift space."""
+def per_slice_figure(results, statistic="delta_phi"):
+    """Distributions over slices of a per-slice statistic, per model, real and redshift space.
+
+    Parameters
+    ----------
+    results : dict of arrays
+        The per-slice table.
+    statistic : str
+        A per-slice statistic of the registry (default delta_phi = phi_L - phi_T).
+    """
+    entry = registry.get(statistic)
     models = list(dict.fromkeys(results["model"].tolist()))
     first = np.min(results["filling_factor"])
     one = np.abs(results["filling_factor"] - first) < 1e-12
     fig, axes = plt.subplots(1, len(models), figsize=(4.2 * len(models), 3.8), squeeze=False)
-    delta_all = results["delta_phi"][one]
-    finite = delta_all[np.isfinite(delta_all)]
+    values_all = results[entry.name][one]
+    finite = values_all[np.isfinite(values_all)]
     lim = max(0.05, float(np.max(np.abs(finite)))) if len(finite) else 0.1
     bins = np.linspace(-lim, lim, 31)
     for ax, model in zip(axes[0], models, strict=True):
         for space, colour in (("real", "0.5"), ("redshift", "tab:red")):
             mask = one & (results["model"] == model) & (results["space"] == space)
-            values = results["delta_phi"][mask]
+            values = results[entry.name][mask]
             values = values[np.isfinite(values)]
             if len(values):
                 ax.hist(
@@ -267,13 +292,18 @@ def delta_phi_figure(results):
                     label=f"{space} (median {np.median(values):+.3f})",
                 )
         ax.axvline(0, color="k", lw=0.5)
-        ax.set_xlabel("delta_phi = phi_L - phi_T (filling factor)")
+        ax.set_xlabel(entry.symbol)
         ax.set_ylabel("slices")
         ax.set_title(pretty_model(model))
         ax.legend(fontsize=8, loc="upper left")  # the distributions peak near 0
-    fig.suptitle("Percolation: difference of spanning filling factors per slice")
+    fig.suptitle(f"{entry.label} per slice")
     fig.tight_layout()
     return fig
+
+
+def delta_phi_figure(results):
+    """Distributions of delta_phi = phi_L - phi_T per model, real and redshift space."""
+    return per_slice_figure(results, "delta_phi")
 
 
 def _first_slice(path):
@@ -353,6 +383,8 @@ def make_figures(directory, results, path_rows, slice_files, point_files, fillin
             caption,
             [],
         )
-    caption = "delta_phi = phi_L - phi_T per slice, real and redshift space, per model."
-    made["delta_phi"] = (*save(delta_phi_figure(results), directory, "delta_phi"), caption, [])
+    for statistic in registry.per_slice():
+        caption = f"{statistic.label} per slice, real and redshift space, per model."
+        figure = per_slice_figure(results, statistic.name)
+        made[statistic.name] = (*save(figure, directory, statistic.name), caption, [])
     return made

@@ -797,7 +797,7 @@ def collect_outputs(run_dir, config, tasks, records):
             "Median ratio of mean path lengths, line of sight / transverse (paper Fig. 5)",
         ),
         "percolation": (
-            tables.PERCOLATION_COLUMNS,
+            tables.percolation_columns(),
             tables.percolation(results),
             "Percolation: filling factors at which the largest cluster spans (paper sec. 2.2)",
         ),

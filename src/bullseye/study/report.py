@@ -14,7 +14,10 @@ import math
 from pathlib import Path
 
 from .._io import atomic_path
-from .tables import format_value, pretty_model
+from ..stats import registry
+from . import paper
+from .paper import pretty_model
+from .table_formats import format_value
 
 _CSS = """
 body { font-family: sans-serif; max-width: 70em; margin: 2em auto; padding: 0 1em;
@@ -39,58 +42,13 @@ window.addEventListener("load", function () {
 """
 
 
-def rank_test_floor(m_a, m_b=None):
-    """Smallest one-sided P of a rank test on ``m_a`` and ``m_b`` values: 1/C(m_a + m_b, m_a)."""
-    m_b = m_a if m_b is None else m_b
-    return 1.0 / math.comb(m_a + m_b, m_a)
-
-
-def boxes_needed(significance):
-    """Fewest boxes m per model for which 1/C(2m, m) is below ``significance``."""
-    m = 1
-    while rank_test_floor(m) >= significance:
-        m += 1
-    return m
-
-
 def _fmt(value, digits=3):
     text = format_value(value, digits)
     return text if text else "&ndash;"
 
 
 def _paper_text(row):
-    if row["p_value_paper"] is None:
-        return "&ndash;"
-    if row["p_value_paper_is_upper_bound"]:
-        return f"&lt; {row['p_value_paper']:.0e}"
-    return _fmt(row["p_value_paper"], 4)
-
-
-def agreement(row):
-    """(css class, sentence) on whether one test agrees with the paper."""
-    p, paper = row["p_value"], row["p_value_paper"]
-    what = f"{row['comparison']} ({row['statistic']}, Table {row['table']})"
-    if p is None or not math.isfinite(p):
-        return "neutral", f"{what}: not enough slices to test."
-    if paper is None:
-        verdict = "significant" if p < 0.05 else "not significant"
-        return "neutral", (
-            f"{what}: P = {p:.3g}, {verdict}; the paper gives no paired test to compare with."
-        )
-    if row["p_value_paper_is_upper_bound"] or paper < 0.05:
-        ok = p < 0.05
-        paper_says = "a significant difference"
-    elif paper > 0.95:
-        ok = p > 0.95
-        paper_says = "a significant difference the other way"
-    else:
-        ok = 0.05 <= p <= 0.95
-        paper_says = "no significant difference"
-    verb = "agrees" if ok else "does not agree"
-    return ("agree" if ok else "disagree"), (
-        f"{what}: P = {p:.3g} against the paper's {_paper_text(row).replace('&lt;', '<')}: "
-        f"{verb} with the paper's finding of {paper_says}."
-    )
+    return html.escape(paper.paper_value_text(row)) or "&ndash;"
 
 
 def _table_html(columns, rows, text_columns=()):
@@ -113,7 +71,7 @@ def _wilcoxon_html(rows):
     head = "".join(f"<th>{c}</th>" for c in columns)
     body = []
     for row in rows:
-        css, _ = agreement(row)
+        css, _ = paper.agreement(row)
         body.append(
             "<tr>"
             f"<td>{row['table']}</td><td class='text'>{row['statistic']}</td>"
@@ -125,52 +83,6 @@ def _wilcoxon_html(rows):
     return f"<table><tr>{head}</tr>{''.join(body)}</table>"
 
 
-def _median_and_error(row):
-    """Median of a path-ratio row and its error (the larger of sqrt(n) and block errors)."""
-    errors = [e for e in (row["median_error"], row["median_error_blocks"]) if math.isfinite(e)]
-    return row["median"], max(errors) if errors else math.nan
-
-
-def _direction_sentences(path_rows, phi):
-    """The paper's qualitative findings of Fig. 5, judged here.
-
-    Redshift space, at the lowest meaningful filling factor (the first above 0.03; the
-    paper: "at low filling factor the ratio is greater than one", sec. 2.1): agrees when the
-    median void ratio is more than 2 errors above 1. Real space, at the test filling factor
-    ``phi``: agrees when it is within 2 errors of 1 (no distortion).
-    """
-    low = min((r["phi"] for r in path_rows if r["phi"] > 0.03), default=phi)
-    out = []
-    for row in path_rows:
-        wanted = low if row["space"] == "redshift" else phi
-        if row["kind"] != "void" or abs(row["phi"] - wanted) > 1e-9:
-            continue
-        phi_row = row["phi"]
-        m = pretty_model(row["model"])
-        median, error = _median_and_error(row)
-        sigmas = (median - 1) / error if error > 0 else math.inf
-        where = f"{abs(sigmas):.1f} errors {'above' if sigmas > 0 else 'below'} 1"
-        text = f"{m}, {row['space']} space: median void path ratio {median:.3f} +- {error:.3f}"
-        if row["space"] == "redshift":
-            ok = sigmas > 2
-            verdict = (
-                "agrees with the paper: voids are longer along the line of sight"
-                if ok
-                else "does not show the paper's longer line-of-sight voids (needs > 2 errors)"
-            )
-        else:
-            ok = abs(sigmas) < 2
-            verdict = (
-                "agrees with the paper: no preferred direction in real space"
-                if ok
-                else "is not isotropic as the paper expects in real space (needs < 2 errors)"
-            )
-        out.append(
-            ("agree" if ok else "disagree", f"{text} at phi = {phi_row:g}, {where}: {verdict}.")
-        )
-    return out
-
-
 def _path_pivot_html(path_rows, phis):
     """Median ratios as one row per (space, kind, phi) and one column per model."""
     models = list(dict.fromkeys(r["model"] for r in path_rows))
@@ -178,7 +90,7 @@ def _path_pivot_html(path_rows, phis):
     head = "".join(f"<th>{html.escape(pretty_model(m))}</th>" for m in models)
     body = []
     for space in ("redshift", "real"):
-        for kind in ("void", "structure"):
+        for kind in (s.kind for s in registry.per_filling_factor()):
             for phi in phis:
                 row = [f"<td class='text'>{space}</td><td class='text'>{kind}</td><td>{phi:g}</td>"]
                 present = False
@@ -188,7 +100,7 @@ def _path_pivot_html(path_rows, phis):
                         row.append("<td>&ndash;</td>")
                         continue
                     present = True
-                    median, error = _median_and_error(r)
+                    median, error = paper.median_and_error(r)
                     row.append(f"<td>{median:.3f} &plusmn; {error:.3f}</td>")
                 if present:
                     body.append("<tr>" + "".join(row) + "</tr>")
@@ -203,16 +115,9 @@ def _figure_html(png, caption):
     )
 
 
-def render(config, manifest, collected):
-    """The report page as a string (see :func:`write_report`)."""
-    tables = collected["tables"]
-    wilcoxon = tables["wilcoxon"][1]
-    path_rows = tables["path_ratio_medians"][1]
-    phi = config.statistics.test_filling_factor
-    results = collected["results"]
-    boxes = len({(r, a) for r, a in zip(results["realization"], results["axis"], strict=True)})
-    models = list(dict.fromkeys(results["model"].tolist()))
-    parts = [
+def _head(config):
+    """The page's head, title and the opening paragraph."""
+    return [
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
         f"<title>bullseye run {html.escape(config.name)}</title>",
         f"<style>{_CSS}</style><script>{_SCRIPT}</script></head><body>",
@@ -221,22 +126,23 @@ def render(config, manifest, collected):
         "Bull's Eye Effect</i> (astro-ph/0305475): path lengths and percolation of thin "
         "density slices in real and redshift space, for a high-Omega model, the same run's "
         "biased particles, and a low-Omega model.</p>",
-        "<h2>Parameters</h2>",
     ]
-    s = config.simulation
+
+
+def _parameters_section(config, manifest, results, boxes):
+    """The run's parameters: models, boxes, slices, filling factors, simulation or snapshots."""
+    s, st = config.simulation, config.statistics
+    models = list(dict.fromkeys(results["model"].tolist()))
     params = [
         ("config hash", manifest["config_hash"][:12]),
         ("models", ", ".join(pretty_model(m) for m in models)),
         ("boxes per model (realization x axis)", boxes),
         ("slices per model and space", int(results["slice"].size and _slices_per(results))),
-        ("filling factors", ", ".join(f"{p:g}" for p in config.statistics.filling_factors)),
+        ("filling factors", ", ".join(f"{p:g}" for p in st.filling_factors)),
         (
-            (
-                "bias: target b (nu found per realization, tables/bias.csv)",
-                config.statistics.target_bias,
-            )
-            if config.statistics.target_bias
-            else ("bias threshold nu (sigma)", config.statistics.nu)
+            ("bias: target b (nu found per realization, tables/bias.csv)", st.target_bias)
+            if st.target_bias
+            else ("bias threshold nu (sigma)", st.nu)
         ),
         ("smoothing: lambda / r0", config.slices.smoothing_fraction),
         ("slice stride, thickness (cells)", f"{config.slices.stride}, {config.slices.thickness}"),
@@ -258,41 +164,55 @@ def render(config, manifest, collected):
         ]
     else:
         params.append(("snapshots", "; ".join(f"{k}: {len(v)} files" for k, v in config.snapshots)))
-    parts.append(
-        _table_html(
-            ("parameter", "value"),
-            [{"parameter": k, "value": str(v)} for k, v in params],
-            text_columns=("parameter", "value"),
-        )
+    table = _table_html(
+        ("parameter", "value"),
+        [{"parameter": k, "value": str(v)} for k, v in params],
+        text_columns=("parameter", "value"),
     )
+    return ["<h2>Parameters</h2>", table]
 
-    parts.append("<h2>Results against the paper</h2>")
-    n_slices = _slices_per(results) if results["slice"].size else 0
-    groups = [("Path-length ratios (paper Fig. 5)", _direction_sentences(path_rows, phi))]
+
+def _table_title(table, phi):
+    """The heading of one table's sentences: the paper's Tables 1-3, or a study's own label."""
     titles = {
-        1: f"Table 1: void path ratio between models, redshift space, phi = {phi:g}",
-        2: "Table 2: delta_phi, redshift against real space",
-        3: "Table 3: delta_phi between models, redshift space",
+        "1": f"Table 1: void path ratio between models, redshift space, phi = {phi:g}",
+        "2": "Table 2: delta_phi, redshift against real space",
+        "3": "Table 3: delta_phi between models, redshift space",
     }
-    for table, title in titles.items():
+    return titles.get(str(table), f"Table {table}")
+
+
+def _verdict_groups(wilcoxon, path_rows, phi):
+    """(title, [(verdict, sentence)]) per group: Fig. 5, then each table of the tests."""
+    groups = [("Path-length ratios (paper Fig. 5)", paper.direction_agreement(path_rows, phi))]
+    for table in dict.fromkeys(r["table"] for r in wilcoxon):
         rows = [r for r in wilcoxon if r["table"] == table]
-        if rows:
-            groups.append((title, [agreement(r) for r in rows]))
+        groups.append((_table_title(table, phi), [paper.agreement(r) for r in rows]))
+    return groups
+
+
+def _paper_section(wilcoxon, path_rows, phi, n_slices):
+    """Results against the paper: the count agreeing, the rule, one sentence per result."""
+    groups = _verdict_groups(wilcoxon, path_rows, phi)
     judged = [css for _, sentences in groups for css, _ in sentences if css != "neutral"]
-    parts.append(
+    level, upper = f"{paper.SIGNIFICANCE:g}", f"{1 - paper.SIGNIFICANCE:g}"
+    parts = [
+        "<h2>Results against the paper</h2>",
         f"<p class='summary'><b>{judged.count('agree')} of {len(judged)}</b> results the paper "
         "reports come out its way here. A test agrees when it reaches the paper's verdict at "
-        "the 5% level: P &lt; 0.05 where the paper finds a difference, 0.05 &le; P &le; 0.95 "
-        "where it finds none, P &gt; 0.95 where it finds one the other way. Paired tests, "
-        "which the paper does not give, are shown in grey and not counted."
+        f"the {paper.SIGNIFICANCE:.0%} level: P &lt; {level} where the paper finds a difference, "
+        f"{level} &le; P &le; {upper} where it finds none, P &gt; {upper} where it finds one "
+        "the other way. Paired tests, which the paper does not give, are shown in grey and not "
+        "counted."
         + (
-            f" This run has {n_slices} slices per model and space against the paper's 576, "
-            "so the paper's P &lt; 1e-7 results need not all be reached here."
-            if n_slices < 576
+            f" This run has {n_slices} slices per model and space against the paper's "
+            f"{paper.PAPER_SLICES}, so the paper's P &lt; 1e-7 results need not all be reached "
+            "here."
+            if n_slices < paper.PAPER_SLICES
             else ""
         )
-        + "</p>"
-    )
+        + "</p>",
+    ]
     for title, sentences in groups:
         n_agree = sum(css == "agree" for css, _ in sentences)
         n_judged = sum(css != "neutral" for css, _ in sentences)
@@ -300,8 +220,12 @@ def render(config, manifest, collected):
         for css, sentence in sentences:
             parts.append(f"<li class='{css}'>{html.escape(sentence)}</li>")
         parts.append("</ul>")
+    return parts
 
-    parts.append(
+
+def _tests_section(wilcoxon, phi):
+    """Tests between ensembles: every P value beside the paper's."""
+    return [
         "<h2>Tests between ensembles (paper Tables 1&ndash;3)</h2>"
         f"<p>Table 1 compares the void path ratio (line of sight / transverse mean path) in "
         f"redshift space at phi = {phi}; Tables 2 and 3 compare delta_phi = phi_L &minus; phi_T. "
@@ -309,10 +233,15 @@ def render(config, manifest, collected):
         "the paired signed-rank test where both come from the same particles); K-S is two-sided. "
         "&lsquo;paper&rsquo; is the published value (&lt; 1e-7 where the paper says only "
         "&ldquo;vanishingly small&rdquo;).</p>",
-    )
-    parts.append(_wilcoxon_html(wilcoxon))
-    floor = rank_test_floor(max(1, boxes))
-    parts.append(
+        _wilcoxon_html(wilcoxon),
+    ]
+
+
+def _correlation_section(wilcoxon, boxes):
+    """Correlation-aware P values: why the box test is weaker, and how many boxes it needs."""
+    floor = paper.rank_test_floor(max(1, boxes))
+    m, boxes_paper = paper.PAPER_REALIZATIONS, paper.PAPER_REALIZATIONS * paper.PAPER_AXES
+    parts = [
         "<h3>Correlation-aware P values</h3>"
         "<p>The slices of one box are not independent: neighbouring slices share structures, "
         "and the three line-of-sight axes of one run share its particles. The paper's P values "
@@ -321,17 +250,10 @@ def render(config, manifest, collected):
         "instead of the slices, which allows for that correlation. It is necessarily much "
         "weaker: a rank test on m box values per model cannot give P below 1/C(2m, m), "
         f"and this run has m = {boxes} boxes per model, so its floor is {floor:.3g}. "
-        "With the paper's 3 realizations a rank test on realization means cannot go below "
-        f"1/C(6, 3) = {rank_test_floor(3):.3g}, and even counting the 9 (realization, axis) "
-        f"boxes, which are not independent, it stops at {rank_test_floor(9):.2g}.</p>"
-    )
-    needs = [
-        {
-            "significance": p,
-            "boxes per model": boxes_needed(p),
-            "floor": rank_test_floor(boxes_needed(p)),
-        }
-        for p in (0.05, 1e-3, 3e-4, 1e-5, 1e-7)
+        f"With the paper's {m} realizations a rank test on realization means cannot go below "
+        f"1/C({2 * m}, {m}) = {paper.rank_test_floor(m):.3g}, and even counting the "
+        f"{boxes_paper} (realization, axis) boxes, which are not independent, it stops at "
+        f"{paper.rank_test_floor(boxes_paper):.2g}.</p>"
     ]
     both = [
         r
@@ -341,22 +263,36 @@ def render(config, manifest, collected):
         and math.isfinite(r["p_value_blocks"])
     ]
     if both:
-        by_slices = sum(r["p_value"] < 0.05 for r in both)
-        by_boxes = sum(r["p_value_blocks"] < 0.05 for r in both)
+        level = paper.SIGNIFICANCE
+        by_slices = sum(r["p_value"] < level for r in both)
+        by_boxes = sum(r["p_value_blocks"] < level for r in both)
         at_floor = sum(r["p_value_blocks"] <= floor * (1 + 1e-9) for r in both)
         parts.append(
             f"<p>In this run, of the {len(both)} tests with both values, {by_slices} are "
-            f"significant at 5% on slices and {by_boxes} on boxes; {at_floor} of the box "
+            f"significant at {level:.0%} on slices and {by_boxes} on boxes; {at_floor} of the box "
             f"P values sit at the floor {floor:.3g}, where more boxes would be needed to go "
             "further.</p>"
         )
+    needs = [
+        {
+            "significance": p,
+            "boxes per model": paper.boxes_needed(p),
+            "floor": paper.rank_test_floor(paper.boxes_needed(p)),
+        }
+        for p in (paper.SIGNIFICANCE, 1e-3, 3e-4, 1e-5, paper.VANISHING_BOUND)
+    ]
     parts.append("<p>Independent boxes (realizations) per model a rank test needs:</p>")
     parts.append(_table_html(("significance", "boxes per model", "floor"), needs))
+    return parts
 
+
+def _tables_section(tables, phi):
+    """The median path ratios (pivoted), percolation and bias tables."""
+    parts = []
     for name, title in (
         ("path_ratio_medians", "Median path ratios (paper Fig. 5)"),
         ("percolation", "Percolation (paper section 2.2)"),
-        ("bias", "Bias (paper: b = 1.8 for nu = 1)"),
+        ("bias", f"Bias (paper: b = {paper.PAPER_BIAS:g} for nu = 1)"),
     ):
         if name not in tables:
             continue
@@ -374,12 +310,19 @@ def render(config, manifest, collected):
             continue
         parts.append(f"<p>{html.escape(caption)}</p>")
         parts.append(_table_html(columns, rows, text_columns=("space", "model", "kind")))
+    return parts
 
-    parts.append("<h2>Figures</h2>")
-    for png, _pdf, caption, _sources in collected["figures"].values():
+
+def _figures_section(figures):
+    """Every figure, embedded."""
+    parts = ["<h2>Figures</h2>"]
+    for png, _pdf, caption, _sources in figures.values():
         parts.append(_figure_html(png, caption))
+    return parts
 
-    parts.append("<h2>Timing</h2>")
+
+def _timing_section(manifest):
+    """Stage times, wall time, memory and versions."""
     stage_rows = [
         {
             "stage": name,
@@ -389,22 +332,50 @@ def render(config, manifest, collected):
         }
         for name, info in manifest["stages"].items()
     ]
-    parts.append(
-        _table_html(("stage", "seconds", "tasks run", "of"), stage_rows, text_columns=("stage",))
-    )
     peak = manifest.get("peak_rss_mib", {})
-    parts.append(
+    versions = json.dumps(manifest["versions"], sort_keys=True)
+    return [
+        "<h2>Timing</h2>",
+        _table_html(("stage", "seconds", "tasks run", "of"), stage_rows, text_columns=("stage",)),
         f"<p>Wall time {manifest.get('wall_seconds', 0):.1f} s on "
         f"{html.escape(manifest['executor'])}"
         f" ({manifest['cpu_count']} cores); peak memory {peak.get('this_process', 0):.0f} MiB in "
         f"this process, {peak.get('largest_task_process', 0):.0f} MiB in the largest process "
         "that ran a task. Started "
         f"{manifest['started']}, finished {manifest.get('finished', '')}. A rerun skips finished "
-        "tasks, so a resumed run's stage times count only the work it did.</p>"
-    )
-    versions = json.dumps(manifest["versions"], sort_keys=True)
-    parts.append(f"<p>Versions: <code>{html.escape(versions)}</code></p>")
-    parts.append("</body></html>")
+        "tasks, so a resumed run's stage times count only the work it did.</p>",
+        f"<p>Versions: <code>{html.escape(versions)}</code></p>",
+    ]
+
+
+def render(config, manifest, collected):
+    """The report page as a string (see :func:`write_report`).
+
+    Parameters
+    ----------
+    config : RunConfig
+    manifest : dict
+        The run's manifest (config hash, stage times, versions).
+    collected : dict
+        ``results``, ``tables`` and ``figures`` of
+        :func:`bullseye.study.pipeline.collect_outputs`.
+    """
+    tables, results = collected["tables"], collected["results"]
+    wilcoxon = tables["wilcoxon"][1]
+    phi = config.statistics.test_filling_factor
+    boxes = len({(r, a) for r, a in zip(results["realization"], results["axis"], strict=True)})
+    n_slices = _slices_per(results) if results["slice"].size else 0
+    parts = [
+        *_head(config),
+        *_parameters_section(config, manifest, results, boxes),
+        *_paper_section(wilcoxon, tables["path_ratio_medians"][1], phi, n_slices),
+        *_tests_section(wilcoxon, phi),
+        *_correlation_section(wilcoxon, boxes),
+        *_tables_section(tables, phi),
+        *_figures_section(collected["figures"]),
+        *_timing_section(manifest),
+        "</body></html>",
+    ]
     return "\n".join(parts)
 
 
