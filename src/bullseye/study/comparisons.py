@@ -124,20 +124,17 @@ def paper_comparisons(models, spaces, test_filling_factor, paired):
     """
     models = list(models)
     phi = float(test_filling_factor)
+    tested = paper.TABLE_STATISTICS  # table -> statistic
     out = []
     if "redshift" in spaces:
         for a, b in _model_pairs(models):
-            out.append(
-                Comparison("1", "void_ratio", a, "redshift", b, "redshift", phi, paired(a, b))
-            )
+            out.append(Comparison("1", tested[1], a, "redshift", b, "redshift", phi, paired(a, b)))
     if {"real", "redshift"} <= set(spaces):
         for m in models:
-            out.append(Comparison("2", "delta_phi", m, "redshift", m, "real", None, paired(m, m)))
+            out.append(Comparison("2", tested[2], m, "redshift", m, "real", None, paired(m, m)))
     if "redshift" in spaces:
         for a, b in _model_pairs(models):
-            out.append(
-                Comparison("3", "delta_phi", a, "redshift", b, "redshift", None, paired(a, b))
-            )
+            out.append(Comparison("3", tested[3], a, "redshift", b, "redshift", None, paired(a, b)))
     return out
 
 
