@@ -13,8 +13,9 @@ import pytest
 from bullseye import BullseyeError
 from bullseye._io import atomic_path
 from bullseye.study import config as cfg
-from bullseye.study import pipeline
+from bullseye.study import models, pipeline, rundir, stages
 from bullseye.study.executor import ProcessExecutor
+from bullseye.study.tasks import Task, input_file, producer
 
 TINY = cfg.preset("tiny")
 
@@ -31,9 +32,9 @@ def _fake(task, inputs, out):
     if isinstance(out, dict):  # a task with several files writes each atomically
         for part, path in out.items():
             with atomic_path(path) as tmp:
-                pipeline.savez(tmp, data=data, part=np.array(part), inputs=names)
+                stages.savez(tmp, data=data, part=np.array(part), inputs=names)
     else:
-        pipeline.savez(out, data=data, inputs=names)
+        stages.savez(out, data=data, inputs=names)
     if task.kind == "bias":
         return {"tagged_fraction": 0.2, "nu": 1.0, "b_sigma8": 1.8, "b_power": 1.7}
     return {"first": float(data[0])}
@@ -74,30 +75,26 @@ def test_plan_covers_the_study_with_distinct_content_keys():
     seeds = {t.params["simulation"]["seed"] for t in tasks.values() if t.kind == "simulate"}
     assert len(seeds) == 2  # distinct seeds per model
     biased = tasks["slices/high_biased/r0"]
-    assert biased.inputs == ("simulate/high/r0", "bias/high/r0")
+    assert biased.inputs == ("simulate/high/r0", "bias/high_biased/r0")
     assert biased.files["redshift/y"] == "slices/high_biased_redshift_y_r0.h5"
     statistics = tasks["statistics/high_biased/redshift/y/r0"]
     assert statistics.inputs == ("slices/high_biased/r0:redshift/y",)
-    assert pipeline.input_file(tasks, statistics.inputs[0]) == biased.files["redshift/y"]
+    assert input_file(tasks, statistics.inputs[0]) == biased.files["redshift/y"]
     # Every set of a slices task has its own statistics, whose key is distinct per set.
     read = {ref for t in tasks.values() if t.kind == "statistics" for ref in t.inputs}
     assert read == {f"{n}:{part}" for n, t in tasks.items() for part in t.files}
     # Stages come in data-flow order and inputs always precede their users.
     order = list(tasks)
     assert all(
-        order.index(pipeline.producer(i)[0]) < order.index(n)
-        for n, t in tasks.items()
-        for i in t.inputs
+        order.index(producer(i)[0]) < order.index(n) for n, t in tasks.items() for i in t.inputs
     )
 
 
 def test_keys_follow_inputs_and_parameters():
     base = pipeline.plan(TINY)
-    nu = pipeline.plan(
-        dataclasses.replace(TINY, statistics=dataclasses.replace(TINY.statistics, nu=1.5))
-    )
+    nu = pipeline.plan(cfg.from_dict({"statistics": {"nu": 1.5}}, base=TINY))
     assert nu["simulate/high/r0"].key == base["simulate/high/r0"].key
-    assert nu["bias/high/r0"].key != base["bias/high/r0"].key
+    assert nu["bias/high_biased/r0"].key != base["bias/high_biased/r0"].key
     assert nu["slices/high_biased/r0"].key != base["slices/high_biased/r0"].key
     assert nu["slices/high/r0"].key == base["slices/high/r0"].key
     assert nu["statistics/high/real/x/r0"].key == base["statistics/high/real/x/r0"].key
@@ -107,7 +104,7 @@ def test_keys_follow_inputs_and_parameters():
     assert steps["statistics/low/real/x/r0"].key != base["statistics/low/real/x/r0"].key
     more = pipeline.plan(dataclasses.replace(TINY, realizations=2))
     assert more["simulate/low/r0"].key == base["simulate/low/r0"].key  # earlier boxes kept
-    shared = pipeline.plan(dataclasses.replace(TINY, share_seeds=True))
+    shared = pipeline.plan(cfg.from_dict({"share_seeds": True}, base=TINY))
     s = {t.params["simulation"]["seed"] for t in shared.values() if t.kind == "simulate"}
     assert len(s) == 1
 
@@ -123,7 +120,7 @@ def test_rerun_skips_finished_tasks_and_redoes_changed_ones(tmp_path):
     assert all(v["ran"] == 0 for v in second["stages"].values())
     assert outputs_of(out) == files
     # A damaged record (or a missing output) is redone, and only that task.
-    (out / "bias/high_r0.npz.done").write_text("{")
+    (out / "bias/high_biased_r0.npz.done").write_text("{")
     (out / "slices/low_real_x_r0.h5").unlink()
     third = run_fake(out)
     assert third["stages"]["bias"]["ran"] == 1 and third["stages"]["slices"]["ran"] == 1
@@ -132,7 +129,7 @@ def test_rerun_skips_finished_tasks_and_redoes_changed_ones(tmp_path):
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["outputs"]["slices/high_biased_real_x_r0.h5"]["made_from"] == [
         "snapshots/high_r0.h5",
-        "bias/high_r0.npz",
+        "bias/high_biased_r0.npz",
     ]
     assert manifest["outputs"]["statistics/high_real_y_r0.npz"]["made_from"] == [
         "slices/high_real_y_r0.h5"
@@ -530,7 +527,7 @@ def test_point_maps_equal_mapping_every_particle_then_cutting_the_slab(tiny_run)
 def _slices_interrupted_after_two_files(task, inputs, files):
     """The real slices task writing only its first two files, then interrupted."""
     first_two = dict(list(files.items())[:2])
-    pipeline.TASK_FUNCTIONS["slices"](task, inputs, files)
+    stages.TASK_FUNCTIONS["slices"](task, inputs, files)
     for part, path in files.items():
         if part not in first_two:
             os.unlink(path)
@@ -548,12 +545,12 @@ def test_slices_task_interrupted_between_its_files_is_redone_whole(tiny_run, tmp
     task = pipeline.plan(TINY)["slices/low/r0"]
     for path in (task.output, f"{task.output}.done", *task.files.values()):
         (out / path).unlink()
-    functions = {**pipeline.TASK_FUNCTIONS, "slices": _slices_interrupted_after_two_files}
+    functions = {**stages.TASK_FUNCTIONS, "slices": _slices_interrupted_after_two_files}
     with pytest.raises(_Interrupted):
         pipeline.run(TINY, out, quiet=True, functions=functions, collect=False)
     written = [part for part, path in task.files.items() if (out / path).exists()]
     assert written == list(task.files)[:2] and not (out / task.output).exists()
-    assert not pipeline.is_done(out, task)
+    assert not rundir.is_done(out, task)
     manifest = pipeline.run(TINY, out, quiet=True, collect=False)
     ran = {name: stage["ran"] for name, stage in manifest["stages"].items()}
     assert ran == {"simulate": 0, "bias": 0, "points": 0, "slices": 1, "statistics": 0}
@@ -576,7 +573,7 @@ def _slices_but_die_once(marker, task, inputs, files):
     try:
         os.close(os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))  # one worker wins
     except FileExistsError:
-        return pipeline.TASK_FUNCTIONS["slices"](task, inputs, files)
+        return stages.TASK_FUNCTIONS["slices"](task, inputs, files)
     os.kill(os.getpid(), signal.SIGKILL)
 
 
@@ -590,7 +587,7 @@ def test_dask_local_cluster_gives_the_same_results_after_a_worker_dies(tiny_run,
     reference, _ = tiny_run
     marker = tmp_path / "died"
     functions = {
-        **pipeline.TASK_FUNCTIONS,
+        **stages.TASK_FUNCTIONS,
         "slices": functools.partial(_slices_but_die_once, str(marker)),
     }
     with DaskExecutor(local_workers=2) as executor:
@@ -667,6 +664,17 @@ def test_run_on_an_imported_gadget_snapshot(tiny_run, tmp_path):
     tasks = pipeline.plan(cfg.with_overrides(TINY, snapshots=[f"high={imported}"]))
     assert not any(t.kind == "bias" for t in tasks.values())
     assert {t.params["model"] for t in tasks.values() if t.kind == "slices"} == {"high"}
+    # The same in [[models]] form; a comparison that names the missing model is an error.
+    models = [{"name": "gadget", "snapshots": str(imported)}]
+    models.append({"name": "gadget_biased", "tag": {"of": "gadget"}})
+    compare = {"statistic": "delta_phi", "model_a": "gadget", "model_b": "gadget_biased"}
+    config = cfg.from_dict({"models": models}, base=TINY)
+    assert {t.params["model"] for t in pipeline.plan(config).values() if "model" in t.params} == {
+        "gadget"
+    }
+    config = cfg.from_dict({"models": models, "comparisons": [compare]}, base=TINY)
+    with pytest.raises(BullseyeError, match="'gadget_biased' has no particles to compare"):
+        pipeline.plan(config)
 
 
 def test_bias_task_with_a_target_bias_tags_at_the_nu_that_gives_it(tiny_run, tmp_path):
@@ -676,17 +684,21 @@ def test_bias_task_with_a_target_bias_tags_at_the_nu_that_gives_it(tiny_run, tmp
 
     reference, _ = tiny_run
     snapshot_path = str(reference / "snapshots/high_r0.h5")
-    task = pipeline.Task(
-        "bias", "bias/high/r0", "bias/high_r0.npz", {"nu": 1.0, "target_bias": 1.6}, key="k"
+    task = Task(
+        "bias",
+        "bias/high_biased/r0",
+        "bias/high_biased_r0.npz",
+        {"nu": 1.0, "target_bias": 1.6},
+        key="k",
     )
-    record = pipeline.execute_task(tmp_path, task, [snapshot_path])
+    record = rundir.execute_task(tmp_path, task, [snapshot_path])
     measured = record["result"]
     assert measured["nu"] != 1.0
     # Brent's root to 1e-3 in nu; b changes by ~0.3 per unit nu here, so b is within 0.01.
     assert measured["b_sigma8"] == pytest.approx(1.6, abs=0.01)
     snapshot = read_snapshot(snapshot_path)
     tags = tag_particles(snapshot, nu=measured["nu"])
-    with np.load(tmp_path / "bias/high_r0.npz") as f:
+    with np.load(tmp_path / "bias/high_biased_r0.npz") as f:
         assert np.array_equal(f["tags"], tags)
     k_max = measured["k_max_h_mpc"]
     assert measure_bias(snapshot, tags, k_max=k_max)["b_sigma8"] == measured["b_sigma8"]
@@ -695,3 +707,89 @@ def test_bias_task_with_a_target_bias_tags_at_the_nu_that_gives_it(tiny_run, tmp
 def test_target_bias_is_validated():
     with pytest.raises(BullseyeError, match="statistics.target_bias"):
         cfg.from_dict({"statistics": {"target_bias": 0.5}})
+
+
+# --- a study is a list of models (issue 12) ------------------------------------------------
+
+EXAMPLES = Path(__file__).parents[2] / "examples"
+
+
+def test_omega_grid_example_plans_seven_simulations_and_21_taggings_per_realization():
+    grid = cfg.load(EXAMPLES / "omega_grid.toml")
+    assert len(grid.models) == 28 and grid.realizations == 3
+    simulated = [m for m in grid.models if m.source == "simulate"]
+    assert [m.omega_m for m in simulated] == [0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0]
+    assert all(m.omega_lambda == 0 for m in simulated)  # open
+    for config, realizations in ((grid, 3), (cfg.with_overrides(grid, realizations=1), 1)):
+        tasks = pipeline.plan(config)  # planned, not run
+        kinds = [t.kind for t in tasks.values()]
+        assert kinds.count("simulate") == 7 * realizations
+        assert kinds.count("bias") == 21 * realizations
+        assert kinds.count("points") == 28
+        assert kinds.count("slices") == 28 * realizations
+        assert kinds.count("statistics") == 28 * realizations * 6
+        # One seed group: every model's realization r starts from the same phases.
+        seeds = {
+            (t.params["simulation"]["seed"], t.name.rsplit("/", 1)[1])
+            for t in tasks.values()
+            if t.kind == "simulate"
+        }
+        assert len(seeds) == realizations and len({s for s, _ in seeds}) == realizations
+        bias = tasks["bias/om030_nu15/r0"]
+        assert bias.inputs == ("simulate/om030/r0",) and bias.params["nu"] == 1.5
+        assert len({t.key for t in tasks.values()}) == len(tasks)
+        for a in grid.models:  # tagged subsets and common phases: every pair is paired
+            assert all(models.paired(a, b) for b in grid.models)
+
+
+def test_two_tagged_copies_of_one_run_are_two_bias_tasks_on_its_snapshot():
+    config = cfg.from_dict(
+        {
+            "models": [
+                {"name": "high", "omega_m": 1.0},
+                {"name": "high_b15", "tag": {"of": "high", "target_bias": 1.5}},
+                {"name": "high_b18", "tag": {"of": "high", "target_bias": 1.8}},
+            ]
+        },
+        base=TINY,
+    )
+    tasks = pipeline.plan(config)
+    b15, b18 = tasks["bias/high_b15/r0"], tasks["bias/high_b18/r0"]
+    assert b15.inputs == b18.inputs == ("simulate/high/r0",)
+    assert b15.key != b18.key and b15.output == "bias/high_b15_r0.npz"
+    assert tasks["slices/high_b18/r0"].inputs == ("simulate/high/r0", "bias/high_b18/r0")
+    assert [t.kind for t in tasks.values()].count("simulate") == 1
+
+
+@pytest.mark.slow
+def test_four_model_example_runs_end_to_end_and_leaves_the_papers_three_alone(tiny_run, tmp_path):
+    # The docs' example (docs/config.md = examples/four_models.toml) at the tiny preset's size.
+    import tomllib
+
+    from bullseye.snapshots.format import read_snapshot
+    from bullseye.study import tables
+
+    data = tomllib.loads((EXAMPLES / "four_models.toml").read_text())
+    data["preset"] = "tiny"
+    config = cfg.from_dict(data, base_dir=EXAMPLES)
+    out = tmp_path / "four"
+    manifest = pipeline.run(config, out, quiet=True)
+    assert cfg.load(out / "config.toml") == config
+    assert manifest["stages"]["simulate"]["ran"] == 3 and manifest["stages"]["bias"]["ran"] == 1
+    results = tables.read_csv(out / "slice_results.csv")
+    assert {r["model"] for r in results} == {"high", "high_biased", "low", "low_flat"}
+    # Open and flat low models share their initial phases (seed group "low"): the same
+    # linear field, different particles at a = 1 (the growth differs).
+    low = read_snapshot(out / "snapshots/low_r0.h5")
+    flat = read_snapshot(out / "snapshots/low_flat_r0.h5")
+    assert manifest["seeds"]["simulate/low/r0"] == manifest["seeds"]["simulate/low_flat/r0"]
+    assert np.array_equal(low.delta_linear, flat.delta_linear)
+    assert (low.omega_lambda, flat.omega_lambda) == (0.0, 0.66)
+    assert not np.array_equal(low.position, flat.position)
+    # Adding a model changes no other: the paper's three come out as in the tiny preset.
+    reference, _ = tiny_run
+    got, want = statistics_outputs(out), statistics_outputs(reference)
+    assert {k: v for k, v in got.items() if "low_flat" not in k} == want
+    rows = tables.read_csv(out / "tables/wilcoxon.csv")
+    assert any({r["model_a"], r["model_b"]} == {"low", "low_flat"} for r in rows)
+    assert (out / "report.html").exists()

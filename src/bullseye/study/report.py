@@ -227,37 +227,22 @@ def render(config, manifest, collected):
     params = [
         ("config hash", manifest["config_hash"][:12]),
         ("models", ", ".join(pretty_model(m) for m in models)),
+        *((f"model {pretty_model(m.name)}", m.describe()) for m in config.models),
         ("boxes per model (realization x axis)", boxes),
         ("slices per model and space", int(results["slice"].size and _slices_per(results))),
         ("filling factors", ", ".join(f"{p:g}" for p in config.statistics.filling_factors)),
-        (
-            (
-                "bias: target b (nu found per realization, tables/bias.csv)",
-                config.statistics.target_bias,
-            )
-            if config.statistics.target_bias
-            else ("bias threshold nu (sigma)", config.statistics.nu)
-        ),
         ("smoothing: lambda / r0", config.slices.smoothing_fraction),
         ("slice stride, thickness (cells)", f"{config.slices.stride}, {config.slices.thickness}"),
     ]
-    if not config.snapshots:
-        params[2:2] = [
+    if any(m.source == "simulate" for m in config.models):
+        params[2 + len(config.models) : 2 + len(config.models)] = [
             (
                 "particles",
                 f"{s.n_side}^3 in {s.box_size} Mpc/h (cell {config.cell_size:.4g} Mpc/h)",
             ),
-            (
-                "Omega_m high / low",
-                f"{s.omega_m_high} / {s.omega_m_low}"
-                + (" (flat Lambda)" if s.flat_low else " (open)"),
-            ),
-            ("sigma8, Gamma (h/Mpc)", f"{s.sigma8}, {s.gamma}"),
             ("PM steps from a", f"{s.steps} from {s.a_start}"),
             ("realizations", config.realizations),
         ]
-    else:
-        params.append(("snapshots", "; ".join(f"{k}: {len(v)} files" for k, v in config.snapshots)))
     parts.append(
         _table_html(
             ("parameter", "value"),

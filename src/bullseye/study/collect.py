@@ -1,0 +1,162 @@
+"""Collecting a run: the per-slice table, the tables and the figures, from the task outputs.
+
+They are rebuilt in the process that runs the study (they take seconds), each
+file written atomically; docs/outputs.md has their contracts.
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import BullseyeError
+
+#: Leading columns of ``slice_results.csv``; the statistics' own columns follow.
+RESULT_KEYS = ("model", "space", "realization", "axis")
+
+
+def slice_results(run_dir, tasks):
+    """The per-slice results of all statistics tasks, as one table of columns.
+
+    One row per model, space, realization, axis, slice and filling factor, with
+    the columns of :func:`bullseye.stats.measure.measure_slices`, the slice's plane,
+    r0 and lambda (Mpc/h), and the derived ``void_ratio``, ``structure_ratio``
+    (line of sight / transverse mean path) and ``delta_phi`` (phi_L - phi_T).
+    """
+    parts = []
+    for task in tasks.values():
+        if task.kind != "statistics":
+            continue
+        with np.load(Path(run_dir) / task.output) as f:
+            columns = {k: f[k] for k in f.files}
+        n = len(columns["slice"])
+        head = {k: np.full(n, task.params[k], dtype=object) for k in RESULT_KEYS}
+        parts.append({**head, **columns})
+    if not parts:
+        raise BullseyeError("no slice statistics to collect")
+    names = list(parts[0])
+    results = {k: np.concatenate([p[k] for p in parts]) for k in names}
+    for k in RESULT_KEYS:
+        results[k] = results[k].astype(str if k != "realization" else np.int64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        results["void_ratio"] = (
+            results["void_mean_los_cells"] / results["void_mean_transverse_cells"]
+        )
+        results["structure_ratio"] = (
+            results["structure_mean_los_cells"] / results["structure_mean_transverse_cells"]
+        )
+    results["delta_phi"] = results["spanning_phi_los"] - results["spanning_phi_transverse"]
+    return results
+
+
+def write_results_csv(path, results):
+    """Write the per-slice table (columns dict) as CSV, atomically."""
+    from .tables import write_csv
+
+    columns = list(results)
+    n = len(results["model"])
+    rows = ({c: results[c][i].item() for c in columns} for i in range(n))
+    write_csv(path, columns, rows)
+
+
+def table_specs(config, tasks, records, results):
+    """The run's tables: name -> (columns, rows, caption).
+
+    ``bias`` holds the measured bias of the tagged model, one row per realization;
+    a study of several tagged models has one ``bias_{model}`` table for each.
+    """
+    from . import tables
+
+    phi = config.statistics.test_filling_factor
+    # The paper's list of comparisons, and their rows, come from tables.paper_tests until
+    # the comparisons of the config are made into rows (study.comparisons).
+    specs = {
+        "wilcoxon": (
+            tables.WILCOXON_COLUMNS,
+            tables.paper_tests(results, phi),
+            f"Tests between ensembles (paper Tables 1-3 and K-S checks); Table 1 at phi = {phi}",
+        ),
+        "path_ratio_medians": (
+            tables.PATH_RATIO_COLUMNS,
+            tables.path_ratio_medians(results),
+            "Median ratio of mean path lengths, line of sight / transverse (paper Fig. 5)",
+        ),
+        "percolation": (
+            tables.PERCOLATION_COLUMNS,
+            tables.percolation(results),
+            "Percolation: filling factors at which the largest cluster spans (paper sec. 2.2)",
+        ),
+    }
+    tagged = [m for m in config.models if m.source == "tag"]
+    for model in tagged:
+        measures = {
+            t.params["realization"]: records[name]["result"]
+            for name, t in tasks.items()
+            if t.kind == "bias" and name.startswith(f"bias/{model.name}/")
+        }
+        if not measures:
+            continue  # left out by the plan: its snapshots carry no initial conditions
+        name, caption = "bias", "Bias of the tagged particles (paper sec. 2: b = 1.8)"
+        if len(tagged) > 1:
+            name, caption = f"bias_{model.name}", f"{caption}, model {model.name}"
+        specs[name] = (tables.BIAS_COLUMNS, tables.bias_rows(measures, model.tag.nu), caption)
+    return specs
+
+
+def _figures(run_dir, config, tasks, results, path_rows):
+    """Write the figures; returns make_figures' dict and the manifest's entries for them."""
+    from . import figures
+
+    slice_files = {
+        (t.params["model"], *part.split("/"), t.params["realization"]): str(run_dir / path)
+        for t in tasks.values()
+        if t.kind == "slices"
+        for part, path in t.files.items()
+    }
+    point_files = {
+        name.split("/", 1)[1]: str(run_dir / t.output)
+        for name, t in tasks.items()
+        if t.kind == "points"
+    }
+    made = figures.make_figures(
+        run_dir / "figures",
+        results=results,
+        path_rows=path_rows,
+        slice_files=slice_files,
+        point_files=point_files,
+        filling_factor=config.statistics.contour_filling_factor,
+    )
+    outputs = {}
+    for png, pdf, _caption, sources in made.values():
+        for path in (png, pdf):
+            made_from = [str(Path(s).relative_to(run_dir)) for s in sources]
+            outputs[str(Path(path).relative_to(run_dir))] = {
+                "made_from": made_from or ["slice_results.csv"]
+            }
+    return made, outputs
+
+
+def collect_outputs(run_dir, config, tasks, records):
+    """Build ``slice_results.csv``, ``tables/``, ``figures/`` from the task outputs.
+
+    Returns
+    -------
+    dict
+        ``results`` (the per-slice columns), ``tables`` (name -> (columns, rows,
+        caption)), ``figures`` (name -> (png path, pdf path, caption, sources)) and
+        ``outputs`` (path -> what it was made from, for the manifest).
+    """
+    from . import tables
+
+    run_dir = Path(run_dir)
+    stats_outputs = [t.output for t in tasks.values() if t.kind == "statistics"]
+    results = slice_results(run_dir, tasks)
+    write_results_csv(run_dir / "slice_results.csv", results)
+    outputs = {"slice_results.csv": {"made_from": stats_outputs}}
+    specs = table_specs(config, tasks, records, results)
+    (run_dir / "tables").mkdir(exist_ok=True)
+    for name, (columns, rows, caption) in specs.items():
+        for path in tables.write_table(run_dir / "tables", name, columns, rows, caption):
+            outputs[str(path.relative_to(run_dir))] = {"made_from": ["slice_results.csv"]}
+    made, figure_outputs = _figures(run_dir, config, tasks, results, specs["path_ratio_medians"][1])
+    outputs.update(figure_outputs)
+    return {"results": results, "tables": specs, "figures": made, "outputs": outputs}

@@ -1,0 +1,240 @@
+"""The run directory: task records, resuming, stale temporaries, the manifest (docs/outputs.md).
+
+A finished task's output is written atomically and then a small ``<output>.done``
+JSON record of its key. On a rerun a task whose record matches its key is skipped,
+so a run killed at any point (kill -9) and started again redoes only unfinished
+work, and ends with the same results: every task is deterministic given its
+parameters.
+
+A task may write several files (the slices task: one per space and line of sight
+of a snapshot). Each is written atomically, then the task's output, a small JSON
+index of them, then the record; a task is done only when its record matches and
+all its files exist.
+"""
+
+import contextlib
+import json
+import logging
+import os
+import platform
+import re
+import resource
+import time
+from datetime import UTC, datetime
+from importlib import metadata
+from pathlib import Path
+
+from .._errors import BullseyeError
+from .._io import atomic_path
+from .._version import __version__
+from .stages import TASK_FUNCTIONS
+from .tasks import input_file, producer
+
+log = logging.getLogger("bullseye.run")
+
+
+def record_path(output):
+    """The ``.done`` record beside a task's output."""
+    return Path(f"{output}.done")
+
+
+def read_record(path):
+    """A record as a dict, or None when missing or damaged."""
+    try:
+        return json.loads(Path(path).read_text())
+    except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+
+
+def is_done(run_dir, task):
+    """True when the task's output and files exist, with a ``.done`` record of its key."""
+    if task.kind == "external":
+        return True
+    output = Path(run_dir) / task.output
+    if not (output.exists() and all((Path(run_dir) / f).exists() for f in task.files.values())):
+        return False
+    record = read_record(record_path(output))
+    return record is not None and record.get("key") == task.key
+
+
+def input_path(run_dir, tasks, reference):
+    """The path a task reads for an input reference: in the run directory, or the user's."""
+    path = input_file(tasks, reference)
+    return path if tasks[producer(reference)[0]].kind == "external" else str(Path(run_dir) / path)
+
+
+def execute_task(run_dir, task, input_paths, functions=None):
+    """Run one task: write its output atomically, then its ``.done`` record.
+
+    A task function is called as ``fn(task, input_paths, out)``: ``out`` is the
+    temporary path of its output, or for a task with ``files`` the dict part ->
+    path of them, each of which it writes atomically; the index of those files
+    is then written here. Runs in a worker; returns the record (a small JSON-able
+    dict). ``functions`` replaces :data:`~bullseye.study.stages.TASK_FUNCTIONS`
+    (for tests of the machinery).
+    """
+    functions = functions or TASK_FUNCTIONS
+    output = Path(run_dir) / task.output
+    output.parent.mkdir(parents=True, exist_ok=True)
+    # An earlier record (another key's) must not vouch for files rewritten from here on:
+    # a run stopped midway then leaves no record, and the task is redone.
+    record_path(output).unlink(missing_ok=True)
+    start = time.perf_counter()
+    try:
+        if task.files:
+            files = {part: Path(run_dir) / path for part, path in task.files.items()}
+            for path in files.values():
+                path.parent.mkdir(parents=True, exist_ok=True)
+            result = functions[task.kind](task, input_paths, {k: str(v) for k, v in files.items()})
+            missing = [str(path) for path in files.values() if not path.exists()]
+            if missing:
+                raise RuntimeError(f"task {task.name} did not write {', '.join(missing)}")
+            index = {"task": task.name, "files": task.files, "result": result}
+            with atomic_path(output) as tmp:
+                Path(tmp).write_text(json.dumps(index, indent=1, sort_keys=True))
+        else:
+            with atomic_path(output) as tmp:
+                result = functions[task.kind](task, input_paths, tmp)
+    except BullseyeError as exc:
+        raise BullseyeError(f"task {task.name}: {exc}") from None
+    record = {
+        "task": task.name,
+        "kind": task.kind,
+        "key": task.key,
+        "params": task.params,
+        "made_from": list(input_paths),
+        "result": result,
+        "bullseye_version": __version__,
+        "seconds": round(time.perf_counter() - start, 3),
+        "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "finished": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+    with atomic_path(record_path(output)) as tmp:
+        Path(tmp).write_text(json.dumps(record, indent=1, sort_keys=True))
+    return record
+
+
+def check_out_dir(out_dir):
+    """Raise a one-line error unless ``out_dir`` exists writable or can be created."""
+    out_dir = Path(out_dir)
+    if out_dir.exists():
+        if not out_dir.is_dir():
+            raise BullseyeError(f"--out: {out_dir} exists and is not a directory")
+        if not os.access(out_dir, os.W_OK | os.X_OK):
+            raise BullseyeError(f"--out: {out_dir} is not writable")
+        return
+    parent = out_dir.absolute().parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise BullseyeError(f"--out: cannot create {out_dir} ({parent} is not writable)")
+
+
+def make_out_dir(out_dir):
+    """Create ``out_dir`` and prove it writable by writing in it (one-line error if not)."""
+    out_dir = Path(out_dir)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        probe = out_dir / f".write-test.{os.getpid()}.tmp"
+        probe.write_bytes(b"")  # permission bits can lie (root, read-only mounts, /proc)
+        probe.unlink()
+    except OSError as exc:
+        raise BullseyeError(f"--out: cannot write in {out_dir} ({exc.strerror})") from None
+
+
+_TMP = re.compile(r"^\..+\.(\d+)\.tmp$")
+
+
+def remove_stale_temporaries(run_dir):
+    """Delete temporary files left by killed writers (their process is gone)."""
+    for path in Path(run_dir).rglob(".*.tmp"):
+        match = _TMP.match(path.name)
+        if not match:
+            continue
+        pid = int(match.group(1))
+        try:
+            os.kill(pid, 0)
+            alive = True
+        except ProcessLookupError:
+            alive = False
+        except PermissionError:
+            alive = True
+        if not alive:
+            with contextlib.suppress(OSError):
+                path.unlink()
+
+
+def setup_log(run_dir):
+    """Send the run's log lines to ``run.log``; returns the handler to remove at the end."""
+    handler = logging.FileHandler(Path(run_dir) / "run.log")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+    return handler
+
+
+def dependency_versions():
+    """Versions of Python, bullseye and its dependencies (for the manifest)."""
+    versions = {"python": platform.python_version(), "bullseye": __version__}
+    for name in ("numpy", "scipy", "numba", "h5py", "matplotlib", "dask", "distributed"):
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def task_outputs(tasks, records):
+    """The manifest's outputs: each task's output and files, what made them, how long."""
+    outputs = {}
+    for name, t in tasks.items():
+        record = records.get(name) or {}
+        entry = {
+            "task": name,
+            "key": t.key,
+            "made_from": [input_file(tasks, ref) for ref in t.inputs],
+            "params": t.params,
+            "seconds": record.get("seconds"),
+            "result": record.get("result"),
+        }
+        outputs[t.output] = entry
+        for part, path in t.files.items():
+            outputs[path] = {**entry, "part": part}
+    return outputs
+
+
+def manifest(config, tasks, records, executor, started, stages):
+    """The manifest of a run, before the tables and figures (docs/outputs.md)."""
+    return {
+        "bullseye_version": __version__,
+        "versions": dependency_versions(),
+        "platform": platform.platform(),
+        "cpu_count": os.cpu_count(),
+        "executor": executor.description,
+        "config_hash": config.hash(),
+        "config": config.to_dict(),
+        "seeds": {
+            name: t.params["simulation"]["seed"]
+            for name, t in tasks.items()
+            if t.kind == "simulate"
+        },
+        "started": started.isoformat(timespec="seconds"),
+        "stages": stages,
+        "outputs": task_outputs(tasks, records),
+    }
+
+
+def finish_manifest(manifest, started, records):
+    """Add the end time, wall time and peak memory to a manifest."""
+    manifest["finished"] = datetime.now(UTC).isoformat(timespec="seconds")
+    manifest["wall_seconds"] = round((datetime.now(UTC) - started).total_seconds(), 2)
+    manifest["peak_rss_mib"] = {
+        "this_process": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
+        "largest_child": round(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024, 1),
+        # Measured by each task in the process that ran it (workers included), this run
+        # or the earlier one that a resumed run found done.
+        "largest_task_process": max(
+            (r.get("peak_rss_mib") or 0.0 for r in records.values() if r), default=0.0
+        ),
+    }
+    return manifest

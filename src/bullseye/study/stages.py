@@ -1,0 +1,150 @@
+"""The bodies of the study's tasks: thin calls into the stages before the study.
+
+A task function is called as ``fn(task, input_paths, out)`` in a worker, ``out``
+being the temporary path of its output (or, for a task with several files, the dict
+part -> path of them, each of which it writes atomically); it returns a small
+JSON-able result for the task's record (:func:`bullseye.study.rundir.execute_task`).
+"""
+
+import json
+import zipfile
+
+import numpy as np
+
+from .. import _fft
+
+
+def savez(path, **arrays):
+    """Write arrays as an uncompressed ``.npz`` whose bytes depend only on the arrays.
+
+    ``np.savez`` stamps each member with the time of writing, so the same results
+    written twice differ; here every member carries the zip epoch (1980-01-01).
+    The file reads back with ``np.load``. ``path`` is used as given (no ``.npz``
+    appended), so a temporary name from :func:`bullseye._io.atomic_path` works.
+    """
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_STORED) as archive:
+        for name, value in arrays.items():
+            member = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            with archive.open(member, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(value), allow_pickle=False)
+
+
+def _load_snapshot(path, initial_conditions=False):
+    from ..snapshots.format import read_snapshot
+
+    return read_snapshot(path, load_initial_conditions=initial_conditions)
+
+
+def _tags(path):
+    with np.load(path) as f:
+        return f["tags"]
+
+
+def simulate(task, inputs, tmp):
+    """A PM run of the model's cosmology (:func:`bullseye.sim.pm.simulate`)."""
+    from ..sim.cosmology import Cosmology
+    from ..sim.pm import SimulationConfig
+    from ..sim.pm import simulate as run_pm
+    from ..snapshots.format import write_snapshot
+
+    cosmology = Cosmology(**task.params["cosmology"])
+    snapshot = run_pm(cosmology, SimulationConfig(**task.params["simulation"]))
+    write_snapshot(tmp, snapshot)
+    return {"n_particles": int(snapshot.n_particles)}
+
+
+def bias(task, inputs, tmp):
+    """Lagrangian tags at nu, or at the nu giving ``target_bias``, and their measured b."""
+    from ..fields.bias import find_nu_for_bias, measure_bias, tag_particles
+
+    snapshot = _load_snapshot(inputs[0], initial_conditions=True)
+    nu = task.params["nu"]
+    if task.params.get("target_bias"):
+        nu = find_nu_for_bias(snapshot, task.params["target_bias"])
+    tags = np.asarray(tag_particles(snapshot, nu=nu), dtype=bool)
+    # b from the power below k_max = 0.1 h/Mpc; a small box (tiny preset) has no mode
+    # there, so its lowest shell (up to 1.5 k_fundamental) is used instead.
+    k_max = max(0.1, 1.5 * 2 * np.pi / float(snapshot.box_size))
+    measured = measure_bias(snapshot, tags, nu=nu, k_max=k_max)
+    measured = {k: float(v) for k, v in measured.items()}
+    measured["k_max_h_mpc"] = k_max
+    savez(tmp, tags=tags, id=snapshot.id, measured=np.array(json.dumps(measured)))
+    return measured
+
+
+def points(task, inputs, tmp):
+    """The Fig. 2 point map of one slice (:func:`bullseye.fields.points.point_map`)."""
+    from ..fields.points import point_map
+
+    p = task.params
+    snapshot = _load_snapshot(inputs[0])
+    tags = _tags(inputs[1]) if len(inputs) > 1 else None
+    m = point_map(snapshot, tags, p["axis"], p["cell_size"], p["number_density"], p["seed"])
+    savez(
+        tmp,
+        position=m.position,
+        box_size=np.float64(m.box_size),
+        cell_size=np.float64(m.cell_size),
+        line_of_sight=np.array(m.line_of_sight),
+    )
+    return {"n_points": len(m.position), "wanted": m.wanted}
+
+
+def slices(task, inputs, files):
+    """Every space and line of sight of one snapshot (:func:`bullseye.slice_ensembles`)."""
+    from ..fields.slices import slice_ensembles, write_slices
+
+    p = task.params
+    snapshot = _load_snapshot(inputs[0])
+    tags = _tags(inputs[1]) if len(inputs) > 1 else None
+    # The same sets, bit for bit, as slice_ensemble per space and axis.
+    sets = slice_ensembles(
+        snapshot,
+        p["spaces"],
+        p["axes"],
+        tags=tags,
+        stride=p["stride"],
+        thickness=p["thickness"],
+        cell_size=p["cell_size"],
+        smoothing_fraction=p["smoothing_fraction"],
+    )
+    n_slices = {}
+    for (space, axis), sliceset in sets.items():
+        write_slices(files[f"{space}/{axis}"], sliceset)  # atomically
+        n_slices[f"{space}/{axis}"] = len(sliceset.slices)
+    return {"n_slices": n_slices}
+
+
+def statistics(task, inputs, tmp):
+    """Path lengths and percolation of each slice of one set (:func:`bullseye.measure_slices`)."""
+    from ..fields.slices import read_slices
+    from ..stats.measure import measure_slices
+
+    p = task.params
+    sliceset = read_slices(inputs[0])
+    # This process's share of the cores (the executor sets it for --workers N), so
+    # N workers do not each start a thread per core; the result does not depend on it.
+    columns = measure_slices(
+        sliceset.slices,
+        sliceset.line_of_sight_array_axis,
+        p["filling_factors"],
+        stride=p["path_stride"],
+        threads=_fft.workers(),
+    )
+    columns = {k: np.asarray(v) for k, v in columns.items()}
+    index = columns["slice"].astype(np.int64)
+    columns["plane_index"] = np.asarray(sliceset.plane_index)[index]
+    columns["correlation_length_mpc_h"] = np.asarray(sliceset.correlation_length)[index]
+    columns["smoothing_length_mpc_h"] = np.asarray(sliceset.smoothing_length)[index]
+    savez(tmp, **columns)
+    return {"rows": len(index)}
+
+
+#: Task kind -> its function.
+TASK_FUNCTIONS = {
+    "simulate": simulate,
+    "bias": bias,
+    "points": points,
+    "slices": slices,
+    "statistics": statistics,
+}

@@ -1,0 +1,235 @@
+"""The one place that maps a study (:class:`~bullseye.study.config.RunConfig`) to tasks.
+
+Each :class:`Task` has a key: the sha256 of its kind, its own parameters, the keys
+of its inputs and the bullseye version (an imported snapshot's key is the hash of
+its bytes), so a task is redone exactly when something that makes its output changed.
+
+Per model, in the config's order:
+
+- ``simulate/{model}/r{r}``: a PM run (simulated models), or ``snapshot/{model}/r{r}``,
+  the user's file (models of snapshots);
+- ``bias/{model}/r{r}``: the tags of a tagged model, from its source's snapshot;
+- ``points/{model}``: the Fig. 2 point map (realization 0);
+- ``slices/{model}/r{r}``: every space and line of sight of one snapshot (and tags),
+  from one read; its files are parts ``"{space}/{axis}"``;
+- ``statistics/{model}/{space}/{axis}/r{r}``: path lengths and percolation of one set.
+"""
+
+import dataclasses
+import hashlib
+import json
+import logging
+
+from .._errors import BullseyeError
+from .._version import __version__
+from ..fields.points import LSTAR_DENSITY
+from ._schema import file_hash
+
+STAGES = ("simulate", "bias", "points", "slices", "statistics")
+
+log = logging.getLogger("bullseye.run")
+
+
+@dataclasses.dataclass
+class Task:
+    """One unit of work: its kind, parameters, inputs and output file.
+
+    ``output`` is relative to the run directory, except for imported snapshots
+    (kind ``external``), whose output is the user's file itself. ``inputs`` are
+    task names, or ``"task name:part"`` for one of the ``files`` of a task that
+    writes several. ``files`` maps part -> file (relative to the run directory)
+    for such a task; its ``output`` is then the JSON index of them, written last.
+    """
+
+    kind: str
+    name: str
+    output: str
+    params: dict = dataclasses.field(default_factory=dict)
+    inputs: tuple = ()
+    key: str = ""
+    files: dict = dataclasses.field(default_factory=dict)
+
+
+def producer(reference):
+    """``(task name, part or None)`` of an input reference (see :class:`Task`)."""
+    name, _, part = reference.partition(":")
+    return name, part or None
+
+
+def input_file(tasks, reference):
+    """The file an input reference names: relative to the run directory, or the user's."""
+    name, part = producer(reference)
+    task = tasks[name]
+    return task.output if part is None else task.files[part]
+
+
+def _hash_json(obj):
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _input_key(tasks, reference):
+    name, part = producer(reference)
+    return tasks[name].key if part is None else f"{tasks[name].key}:{part}"
+
+
+def _add(tasks, task):
+    """Key ``task`` from its kind, parameters and inputs, and add it to ``tasks``."""
+    task.key = _hash_json(
+        {
+            "kind": task.kind,
+            "params": task.params,
+            "inputs": [_input_key(tasks, ref) for ref in task.inputs],
+            "version": __version__,
+        }
+    )
+    tasks[task.name] = task
+
+
+def has_initial_conditions(path):
+    """True when a snapshot file carries ``ic/delta_linear`` (what tagging reads)."""
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            return "ic/delta_linear" in f
+    except OSError as exc:
+        raise BullseyeError(f"{path}: not an HDF5 snapshot ({exc})") from None
+
+
+def plan(config):
+    """All tasks of a study, in stage order, with their keys.
+
+    Returns
+    -------
+    dict
+        Task name -> :class:`Task`.
+    """
+    tasks = {}
+    snapshots = _snapshot_tasks(config, tasks)
+    runs = _bias_tasks(config, tasks, snapshots)
+    for c in config.comparisons:
+        for model in (c.model_a, c.model_b):
+            if model not in runs:
+                raise BullseyeError(f"comparisons: model {model!r} has no particles to compare")
+    _points_tasks(config, tasks, runs)
+    _slice_tasks(config, tasks, runs)
+    return tasks
+
+
+def simulate_params(config, model, realization):
+    """Parameters of one PM run: the model's cosmology and the study's PM settings."""
+    settings = dataclasses.replace(config.simulation, seed=config.seed_for(model.name, realization))
+    params = {
+        "cosmology": model.cosmology_params(),
+        "simulation": dataclasses.asdict(settings),
+    }
+    if model.spectrum_file is not None:
+        params["spectrum_file_sha256"] = file_hash(model.spectrum_file)
+    return params
+
+
+def _snapshot_tasks(config, tasks):
+    """Simulations and imported files: model name -> [(realization, task name)]."""
+    snapshots = {}
+    for model in config.models:
+        if model.source == "snapshots":
+            for r, path in enumerate(model.snapshots):
+                name = f"snapshot/{model.name}/r{r}"
+                tasks[name] = Task("external", name, path, {"path": path}, key=file_hash(path))
+                snapshots.setdefault(model.name, []).append((r, name))
+    simulated = [m for m in config.models if m.source == "simulate"]
+    count = {m.name: config.realizations_of(m.name) for m in simulated}
+    for r in range(max(count.values(), default=0)):
+        for model in simulated:
+            if r < count[model.name]:
+                name = f"simulate/{model.name}/r{r}"
+                params = simulate_params(config, model, r)
+                _add(tasks, Task("simulate", name, f"snapshots/{model.name}_r{r}.h5", params))
+                snapshots.setdefault(model.name, []).append((r, name))
+    return snapshots
+
+
+def _bias_tasks(config, tasks, snapshots):
+    """The tags of each tagged model: model name -> [(r, snapshot task, bias task or None)].
+
+    A tagged model of snapshots without ``ic/delta_linear`` is left out (with a warning):
+    there is no linear density to tag.
+    """
+    runs = {}
+    for model in config.models:
+        if model.source != "tag":
+            runs[model.name] = [(r, snap, None) for r, snap in snapshots[model.name]]
+            continue
+        source = snapshots[model.tag.of.name]
+        external = [tasks[snap].output for _, snap in source if tasks[snap].kind == "external"]
+        if not all(has_initial_conditions(path) for path in external):
+            log.warning(
+                "%s snapshots without ic/delta_linear: no %s model", model.tag.of.name, model.name
+            )
+            continue
+        runs[model.name] = []
+        for r, snap in source:
+            name = f"bias/{model.name}/r{r}"
+            params = {"nu": model.tag.nu, "target_bias": model.tag.target_bias, "realization": r}
+            _add(tasks, Task("bias", name, f"bias/{model.name}_r{r}.npz", params, (snap,)))
+            runs[model.name].append((r, snap, name))
+    return runs
+
+
+def _points_tasks(config, tasks, runs):
+    """The Fig. 2 point maps: realization 0, redshift space along x, the first plane."""
+    for model, realizations in runs.items():
+        _, snap, bias = realizations[0]
+        inputs = (snap,) if bias is None else (snap, bias)
+        params = {
+            "axis": "x",
+            "cell_size": config.slices.cell_size,
+            "number_density": LSTAR_DENSITY,
+            "seed": 0,
+        }
+        output = f"figures/data/points_{model}.npz"
+        _add(tasks, Task("points", f"points/{model}", output, params, inputs))
+
+
+def _slice_tasks(config, tasks, runs):
+    """One slices task per model and realization, then the statistics of each of its sets.
+
+    A slices task reads its snapshot (and tags) once and writes the sets of every space
+    and line of sight, sharing the real-space mesh (fields.slices.slice_ensembles).
+    """
+    sl, st = config.slices, config.statistics
+    for model, realizations in runs.items():
+        for r, snap, bias in realizations:
+            inputs = (snap,) if bias is None else (snap, bias)
+            params = {
+                "model": model,
+                "realization": r,
+                "spaces": list(sl.spaces),
+                "axes": list(sl.axes),
+                "stride": sl.stride,
+                "thickness": sl.thickness,
+                "cell_size": sl.cell_size,
+                "smoothing_fraction": sl.smoothing_fraction,
+            }
+            files = {
+                f"{space}/{axis}": f"slices/{model}_{space}_{axis}_r{r}.h5"
+                for space in sl.spaces
+                for axis in sl.axes
+            }
+            slices = f"slices/{model}/r{r}"
+            output = f"slices/{model}_r{r}.json"
+            _add(tasks, Task("slices", slices, output, params, inputs, files=files))
+            for part in files:
+                space, axis = part.split("/")
+                params = {
+                    "model": model,
+                    "realization": r,
+                    "space": space,
+                    "axis": axis,
+                    "filling_factors": list(st.filling_factors),
+                    "path_stride": st.path_stride,
+                }
+                name = f"statistics/{model}/{space}/{axis}/r{r}"
+                output = f"statistics/{model}_{space}_{axis}_r{r}.npz"
+                _add(tasks, Task("statistics", name, output, params, (f"{slices}:{part}",)))
