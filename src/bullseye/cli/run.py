@@ -5,10 +5,11 @@ def register(subparsers):
     p = subparsers.add_parser(
         "run",
         help="simulate, slice, measure and test; write tables, figures and report.html",
-        description="Run (or resume) a study: per realization a high- and a low-Omega PM run "
-        "(or existing snapshots), real- and redshift-space slices, path-length and percolation "
-        "statistics, the paper's tests, tables, figures and report.html. Finished work in the "
-        "run directory is recognised and skipped.",
+        description="Run (or resume) a study, a list of models (docs/config.md; the presets: "
+        "the paper's high, high-biased and low models): their PM runs, existing snapshots or "
+        "tagged subsets, real- and redshift-space slices, path-length and percolation "
+        "statistics, the tests between them, tables, figures and report.html. Finished work in "
+        "the run directory is recognised and skipped.",
     )
     p.add_argument(
         "--preset",
@@ -16,12 +17,18 @@ def register(subparsers):
         help="tiny, quick (the default) or paper; with --config, the base the file overrides",
     )
     p.add_argument("--config", metavar="FILE.toml", help="study config (docs/config.md)")
-    p.add_argument("--realizations", type=int, metavar="N", help="boxes per simulated model")
+    p.add_argument(
+        "--realizations",
+        type=int,
+        metavar="N",
+        help="boxes per simulated model without a count of its own",
+    )
     p.add_argument(
         "--snapshots",
         nargs="+",
         metavar="LABEL=PATTERN",
-        help="analyse existing snapshots instead of simulating, e.g. high='a/*.h5' low='b/*.h5'",
+        help="models of existing snapshots instead of the config's, e.g. high='a/*.h5' "
+        "low='b/*.h5' (a high label also gets high_biased by tagging)",
     )
     p.add_argument(
         "--out", metavar="DIR", help="run directory (default bullseye-run-<config hash>)"
