@@ -55,25 +55,24 @@ def write_results_csv(path, results):
 
 
 def study_comparisons(config, results):
-    """The study's comparisons: those its config lists, else the paper's Tables 1-3.
+    """The study's comparisons: the paper's Tables 1-3, then those its config lists.
 
-    Either way a comparison is paired exactly when its two models' provenance says so
+    A comparison is paired exactly when its two models' provenance says so
     (:func:`bullseye.study.models.paired`): a tagged subset of the same run, the same
     model, or simulations with a shared seed group.
     """
     from .comparisons import paper_comparisons
     from .models import paired
 
-    if config.comparisons:
-        return list(config.comparisons)
     by_name = {m.name: m for m in config.models}
     present = list(dict.fromkeys(results["model"].tolist()))
-    return paper_comparisons(
+    paper_list = paper_comparisons(
         present,
         set(results["space"].tolist()),
         config.statistics.test_filling_factor,
         paired=lambda a, b: paired(by_name[a], by_name[b]),
     )
+    return [*paper_list, *config.comparisons]
 
 
 def table_specs(config, tasks, records, results):
