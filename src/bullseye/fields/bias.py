@@ -1,12 +1,27 @@
 """Bias by Lagrangian tagging, and the measured bias of the tagged field.
 
-Thomas et al. (2003, sec. 2) tag the particles whose initial density,
-CIC-smoothed on R = 1 Mpc, lies 1 sigma above the mean, and use only those for
-the final (biased) density field. R = 1 Mpc is below the paper's 2 Mpc cell, so
-the default tagging field is the linear density ``ic/delta_linear`` on the
-Lagrangian particle grid as it is (one cell, which is the CIC smoothing of the
-grid); a Gaussian smoothing radius is an option (docs/fields.md). A particle
-with id i*n^2 + j*n + k reads cell (i, j, k) of that grid.
+Thomas et al. (2003, sec. 2) tag the particles whose initial density "on a
+scale of R = 1 Mpc (Cloud in Cell smoothing)" lies 1 sigma above the mean, and
+use only those for the final (biased) density field. R = 1 Mpc is the
+half-width of a CIC cloud on the paper's 2 Mpc mesh, so the default tagging
+field is the linear density as a PM code sees it at the start. The tagging
+kernels (``kernel``, :data:`TAGGING_KERNELS`; docs/fields.md):
+
+- ``"cic"`` (default): ``ic/delta_linear`` times the CIC assignment window of
+  one Lagrangian cell, W(k) = prod_i sinc^2(k_i dx / 2), dx = L / n. The stored
+  delta_linear is a point sample with full power up to the Nyquist frequency,
+  not a cell average, so the window is what makes it "CIC-smoothed".
+- ``"painted"``: the 2LPT particles at ``a_start`` painted exactly as the PM's
+  first force evaluation paints them (:class:`bullseye.sim.pm._MeshForce`,
+  mesh factor 1), read back by CIC at each particle's own ``a_start``
+  position, divided by D1(a_start). Only for bullseye's own runs.
+- ``"gaussian"``: delta_linear smoothed by exp(-r^2 / 2 R^2), R in Mpc/h
+  (default :data:`PAPER_TAGGING_RADIUS`, the paper's 1 Mpc at h = 2/3).
+- ``"grid"``: delta_linear as stored (the point samples).
+
+Each field is given on the Lagrangian grid, sigma is its rms (over the grid,
+which is over the particles), and a particle is tagged where the field exceeds
+mean + nu sigma. A particle with id i*n^2 + j*n + k reads cell (i, j, k).
 
 The bias is measured on the final real-space meshes: b = sigma8(tagged) /
 sigma8(all), sigma8 from the window-deconvolved power with the tagged set's
@@ -25,39 +40,114 @@ from .._fft import irfftn, rfftn, wavenumbers
 from .._io import atomic_path
 from ..sim.cosmology import tophat_window
 
+#: The tagging kernels of :func:`tagging_field`; the first is the default.
+TAGGING_KERNELS = ("cic", "painted", "gaussian", "grid")
 
-def tagging_field(snapshot, smoothing_radius=None):
-    """The initial density the tags are drawn from: ``delta_linear``, optionally smoothed.
+#: Default radius of the ``"gaussian"`` tagging kernel, Mpc/h: the paper's R = 1 Mpc at h = 2/3.
+PAPER_TAGGING_RADIUS = 2.0 / 3.0
+
+
+def tagging_field(snapshot, kernel="cic", smoothing_radius=None):
+    """The initial density the tags are drawn from, on the Lagrangian grid.
 
     Parameters
     ----------
     snapshot : Snapshot
         Must carry ``delta_linear`` (linear density contrast at a = 1 on the
-        Lagrangian grid).
+        Lagrangian grid); ``"painted"`` also needs the run attributes
+        ``a_start`` and ``lpt_order`` and the snapshot's cosmology.
+    kernel : {"cic", "painted", "gaussian", "grid"}
+        How delta_linear is smoothed (module docstring): the CIC window of one
+        Lagrangian cell (default), the PM's own paint at a_start, a Gaussian of
+        radius ``smoothing_radius``, or not at all.
     smoothing_radius : float, optional
-        Gaussian smoothing radius exp(-r^2 / 2 R^2) in Mpc/h (periodic, in
-        Fourier space); default none (the grid itself, see module doc).
+        Radius R of the ``"gaussian"`` kernel exp(-r^2 / 2 R^2), Mpc/h
+        (periodic, in Fourier space); default :data:`PAPER_TAGGING_RADIUS`.
+        Refused with any other kernel.
 
     Returns
     -------
     (n, n, n) float64
-        The tagging field (dimensionless).
+        The tagging field (dimensionless density contrast, linear theory at a = 1).
     """
+    if kernel not in TAGGING_KERNELS:
+        raise BullseyeError(
+            f"unknown tagging kernel {kernel!r}: choose one of {', '.join(TAGGING_KERNELS)}"
+        )
+    if smoothing_radius is not None and kernel != "gaussian":
+        raise BullseyeError(
+            f"a smoothing radius belongs to the gaussian tagging kernel, not to {kernel!r}"
+        )
     if snapshot.delta_linear is None:
         raise BullseyeError(
             "the snapshot has no initial conditions (ic/delta_linear): give tags from a file"
         )
     field = np.asarray(snapshot.delta_linear, dtype=np.float64)
-    if smoothing_radius is None:
+    if kernel == "grid":
         return field
-    radius = float(smoothing_radius)
-    if not radius >= 0:
-        raise BullseyeError(f"smoothing radius must be >= 0 Mpc/h, got {smoothing_radius}")
+    if kernel == "painted":
+        return _painted_field(snapshot)
     n = field.shape[0]
-    k = wavenumbers(n, snapshot.box_size)
-    kh = wavenumbers(n, snapshot.box_size, real=True)
-    k2 = k[:, None, None] ** 2 + k[None, :, None] ** 2 + kh[None, None, :] ** 2
-    return irfftn(rfftn(field) * np.exp(-0.5 * k2 * radius**2), field.shape)
+    if kernel == "cic":
+        window = _cic_window(n, snapshot.box_size)
+    else:
+        radius = PAPER_TAGGING_RADIUS if smoothing_radius is None else float(smoothing_radius)
+        if not radius >= 0:
+            raise BullseyeError(f"smoothing radius must be >= 0 Mpc/h, got {smoothing_radius}")
+        k = wavenumbers(n, snapshot.box_size)
+        kh = wavenumbers(n, snapshot.box_size, real=True)
+        k2 = k[:, None, None] ** 2 + k[None, :, None] ** 2 + kh[None, None, :] ** 2
+        window = np.exp(-0.5 * k2 * radius**2)
+    return irfftn(rfftn(field) * window, field.shape)
+
+
+def _cic_window(n, box_size):
+    """prod_i sinc^2(k_i dx / 2) on the half (rfft) grid of n^3 cells of side dx = L / n.
+
+    The transform of one CIC cloud (a top hat of one cell convolved with itself,
+    Hockney & Eastwood 1981, sec. 5-3): exactly 1 at k = 0, (2 / pi)^2 per axis at
+    the Nyquist frequency.
+    """
+    dx = float(box_size) / n
+    # numpy's sinc is sin(pi x) / (pi x): sinc(k dx / 2 pi) = sin(k dx / 2) / (k dx / 2)
+    k = wavenumbers(n, box_size) * (dx / (2 * np.pi))
+    kh = wavenumbers(n, box_size, real=True) * (dx / (2 * np.pi))
+    w, wh = np.sinc(k) ** 2, np.sinc(kh) ** 2
+    return w[:, None, None] * w[None, :, None] * wh[None, None, :]
+
+
+def _painted_field(snapshot):
+    """The ``"painted"`` tagging field (module docstring), (n, n, n) float64 in id order.
+
+    The 2LPT displacements are rebuilt from the stored delta_linear, so they match
+    the run's own to float32 rounding; from there the steps are the PM's: the
+    float64 combination D1 psi1 + D2 psi2 stored in float32 (``_lpt_state``), the
+    lattice paint on the mesh of :class:`_MeshForce` (half-cell shift for mesh
+    factor 1), and the CIC read at the kick's stencil (``readout_lattice_add``).
+    """
+    from ..sim import _cic
+    from ..sim.ic import lpt_displacements
+    from ..sim.pm import _lpt_state, _MeshForce
+
+    missing = [key for key in ("a_start", "lpt_order") if key not in snapshot.attrs]
+    if missing:
+        raise BullseyeError(
+            f"tagging kernel 'painted' needs the run attribute(s) {', '.join(missing)} of a "
+            f"bullseye simulation, which this {snapshot.source} snapshot lacks: use 'cic'"
+        )
+    a_start, lpt_order = float(snapshot.attrs["a_start"]), int(snapshot.attrs["lpt_order"])
+    cosmology = snapshot.cosmology()
+    n, box = snapshot.delta_linear.shape[0], float(snapshot.box_size)
+    psi1, psi2 = lpt_displacements(snapshot.delta_linear, box, lpt_order)
+    d1 = float(cosmology.growth(a_start))
+    d2 = float(cosmology.growth2(a_start)) if lpt_order == 2 else 0.0
+    # psi1 becomes the displacement at a_start as simulate() forms it; momentum
+    # factors 0 turn psi2 into zeros, the buffer the readout adds into.
+    _lpt_state(psi1, psi2, d1, d2, 0.0, 0.0)
+    force = _MeshForce(n, n, box, cosmology.omega_m)
+    counts = force.density(psi1)  # one particle per cell on average
+    _cic.readout_lattice_add(counts, psi1, n, box, psi2, 0, 1.0, offset=force.shift)
+    return ((psi2[:, 0].astype(np.float64) - 1.0) / d1).reshape(n, n, n)
 
 
 def _lagrangian_cells(snapshot, n):
@@ -73,7 +163,7 @@ def _lagrangian_cells(snapshot, n):
     return cells
 
 
-def tag_particles(snapshot, nu=1.0, smoothing_radius=None):
+def tag_particles(snapshot, nu=1.0, kernel="cic", smoothing_radius=None):
     """Tag the particles whose initial density exceeds ``nu`` standard deviations.
 
     Parameters
@@ -83,8 +173,10 @@ def tag_particles(snapshot, nu=1.0, smoothing_radius=None):
     nu : float
         Threshold in units of the tagging field's standard deviation (about
         its mean); 1 tags 15.9% of a Gaussian field.
+    kernel : {"cic", "painted", "gaussian", "grid"}
+        The tagging field (:func:`tagging_field`); default the CIC window of one cell.
     smoothing_radius : float, optional
-        Gaussian smoothing of the tagging field, Mpc/h (:func:`tagging_field`).
+        Radius of the ``"gaussian"`` kernel, Mpc/h (:func:`tagging_field`).
 
     Returns
     -------
@@ -94,7 +186,7 @@ def tag_particles(snapshot, nu=1.0, smoothing_radius=None):
     nu = float(nu)
     if not np.isfinite(nu):
         raise BullseyeError(f"nu must be finite, got {nu}")
-    field = tagging_field(snapshot, smoothing_radius)
+    field = tagging_field(snapshot, kernel, smoothing_radius)
     above = (field > field.mean() + nu * field.std()).ravel()
     return above[_lagrangian_cells(snapshot, field.shape[0])]
 
@@ -284,7 +376,13 @@ def measure_bias(snapshot, tags, nu=None, cell_size=None, k_max=None, subtract_s
 
 
 def find_nu_for_bias(
-    snapshot, target_bias, smoothing_radius=None, cell_size=None, nu_range=(0.0, 3.0), k_max=None
+    snapshot,
+    target_bias,
+    kernel="cic",
+    smoothing_radius=None,
+    cell_size=None,
+    nu_range=(0.0, 3.0),
+    k_max=None,
 ):
     """The threshold nu whose tags give b = sigma8(tagged)/sigma8(all) = ``target_bias``.
 
@@ -298,8 +396,10 @@ def find_nu_for_bias(
         With ``delta_linear``.
     target_bias : float
         Wanted b (the paper's is 1.8).
+    kernel : {"cic", "painted", "gaussian", "grid"}
+        The tagging field (:func:`tagging_field`); default the CIC window of one cell.
     smoothing_radius : float, optional
-        Gaussian smoothing of the tagging field, Mpc/h.
+        Radius of the ``"gaussian"`` kernel, Mpc/h.
     cell_size : float, optional
         Mesh cell, Mpc/h.
     nu_range : (float, float)
@@ -317,7 +417,7 @@ def find_nu_for_bias(
     target = float(target_bias)
     if not target > 0:
         raise BullseyeError(f"target bias must be positive, got {target_bias}")
-    field = tagging_field(snapshot, smoothing_radius)
+    field = tagging_field(snapshot, kernel, smoothing_radius)
     mean, std = field.mean(), field.std()
     cells = _lagrangian_cells(snapshot, field.shape[0])
     flat = field.ravel()
@@ -399,14 +499,18 @@ def read_tags(path, ids):
     return file_tags[order][where]
 
 
-def select_tags(snapshot, biased=False, tags_file=None, nu=1.0, smoothing_radius=None):
+def select_tags(
+    snapshot, biased=False, tags_file=None, nu=1.0, kernel="cic", smoothing_radius=None
+):
     """The tags a command asks for: None (all particles), from a file, or by threshold.
 
     A tag file (keyed by particle id) wins over thresholding, and implies the
-    biased field; otherwise ``biased`` tags by :func:`tag_particles`.
+    biased field; otherwise ``biased`` tags by :func:`tag_particles` with the
+    tagging ``kernel`` (default ``"cic"``) and, for ``"gaussian"``, its
+    ``smoothing_radius`` in Mpc/h.
     """
     if tags_file is not None:
         return read_tags(tags_file, snapshot.id)
     if biased:
-        return tag_particles(snapshot, nu=nu, smoothing_radius=smoothing_radius)
+        return tag_particles(snapshot, nu=nu, kernel=kernel, smoothing_radius=smoothing_radius)
     return None
