@@ -81,7 +81,7 @@ def test_bias_command_prints_fraction_nu_and_both_b(snapshot_path, tmp_path, cap
     lines = capsys.readouterr().out.splitlines()
     fraction = float(lines[0].split()[2])
     assert 0.14 < fraction < 0.18
-    assert lines[1] == "nu 1.0000"
+    assert lines[1] == "nu 1.0000 (tagging cic)"
     b = [float(line.split()[-1]) for line in lines[2:4]]
     assert all(1.2 < v < 3.5 for v in b)
     assert main(["bias", str(snapshot_path), "--tags", str(tmp_path / "t.h5")]) == 0
@@ -211,3 +211,77 @@ def test_slices_warn_once_when_r0_is_below_one_cell(tmp_path, capsys, caplog):
     assert len(warned) == 1 and f"r0 below one cell in {below} of {s.n_slices} slices" in warned[0]
     with h5py.File(out) as f:
         assert f.attrs["n_slices_r0_below_cell"] == below
+
+
+# --- the tagging kernels (issue 13) ----------------------------------------------------
+
+
+def test_bias_command_tags_by_the_chosen_kernel(snapshot_path, tmp_path, capsys):
+    from bullseye.fields.bias import measure_bias, read_tags, tag_particles
+    from bullseye.snapshots.format import read_snapshot
+
+    snap = read_snapshot(snapshot_path)
+    b = {}
+    for kernel in ("cic", "painted", "gaussian", "grid"):
+        tags_file = tmp_path / f"{kernel}.h5"
+        argv = ["bias", str(snapshot_path), "--tagging", kernel, "--write-tags", str(tags_file)]
+        assert main(argv) == 0
+        lines = capsys.readouterr().out.splitlines()
+        assert lines[1] == f"nu 1.0000 (tagging {kernel})"
+        want = tag_particles(snap, nu=1.0, kernel=kernel)
+        np.testing.assert_array_equal(read_tags(tags_file, snap.id), want)
+        b[kernel] = float(lines[2].split()[-1])
+        assert b[kernel] == pytest.approx(measure_bias(snap, want)["b_sigma8"], abs=5e-5)
+    assert b["cic"] > b["grid"] and b["gaussian"] > b["grid"]
+    # the default is cic; a Gaussian radius reaches the library
+    assert main(["bias", str(snapshot_path)]) == 0
+    assert "(tagging cic)" in capsys.readouterr().out
+    argv = ["bias", str(snapshot_path), "--tagging", "gaussian", "--smoothing-radius", "2.0"]
+    assert main([*argv, "--write-tags", str(tmp_path / "g2.h5")]) == 0
+    want = tag_particles(snap, nu=1.0, kernel="gaussian", smoothing_radius=2.0)
+    np.testing.assert_array_equal(read_tags(tmp_path / "g2.h5", snap.id), want)
+
+
+def test_bias_command_refuses_bad_tagging_in_one_line(snapshot_path, tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_status:  # argparse's own one-line refusal
+        main(["bias", str(snapshot_path), "--tagging", "tophat"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_status.value.code == 2 and len(err) == 1
+    assert "invalid choice: 'tophat' (choose from 'cic', 'painted', 'gaussian', 'grid')" in err[0]
+    _one_line_error(
+        capsys,
+        ["bias", str(snapshot_path), "--smoothing-radius", "1.0"],
+        "a smoothing radius belongs to the gaussian tagging kernel, not to 'cic'",
+    )
+    # an imported run has no a_start or lpt_order: painted cannot rebuild its paint
+    imported = tmp_path / "imported.h5"
+    with h5py.File(snapshot_path) as src, h5py.File(imported, "w") as dst:
+        for key, value in src.attrs.items():
+            if key not in ("a_start", "lpt_order"):
+                dst.attrs[key] = value
+        dst.attrs["source"] = "gadget2"
+        for name in ("particles/position", "particles/velocity", "particles/id"):
+            dst[name] = src[name][...]
+        dst["ic/delta_linear"] = src["ic/delta_linear"][...]
+    written = tmp_path / "t.h5"
+    argv = ["bias", str(imported), "--tagging", "painted", "--write-tags", str(written)]
+    _one_line_error(capsys, argv, "needs the run attribute(s) a_start, lpt_order")
+    assert not written.exists()
+    assert main(["bias", str(imported), "--tagging", "cic"]) == 0
+
+
+@pytest.mark.parametrize("kernel", ["grid", "painted"])
+def test_biased_slices_take_the_tagging_kernel(tmp_path, snapshot_path, kernel):
+    from bullseye.fields.bias import tag_particles
+    from bullseye.snapshots.format import read_snapshot
+
+    snap = read_snapshot(snapshot_path)
+    write_tags(tmp_path / "tags.h5", snap.id, tag_particles(snap, kernel=kernel))
+    common = ["slices", str(snapshot_path), "--space", "real", "--axis", "x", "--stride", "16"]
+    argv = [*common, "--biased", "--tagging", kernel, "-o", str(tmp_path / "a.h5")]
+    assert main(argv) == 0
+    assert main([*common, "--tags", str(tmp_path / "tags.h5"), "-o", str(tmp_path / "b.h5")]) == 0
+    assert main([*common, "--biased", "-o", str(tmp_path / "c.h5")]) == 0
+    a, b, c = (read_slices(tmp_path / f"{x}.h5") for x in "abc")
+    np.testing.assert_array_equal(a.slices, b.slices)
+    assert not np.array_equal(a.slices, c.slices)  # the default (cic) tags others

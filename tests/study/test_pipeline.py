@@ -685,7 +685,7 @@ def test_bias_task_with_a_target_bias_tags_at_the_nu_that_gives_it(tiny_run, tmp
     # Brent's root to 1e-3 in nu; b changes by ~0.3 per unit nu here, so b is within 0.01.
     assert measured["b_sigma8"] == pytest.approx(1.6, abs=0.01)
     snapshot = read_snapshot(snapshot_path)
-    tags = tag_particles(snapshot, nu=measured["nu"])
+    tags = tag_particles(snapshot, nu=measured["nu"], kernel="grid")  # the study tags on grid
     with np.load(tmp_path / "bias/high_r0.npz") as f:
         assert np.array_equal(f["tags"], tags)
     k_max = measured["k_max_h_mpc"]

@@ -1,12 +1,33 @@
 """``bullseye bias``: tag particles by their initial density and measure the bias b."""
 
 
+def add_tagging_arguments(parser):
+    """``--tagging`` and ``--smoothing-radius``: the field the tags are drawn from."""
+    parser.add_argument(
+        "--tagging",
+        choices=("cic", "painted", "gaussian", "grid"),
+        default="cic",
+        help="tagging field: delta_linear times the CIC window of one cell (cic, default), "
+        "the PM's paint of the a_start particles (painted), a Gaussian of --smoothing-radius "
+        "(gaussian) or delta_linear as stored (grid)",
+    )
+    parser.add_argument(
+        "--smoothing-radius",
+        type=float,
+        default=None,
+        metavar="MPC_H",
+        help="radius R of --tagging gaussian, exp(-r^2/2R^2), Mpc/h (default 0.6667: the "
+        "paper's 1 Mpc at h = 2/3)",
+    )
+
+
 def register(subparsers):
     parser = subparsers.add_parser(
         "bias",
         help="tagged fraction and bias b of the Lagrangian-tagged particles of a snapshot",
         description="Tag the particles whose initial density (ic/delta_linear on the "
-        "Lagrangian grid) exceeds NU sigma, or read tags from a file, and measure "
+        "Lagrangian grid, smoothed by the --tagging kernel) exceeds NU sigma, or read tags "
+        "from a file, and measure "
         "b = sigma8(tagged)/sigma8(all) and sqrt(P_tagged/P_all) below K_MAX on the final "
         "real-space meshes (Poisson noise of the tagged set removed). With --target-bias, "
         "first find the NU that gives that b.",
@@ -19,13 +40,7 @@ def register(subparsers):
     parser.add_argument(
         "--tags", metavar="FILE", help="tags per particle id from FILE instead of thresholding"
     )
-    parser.add_argument(
-        "--smoothing-radius",
-        type=float,
-        default=None,
-        metavar="MPC_H",
-        help="Gaussian smoothing of the tagging field, Mpc/h (default none)",
-    )
+    add_tagging_arguments(parser)
     parser.add_argument(
         "--k-max",
         type=float,
@@ -61,18 +76,19 @@ def run(args):
             nu = find_nu_for_bias(
                 snapshot,
                 args.target_bias,
-                args.smoothing_radius,
+                kernel=args.tagging,
+                smoothing_radius=args.smoothing_radius,
                 cell_size=args.cell_size,
                 k_max=args.k_max,
             )
-        tags = tag_particles(snapshot, nu, args.smoothing_radius)
+        tags = tag_particles(snapshot, nu, args.tagging, args.smoothing_radius)
     if not tags.any():
         raise BullseyeError("no particle is tagged")
     result = measure_bias(snapshot, tags, nu=nu, cell_size=args.cell_size, k_max=args.k_max)
     if args.write_tags:
         write_tags(args.write_tags, snapshot.id, tags)
     print(f"tagged fraction {result['tagged_fraction']:.4f} ({result['n_tagged']} particles)")
-    print(f"nu {'from tag file' if nu is None else f'{nu:.4f}'}")
+    print(f"nu {'from tag file' if nu is None else f'{nu:.4f} (tagging {args.tagging})'}")
     print(f"b (sigma8 ratio) {result['b_sigma8']:.4f}")
     print(f"b (sqrt P ratio, k <= {result['k_max']:.4g} h/Mpc) {result['b_power']:.4f}")
     return 0

@@ -1,5 +1,7 @@
 """``bullseye slices``: the smoothed slice ensemble of one snapshot, to HDF5."""
 
+from .bias import add_tagging_arguments
+
 
 def add_field_arguments(parser):
     """Options shared by the commands that build a density field from a snapshot."""
@@ -14,19 +16,14 @@ def add_field_arguments(parser):
     parser.add_argument(
         "--biased",
         action="store_true",
-        help="only particles tagged where ic/delta_linear > NU sigma (the paper's biased field)",
+        help="only particles tagged where the --tagging field of ic/delta_linear > NU sigma "
+        "(the paper's biased field)",
     )
     parser.add_argument(
         "--tags", metavar="FILE", help="tags per particle id from FILE (HDF5 id, tagged); biased"
     )
     parser.add_argument("--nu", type=float, default=1.0, help="tagging threshold (default 1)")
-    parser.add_argument(
-        "--smoothing-radius",
-        type=float,
-        default=None,
-        metavar="MPC_H",
-        help="Gaussian smoothing of the tagging field, Mpc/h (default none: the grid itself)",
-    )
+    add_tagging_arguments(parser)
     parser.add_argument(
         "--cell-size",
         type=float,
@@ -61,7 +58,9 @@ def load_field_inputs(args):
         set_workers(args.threads)
     needs_ic = args.biased and args.tags is None
     snapshot = read_snapshot(args.snapshot, load_initial_conditions=needs_ic)
-    tags = select_tags(snapshot, args.biased, args.tags, args.nu, args.smoothing_radius)
+    tags = select_tags(
+        snapshot, args.biased, args.tags, args.nu, args.tagging, args.smoothing_radius
+    )
     return snapshot, tags
 
 

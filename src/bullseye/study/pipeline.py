@@ -337,8 +337,8 @@ def _do_bias(task, inputs, tmp):
     snapshot = _load_snapshot(inputs[0], initial_conditions=True)
     nu = task.params["nu"]
     if task.params.get("target_bias"):
-        nu = find_nu_for_bias(snapshot, task.params["target_bias"])
-    tags = np.asarray(tag_particles(snapshot, nu=nu), dtype=bool)
+        nu = find_nu_for_bias(snapshot, task.params["target_bias"], kernel="grid")
+    tags = np.asarray(tag_particles(snapshot, nu=nu, kernel="grid"), dtype=bool)
     k_max = bias_k_max(snapshot.box_size)  # the search's default k_max too
     measured = measure_bias(snapshot, tags, nu=nu, k_max=k_max)
     measured = {k: float(v) for k, v in measured.items()}
