@@ -68,7 +68,7 @@ def test_growth_matches_heath_integral(cosmo):
 
 
 def test_paper_growth_rates():
-    # SCIENCE.md: f = 0.52 open vs 0.55 flat at a = 1 for omega_m = 0.34; the
+    # docs/science.md: f = 0.52 open vs 0.55 flat at a = 1 for omega_m = 0.34; the
     # paper's Omega^0.6 = 0.5235 approximates the open value to ~1.5%.
     f_open = PAPER_LOW.growth_rate(1.0)
     f_flat = FLAT_LOW.growth_rate(1.0)

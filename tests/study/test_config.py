@@ -18,7 +18,7 @@ def test_presets_are_valid_and_match_the_paper():
     for name, config in cfg.PRESETS.items():
         assert cfg.validate(config) is config and config.name == name
     paper = cfg.preset("paper")
-    # SCIENCE.md sec. 2: 256^3 in 341.333 Mpc/h (1.333 Mpc/h cells), 3 realizations,
+    # docs/science.md sec. 2: 256^3 in 341.333 Mpc/h (1.333 Mpc/h cells), 3 realizations,
     # every 4th plane of 3 axes: 3 x 3 x 64 = 576 slices per model and space.
     assert paper.simulation.n_side == 256 and paper.simulation.box_size == 341.333
     assert paper.realizations * len(paper.slices.axes) * 256 // paper.slices.stride == 576

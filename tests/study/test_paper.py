@@ -7,7 +7,7 @@ from bullseye.study import paper
 
 
 def test_rank_test_floor_and_realizations_needed():
-    assert paper.rank_test_floor(3) == pytest.approx(0.05)  # 1/C(6,3), SCIENCE.md sec. 6
+    assert paper.rank_test_floor(3) == pytest.approx(0.05)  # 1/C(6,3), docs/science.md sec. 6
     assert paper.rank_test_floor(7) == pytest.approx(1 / 3432)  # about 3e-4
     assert paper.boxes_needed(1e-3) == 7 and paper.boxes_needed(0.05) == 4
     assert paper.rank_test_floor(paper.boxes_needed(1e-7)) < 1e-7

@@ -11,7 +11,7 @@ statistics, so that nothing downstream assumes a line of sight:
   each slice, ``"line_of_sight"`` and ``"transverse"`` (:data:`LINE_FAMILIES`).
 
 Only the paper's distant observer exists today: :class:`PlaneParallel`, the distortion along
-one box axis (SCIENCE.md sections 1 and 3; Thomas et al. 2003, section 2). An observer inside
+one box axis (docs/science.md sections 1 and 3; Thomas et al. 2003, section 2). An observer inside
 the box (radial distortions, slabs through the observer, rays and arcs) is another subclass of
 :class:`Geometry` and needs no change downstream.
 
@@ -121,7 +121,7 @@ class ArrayLines(LineFamily):
         Cells between neighbouring lines (the paper's 4).
     offset : int
         Index of the first line, in [0, stride). 0 (the default, today's lines) puts the lines
-        on the multiples of ``stride``, where the slice planes also sit; SCIENCE.md section 4
+        on the multiples of ``stride``, where the slice planes also sit; docs/science.md section 4
         asks for ``stride // 2``.
     """
 
@@ -156,7 +156,7 @@ class ArrayLines(LineFamily):
 
 
 def plane_parallel_lines(line_of_sight_array_axis, stride=4, offset=0):
-    """The paper's line families: rows and columns of a slice (SCIENCE.md section 4).
+    """The paper's line families: rows and columns of a slice (docs/science.md section 4).
 
     Parameters
     ----------
@@ -263,7 +263,7 @@ class PlaneParallel(Geometry):
     """The distant observer: redshift-space distortion along one box axis.
 
     Redshift space is :func:`bullseye.fields.rsd.redshift_space` along ``axis``. Slices are the
-    paper's planes (SCIENCE.md section 3): line of sight x or y -> planes of constant z, array
+    paper's planes (docs/science.md section 3): line of sight x or y -> planes of constant z, array
     axes (x, y); z -> planes of constant x, array axes (y, z); real space takes the same planes,
     ``axis`` playing the line of sight. The lines are every ``stride``-th row and column
     (:func:`plane_parallel_lines`).

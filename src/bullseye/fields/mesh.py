@@ -3,7 +3,7 @@
 The mesh is the particle grid of the run (n^3 cells for n^3 particles, the
 paper's 2 Mpc cell) unless a cell size is chosen, which snapshots from other
 codes need. Mass assignment is the project's one CIC kernel
-(:func:`bullseye.sim._cic.paint`); SCIENCE.md section 3.
+(:func:`bullseye.sim._cic.paint`); docs/science.md section 3.
 """
 
 from dataclasses import replace

@@ -14,7 +14,7 @@ from .._errors import BullseyeError
 from .mesh import mesh_size
 from .rsd import axis_index, redshift_space
 
-#: Number density of L* galaxies (paper Fig. 2; SCIENCE.md sec. 7): mean separation
+#: Number density of L* galaxies (paper Fig. 2; docs/science.md sec. 7): mean separation
 #: 3 Mpc/h (4.5 Mpc for h = 2/3), n = 0.037 h^3 / Mpc^3.
 LSTAR_DENSITY = 0.037
 

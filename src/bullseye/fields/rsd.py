@@ -2,7 +2,7 @@
 
 A particle at comoving position x with peculiar velocity v (km/s, v = a dx/dt)
 appears at redshift-space position s = x + (v . e) e / (a H(a)), e the unit
-vector to the observer, H(a) = 100 E(a) km/s per Mpc/h (Kaiser 1987; SCIENCE.md
+vector to the observer, H(a) = 100 E(a) km/s per Mpc/h (Kaiser 1987; docs/science.md
 section 1). The plane-parallel (distant observer) version takes e fixed along a
 box axis; the radial version takes e from an observer in the box. Both wrap the
 result periodically, so the mapping only moves particles and conserves mass.

@@ -1,7 +1,7 @@
 """Slices of the density mesh, their correlation length, smoothing and thresholds.
 
 Which planes are cut, and which lines cross a slice, is the slice set's geometry
-(:mod:`bullseye.fields.geometry`, where :func:`extract_slices` lives). See SCIENCE.md
+(:mod:`bullseye.fields.geometry`, where :func:`extract_slices` lives). See docs/science.md
 section 3, docs/fields.md and Thomas et al. (2003), section 2.
 """
 
@@ -114,7 +114,7 @@ def correlation_length(slice2d, cell_size, fallback="raise", return_fallback=Fal
 
     xi is the azimuthal average of :func:`correlation_functions` (unsmoothed
     slice, FFTs, bins of one cell); r0 is interpolated linearly in r between
-    the last bin with xi >= 1 and the first with xi < 1 (SCIENCE.md sec. 3).
+    the last bin with xi >= 1 and the first with xi < 1 (docs/science.md sec. 3).
 
     Parameters
     ----------
@@ -376,7 +376,7 @@ def slice_ensemble(
     """The paper's smoothed slices of one snapshot in one space and geometry.
 
     Builds the CIC density mesh once (all particles, or the tagged ones), takes
-    every ``stride``-th plane normal to the plane axis (SCIENCE.md sec. 3),
+    every ``stride``-th plane normal to the plane axis (docs/science.md sec. 3),
     measures each slice's correlation length r0 on the unsmoothed slice and
     smooths it with a Gaussian of lambda = ``smoothing_fraction`` * r0, its own
     (Thomas et al. 2003, sec. 2). All slices go through batched 2-D FFTs.

@@ -118,7 +118,7 @@ def wilcoxon_rank_sum(a, b):
     """One-sided Wilcoxon rank-sum (Mann-Whitney U) test, as in the paper's tables.
 
     P is the probability that the values of ``a`` are *not* greater than those
-    of ``b``: small P means ``a`` is systematically greater (SCIENCE.md sec. 6).
+    of ``b``: small P means ``a`` is systematically greater (docs/science.md sec. 6).
     It is scipy's ``mannwhitneyu(a, b, alternative="greater")`` p-value (normal
     approximation with tie and continuity corrections for large samples).
     Treats every value as independent; see :func:`block_test` for correlated slices.

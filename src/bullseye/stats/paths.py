@@ -1,4 +1,4 @@
-"""Path lengths between contour crossings of a 2-D field (SCIENCE.md section 4).
+"""Path lengths between contour crossings of a 2-D field (docs/science.md section 4).
 
 Thomas et al. (2003), section 2.1, after Ryden & Melott (1988, 1989): along
 lines of a slice, a *structure path* runs from an up-crossing of the threshold
@@ -309,7 +309,7 @@ def mean_path_length(field, filling_factor, axis, kind, stride=None):
     """Mean length (cells) of the ``kind`` paths at one filling factor.
 
     The threshold leaves ``filling_factor`` of the cells strictly above it
-    (midway between sorted values, SCIENCE.md section 3); see
+    (midway between sorted values, docs/science.md section 3); see
     :func:`path_lengths` for the paths.
 
     Parameters

@@ -15,7 +15,7 @@ def filling_factor_thresholds(field, filling_factors):
 
     For phi = k/N (k = round(phi * N), N cells) the threshold lies midway
     between the k-th and (k+1)-th largest values, so exactly k cells are
-    strictly above it when the field has no ties (SCIENCE.md section 3).
+    strictly above it when the field has no ties (docs/science.md section 3).
     The field is sorted once for all filling factors.
 
     Parameters

@@ -77,7 +77,7 @@ TESTS = ("wilcoxon", "signed_rank", "ks")
 def same_particles(model_a, model_b):
     """Today's pairing: a model with itself, and ``high`` with ``high_biased``.
 
-    The biased model is a tagged subset of the high run (SCIENCE.md sec. 2), and
+    The biased model is a tagged subset of the high run (docs/science.md sec. 2), and
     real and redshift space of one model are the same particles, so their slices
     pair one to one.
     """

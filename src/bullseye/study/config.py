@@ -34,7 +34,7 @@ from .models import (
 
 AXES = ("x", "y", "z")
 
-#: Filling factors of the path-length curves (SCIENCE.md sec. 4: 0.01 to 0.5).
+#: Filling factors of the path-length curves (docs/science.md sec. 4: 0.01 to 0.5).
 DEFAULT_FILLING_FACTORS = (
     0.01,
     0.02,
@@ -56,7 +56,7 @@ DEFAULT_FILLING_FACTORS = (
 
 @dataclass(frozen=True)
 class SliceSettings:
-    """Slice ensembles (table ``[slices]``; SCIENCE.md sec. 3).
+    """Slice ensembles (table ``[slices]``; docs/science.md sec. 3).
 
     Attributes
     ----------
@@ -91,7 +91,7 @@ class StatisticsSettings:
     filling_factors : tuple of float
         Filling factors of the path-length curves, each in (0, 1).
     path_stride : int
-        Use every ``path_stride``-th row and column for the paths (SCIENCE.md sec. 4).
+        Use every ``path_stride``-th row and column for the paths (docs/science.md sec. 4).
     test_filling_factor : float
         Filling factor of the paper's Table 1 (0.1); must be one of ``filling_factors``.
     contour_filling_factor : float

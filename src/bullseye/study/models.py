@@ -16,7 +16,7 @@ sha256(base seed, seed group, r), the seed group being the model's name unless
 
 Pairing: two samples are paired when they come from the same particles or the same
 initial phases, so that they can also be tested realization by realization
-(SCIENCE.md sec. 6). That follows from provenance alone (:func:`paired`) and is never
+(docs/science.md sec. 6). That follows from provenance alone (:func:`paired`) and is never
 declared.
 """
 
@@ -202,7 +202,7 @@ def provenance(model):
 
 
 def paired(model_a, model_b):
-    """True when two models' samples can be tested pair by pair (SCIENCE.md sec. 6).
+    """True when two models' samples can be tested pair by pair (docs/science.md sec. 6).
 
     That is the same model, a tagged subset of the same run, or simulations with
     the same seed group (common random numbers): realization r of one and of the

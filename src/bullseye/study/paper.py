@@ -6,7 +6,7 @@ ensemble, section 2.1 the path lengths (Table 1, Fig. 5, the K-S check of the
 void ratio), section 2.2 percolation (Tables 2 and 3, the K-S check of
 delta_phi), section 3 the discussion. Everything here is either printed in the
 paper or is the rule this project uses to say whether a result "comes out the
-paper's way" (docs/science.md; SCIENCE.md sec. 6); presentation code only
+paper's way" (docs/science.md section 6); presentation code only
 imports it.
 """
 
@@ -126,7 +126,7 @@ def rank_test_floor(m_a, m_b=None):
     """Smallest one-sided P of a rank test on ``m_a`` and ``m_b`` values: 1/C(m_a + m_b, m_a).
 
     With m independent boxes (realizations) per model no rank test can go
-    below it: 0.05 for the paper's 3, 3e-4 for 7 (SCIENCE.md sec. 6).
+    below it: 0.05 for the paper's 3, 3e-4 for 7 (docs/science.md sec. 6).
     """
     m_b = m_a if m_b is None else m_b
     return 1.0 / math.comb(m_a + m_b, m_a)
