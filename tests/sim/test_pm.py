@@ -8,6 +8,7 @@ import pytest
 from bullseye import _fft
 from bullseye.sim import _cic, pm
 from bullseye.sim.cosmology import Cosmology
+from bullseye.sim.engine import CPUEngine
 from bullseye.sim.ic import initial_conditions
 
 #: Tiny amplitude: second-order terms ~0.1% of the lowest modes' displacement, while
@@ -38,27 +39,58 @@ def _displacement(snapshot, n):
     return s - snapshot.box_size * np.round(s / snapshot.box_size)
 
 
+class LinearEngine:
+    """The linear force F = 1.5 Omega_m (x - q) on a float64 state; ``fused`` adds
+    the optional ``kick_drift``, so both paths of the integrator are run."""
+
+    def __init__(self, omega_m, fused):
+        self.omega_m = omega_m
+        if fused:
+            self.kick_drift = lambda kick, drift: (self.kick(kick), self.drift(drift))
+
+    def set_state(self, displacement, momentum):
+        self.displacement, self.momentum = displacement, momentum
+
+    def kick(self, factor):
+        self.momentum += factor * 1.5 * self.omega_m * self.displacement
+
+    def drift(self, factor):
+        self.displacement += factor * self.momentum
+
+    def state(self):
+        return self.displacement, self.momentum
+
+
+@pytest.mark.parametrize("fused", [False, True])
 @pytest.mark.parametrize("model", sorted(MODELS))
 @pytest.mark.parametrize("steps", [1, 4, 17])
-def test_integrator_with_linear_force_reproduces_zeldovich(model, steps):
+def test_integrator_with_linear_force_reproduces_zeldovich(model, steps, fused):
     # In linear theory F = 1.5 Omega_m (x - q); the FastPM factors must then give
     # x - q = D psi and p = G_p psi at a = 1 for any number of steps.
     cosmology = MODELS[model]
     rng = np.random.default_rng(5)
     psi = rng.standard_normal((1000, 3))
     a0 = 0.02
-    displacement = cosmology.growth(a0) * psi
-    momentum = pm.momentum_growth(cosmology, a0) * psi
-
-    def linear_kick(x, p, factor, drift):
-        p += factor * 1.5 * cosmology.omega_m * x
-        x += drift * p
-
-    a = np.linspace(a0, 1.0, steps + 1)
-    pm.leapfrog(displacement, momentum, cosmology, a, linear_kick)
+    engine = LinearEngine(cosmology.omega_m, fused)
+    engine.set_state(cosmology.growth(a0) * psi, pm.momentum_growth(cosmology, a0) * psi)
+    pm.integrate(engine, cosmology, np.linspace(a0, 1.0, steps + 1))
+    displacement, momentum = engine.state()
     # float64 state: round-off of a few dozen operations.
     np.testing.assert_allclose(displacement, psi, rtol=0, atol=1e-13)
     np.testing.assert_allclose(momentum, pm.momentum_growth(cosmology, 1.0) * psi, atol=1e-13)
+
+
+def test_integrator_calls_progress_once_per_step():
+    calls = []
+
+    class Progress:
+        def update(self):
+            calls.append(1)
+
+    engine = LinearEngine(1.0, fused=True)
+    engine.set_state(np.zeros((4, 3)), np.zeros((4, 3)))
+    pm.integrate(engine, MODELS["high"], np.linspace(0.1, 1.0, 6), Progress())
+    assert len(calls) == 5
 
 
 @pytest.mark.parametrize("mesh_factor", [1, 2])
@@ -139,17 +171,24 @@ def test_mass_and_momentum_conserved():
     n, box = 16, 64.0
     cosmology = Cosmology(omega_m=1.0)
     ic = initial_conditions(n, box, cosmology, 7, 0.1, 2)
-    displacement = ic.displacement
-    momentum = (ic.velocity * (0.1 / 100)).astype(np.float64)
-    force = pm._MeshForce(n, n, box, cosmology.omega_m)
-    p_rms = np.sqrt(np.mean(momentum**2))
-    pm.leapfrog(displacement, momentum, cosmology, np.linspace(0.1, 1, 11), force.kick)
+    # The state of the CPU engine: float32, as simulate() hands it over.
+    displacement = ic.displacement.astype(np.float32)
+    momentum = (ic.velocity * (0.1 / 100)).astype(np.float32)
+    config = pm.SimulationConfig(n_side=n, box_size=box, a_start=0.1, steps=10)
+    engine = CPUEngine(cosmology, config)
+    engine.set_state(displacement, momentum)
+    p_rms = np.sqrt(np.mean(momentum.astype(np.float64) ** 2))
+    pm.integrate(engine, cosmology, config.scale_factors())
+    displacement, momentum = engine.state()
     # Mass: every particle's weights sum to 1 (float32 mesh, ~1e-7 per cell).
-    assert force.density(displacement).sum(dtype=np.float64) == pytest.approx(n**3, rel=1e-5)
+    density = engine.force.density(displacement)
+    assert density.sum(dtype=np.float64) == pytest.approx(n**3, rel=1e-5)
     # Momentum: paint/readout adjoint and an odd gradient kernel give zero net force,
     # up to float32 mesh and FFT round-off (~1e-6 of the rms per kick).
-    assert np.all(np.abs(momentum.mean(axis=0)) < 1e-5 * np.sqrt(np.mean(momentum**2)))
-    assert np.sqrt(np.mean(momentum**2)) > 2 * p_rms  # the run did something
+    momentum = momentum.astype(np.float64)
+    p_rms_end = np.sqrt(np.mean(momentum**2))
+    assert np.all(np.abs(momentum.mean(axis=0)) < 1e-5 * p_rms_end)
+    assert p_rms_end > 2 * p_rms  # the run did something
 
 
 def test_bit_identical_for_threads_and_reruns():
@@ -181,14 +220,15 @@ def test_snapshot_contract():
     assert snap.delta_linear.shape == (8, 8, 8) and snap.scale_factor == 1.0
     assert snap.attrs == {
         "sigma8": 0.8, "gamma": 0.2, "n_s": 1.0, "n_side": 8, "seed": 1, "a_start": 0.05,
-        "steps": 2, "mesh_factor": 2, "lpt_order": 2,
+        "steps": 2, "mesh_factor": 2, "lpt_order": 2, "backend": "cpu",
     }  # fmt: skip
     assert (snap.omega_m, snap.omega_lambda, snap.source) == (0.34, 0.0, "bullseye")
 
 
 @pytest.mark.parametrize(
     "kwargs", [{"n_side": 0}, {"n_side": 2.5}, {"box_size": -1.0}, {"steps": 0},
-               {"a_start": 1.5}, {"mesh_factor": 0}, {"lpt_order": 3}, {"seed": -1}],
+               {"a_start": 1.5}, {"mesh_factor": 0}, {"lpt_order": 3}, {"seed": -1},
+               {"backend": "nope"}, {"backend": 3}],
 )  # fmt: skip
 def test_config_rejects_bad_values(kwargs):
     from bullseye import BullseyeError

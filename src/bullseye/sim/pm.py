@@ -25,7 +25,11 @@ float32 momenta, in Lagrangian particle order. A displacement of tens of
 Mpc/h keeps a float32 resolution of ~1e-6 Mpc/h, 30x finer than a float32
 position in a 341 Mpc/h box. Positions and momentum updates are formed in
 float64 inside the kernels; CIC weights in the float32 of the meshes. The
-order never changes, so the particle id is the array index.
+order never changes, so the particle id is the array index. The state lives in
+an engine (:mod:`bullseye.sim.engine`, chosen by ``SimulationConfig.backend``),
+which computes the force and applies the kicks and drifts that :func:`integrate`
+asks for; the default CPU engine is the force below and the fused kick and drift
+of :func:`bullseye.sim._cic.kick_drift_lattice`.
 
 Force (see docs/convergence.md for the derivation and the measurements behind
 the choice): CIC paint on a mesh shifted half a cell, the lattice Green's
@@ -34,7 +38,7 @@ planes), no window deconvolution, CIC readout. One Fourier pass forms all three
 components; three inverse FFTs bring them to the mesh.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -67,6 +71,9 @@ class SimulationConfig:
         Mesh cells per particle spacing (mesh n_side * mesh_factor per side).
     lpt_order : int
         1 (Zel'dovich) or 2 (2LPT) initial conditions.
+    backend : str
+        Name of the engine that owns the particles and computes the force
+        (:data:`bullseye.sim.engine.ENGINES`; ``"cpu"`` by default).
     """
 
     n_side: int = 64
@@ -76,8 +83,11 @@ class SimulationConfig:
     steps: int = 30
     mesh_factor: int = 1
     lpt_order: int = 2
+    backend: str = "cpu"
 
     def __post_init__(self):
+        from .engine import check_backend  # engine.py builds on this module's force
+
         for name in ("n_side", "steps", "mesh_factor"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
@@ -92,6 +102,7 @@ class SimulationConfig:
             raise BullseyeError(f"seed must be an integer, got {self.seed!r}")
         if self.seed < 0:
             raise BullseyeError(f"seed must be non-negative, got {self.seed!r}")
+        check_backend(self.backend)
 
     @property
     def n_mesh(self):
@@ -311,43 +322,51 @@ class _MeshForce:
         )
 
 
-def leapfrog(displacement, momentum, cosmology, scale_factors, kick, progress=None):
-    """Kick-drift-kick integration with FastPM factors, in place.
+def integrate(engine, cosmology, scale_factors, progress=None):
+    """Kick-drift-kick integration with FastPM factors of the state an engine holds.
+
+    The integrator forms the factors; the engine (:class:`bullseye.sim.engine.Engine`)
+    owns the particles, computes the force and applies each kick and drift, so the
+    particle arrays never pass through here.
 
     Parameters
     ----------
-    displacement : (N, 3) float32 or float64
-        Displacement from the Lagrangian lattice at ``scale_factors[0]``, Mpc/h.
-    momentum : (N, 3) float32 or float64
-        Canonical momentum p = a^2 dx/dt / H0 at ``scale_factors[0]``, Mpc/h.
+    engine : Engine
+        Holds the state at ``scale_factors[0]`` (displacement from the Lagrangian
+        lattice and canonical momentum p = a^2 dx/dt / H0, both Mpc/h). Its fused
+        ``kick_drift(kick_factor, drift_factor)`` is used where it has one.
     cosmology : Cosmology
         Provides ``growth``, ``growth_rate``, ``efunc`` and ``omega_m``.
     scale_factors : (steps + 1,) array
         Step boundaries; positions are synchronised at each, momenta at the midpoints
         in between (and at the last boundary on return).
-    kick : callable
-        ``kick(displacement, momentum, kick_factor, drift_factor)`` adds
-        ``kick_factor * F(x)`` to the momentum, then ``drift_factor`` times the new
-        momentum to the displacement (a drift fused into the kick; 0 at the end).
     progress : object with ``update()``, optional
         Called once per step.
     """
     a = np.asarray(scale_factors, dtype=np.float64)
     half = 0.5 * (a[1:] + a[:-1])
     steps = len(a) - 1
+    kick_drift = getattr(engine, "kick_drift", None)
     # K(a0 -> h0) D(a0 -> a1) | K(h0 -> h1) D(a1 -> a2) | ... | K(h_{s-1} -> a_s),
-    # kick i with the force at a_i, each drift fused into the kick before it.
+    # kick i with the force at a_i.
     for i in range(steps + 1):
         start = a[0] if i == 0 else half[i - 1]
         end = half[i] if i < steps else a[-1]
         factor = float(kick_factor(cosmology, start, end, a[i]))
-        drift = float(drift_factor(cosmology, a[i], a[i + 1], half[i])) if i < steps else 0.0
-        kick(displacement, momentum, factor, drift)
+        if i == steps:
+            engine.kick(factor)
+        else:
+            drift = float(drift_factor(cosmology, a[i], a[i + 1], half[i]))
+            if kick_drift is not None:
+                kick_drift(factor, drift)
+            else:
+                engine.kick(factor)
+                engine.drift(drift)
         if progress is not None and i > 0:
             progress.update()
 
 
-def simulate(cosmology, config, progress=None):
+def simulate(cosmology, config, progress=None, backend=None):
     """Run a particle-mesh simulation from initial conditions at ``a_start`` to a = 1.
 
     Parameters
@@ -355,9 +374,12 @@ def simulate(cosmology, config, progress=None):
     cosmology : Cosmology
         Background and linear spectrum (sigma8 at a = 1, BBKS shape gamma in h/Mpc).
     config : SimulationConfig
-        Particles, box, seed, start, steps, mesh.
+        Particles, box, seed, start, steps, mesh, backend.
     progress : object with ``update()``, optional
         Called once per step (e.g. :class:`bullseye._progress.Progress`).
+    backend : str, optional
+        Engine to run (:data:`bullseye.sim.engine.ENGINES`), in place of
+        ``config.backend``; the snapshot records the one that ran.
 
     Returns
     -------
@@ -365,9 +387,13 @@ def simulate(cosmology, config, progress=None):
         Particles at a = 1 (positions Mpc/h, velocities km/s, Lagrangian ids),
         ``delta_linear`` at a = 1, source ``"bullseye"``, and the run attributes.
     """
+    from .engine import make_engine
     from .ic import initial_conditions
     from .snapshot import Snapshot
 
+    if backend is not None:
+        config = replace(config, backend=backend)
+    engine = make_engine(cosmology, config)  # an unknown backend fails before the ICs
     n = config.n_side
     box = float(config.box_size)
     ic = initial_conditions(n, box, cosmology, config.seed, config.a_start, config.lpt_order)
@@ -389,9 +415,11 @@ def simulate(cosmology, config, progress=None):
     )
     delta_linear = np.asarray(ic.delta_linear, dtype=np.float32)
     del ic
-    force = _MeshForce(n, config.n_mesh, box, cosmology.omega_m)
-    leapfrog(displacement, momentum, cosmology, config.scale_factors(), force.kick, progress)
-    del force
+    engine.set_state(displacement, momentum)
+    del displacement, momentum
+    integrate(engine, cosmology, config.scale_factors(), progress)
+    displacement, momentum = engine.state()
+    del engine
     position = lattice_positions(displacement, n, box, out=displacement)
     del displacement
     momentum *= np.float32(100.0)  # v = 100 p / a km/s at a = 1, in place
@@ -405,6 +433,7 @@ def simulate(cosmology, config, progress=None):
         "steps": int(config.steps),
         "mesh_factor": int(config.mesh_factor),
         "lpt_order": int(config.lpt_order),
+        "backend": str(config.backend),
     }
     return Snapshot(
         box_size=box,
