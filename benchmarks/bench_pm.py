@@ -19,6 +19,7 @@ import scipy.fft
 from bullseye import _fft
 from bullseye.sim import _cic, pm
 from bullseye.sim.cosmology import Cosmology
+from bullseye.sim.engine import CPUEngine
 
 
 def best_of(fn, repeat):
@@ -61,15 +62,18 @@ def bench_size(n, repeat):
     displacement = ic.displacement
     momentum = np.zeros_like(displacement)
     del ic
-    force = pm._MeshForce(n, n, box, cosmology.omega_m)
-    force.kick(displacement, momentum, 0.0, 0.0)  # compile
+    # The step as simulate() runs it: the CPU engine's fused kick and drift.
+    engine = CPUEngine(cosmology, pm.SimulationConfig(n_side=n, box_size=box))
+    engine.set_state(displacement, momentum)
+    force = engine.force
+    engine.kick_drift(0.0, 0.0)  # compile
     # The step and its floor alternate, so that a drift of the (shared, virtual)
     # machine's speed hits both; best of each.
     t_fft = t_scipy = t_step = np.inf
     for _ in range(repeat):
         t_fft = min(t_fft, floor())
         t_scipy = min(t_scipy, floor_scipy())
-        t_step = min(t_step, best_of(lambda: force.kick(displacement, momentum, 1e-3, 1e-3), 1))
+        t_step = min(t_step, best_of(lambda: engine.kick_drift(1e-3, 1e-3), 1))
     t_paint = best_of(lambda: force.density(displacement), repeat)
     t_forces = best_of(lambda: force.forces(displacement), repeat)
     density = force.density(displacement)

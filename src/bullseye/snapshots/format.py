@@ -34,6 +34,7 @@ RUN_ATTRIBUTES = (
     "steps",
     "mesh_factor",
     "lpt_order",
+    "backend",
 )
 
 
