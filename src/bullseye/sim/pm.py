@@ -366,6 +366,22 @@ def integrate(engine, cosmology, scale_factors, progress=None):
             progress.update()
 
 
+def _run_attributes(cosmology, config):
+    """The snapshot's record of the run: spectrum (gamma in h/Mpc) and settings."""
+    return {
+        "sigma8": float(cosmology.sigma8),
+        "gamma": float(cosmology.gamma),
+        "n_s": float(cosmology.n_s),
+        "n_side": int(config.n_side),
+        "seed": int(config.seed),
+        "a_start": float(config.a_start),
+        "steps": int(config.steps),
+        "mesh_factor": int(config.mesh_factor),
+        "lpt_order": int(config.lpt_order),
+        "backend": str(config.backend),
+    }
+
+
 def simulate(cosmology, config, progress=None, backend=None):
     """Run a particle-mesh simulation from initial conditions at ``a_start`` to a = 1.
 
@@ -423,18 +439,6 @@ def simulate(cosmology, config, progress=None, backend=None):
     position = lattice_positions(displacement, n, box, out=displacement)
     del displacement
     momentum *= np.float32(100.0)  # v = 100 p / a km/s at a = 1, in place
-    attrs = {
-        "sigma8": float(cosmology.sigma8),
-        "gamma": float(cosmology.gamma),
-        "n_s": float(cosmology.n_s),
-        "n_side": int(n),
-        "seed": int(config.seed),
-        "a_start": float(config.a_start),
-        "steps": int(config.steps),
-        "mesh_factor": int(config.mesh_factor),
-        "lpt_order": int(config.lpt_order),
-        "backend": str(config.backend),
-    }
     return Snapshot(
         box_size=box,
         scale_factor=1.0,
@@ -446,5 +450,5 @@ def simulate(cosmology, config, progress=None, backend=None):
         id=np.arange(n**3, dtype=np.uint64),
         delta_linear=delta_linear,
         source="bullseye",
-        attrs=attrs,
+        attrs=_run_attributes(cosmology, config),
     )
