@@ -17,7 +17,9 @@ from ._errors import BullseyeError
 def atomic_path(path):
     """Yield a temporary path beside ``path``; rename it to ``path`` on success.
 
-    On an exception the temporary file is removed and ``path`` is untouched.
+    On an exception the temporary file is removed and ``path`` is untouched; an
+    :class:`OSError` that names no file, or the temporary, is given ``path`` as its
+    ``filename`` (the temporary is gone by the time the error is read).
     Raises :class:`BullseyeError` when the directory cannot be written.
     """
     path = Path(path)
@@ -30,6 +32,10 @@ def atomic_path(path):
     try:
         yield tmp
         os.replace(tmp, path)
+    except OSError as exc:
+        if exc.filename in (None, tmp, str(tmp)):
+            exc.filename = str(path)
+        raise
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
