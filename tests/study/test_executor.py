@@ -1,5 +1,7 @@
+import errno
 import os
 import signal
+import time
 
 import pytest
 
@@ -15,6 +17,31 @@ def fail_on_three(x):
     if x == 3:
         raise BullseyeError("three is not allowed")
     return x
+
+
+def disk_full(x):
+    """An ENOSPC as Python's own writers raise it (naming the file) or h5py's (naming none,
+    with the HDF5 error stack, several lines, as its text)."""
+    if x == 1:
+        raise OSError(errno.ENOSPC, "No space left on device", "/data/run/out_1.npz")
+    if x == 2:
+        raise OSError(errno.ENOSPC, "Can't close file (file write failed:\n, errno = 28, ...)")
+    return x
+
+
+def slow_unless_first(directory, x):
+    """Task 0 fails at once; the others take 0.5 s, leaving a file when they start and end."""
+    if x == 0:
+        time.sleep(0.1)  # the others have started by now
+        raise BullseyeError("task 0 failed")
+    open(os.path.join(directory, f"started_{x}"), "w").close()
+    time.sleep(0.5)
+    open(os.path.join(directory, f"finished_{x}"), "w").close()
+    return x
+
+
+def markers(directory, kind):
+    return {name.split("_")[1] for name in os.listdir(directory) if name.startswith(kind)}
 
 
 def die_once(marker, x):
@@ -55,6 +82,30 @@ def test_user_errors_propagate_as_bullseye_errors():
         list(ex.map_unordered(fail_on_three, [(i,) for i in range(5)]))
 
 
+@pytest.mark.parametrize("executor", [InlineExecutor, lambda: ProcessExecutor(2, threads=1)])
+def test_os_errors_of_tasks_come_back_as_one_line_naming_the_file(executor):
+    with executor() as ex:
+        with pytest.raises(BullseyeError) as named:
+            list(ex.map_unordered(disk_full, [(1,)]))
+        with pytest.raises(BullseyeError) as h5py_like:
+            list(ex.map_unordered(disk_full, [(2,)]))
+    assert str(named.value) == "/data/run/out_1.npz: No space left on device"
+    assert str(h5py_like.value) == "No space left on device"  # the pipeline names its file
+
+
+def test_a_failed_task_lets_the_running_ones_finish_before_the_error(tmp_path):
+    # Nothing of a failed stage may still be writing when the error reaches the caller (it
+    # may exit, or close the pool and kill its workers): every task started has finished.
+    with ProcessExecutor(1, threads=1) as ex:
+        with pytest.raises(BullseyeError, match="task 0 failed"):
+            list(ex.map_unordered(slow_unless_first, [(str(tmp_path), i) for i in range(8)]))
+        started, finished = markers(tmp_path, "started"), markers(tmp_path, "finished")
+    assert started and started == finished
+    # The pool hands its worker two tasks ahead (refilled as task 0 ends); the rest were
+    # cancelled, not run.
+    assert len(started) <= 3
+
+
 def test_killed_local_worker_is_replaced_and_its_task_redone(tmp_path):
     marker = str(tmp_path / "died")
     with ProcessExecutor(2, threads=1) as ex:
@@ -83,4 +134,10 @@ def test_dask_local_cluster_redoes_a_killed_workers_task(tmp_path):
         assert results == {i: i + 1 for i in range(4)}
         with pytest.raises(BullseyeError, match="three"):
             list(ex.map_unordered(fail_on_three, [(i,) for i in range(5)]))
+        with pytest.raises(BullseyeError, match="^/data/run/out_1.npz: No space left on device$"):
+            list(ex.map_unordered(disk_full, [(0,), (1,)]))
+        # Dask cannot stop a task a worker has started: every submitted one finishes first.
+        with pytest.raises(BullseyeError, match="task 0 failed"):
+            list(ex.map_unordered(slow_unless_first, [(str(tmp_path), i) for i in range(6)]))
+        assert markers(tmp_path, "started") == markers(tmp_path, "finished") == set("12345")
     assert os.path.exists(marker)

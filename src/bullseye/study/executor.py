@@ -16,14 +16,23 @@ that directory on a file system its workers share.
 
 Results do not depend on the executor: every task is deterministic given its
 arguments, and the numerical kernels are bit-identical for any thread count.
+
+Errors: a task's :class:`OSError` (a full disk, a lost mount) becomes a one-line
+:class:`BullseyeError` naming its file in the process that ran the task, so that
+the same one line comes back from any executor. When a task fails, the others
+already started finish before the error is raised (a local pool cancels those
+not started; Dask lets every submitted task finish): none is left writing, each
+has renamed its complete output or removed its temporary file, and a rerun
+resumes from what they finished.
 """
 
 import concurrent.futures
+import logging
 import multiprocessing
 import os
 from concurrent.futures.process import BrokenProcessPool
 
-from .._errors import BullseyeError
+from .._errors import BullseyeError, os_error_message
 
 
 def _set_threads(threads):
@@ -40,10 +49,14 @@ def _set_threads(threads):
 
 
 def _call(fn, args, threads):
-    """Run one task in a worker with its share of the cores."""
+    """Run one task in a worker with its share of the cores; an OSError becomes one line."""
     if threads:
         _set_threads(threads)
-    return fn(*args)
+    try:
+        return fn(*args)
+    except OSError as exc:
+        # Here, not in the caller: the line travels back from any worker as it is.
+        raise BullseyeError(os_error_message(exc)) from None
 
 
 class Executor:
@@ -56,7 +69,8 @@ class Executor:
         """Run ``fn(*args)`` for each ``args`` tuple of ``items``.
 
         Yields ``(index, result)`` in order of completion. An exception raised
-        by a task propagates (a :class:`BullseyeError` stays one).
+        by a task propagates once the tasks already started have finished (a
+        :class:`BullseyeError` stays one; an :class:`OSError` becomes one).
         """
         raise NotImplementedError
 
@@ -77,7 +91,7 @@ class InlineExecutor(Executor):
 
     def map_unordered(self, fn, items):
         for i, args in enumerate(items):
-            yield i, fn(*args)
+            yield i, _call(fn, args, None)
 
 
 class ProcessExecutor(Executor):
@@ -131,6 +145,11 @@ class ProcessExecutor(Executor):
                         "rerun with fewer --workers"
                     ) from None
                 pool = self._new_pool()
+            except Exception:
+                for future in futures:
+                    future.cancel()  # those not yet handed to a worker
+                concurrent.futures.wait(futures)
+                raise
 
     def close(self):
         if self._pool is not None:
@@ -173,7 +192,9 @@ class DaskExecutor(Executor):
                 processes=True,
                 host="127.0.0.1",
                 dashboard_address="127.0.0.1:0",  # any free port, loopback only
-                silence_logs=40,
+                # A task's error comes back through its future as one line; the worker's
+                # own "Compute Failed" report of it (level ERROR) is a multi-line duplicate.
+                silence_logs=logging.CRITICAL,
             )
             self.threads = threads or max(1, (os.cpu_count() or 1) // int(local_workers))
             self.description = f"Dask LocalCluster, {local_workers} workers on 127.0.0.1"
@@ -192,8 +213,16 @@ class DaskExecutor(Executor):
         for i, args in enumerate(items):
             future = self.client.submit(_call, fn, args, self.threads, pure=False)
             futures[future] = i
+        failed = None
         for future in self._distributed.as_completed(futures):
-            yield futures[future], future.result()
+            if future.status != "finished":
+                # Cancelling a task that a worker has started does not stop it, and the
+                # cluster may be closed under it: wait for every submitted one instead.
+                failed = failed or future
+            elif failed is None:
+                yield futures[future], future.result()
+        if failed is not None:
+            failed.result()  # raises the task's error here
 
     def close(self):
         self.client.close()
