@@ -5,14 +5,15 @@ which adds its parser and sets ``handler`` (a function of the parsed args that
 returns an exit status). Modules import the heavy science code inside their
 handlers so that ``bullseye --help`` stays fast.
 
-A :class:`bullseye.BullseyeError` becomes one line on stderr and exit status 2.
+A :class:`bullseye.BullseyeError` becomes one line on stderr and exit status 2, and
+so does an :class:`OSError` (a full disk, a lost mount: the file and the reason).
 """
 
 import argparse
 import importlib
 import sys
 
-from .._errors import BullseyeError
+from .._errors import BullseyeError, os_error_message
 from .._version import __version__
 
 #: Subcommand modules, in the order of the data flow.
@@ -48,6 +49,9 @@ def main(argv=None):
         return int(args.handler(args) or 0)
     except BullseyeError as exc:
         print(f"bullseye {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        print(f"bullseye {args.command}: error: {os_error_message(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"bullseye {args.command}: interrupted", file=sys.stderr)

@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import BullseyeError
+from .._errors import BullseyeError, os_error_message
 from .._io import atomic_path
 from .._version import __version__
 from . import config as config_module
@@ -454,7 +454,26 @@ def execute_task(run_dir, task, input_paths, functions=None):
     path of them, each of which it writes atomically; the index of those files
     is then written here. Runs in a worker; returns the record (a small JSON-able
     dict). ``functions`` replaces :data:`TASK_FUNCTIONS` (for tests of the machinery).
+    An :class:`OSError` (a full disk) becomes a one-line :class:`BullseyeError`
+    naming the task and the file; the temporary files are gone by then.
     """
+    try:
+        return _execute_task(run_dir, task, input_paths, functions)
+    except OSError as exc:
+        raise BullseyeError(_one_line_os_error(task, exc, run_dir)) from None
+
+
+def _one_line_os_error(task, exc, run_dir):
+    """``task NAME: FILE: reason``; FILE is the task's output if the error names none.
+
+    h5py's errors on writing or closing a file carry an errno but no file name (that is
+    inside a multi-line HDF5 error stack, and is the temporary's).
+    """
+    return f"task {task.name}: {os_error_message(exc, Path(run_dir) / task.output)}"
+
+
+def _execute_task(run_dir, task, input_paths, functions):
+    """:func:`execute_task` without the translation of system errors."""
     functions = functions or TASK_FUNCTIONS
     output = Path(run_dir) / task.output
     output.parent.mkdir(parents=True, exist_ok=True)
@@ -548,8 +567,24 @@ def dependency_versions():
     return versions
 
 
+class _RunLog(logging.FileHandler):
+    """``run.log``; on a full disk it drops the lines it cannot write.
+
+    logging's default prints a traceback on stderr for each such line, burying the
+    run's one-line error.
+    """
+
+    def handleError(self, record):
+        if not isinstance(sys.exc_info()[1], OSError):
+            super().handleError(record)
+
+    def close(self):
+        with contextlib.suppress(OSError):  # the flush of what the disk did not take
+            super().close()
+
+
 def _setup_log(run_dir):
-    handler = logging.FileHandler(Path(run_dir) / "run.log")
+    handler = _RunLog(Path(run_dir) / "run.log")
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     log.addHandler(handler)
     log.setLevel(logging.INFO)
@@ -686,6 +721,12 @@ def run(config, out_dir, executor=None, quiet=False, functions=None, collect=Tru
         )
         _say(summary, quiet)
         return manifest
+    except (BullseyeError, OSError) as exc:
+        # A task's error comes translated from its worker; an OSError here is this
+        # process's (config, per-slice table, tables, figures, manifest, report).
+        message = os_error_message(exc, out_dir) if isinstance(exc, OSError) else str(exc)
+        log.error(message)
+        raise BullseyeError(message) from None
     finally:
         log.removeHandler(handler)
         handler.close()
