@@ -5,6 +5,7 @@ executors), and met for real on a small tmpfs where this user may mount one."""
 
 import errno
 import json
+import logging
 import os
 import re
 import shutil
@@ -132,6 +133,30 @@ def test_an_error_that_names_no_file_names_the_tasks_output(tmp_path):
     assert str(full.value) == f"task statistics/low/real/x/r0: {output}: {NO_SPACE}"
     assert not temporaries(tmp_path) and not output.exists()
     assert not Path(f"{output}.done").exists()
+
+
+class _FullDisk:
+    """A file on a full disk: every write and flush fails with ENOSPC."""
+
+    def write(self, *text):
+        raise OSError(errno.ENOSPC, NO_SPACE)
+
+    flush = close = write
+
+
+def test_run_log_drops_the_lines_a_full_disk_refuses(tmp_path, capsys):
+    # logging's default prints a traceback on stderr for each line it cannot write.
+    handler = pipeline._RunLog(tmp_path / "run.log")
+    handler.stream.close()
+    handler.stream = _FullDisk()
+    handler.emit(logging.makeLogRecord({"msg": "simulate: 2 of 2 tasks to run"}))
+    handler.close()
+    assert capsys.readouterr().err == ""
+    # A programming error in a log call is still reported.
+    handler = pipeline._RunLog(tmp_path / "run.log")
+    handler.emit(logging.makeLogRecord({"msg": "%d tasks", "args": ("two",)}))
+    handler.close()
+    assert "--- Logging error ---" in capsys.readouterr().err
 
 
 @pytest.fixture(scope="module")
