@@ -69,8 +69,9 @@ class Executor:
         """Run ``fn(*args)`` for each ``args`` tuple of ``items``.
 
         Yields ``(index, result)`` in order of completion. An exception raised
-        by a task propagates once the tasks already started have finished (a
-        :class:`BullseyeError` stays one; an :class:`OSError` becomes one).
+        by a task propagates once the tasks already started (on Dask: submitted)
+        have finished; a :class:`BullseyeError` stays one, an :class:`OSError`
+        becomes one.
         """
         raise NotImplementedError
 
