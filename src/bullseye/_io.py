@@ -10,16 +10,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ._errors import BullseyeError
+from ._errors import BullseyeError, system_error
 
 
 @contextlib.contextmanager
 def atomic_path(path):
     """Yield a temporary path beside ``path``; rename it to ``path`` on success.
 
-    On an exception the temporary file is removed and ``path`` is untouched; an
-    :class:`OSError` that names no file, or the temporary, is given ``path`` as its
-    ``filename`` (the temporary is gone by the time the error is read).
+    On an exception the temporary file is removed and ``path`` is untouched. A
+    system error comes out as an :class:`OSError` naming the file: h5py's (an OSError
+    naming no file, or a RuntimeError) become one with the errno and file that HDF5
+    quotes, and one naming no file, or the temporary (gone by the time the error is
+    read), is given ``path``.
     Raises :class:`BullseyeError` when the directory cannot be written.
     """
     path = Path(path)
@@ -32,10 +34,15 @@ def atomic_path(path):
     try:
         yield tmp
         os.replace(tmp, path)
-    except OSError as exc:
-        if exc.filename in (None, tmp, str(tmp)):
-            exc.filename = str(path)
-        raise
+    except (OSError, RuntimeError) as exc:
+        error = system_error(exc)
+        if error is None:
+            raise
+        if error.filename in (None, tmp, str(tmp)):
+            error.filename = str(path)
+        if error is exc:
+            raise
+        raise error from exc
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
