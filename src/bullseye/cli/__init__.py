@@ -13,7 +13,7 @@ import argparse
 import importlib
 import sys
 
-from .._errors import BullseyeError, os_error_message
+from .._errors import BullseyeError, hide_hdf5_teardown_reports, os_error_message, system_error
 from .._version import __version__
 
 #: Subcommand modules, in the order of the data flow.
@@ -45,13 +45,17 @@ def main(argv=None):
     if args.command is None:
         parser.print_help()
         return 0
+    hide_hdf5_teardown_reports()
     try:
         return int(args.handler(args) or 0)
     except BullseyeError as exc:
         print(f"bullseye {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    except OSError as exc:
-        print(f"bullseye {args.command}: error: {os_error_message(exc)}", file=sys.stderr)
+    except (OSError, RuntimeError) as exc:
+        error = system_error(exc)  # h5py reports some as RuntimeError
+        if error is None:
+            raise
+        print(f"bullseye {args.command}: error: {os_error_message(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"bullseye {args.command}: interrupted", file=sys.stderr)

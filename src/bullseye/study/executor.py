@@ -17,9 +17,10 @@ that directory on a file system its workers share.
 Results do not depend on the executor: every task is deterministic given its
 arguments, and the numerical kernels are bit-identical for any thread count.
 
-Errors: a task's :class:`OSError` (a full disk, a lost mount) becomes a one-line
-:class:`BullseyeError` naming its file in the process that ran the task, so that
-the same one line comes back from any executor. When a task fails, the others
+Errors: a task's :class:`OSError` (a full disk, a lost mount; also h5py's
+RuntimeError reports of one) becomes a one-line :class:`BullseyeError` naming its
+file in the process that ran the task, so that the same one line comes back from
+any executor. When a task fails, the others
 already started finish before the error is raised (a local pool cancels those
 not started; Dask lets every submitted task finish): none is left writing, each
 has renamed its complete output or removed its temporary file, and a rerun
@@ -32,7 +33,7 @@ import multiprocessing
 import os
 from concurrent.futures.process import BrokenProcessPool
 
-from .._errors import BullseyeError, os_error_message
+from .._errors import BullseyeError, hide_hdf5_teardown_reports, os_error_message, system_error
 
 
 def _set_threads(threads):
@@ -52,11 +53,15 @@ def _call(fn, args, threads):
     """Run one task in a worker with its share of the cores; an OSError becomes one line."""
     if threads:
         _set_threads(threads)
+    hide_hdf5_teardown_reports()
     try:
         return fn(*args)
-    except OSError as exc:
+    except (OSError, RuntimeError) as exc:
+        error = system_error(exc)
+        if error is None:
+            raise
         # Here, not in the caller: the line travels back from any worker as it is.
-        raise BullseyeError(os_error_message(exc)) from None
+        raise BullseyeError(os_error_message(error)) from None
 
 
 class Executor:

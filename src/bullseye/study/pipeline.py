@@ -43,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._errors import BullseyeError, os_error_message
+from .._errors import BullseyeError, os_error_message, system_error
 from .._io import atomic_path
 from .._version import __version__
 from . import config as config_module
@@ -459,8 +459,11 @@ def execute_task(run_dir, task, input_paths, functions=None):
     """
     try:
         return _execute_task(run_dir, task, input_paths, functions)
-    except OSError as exc:
-        raise BullseyeError(_one_line_os_error(task, exc, run_dir)) from None
+    except (OSError, RuntimeError) as exc:
+        error = system_error(exc)  # h5py reports some as RuntimeError
+        if error is None:
+            raise
+        raise BullseyeError(_one_line_os_error(task, error, run_dir)) from None
 
 
 def _one_line_os_error(task, exc, run_dir):
@@ -721,11 +724,17 @@ def run(config, out_dir, executor=None, quiet=False, functions=None, collect=Tru
         )
         _say(summary, quiet)
         return manifest
-    except (BullseyeError, OSError) as exc:
-        # A task's error comes translated from its worker; an OSError here is this
+    except (BullseyeError, OSError, RuntimeError) as exc:
+        # A task's error comes translated from its worker; a system error here is this
         # process's (config, per-slice table, tables, figures, manifest, report).
-        message = os_error_message(exc, out_dir) if isinstance(exc, OSError) else str(exc)
+        if isinstance(exc, BullseyeError):
+            message = str(exc)
+        elif (error := system_error(exc)) is not None:
+            message = os_error_message(error, out_dir)
+        else:
+            raise
         log.error(message)
+        _remove_stale_temporaries(out_dir)  # of a worker that died writing (HDF5 may crash)
         raise BullseyeError(message) from None
     finally:
         log.removeHandler(handler)
