@@ -9,7 +9,9 @@ import logging
 import os
 import re
 import shutil
+import signal
 import subprocess
+import sys
 from pathlib import Path
 from unittest import mock
 
@@ -114,25 +116,122 @@ def test_full_disk_in_a_task_is_one_line_and_exit_2_on_the_command_line(
     assert not temporaries(out) and not list((out / "statistics").iterdir())
 
 
-def test_an_error_that_names_no_file_names_the_tasks_output(tmp_path):
-    # h5py's error on closing a file: errno 28, the HDF5 error stack (several lines, naming
-    # only the temporary) as its text, no file name.
-    def h5py_close_fails(task, inputs, out):
+def _hdf5_stack(message, call, path, number, reason):
+    """h5py's text for a failed system call inside HDF5 (HDF5 2.0's words; a line break too)."""
+    return (
+        f"{message} (file {call} failed: time = Mon Jan  1 00:00:00 2024\n, filename = '{path}', "
+        f"file descriptor = 3, errno = {number}, error message = '{reason}', buf = 0x1, "
+        f"total {call} size = 96, bytes this sub-{call} = 96, offset = 4096)"
+    )
+
+
+# What h5py 3.16 (HDF5 2.0.0) raised closing a slice file on a tmpfs with 220-227 kB left (the
+# data fits, the metadata does not): an OSError with errno but no file name, or a RuntimeError.
+CLOSE_FAILURES = {
+    "OSError": lambda path: OSError(
+        errno.ENOSPC, _hdf5_stack("Can't close file", "write", path, 28, NO_SPACE)
+    ),
+    "RuntimeError": lambda path: RuntimeError(
+        _hdf5_stack("Disable slist on flush dest failure failed", "write", path, 28, NO_SPACE)
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", CLOSE_FAILURES)
+def test_h5py_failing_to_close_a_task_output_is_one_line_naming_it(tmp_path, kind):
+    def close_fails(task, inputs, out):
         Path(out).write_bytes(b"\x89HDF\r\n\x1a\n")  # a file begun
-        raise OSError(
-            errno.ENOSPC,
-            "Can't close file (file write failed: time = Mon Jan  1 00:00:00 2024\n, "
-            f"filename = '{out}', file descriptor = 3, errno = 28, error message = "
-            f"'{NO_SPACE}', buf = 0x1, total write size = 96, bytes this sub-write = 96)",
-        )
+        raise CLOSE_FAILURES[kind](out)  # HDF5 names the temporary, gone by now
 
     task = pipeline.plan(TINY)["statistics/low/real/x/r0"]
     with pytest.raises(BullseyeError) as full:
-        pipeline.execute_task(tmp_path, task, [], functions={"statistics": h5py_close_fails})
+        pipeline.execute_task(tmp_path, task, [], functions={"statistics": close_fails})
     output = tmp_path / "statistics/low_real_x_r0.npz"
     assert str(full.value) == f"task statistics/low/real/x/r0: {output}: {NO_SPACE}"
     assert not temporaries(tmp_path) and not output.exists()
     assert not Path(f"{output}.done").exists()
+
+
+def test_h5py_failing_to_read_an_input_names_the_input(tmp_path):
+    # A lost network mount while a task reads its snapshot: h5py's RuntimeError names the input.
+    def read_fails(task, inputs, out):
+        raise RuntimeError(
+            _hdf5_stack(
+                "Unable to get group info", "read", inputs[0], 107, os.strerror(errno.ENOTCONN)
+            )
+        )
+
+    task = pipeline.plan(TINY)["statistics/low/real/x/r0"]
+    with pytest.raises(BullseyeError) as lost:
+        pipeline.execute_task(
+            tmp_path, task, ["/data/low.h5"], functions={"statistics": read_fails}
+        )
+    assert str(lost.value) == (
+        f"task statistics/low/real/x/r0: /data/low.h5: {os.strerror(errno.ENOTCONN)}"
+    )
+
+
+def test_other_runtime_errors_stay_tracebacks(tmp_path):
+    def bug(task, inputs, out):
+        raise RuntimeError("a programming error")
+
+    task = pipeline.plan(TINY)["statistics/low/real/x/r0"]
+    with pytest.raises(RuntimeError, match="a programming error"):
+        pipeline.execute_task(tmp_path, task, [], functions={"statistics": bug})
+
+
+#: Code that runs as h5py's Cython code appears in a traceback (file "h5py/_objects.pyx").
+_IN_H5PY = compile(
+    "def fail(exc):\n"
+    "    raise exc\n"
+    "class ObjectID:\n"
+    "    def __init__(self, exc):\n"
+    "        self.exc = exc\n"
+    "    def __del__(self):\n"
+    "        raise self.exc\n",
+    "h5py/_objects.pyx",
+    "exec",
+)
+
+
+def _in_h5py(name):
+    namespace = {}
+    exec(_IN_H5PY, namespace)
+    return namespace[name]
+
+
+def _raised_in_h5py(exc):
+    """``exc`` with a traceback of one frame in h5py's code, as its deallocators print it."""
+    try:
+        _in_h5py("fail")(exc)
+    except type(exc) as raised:
+        return raised.with_traceback(raised.__traceback__.tb_next)
+
+
+def test_h5py_deallocators_reports_after_a_failed_write_are_kept_off_stderr(monkeypatch):
+    # After HDF5 fails to flush a file, each of its objects that Python frees fails again in
+    # h5py's deallocator, which prints a traceback through both hooks (3 of them, 15 lines,
+    # measured on the tmpfs); only those are dropped.
+    from bullseye._errors import hide_hdf5_teardown_reports
+
+    reported = []
+    monkeypatch.setattr(sys, "excepthook", lambda kind, value, tb: reported.append(value))
+    monkeypatch.setattr(sys, "unraisablehook", lambda unraisable: reported.append(unraisable))
+    hide_hdf5_teardown_reports()
+    hide_hdf5_teardown_reports()  # once per process: a second call wraps nothing more
+    teardown = _raised_in_h5py(CLOSE_FAILURES["RuntimeError"]("/data/.x.h5.1.tmp"))
+    sys.excepthook(RuntimeError, teardown, teardown.__traceback__)
+    _in_h5py("ObjectID")(CLOSE_FAILURES["OSError"]("/data/.x.h5.1.tmp"))  # freed at once
+    assert reported == []
+    other = _raised_in_h5py(RuntimeError("a bug in h5py"))
+    sys.excepthook(RuntimeError, other, other.__traceback__)
+    try:
+        raise CLOSE_FAILURES["OSError"]("/data/x.h5")  # raised here, not in h5py
+    except OSError as exc:
+        sys.excepthook(OSError, exc, exc.__traceback__)
+    _in_h5py("ObjectID")(RuntimeError("another bug in h5py"))
+    assert [type(e) for e in reported[:2]] == [RuntimeError, OSError]
+    assert str(reported[2].exc_value) == "another bug in h5py"
 
 
 class _FullDisk:
@@ -254,6 +353,32 @@ def test_a_real_full_disk_is_one_line_and_the_rerun_gives_the_same_tables(
     assert manifest["stages"]["simulate"]["ran"] == 0  # resumed: the snapshots were kept
     assert csv_tables(out) == csv_tables(tiny_reference) and len(csv_tables(out)) == 4
     assert not temporaries(out)
+
+
+@pytest.mark.slow
+def test_hdf5_meeting_a_full_disk_anywhere_in_a_file_is_one_line(small_disk):
+    # bullseye simulate of 8^3 particles (a 26 kB file) with 0 to 28 kB left on the disk. From
+    # 4 to 20 kB the data fits and the metadata does not: HDF5 fails to close the file, and
+    # h5py's deallocators printed 12 more lines (measured with h5py 3.16, HDF5 2.0.0).
+    snapshot = small_disk / "x.h5"
+    command = [sys.executable, "-m", "bullseye", "simulate", str(snapshot), "--n-side", "8"]
+    outcomes = set()
+    for free_kib in range(0, 32, 4):
+        for path in small_disk.iterdir():
+            path.unlink()
+        disk = os.statvfs(small_disk)
+        (small_disk / "fill").write_bytes(bytes(disk.f_bavail * disk.f_frsize - free_kib * 1024))
+        done = subprocess.run([*command, "--quiet"], capture_output=True, text=True, timeout=300)
+        if done.returncode == 0:
+            outcomes.add("written")
+            continue
+        outcomes.add("full")
+        assert done.stderr == f"bullseye simulate: error: {snapshot}: {NO_SPACE}\n", free_kib
+        assert sorted(p.name for p in small_disk.iterdir()) == ["fill"], free_kib
+        # After its failed close HDF5 may crash as the process exits, once the line is out
+        # (SIGSEGV in H5_term_library; h5py issue 914): a status of -11 instead of 2.
+        assert done.returncode in (2, -signal.SIGSEGV), (free_kib, done.returncode)
+    assert outcomes == {"written", "full"}
 
 
 @pytest.mark.slow
