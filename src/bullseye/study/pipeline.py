@@ -454,8 +454,9 @@ def execute_task(run_dir, task, input_paths, functions=None):
     path of them, each of which it writes atomically; the index of those files
     is then written here. Runs in a worker; returns the record (a small JSON-able
     dict). ``functions`` replaces :data:`TASK_FUNCTIONS` (for tests of the machinery).
-    An :class:`OSError` (a full disk) becomes a one-line :class:`BullseyeError`
-    naming the task and the file; the temporary files are gone by then.
+    A system error (an :class:`OSError`, or h5py's RuntimeError report of one: a full
+    disk) becomes a one-line :class:`BullseyeError` naming the task and the file; the
+    temporary files are gone by then.
     """
     try:
         return _execute_task(run_dir, task, input_paths, functions)
@@ -469,8 +470,9 @@ def execute_task(run_dir, task, input_paths, functions=None):
 def _one_line_os_error(task, exc, run_dir):
     """``task NAME: FILE: reason``; FILE is the task's output if the error names none.
 
-    h5py's errors on writing or closing a file carry an errno but no file name (that is
-    inside a multi-line HDF5 error stack, and is the temporary's).
+    numpy's writer names no file, and h5py's errors quote only the temporary's name
+    inside a multi-line HDF5 error stack (:func:`bullseye._io.atomic_path` names the
+    file it writes, but a task may fail outside it).
     """
     return f"task {task.name}: {os_error_message(exc, Path(run_dir) / task.output)}"
 
