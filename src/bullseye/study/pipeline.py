@@ -19,6 +19,7 @@ import time
 from datetime import UTC, datetime
 from pathlib import Path
 
+from .._errors import BullseyeError
 from .._io import atomic_path
 from . import config as config_module
 from . import rundir
@@ -133,6 +134,10 @@ def run(config, out_dir, executor=None, quiet=False, functions=None, collect=Tru
         )
         _say(summary, quiet)
         return manifest
+    except (BullseyeError, OSError, RuntimeError) as exc:
+        if (message := rundir.run_error(exc, out_dir)) is None:
+            raise
+        raise BullseyeError(message) from None
     finally:
         log.removeHandler(handler)
         handler.close()

@@ -19,12 +19,13 @@ import os
 import platform
 import re
 import resource
+import sys
 import time
 from datetime import UTC, datetime
 from importlib import metadata
 from pathlib import Path
 
-from .._errors import BullseyeError
+from .._errors import BullseyeError, os_error_message, system_error
 from .._io import atomic_path
 from .._version import __version__
 from .stages import TASK_FUNCTIONS
@@ -71,8 +72,32 @@ def execute_task(run_dir, task, input_paths, functions=None):
     path of them, each of which it writes atomically; the index of those files
     is then written here. Runs in a worker; returns the record (a small JSON-able
     dict). ``functions`` replaces :data:`~bullseye.study.stages.TASK_FUNCTIONS`
-    (for tests of the machinery).
+    (for tests of the machinery). A system error (an :class:`OSError`, or h5py's
+    RuntimeError report of one: a full disk) becomes a one-line
+    :class:`BullseyeError` naming the task and the file; the temporary files are
+    gone by then.
     """
+    try:
+        return _execute_task(run_dir, task, input_paths, functions)
+    except (OSError, RuntimeError) as exc:
+        error = system_error(exc)  # h5py reports some as RuntimeError
+        if error is None:
+            raise
+        raise BullseyeError(_one_line_os_error(task, error, run_dir)) from None
+
+
+def _one_line_os_error(task, exc, run_dir):
+    """``task NAME: FILE: reason``; FILE is the task's output if the error names none.
+
+    numpy's writer names no file, and h5py's errors quote only the temporary's name
+    inside a multi-line HDF5 error stack (:func:`bullseye._io.atomic_path` names the
+    file it writes, but a task may fail outside it).
+    """
+    return f"task {task.name}: {os_error_message(exc, Path(run_dir) / task.output)}"
+
+
+def _execute_task(run_dir, task, input_paths, functions):
+    """:func:`execute_task` without the translation of system errors."""
     functions = functions or TASK_FUNCTIONS
     output = Path(run_dir) / task.output
     output.parent.mkdir(parents=True, exist_ok=True)
@@ -164,9 +189,25 @@ def remove_stale_temporaries(run_dir):
                 path.unlink()
 
 
+class _RunLog(logging.FileHandler):
+    """``run.log``; on a full disk it drops the lines it cannot write.
+
+    logging's default prints a traceback on stderr for each such line, burying the
+    run's one-line error.
+    """
+
+    def handleError(self, record):
+        if not isinstance(sys.exc_info()[1], OSError):
+            super().handleError(record)
+
+    def close(self):
+        with contextlib.suppress(OSError):  # the flush of what the disk did not take
+            super().close()
+
+
 def setup_log(run_dir):
     """Send the run's log lines to ``run.log``; returns the handler to remove at the end."""
-    handler = logging.FileHandler(Path(run_dir) / "run.log")
+    handler = _RunLog(Path(run_dir) / "run.log")
     handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
     log.addHandler(handler)
     log.setLevel(logging.INFO)
@@ -238,3 +279,22 @@ def finish_manifest(manifest, started, records):
         ),
     }
     return manifest
+
+
+def run_error(exc, out_dir):
+    """The one line a failed run ends with, or None for an error that is a bug.
+
+    A task's error comes translated from its worker (a :class:`BullseyeError`); a
+    system error here is this process's (config, per-slice table, tables, figures,
+    manifest, report). The line goes to ``run.log`` too, and the temporaries of a
+    worker that died writing are removed (HDF5 may crash at exit after a failed close).
+    """
+    if isinstance(exc, BullseyeError):
+        message = str(exc)
+    elif (error := system_error(exc)) is not None:
+        message = os_error_message(error, out_dir)
+    else:
+        return None
+    log.error(message)
+    remove_stale_temporaries(out_dir)
+    return message
