@@ -1,8 +1,10 @@
-"""The one cloud-in-cell (CIC) kernel: paint particles onto a periodic mesh and
-read a mesh back at particle positions (Hockney & Eastwood 1981, section 5-3).
+"""The fast cloud-in-cell (CIC) kernels: paint particles onto a periodic mesh, and
+the N-body kick that reads the force meshes back at the particles.
 
-Cell ``i`` of an ``n``-cell axis covers ``[i, i+1) * box/n``; its value is
-located at the cell centre ``(i + 1/2) * box/n``.
+The CIC rule itself, its one weight function :func:`~bullseye._cic_reference.cic_weights`
+and plain serial twins of paint and readout are in :mod:`bullseye._cic_reference`;
+every kernel here takes its cells and weights from that function, and the tests
+hold each kernel against the twins.
 
 Painting is threaded and deterministic, by two schemes that share one rule:
 threads own disjoint groups of mesh planes, and every mesh cell receives its
@@ -21,76 +23,32 @@ bit-identical and no thread needs a private mesh.
   chunk paints, in particle order, the particles whose lower CIC plane lies
   within a margin of less than half a chunk around the chunk's own planes, so
   even chunks can run at once, then odd chunks. The few particles that moved
-  further (5e-6 of a 256^3 paper run at a = 1 with 32-plane chunks) are
-  painted afterwards, chunk by chunk, in particle order. No sort and no
-  gather: the particles stream, and the lattice index is counted along. This
-  was 2.6x faster than the sorted scheme on the same particles (256^3). Each
-  lattice row is done in two phases: its stencils in a loop that LLVM
-  vectorizes (:func:`_corner_select`), then the scalar scatter.
+  further are painted afterwards, chunk by chunk, in particle order (how few:
+  docs/benchmarks.md). No sort and no gather: the particles stream, and the
+  lattice index is counted along. Each lattice row is done in two phases: its
+  stencils in a loop that LLVM vectorizes (:func:`_lattice_row_stencils`),
+  then the scalar scatter.
 
 The N-body kick (:func:`kick_drift_lattice`) reads the three force meshes at
 each particle in a vectorized loop as well (the mesh reads become gathers).
-Vectorized and scalar stencils are the same numbers, so the meshes and momenta
-are bit-identical to those of the scalar kernels.
+Vector loops call the weight function branch-free, scalar loops with the test
+that skips the periodic wrap; the cells and weights are the same, so every
+kernel gives the meshes and momenta of the scalar CIC rule.
 
 Inside the kernels a coordinate is measured in mesh cells from the first
 cell centre, ``u = x / cell - 1/2``, formed in float64 as
 ``u = index * lattice_step + origin + source * inv_cell`` (``lattice_step = 0``
-for explicit positions). The lower CIC corner is ``floor(u)`` wrapped by a
-test rather than a modulo, or, in the loops LLVM vectorizes, by selects
-(:func:`_corner_select`; the same cell).
+for explicit positions).
 """
 
 import numba
 import numpy as np
 
+from ._cic_reference import as_positions, cic_weights
+
 #: Fixed number of particle chunks of the counting sort; independent of the
 #: thread count so that the sorted order (and hence the sums) never depends on it.
 _SORT_CHUNKS = 16
-
-
-@numba.njit(cache=True, inline="always")
-def _corner(u, n):
-    """Lower CIC cell of mesh coordinate ``u`` (cells), wrapped into [0, n), and
-    the weight of the upper cell."""
-    f = np.floor(u)
-    i0 = np.int64(f)
-    if i0 < 0 or i0 >= n:  # rare: a particle across the periodic boundary
-        i0 = i0 % n
-    return i0, u - f
-
-
-@numba.njit(cache=True, inline="always")
-def _corner_select(u, n, inv_n):
-    """:func:`_corner` without branches, for loops that LLVM vectorizes.
-
-    The lower cell ``floor(u)`` is wrapped as ``f - n floor(f / n)`` with the
-    quotient formed from the rounded ``inv_n = 1/n`` and then corrected by one
-    cell either way (the product errs by far less than one for |u| < 2^40 n), so
-    the cell equals :func:`_corner`'s for every finite ``u``; a non-finite ``u``
-    gives cell 0 (never an index outside the mesh). Its selects compile to
-    vector blends where the branch and modulo of :func:`_corner` stop the
-    vectorizer; in scalar loops :func:`_corner` is the faster one.
-    """
-    f = np.floor(u)
-    r = f - np.floor(f * inv_n) * n
-    r = r + n if r < 0.0 else r
-    r = r - n if r >= n else r
-    r = r if r >= 0.0 and r < n else 0.0  # NaN or inf
-    return np.int64(r), u - f
-
-
-@numba.njit(cache=True, inline="always")
-def _up_select(i0, n):
-    """:func:`_up` as a select (vectorizable)."""
-    return 0 if i0 == n - 1 else i0 + 1
-
-
-@numba.njit(cache=True, inline="always")
-def _up(i0, n):
-    """The cell after ``i0`` on a periodic axis of ``n`` cells."""
-    i1 = i0 + 1
-    return 0 if i1 == n else i1
 
 
 @numba.njit(cache=True, inline="always")
@@ -126,10 +84,12 @@ def _slab_sort(source, inv_cell, n, counts, order, slab_start):
     n_particles = source.shape[0] // 3
     chunks = counts.shape[0]
     chunk = (n_particles + chunks - 1) // chunks
+    inv_n = 1.0 / n
+    t = np.float64
     for c in numba.prange(chunks):
         counts[c, :] = 0
         for p in range(min(c * chunk, n_particles), min((c + 1) * chunk, n_particles)):
-            i0, _ = _corner(source[_flat(3 * p)] * inv_cell - 0.5, n)
+            i0 = cic_weights(source[_flat(3 * p)] * inv_cell - 0.5, n, inv_n, t, False)[0]
             counts[c, i0] += 1
     running = 0
     for s in range(n):
@@ -141,51 +101,40 @@ def _slab_sort(source, inv_cell, n, counts, order, slab_start):
     slab_start[n] = running
     for c in numba.prange(chunks):
         for p in range(min(c * chunk, n_particles), min((c + 1) * chunk, n_particles)):
-            i0, _ = _corner(source[_flat(3 * p)] * inv_cell - 0.5, n)
+            i0 = cic_weights(source[_flat(3 * p)] * inv_cell - 0.5, n, inv_n, t, False)[0]
             order[counts[c, i0]] = p
             counts[c, i0] += 1
 
 
 @numba.njit(cache=True, inline="always")
-def _stencil_of(i0, j0, k0, i1, j1, k1, dx, dy, dz, n, t):
-    """The :func:`_stencil` tuple from the lower cells, their periodic upper
-    neighbours and the upper weights (float64, cast to ``t``)."""
+def _plane_weights(wy0, wy1, wz0, wz1):
+    """The weights of the four (y, z) cells of a stencil plane, in the order
+    (j0 k0, j0 k1, j1 k0, j1 k1)."""
+    return wy0 * wz0, wy0 * wz1, wy1 * wz0, wy1 * wz1
+
+
+@numba.njit(cache=True, inline="always")
+def _stencil(u, v, w, n, inv_n, t, branch_free):
+    """CIC stencil at mesh coordinates (u, v, w) (cells, float64) of an n^3 mesh.
+
+    Returns, as one flat tuple, the flat (unsigned) offsets of the 8 cells in the
+    order (i0 j0 k0, i0 j0 k1, i0 j1 k0, i0 j1 k1, i1 ...), the x weights
+    (lower, upper) and the 4 :func:`_plane_weights`, in scalar type ``t`` (the
+    mesh dtype); ``inv_n = 1.0 / n``, ``branch_free`` as in ``cic_weights``.
+    """
+    i0, i1, wx0, wx1 = cic_weights(u, n, inv_n, t, branch_free)
+    j0, j1, wy0, wy1 = cic_weights(v, n, inv_n, t, branch_free)
+    k0, k1, wz0, wz1 = cic_weights(w, n, inv_n, t, branch_free)
     r00 = _flat((i0 * n + j0) * n)
     r01 = _flat((i0 * n + j1) * n)
     r10 = _flat((i1 * n + j0) * n)
     r11 = _flat((i1 * n + j1) * n)
     c0, c1 = _flat(k0), _flat(k1)
-    one = t(1)
-    dx, dy, dz = t(dx), t(dy), t(dz)
+    w00, w01, w10, w11 = _plane_weights(wy0, wy1, wz0, wz1)
     return (
         r00 + c0, r00 + c1, r01 + c0, r01 + c1, r10 + c0, r10 + c1, r11 + c0, r11 + c1,
-        one - dx, dx,
-        (one - dy) * (one - dz), (one - dy) * dz, dy * (one - dz), dy * dz,
+        wx0, wx1, w00, w01, w10, w11,
     )  # fmt: skip
-
-
-@numba.njit(cache=True, inline="always")
-def _stencil(u, v, w, n, t):
-    """CIC stencil at mesh coordinates (u, v, w) (cells, float64) of an n^3 mesh.
-
-    Returns, as one flat tuple, the flat (unsigned) offsets of the 8 cells in the
-    order (i0 j0 k0, i0 j0 k1, i0 j1 k0, i0 j1 k1, i1 ...), the x weights
-    (1 - dx, dx) and the 4 yz weights, in scalar type ``t`` (the mesh dtype).
-    """
-    i0, dx = _corner(u, n)
-    j0, dy = _corner(v, n)
-    k0, dz = _corner(w, n)
-    return _stencil_of(i0, j0, k0, _up(i0, n), _up(j0, n), _up(k0, n), dx, dy, dz, n, t)
-
-
-@numba.njit(cache=True, inline="always")
-def _stencil_select(u, v, w, n, inv_n, t):
-    """:func:`_stencil` built from :func:`_corner_select` (same values, no branches)."""
-    i0, dx = _corner_select(u, n, inv_n)
-    j0, dy = _corner_select(v, n, inv_n)
-    k0, dz = _corner_select(w, n, inv_n)
-    i1, j1, k1 = _up_select(i0, n), _up_select(j0, n), _up_select(k0, n)
-    return _stencil_of(i0, j0, k0, i1, j1, k1, dx, dy, dz, n, t)
 
 
 @numba.njit(cache=True, inline="always")
@@ -226,6 +175,7 @@ def _paint_slab(source, inv_cell, weights, order, slab_start, slab, out):
     the rounding of the sums themselves, ~1e-7, is no smaller).
     """
     n = slab_start.shape[0] - 1
+    inv_n = 1.0 / n
     t = out.dtype.type
     weighted = weights.shape[0] != 0
     for q in range(slab_start[slab], slab_start[slab + 1]):
@@ -236,7 +186,9 @@ def _paint_slab(source, inv_cell, weights, order, slab_start, slab, out):
             source[x + _flat(1)] * inv_cell - 0.5,
             source[x + _flat(2)] * inv_cell - 0.5,
             n,
+            inv_n,
             t,
+            False,
         )
         _add8(out, s, t(weights[_flat(p)]) if weighted else t(1))
 
@@ -255,40 +207,44 @@ def _paint_sorted(source, inv_cell, weights, order, slab_start, out):
 
 
 #: Lattice planes per chunk of the lattice paint. Fixed (the summation order must not
-#: depend on the thread count); its margin of 15 planes leaves 5e-6 of the particles
-#: of a 256^3 paper run at a = 1 (rms displacement 4.2 cells) to the serial pass.
+#: depend on the thread count); its margin of 15 planes leaves few particles of a
+#: paper run to the serial pass (docs/benchmarks.md).
 _LATTICE_CHUNK = 32
 
 
 @numba.njit(cache=True, inline="always")
-def _lattice_row_corners(
+def _lattice_row_stencils(
     source, base, u0, v0, step, origin, inv_cell, n, inv_n, lo, hi, outside, row
 ):
     """Phase 1 of the lattice paint, for the lattice row starting at particle
     ``base``: per particle the flat index of its lower CIC cell (-1 if the
     particle is to be skipped: its unwrapped lower plane ``floor(u)`` is outside
     ``[lo, hi]``, or inside if ``outside``), the flat-index steps to the upper
-    cell along x, y and z (periodic), and the three upper weights. Written as
-    seven separate streams of ``row`` with selects only, so that LLVM vectorizes
-    the loop; the scatter of phase 2 cannot be."""
+    cell along x, y and z (periodic), and the three upper weights of
+    :func:`~bullseye._cic_reference.cic_weights`. Written as seven separate
+    streams of ``row``, branch-free, so that LLVM vectorizes the loop; the
+    scatter of phase 2 cannot be."""
     rr, di, dj, dk, wx, wy, wz = row
+    t = wx.dtype.type
     nn = n * n
     for k in range(rr.shape[0]):
         x = _flat(3 * (base + k))
         u = u0 + source[x] * inv_cell
-        i0, fx = _corner_select(u, n, inv_n)
-        j0, fy = _corner_select(v0 + source[x + _flat(1)] * inv_cell, n, inv_n)
-        k0, fz = _corner_select(k * step + origin + source[x + _flat(2)] * inv_cell, n, inv_n)
+        v = v0 + source[x + _flat(1)] * inv_cell
+        w = k * step + origin + source[x + _flat(2)] * inv_cell
+        i0, i1, _, upper_x = cic_weights(u, n, inv_n, t, True)
+        j0, j1, _, upper_y = cic_weights(v, n, inv_n, t, True)
+        k0, k1, _, upper_z = cic_weights(w, n, inv_n, t, True)
         f = np.floor(u)
         skip = (f < lo or f > hi) != outside
         q = _flat(k)
         rr[q] = -1 if skip else (i0 * n + j0) * n + k0
-        di[q] = -(n - 1) * nn if i0 == n - 1 else nn
-        dj[q] = -(n - 1) * n if j0 == n - 1 else n
-        dk[q] = -(n - 1) if k0 == n - 1 else 1
-        wx[q] = fx
-        wy[q] = fy
-        wz[q] = fz
+        di[q] = (i1 - i0) * nn
+        dj[q] = (j1 - j0) * n
+        dk[q] = k1 - k0
+        wx[q] = upper_x
+        wy[q] = upper_y
+        wz[q] = upper_z
 
 
 @numba.njit(cache=True)
@@ -300,14 +256,15 @@ def _paint_lattice_chunk(
     return how many were skipped. The first ``len(spill)`` of those are listed
     in ``spill`` (particle indices).
 
-    Row by row: :func:`_lattice_row_corners` forms the stencils in vector code,
-    then the eight weights are added in particle order, with the same products
-    as :func:`_add8` (bit-identical to painting by :func:`_stencil`; 25% faster
-    at 256^3, docs/benchmarks.md).
+    Row by row: :func:`_lattice_row_stencils` forms the stencils in vector code,
+    then the eight weights are added in particle order, with the products of
+    :func:`_add8` (bit-identical to painting by :func:`_stencil`). The row keeps
+    only the upper weight ``d`` of each axis and the lower one is formed here
+    as ``1 - d``, in the mesh dtype as in ``cic_weights``: three row streams
+    fewer than keeping both (docs/benchmarks.md).
     """
     t = out.dtype.type
     inv_n = 1.0 / n
-    one = t(1)
     skipped = 0
     capacity = spill.shape[0]
     row = (
@@ -316,12 +273,13 @@ def _paint_lattice_chunk(
         np.empty(lattice_n, t), np.empty(lattice_n, t), np.empty(lattice_n, t),
     )  # fmt: skip
     rr, di, dj, dk, wx, wy, wz = row
+    one = t(1)
     for i in range(start, stop):
         u0 = i * step + origin
         for j in range(lattice_n):
             v0 = j * step + origin
             base = (i * lattice_n + j) * lattice_n
-            _lattice_row_corners(
+            _lattice_row_stencils(
                 source, base, u0, v0, step, origin, inv_cell, n, inv_n, lo, hi, outside, row
             )
             for k in range(lattice_n):
@@ -332,23 +290,20 @@ def _paint_lattice_chunk(
                         spill[skipped] = base + k
                     skipped += 1
                     continue
-                dx, dy, dz = wx[q], wy[q], wz[q]
-                tx0 = one - dx
-                w00 = (one - dy) * (one - dz)
-                w01 = (one - dy) * dz
-                w10 = dy * (one - dz)
-                w11 = dy * dz
                 o00 = _flat(r)
                 o01 = _flat(r + dj[q])
                 o10 = _flat(r + di[q])
                 o11 = _flat(r + di[q] + dj[q])
+                tx1, dy, dz = wx[q], wy[q], wz[q]
+                tx0 = one - tx1
+                w00, w01, w10, w11 = _plane_weights(one - dy, dy, one - dz, dz)
                 # The z neighbour is the next float except at the periodic edge:
                 # with a literal offset LLVM pairs each two adds into one.
                 if dk[q] == 1:
-                    _add_pairs(out, o00, o01, o10, o11, _flat(1), tx0, dx, w00, w01, w10, w11)
+                    _add_pairs(out, o00, o01, o10, o11, _flat(1), tx0, tx1, w00, w01, w10, w11)
                 else:
                     c1 = _flat(dk[q])
-                    _add_pairs(out, o00, o01, o10, o11, c1, tx0, dx, w00, w01, w10, w11)
+                    _add_pairs(out, o00, o01, o10, o11, c1, tx0, tx1, w00, w01, w10, w11)
     return skipped
 
 
@@ -359,18 +314,21 @@ def _paint_lattice_spill(
     """Paint the particles of one chunk that :func:`_paint_lattice_chunk` skipped, in
     particle order: from its list, or by a rescan if the list overflowed."""
     t = out.dtype.type
-    inv_n = 1.0 / lattice_n
+    inv_lattice_n = 1.0 / lattice_n
+    inv_n = 1.0 / n
     if skipped <= spill.shape[0]:
         for q in range(skipped):
             p = spill[q]
-            i, j, k = _lattice_index(p, lattice_n, inv_n, inv_n * inv_n)
+            i, j, k = _lattice_index(p, lattice_n, inv_lattice_n, inv_lattice_n * inv_lattice_n)
             x = _flat(3 * p)
             s = _stencil(
                 i * step + origin + source[x] * inv_cell,
                 j * step + origin + source[x + _flat(1)] * inv_cell,
                 k * step + origin + source[x + _flat(2)] * inv_cell,
                 n,
+                inv_n,
                 t,
+                False,
             )
             _add8(out, s, t(1))
         return
@@ -407,34 +365,19 @@ def _paint_lattice(
             )  # fmt: skip
 
 
-@numba.njit(cache=True, parallel=True)
-def _readout(mesh, n, source, inv_cell, out):
-    """``out[p] = mesh(x_p)`` for explicit positions (flat mesh and source)."""
-    t = mesh.dtype.type
-    for p in numba.prange(out.shape[0]):
-        x = _flat(3 * p)
-        s = _stencil(
-            source[x] * inv_cell - 0.5,
-            source[x + _flat(1)] * inv_cell - 0.5,
-            source[x + _flat(2)] * inv_cell - 0.5,
-            n,
-            t,
-        )
-        out[_flat(p)] = _sum8(mesh, s)
-
-
 @numba.njit(cache=True, inline="always")
 def _kick_particle(fx, fy, fz, t, n, inv_n, source, momentum, x, u0, v0, w0, inv_cell, kick):
     """``momentum[x + c] += kick * F_c`` for the particle whose flat (N, 3) offset is
     ``x`` and lattice point (u0, v0, w0) (mesh cells); float64 arithmetic."""
     y, z = x + _flat(1), x + _flat(2)
-    s = _stencil_select(
+    s = _stencil(
         u0 + source[x] * inv_cell,
         v0 + source[y] * inv_cell,
         w0 + source[z] * inv_cell,
         n,
         inv_n,
         t,
+        True,
     )
     momentum[x] = momentum[x] + kick * np.float64(_sum8(fx, s))
     momentum[y] = momentum[y] + kick * np.float64(_sum8(fy, s))
@@ -449,9 +392,8 @@ def _kick_drift_lattice(force, n, source, lattice_n, step, origin, inv_cell, mom
     ``momentum[p, c] += kick * F_c(x_p)``; then, if ``drift != 0``,
     ``source[p] += drift * momentum[p]`` (the stored, rounded momentum). float64
     arithmetic; the lattice is walked plane by plane (no index arithmetic).
-    The stencil is :func:`_stencil_select` and the drift test is taken out of
-    the row loop, so that LLVM vectorizes it (the 24 mesh reads become gathers):
-    the same values as :func:`_stencil`, 15-20% faster at 256^3.
+    The stencil is branch-free and the drift test is taken out of the row loop,
+    so that LLVM vectorizes it (the 24 mesh reads become gathers).
     """
     fx, fy, fz = force
     t = fx.dtype.type
@@ -484,6 +426,7 @@ def _readout_lattice_add(mesh, n, source, lattice_n, step, origin, inv_cell, out
     """``out[p, column] += factor * mesh(x_p)`` for lattice-displaced particles
     (flat arrays; ``out`` the flat (N, 3) array)."""
     t = mesh.dtype.type
+    inv_n = 1.0 / n
     for i in numba.prange(lattice_n):
         u0 = i * step + origin
         for j in range(lattice_n):
@@ -496,19 +439,12 @@ def _readout_lattice_add(mesh, n, source, lattice_n, step, origin, inv_cell, out
                     v0 + source[x + _flat(1)] * inv_cell,
                     k * step + origin + source[x + _flat(2)] * inv_cell,
                     n,
+                    inv_n,
                     t,
+                    False,
                 )
                 y = x + _flat(column)
                 out[y] = out[y] + factor * np.float64(_sum8(mesh, s))
-
-
-def _check_source(source):
-    source = np.asarray(source)
-    if source.ndim != 2 or source.shape[1] != 3:
-        raise ValueError(f"positions must have shape (N, 3), got {source.shape}")
-    if source.dtype not in (np.float32, np.float64):
-        source = source.astype(np.float64)
-    return np.ascontiguousarray(source)
 
 
 def _flat_view(array):
@@ -561,7 +497,7 @@ def paint(positions, n_mesh, box_size, weights=None, dtype=np.float64):
     (n_mesh, n_mesh, n_mesh) array
         Summed particle weight per cell (a count for unit weights).
     """
-    source = _check_source(positions)
+    source = as_positions(positions)
     n_mesh = int(n_mesh)
     out = np.zeros((n_mesh, n_mesh, n_mesh), dtype=dtype)
     return _paint(source, n_mesh / float(box_size), weights, out)
@@ -609,7 +545,7 @@ def paint_lattice(
     (n_mesh, n_mesh, n_mesh) array
         Particle count per cell.
     """
-    source = _check_source(displacement)
+    source = as_positions(displacement)
     n_side, n_mesh = int(n_side), int(n_mesh)
     if len(source) != n_side**3:
         raise ValueError(f"displacement must have n_side^3 = {n_side**3} rows")
@@ -652,33 +588,6 @@ def _paint_lattice_chunked(source, n_side, step, origin, inv_cell, out, chunk, s
         source.reshape(-1), n_side, step, origin, inv_cell, starts, lo, hi, out.shape[0],
         _flat_view(out), spill, skipped,
     )  # fmt: skip
-    return out
-
-
-def readout(mesh, positions, box_size):
-    """CIC interpolation of a periodic mesh at particle positions (Mpc/h).
-
-    The adjoint of :func:`paint`, so a force read this way conserves momentum.
-
-    Parameters
-    ----------
-    mesh : (n, n, n) array
-        Values at the cell centres.
-    positions : (N, 3) array
-        Comoving positions in Mpc/h (wrapped periodically).
-    box_size : float
-        Box side in Mpc/h.
-
-    Returns
-    -------
-    (N,) array of ``mesh.dtype``
-        The interpolated values.
-    """
-    source = _check_source(positions)
-    out = np.empty(len(source), dtype=mesh.dtype)
-    mesh = np.ascontiguousarray(mesh)
-    n = mesh.shape[0]
-    _readout(mesh.reshape(-1), n, source.reshape(-1), n / float(box_size), out)
     return out
 
 
@@ -737,7 +646,7 @@ def readout_lattice_add(mesh, displacement, n_side, box_size, out, column, facto
     component, ``factor`` the kick factor. Particles (and ``offset``) as in
     :func:`paint_lattice`.
     """
-    source = _check_source(displacement)
+    source = as_positions(displacement)
     n_side = int(n_side)
     if len(source) != n_side**3:
         raise ValueError(f"displacement must have n_side^3 = {n_side**3} rows")
