@@ -84,9 +84,12 @@ def test_paint_lattice_equals_paint_of_positions():
     positions = (index + 0.5) * (box / n_side) + displacement.astype(np.float64) + 0.25
     mesh = _cic.paint_lattice(displacement, n_side, 12, box, dtype=np.float64, offset=0.25)
     np.testing.assert_allclose(mesh, reference.paint(positions, 12, box), atol=1e-12)
+    # The readout at lattice particles: a kick from zero momentum by a force that
+    # is ``field`` along y and zero along x and z, without drift.
     field = rng.standard_normal((12, 12, 12))
     out = np.zeros((n_side**3, 3))
-    _cic.readout_lattice_add(field, displacement, n_side, box, out, 1, 2.0, offset=0.25)
+    zero = np.zeros_like(field)
+    _cic.kick_drift_lattice((zero, field, zero), displacement, n_side, box, out, 2.0, 0.0, 0.25)
     expected = 2.0 * reference.readout(field, positions, box)
     np.testing.assert_allclose(out[:, 1], expected, atol=1e-12)
     assert not out[:, [0, 2]].any()

@@ -421,32 +421,6 @@ def _kick_drift_lattice(force, n, source, lattice_n, step, origin, inv_cell, mom
                     source[z] = source[z] + drift * np.float64(momentum[z])
 
 
-@numba.njit(cache=True, parallel=True)
-def _readout_lattice_add(mesh, n, source, lattice_n, step, origin, inv_cell, out, column, factor):
-    """``out[p, column] += factor * mesh(x_p)`` for lattice-displaced particles
-    (flat arrays; ``out`` the flat (N, 3) array)."""
-    t = mesh.dtype.type
-    inv_n = 1.0 / n
-    for i in numba.prange(lattice_n):
-        u0 = i * step + origin
-        for j in range(lattice_n):
-            v0 = j * step + origin
-            base = (i * lattice_n + j) * lattice_n
-            for k in range(lattice_n):
-                x = _flat(3 * (base + k))
-                s = _stencil(
-                    u0 + source[x] * inv_cell,
-                    v0 + source[x + _flat(1)] * inv_cell,
-                    k * step + origin + source[x + _flat(2)] * inv_cell,
-                    n,
-                    inv_n,
-                    t,
-                    False,
-                )
-                y = x + _flat(column)
-                out[y] = out[y] + factor * np.float64(_sum8(mesh, s))
-
-
 def _flat_view(array):
     """The flat view of a C-contiguous array (the kernels write through it)."""
     if not array.flags.c_contiguous:
@@ -636,34 +610,4 @@ def kick_drift_lattice(force, displacement, n_side, box_size, momentum, kick, dr
         _flat_view(momentum),
         float(kick),
         float(drift),
-    )
-
-
-def readout_lattice_add(mesh, displacement, n_side, box_size, out, column, factor, offset=0.0):
-    """``out[:, column] += factor * mesh`` read by CIC at lattice-displaced particles.
-
-    The N-body kick: ``out`` is the (N, 3) momentum, ``mesh`` one force
-    component, ``factor`` the kick factor. Particles (and ``offset``) as in
-    :func:`paint_lattice`.
-    """
-    source = as_positions(displacement)
-    n_side = int(n_side)
-    if len(source) != n_side**3:
-        raise ValueError(f"displacement must have n_side^3 = {n_side**3} rows")
-    if out.shape != (n_side**3, 3):
-        raise ValueError(f"out must have shape ({n_side**3}, 3)")
-    mesh = np.ascontiguousarray(mesh)
-    n = mesh.shape[0]
-    step, origin, inv_cell = _lattice_geometry(n_side, n, box_size, offset)
-    _readout_lattice_add(
-        mesh.reshape(-1),
-        n,
-        source.reshape(-1),
-        n_side,
-        step,
-        origin,
-        inv_cell,
-        _flat_view(out),
-        int(column),
-        float(factor),
     )

@@ -122,26 +122,12 @@ def path_lengths(field, threshold, axis, kind, stride=4):
     return _path_lengths(lines, float(threshold), kind == "structure")
 
 
-@numba.njit(cache=True, nogil=True)
-def _first_at_least(sorted_values, x):
-    """Index of the first entry of ascending ``sorted_values`` that is >= x."""
-    lo = 0
-    hi = sorted_values.shape[0]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if sorted_values[mid] < x:
-            lo = mid + 1
-        else:
-            hi = mid
-    return lo
-
-
 @numba.njit(cache=True, nogil=True, inline="always")
 def _count_below(padded, x):
     """Number of entries of ascending ``padded`` below x, by a branch-free search.
 
     ``padded`` has a power-of-two length P and ends with +inf (never below a
-    finite x); the result is :func:`_first_at_least` on the unpadded values."""
+    finite x); the result is the index of the first unpadded value >= x."""
     pos = 0
     half = padded.shape[0] >> 1
     while half > 0:

@@ -210,7 +210,7 @@ def lattice_positions(displacement, n_side, box_size, out=None):
 
 
 def _kernels(n_mesh, box_size, kernel, deconvolve):
-    """Per-axis factors of the Fourier force kernel (see :func:`_force_component`).
+    """Per-axis factors of the Fourier force kernel (see :func:`_force_components`).
 
     ``"lattice"`` (default): exact gradient i k and
     K^2 = sum_i k_i s_i prod_{l != i} c_l^2, s = sin(k h)/h, c = cos(k h/2), h the
@@ -222,7 +222,6 @@ def _kernels(n_mesh, box_size, kernel, deconvolve):
     ``deconvolve`` CIC windows (0, 1 or 2) are divided out.
     """
     cell = box_size / n_mesh
-    n_half = n_mesh // 2 + 1
     terms = np.ones((5, 3, n_mesh), dtype=np.float64)
     for axis, real in enumerate((False, False, True)):
         k = _fft.wavenumbers(n_mesh, box_size, real=real)
@@ -248,7 +247,6 @@ def _kernels(n_mesh, box_size, kernel, deconvolve):
         terms[2, axis, :m] = a
         terms[3, axis, :m] = b
         terms[4, axis, :m] = np.sinc(k * cell / (2 * np.pi)) ** (-2.0 * deconvolve)
-    del n_half
     return terms
 
 
