@@ -175,7 +175,8 @@ def _force_components(delta_k, terms, coefficient, floor, out_x, out_y):
                 if k2 == 0.0:
                     green = np.inf  # no force at k = 0
                 scale = wxy * terms[4, 2, l] / green
-                # i * scale * delta in real arithmetic: 5x faster than complex128 products.
+                # i * scale * delta in real arithmetic, not as complex128 products
+                # (docs/benchmarks.md).
                 d = delta_k[i, j, l]
                 re, im = -d.imag * scale, d.real * scale
                 out_x[i, j, l] = complex(re * gx, im * gx)
@@ -258,9 +259,9 @@ class _MeshForce:
     pass turns the transform into the z force in place and fills two more half
     meshes with the x and y forces; each is inverse-transformed in its own
     memory (no temporary copy) and freed as soon as its real mesh exists; the
-    three real force components are read at one CIC stencil per particle. (Keeping
-    the meshes from kick to kick saved ~4% of a 256^3 step, in the noise of
-    this machine, for 200 MB more at the peak: not done.)
+    three real force components are read at one CIC stencil per particle. The
+    meshes are not kept from kick to kick: the time saved did not pay for the
+    memory at the peak (docs/benchmarks.md).
     """
 
     def __init__(self, n_side, n_mesh, box_size, omega_m, kernel=None, deconvolve=0):
