@@ -163,9 +163,7 @@ def test_h5py_failing_to_read_an_input_names_the_input(tmp_path):
 
     task = tasks.plan(TINY)["statistics/low/real/x/r0"]
     with pytest.raises(BullseyeError) as lost:
-        rundir.execute_task(
-            tmp_path, task, ["/data/low.h5"], functions={"statistics": read_fails}
-        )
+        rundir.execute_task(tmp_path, task, ["/data/low.h5"], functions={"statistics": read_fails})
     assert str(lost.value) == (
         f"task statistics/low/real/x/r0: /data/low.h5: {os.strerror(errno.ENOTCONN)}"
     )

@@ -123,11 +123,12 @@ def _painted_field(snapshot):
     the run's own to float32 rounding; from there the steps are the PM's: the
     float64 combination D1 psi1 + D2 psi2 stored in float32 (``_lpt_state``), the
     lattice paint on the mesh of :class:`_MeshForce` (half-cell shift for mesh
-    factor 1), and the CIC read at the kick's stencil (``readout_lattice_add``).
+    factor 1), and the CIC read of that mesh at each particle's own position on the
+    same shifted mesh (the reference readout, float64 weights).
     """
-    from ..sim import _cic
+    from ..sim._cic_reference import readout
     from ..sim.ic import lpt_displacements
-    from ..sim.pm import _lpt_state, _MeshForce
+    from ..sim.pm import _lpt_state, _MeshForce, lattice_positions
 
     missing = [key for key in ("a_start", "lpt_order") if key not in snapshot.attrs]
     if missing:
@@ -141,13 +142,14 @@ def _painted_field(snapshot):
     psi1, psi2 = lpt_displacements(snapshot.delta_linear, box, lpt_order)
     d1 = float(cosmology.growth(a_start))
     d2 = float(cosmology.growth2(a_start)) if lpt_order == 2 else 0.0
-    # psi1 becomes the displacement at a_start as simulate() forms it; momentum
-    # factors 0 turn psi2 into zeros, the buffer the readout adds into.
+    # psi1 becomes the displacement at a_start as simulate() forms it (momentum unused).
     _lpt_state(psi1, psi2, d1, d2, 0.0, 0.0)
     force = _MeshForce(n, n, box, cosmology.omega_m)
     counts = force.density(psi1)  # one particle per cell on average
-    _cic.readout_lattice_add(counts, psi1, n, box, psi2, 0, 1.0, offset=force.shift)
-    return ((psi2[:, 0].astype(np.float64) - 1.0) / d1).reshape(n, n, n)
+    # The lattice paint puts a particle at q + psi + shift on the mesh (_cic._lattice_geometry).
+    positions = lattice_positions(psi1, n, box).astype(np.float64) + force.shift
+    values = readout(counts.astype(np.float64), positions, box)
+    return ((values - 1.0) / d1).reshape(n, n, n)
 
 
 def _lagrangian_cells(snapshot, n):

@@ -187,7 +187,8 @@ def _force_components(delta_k, terms, coefficient, floor, out_x, out_y):
                 if k2 == 0.0:
                     green = np.inf  # no force at k = 0
                 scale = wxy * terms[4, 2, l] / green
-                # i * scale * delta in real arithmetic: 5x faster than complex128 products.
+                # i * scale * delta in real arithmetic, not as complex128 products
+                # (docs/benchmarks.md).
                 d = delta_k[i, j, l]
                 re, im = -d.imag * scale, d.real * scale
                 out_x[i, j, l] = complex(re * gx, im * gx)
@@ -222,7 +223,7 @@ def lattice_positions(displacement, n_side, box_size, out=None):
 
 
 def _kernels(n_mesh, box_size, kernel, deconvolve):
-    """Per-axis factors of the Fourier force kernel (see :func:`_force_component`).
+    """Per-axis factors of the Fourier force kernel (see :func:`_force_components`).
 
     ``"lattice"`` (default): exact gradient i k and
     K^2 = sum_i k_i s_i prod_{l != i} c_l^2, s = sin(k h)/h, c = cos(k h/2), h the
@@ -234,7 +235,6 @@ def _kernels(n_mesh, box_size, kernel, deconvolve):
     ``deconvolve`` CIC windows (0, 1 or 2) are divided out.
     """
     cell = box_size / n_mesh
-    n_half = n_mesh // 2 + 1
     terms = np.ones((5, 3, n_mesh), dtype=np.float64)
     for axis, real in enumerate((False, False, True)):
         k = _fft.wavenumbers(n_mesh, box_size, real=real)
@@ -260,7 +260,6 @@ def _kernels(n_mesh, box_size, kernel, deconvolve):
         terms[2, axis, :m] = a
         terms[3, axis, :m] = b
         terms[4, axis, :m] = np.sinc(k * cell / (2 * np.pi)) ** (-2.0 * deconvolve)
-    del n_half
     return terms
 
 
@@ -272,9 +271,9 @@ class _MeshForce:
     pass turns the transform into the z force in place and fills two more half
     meshes with the x and y forces; each is inverse-transformed in its own
     memory (no temporary copy) and freed as soon as its real mesh exists; the
-    three real force components are read at one CIC stencil per particle. (Keeping
-    the meshes from kick to kick saved ~4% of a 256^3 step, in the noise of
-    this machine, for 200 MB more at the peak: not done.)
+    three real force components are read at one CIC stencil per particle. The
+    meshes are not kept from kick to kick: the time saved did not pay for the
+    memory at the peak (docs/benchmarks.md).
     """
 
     def __init__(self, n_side, n_mesh, box_size, omega_m, kernel=None, deconvolve=0):
