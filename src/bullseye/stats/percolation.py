@@ -1,5 +1,5 @@
 """Clusters above a threshold and the filling factor at which the largest spans
-(SCIENCE.md section 5; Dominik & Shandarin 1992 connectivity, as used by
+(docs/science.md section 5; Dominik & Shandarin 1992 connectivity, as used by
 Thomas et al. 2003, section 2.2).
 
 Sites strictly above the threshold are occupied. Occupied edge neighbours are
@@ -16,6 +16,14 @@ spans if any of them does.
 Filling factors are ``k / N`` for ``N`` cells, the threshold for each lying
 midway between the k-th and (k+1)-th largest values
 (:func:`bullseye.stats.thresholds.filling_factor_thresholds`).
+
+The module reads in the order of the algorithm: one union-find over the cells
+(:func:`_find`, :func:`_union`, :func:`_bond`); one sweep (:func:`_sweep`)
+that occupies cells level by level, bonding each to its neighbours by the
+connectivity rule; the clusters at one threshold, as the sweep's state at that
+one level; and the spanning filling factors, as the first levels of the full
+sweep over the cells in decreasing order, with the 2 x 2 saddle blocks as
+events at their means.
 """
 
 import numba
@@ -23,10 +31,30 @@ import numpy as np
 
 from .._errors import BullseyeError
 
-# Cluster flags: faces touched (non-periodic) and windings (periodic).
+# --- the union-find -----------------------------------------------------------
+#
+# One integer per cell of the slice padded by a border of never-occupied cells,
+# cell (i, j) at (i + 1) * (n1 + 2) + j + 1: 0 empty, > 0 the (padded) index of
+# the parent, < 0 a root holding minus (size << _FLAG_BITS | flags). One array
+# answers "occupied?", finds the root and holds the cluster's size and flags,
+# so a new cell's neighbour tests and unions touch one array, which fits a
+# core's L2 cache for 256 x 256. Without wrap-around the border spares every
+# bounds test; on the torus neighbours wrap and the border stays empty.
+#
+# On the torus an ``offset`` array (padded cells x 2, int32) holds each cell's
+# lattice position minus its parent's, in unwrapped cells along each axis
+# (roots keep 0), for winding detection. Without wrap-around it is None, and
+# numba compiles every function below without the offset arithmetic. (The
+# helpers are plain njit functions, which LLVM inlines; numba's inline="always"
+# would add reference counting of their array arguments to every cell's step.)
+
+# Cluster flags: faces touched (no wrap-around) and windings (torus).
 _LOW0, _HIGH0, _LOW1, _HIGH1, _WIND0, _WIND1 = 1, 2, 4, 8, 16, 32
-# Lattice steps to the neighbours of a cell: edges first, then diagonals.
-_NEIGHBOURS = ((-1, 0), (1, 0), (0, -1), (0, 1), (1, 1), (-1, -1), (1, -1), (-1, 1))
+_FLAG_BITS = 6
+_FLAG_MASK = (1 << _FLAG_BITS) - 1
+_ONE = 1 << _FLAG_BITS  # a cluster of one cell and no flags, packed
+# Roots hold size << _FLAG_BITS: int32 holds it for slices of fewer than 2^25 cells.
+_INT32_CELLS = 1 << (31 - _FLAG_BITS)
 
 
 def _check_field(field):
@@ -36,6 +64,114 @@ def _check_field(field):
     if not np.all(np.isfinite(field)):
         raise BullseyeError("the field has non-finite values (NaN or inf)")
     return np.ascontiguousarray(field)
+
+
+def _lattice(shape, periodic):
+    """Empty union-find state for a slice of ``shape``, and offsets on the torus (else None)."""
+    size = (shape[0] + 2) * (shape[1] + 2)
+    state = np.zeros(size, dtype=np.int32 if shape[0] * shape[1] < _INT32_CELLS else np.int64)
+    return state, (np.zeros((size, 2), dtype=np.int32) if periodic else None)
+
+
+@numba.njit(cache=True, nogil=True)
+def _find(state, offset, x):
+    """Root of occupied cell ``x``, splitting its path (each cell on it then
+    points to its grandparent); and x's lattice position minus the root's, in
+    unwrapped cells ((0, 0) without ``offset``)."""
+    d0 = 0
+    d1 = 0
+    while state[x] > 0:
+        up = state[x]
+        if offset is not None:
+            d0 += offset[x, 0]
+            d1 += offset[x, 1]
+        if state[up] > 0:
+            if offset is not None:
+                offset[x, 0] += offset[up, 0]
+                offset[x, 1] += offset[up, 1]
+            state[x] = state[up]
+        x = up
+    return x, d0, d1
+
+
+@numba.njit(cache=True, nogil=True)
+def _union(state, offset, ra, rb, d0, d1):
+    """Join the clusters of distinct roots ``ra``, ``rb`` (union by size), rb's
+    lattice position being ra's plus (d0, d1) unwrapped cells; the new root."""
+    a = -state[ra]
+    b = -state[rb]
+    if a < b:  # sizes sit above the flags, so this compares sizes first
+        ra, rb = rb, ra
+        d0, d1 = -d0, -d1
+    state[rb] = ra
+    state[ra] = -(((a >> _FLAG_BITS) + (b >> _FLAG_BITS)) << _FLAG_BITS | ((a | b) & _FLAG_MASK))
+    if offset is not None:
+        offset[rb, 0] = d0
+        offset[rb, 1] = d1
+    return ra
+
+
+@numba.njit(cache=True, nogil=True)
+def _spans(packed):
+    """(spans axis 0, spans axis 1) for a packed root: both faces, or a winding."""
+    s0 = (packed & 3) == 3 or (packed & _WIND0) != 0
+    s1 = (packed & 12) == 12 or (packed & _WIND1) != 0
+    return s0, s1
+
+
+@numba.njit(cache=True, nogil=True)
+def _note(largest, packed):
+    """Record a cluster that has just grown to its packed size and flags;
+    ``largest`` holds the largest size and, per axis, how many clusters of
+    that size span (sizes only grow, so each cluster is counted once)."""
+    size = packed >> _FLAG_BITS
+    s0, s1 = _spans(packed)
+    if size > largest[0]:
+        largest[0] = size
+        largest[1] = s0
+        largest[2] = s1
+    elif size == largest[0]:
+        largest[1] += s0
+        largest[2] += s1
+
+
+@numba.njit(cache=True, nogil=True)
+def _wind(state, root, along0, along1, largest):
+    """Add windings along axis 0 and/or 1 to the cluster of ``root`` (its size unchanged)."""
+    old = -state[root]
+    new = old | (_WIND0 if along0 else 0) | (_WIND1 if along1 else 0)
+    if new != old:
+        state[root] = -new
+        if new >> _FLAG_BITS == largest[0]:
+            o0, o1 = _spans(old)
+            s0, s1 = _spans(new)
+            largest[1] += s0 - o0
+            largest[2] += s1 - o1
+
+
+@numba.njit(cache=True, nogil=True)
+def _bond(state, offset, root, p0, p1, q, step0, step1, largest):
+    """Bond a cell of the cluster of ``root``, at lattice position (p0, p1) from
+    the root, to occupied cell ``q`` one lattice step (step0, step1) from it,
+    maybe across the wrap. Returns the joined cluster's root and the cell's
+    position from it. On the torus a bond inside one cluster whose positions
+    disagree closes a path round it: the mismatch, a multiple of the period,
+    is a winding."""
+    rq, q0, q1 = _find(state, offset, q)
+    # Position of rq minus root implied by this bond, in unwrapped cells.
+    d0 = p0 + step0 - q0
+    d1 = p1 + step1 - q1
+    if rq != root:
+        joined = _union(state, offset, root, rq, d0, d1)
+        _note(largest, -state[joined])
+        if joined != root:
+            return joined, p0 - d0, p1 - d1
+    elif offset is not None and (d0 != 0 or d1 != 0):
+        _wind(state, root, d0 != 0, d1 != 0, largest)
+    return root, p0, p1
+
+
+# --- the sweep (Dominik & Shandarin 1992 connectivity) ---------------------------
 
 
 @numba.njit(cache=True, nogil=True)
@@ -48,50 +184,167 @@ def _block_mean(field, i, j):
 
 
 @numba.njit(cache=True, nogil=True)
-def _root(parent, x):
-    while parent[x] != x:
-        parent[x] = parent[parent[x]]
-        x = parent[x]
-    return x
+def _steps(i, j, n0, n1, periodic):
+    """Padded index steps from cell (i, j) to the rows above and below and the
+    columns left and right (across the wrap on the torus, else into the border
+    at the edges); the row above and column left (wrapped on the torus: the
+    lower corners of the blocks shared with those diagonals); and the faces
+    of the slice the cell lies on (none on the torus)."""
+    w = n1 + 2
+    up, down, left, right = -w, w, -1, 1
+    i_up = i - 1
+    j_left = j - 1
+    faces = 0
+    if periodic:
+        if i == 0:
+            up, i_up = (n0 - 1) * w, n0 - 1
+        if i == n0 - 1:
+            down = -(n0 - 1) * w
+        if j == 0:
+            left, j_left = n1 - 1, n1 - 1
+        if j == n1 - 1:
+            right = 1 - n1
+    else:
+        faces = (
+            (i == 0) * _LOW0 | (i == n0 - 1) * _HIGH0 | (j == 0) * _LOW1 | (j == n1 - 1) * _HIGH1
+        )
+    return up, down, left, right, i_up, j_left, faces
 
 
 @numba.njit(cache=True, nogil=True)
-def _link(parent, a, b):
-    ra = _root(parent, a)
-    rb = _root(parent, b)
-    if ra < rb:
-        parent[rb] = ra
-    elif rb < ra:
-        parent[ra] = rb
+def _sweep(field, order, threshold, events, event_means, state, offset):
+    """Occupy cells level by level; the first levels k at which the largest
+    cluster spans array axis 0, and 1 (the number of levels + 1 for never).
 
+    ``threshold`` None: the spanning sweep, ``order`` every cell by decreasing
+    value and level k = 1 .. N-1 at threshold u_k midway between the k-th and
+    (k+1)-th largest values (filling factor k / N). A number: one level at that
+    threshold, ``order`` the cells above it.
 
-@numba.njit(cache=True, nogil=True)
-def _labels(field, threshold, periodic):
+    At level k the cells of ``order`` above u_k come in, in that order, each
+    bonded to its occupied edge neighbours and to an occupied diagonal
+    neighbour when their 2 x 2 block's mean is above u_k and neither cell
+    between them is occupied (else edges join them through it, and on the
+    torus the two routes round one block close no winding); a new cell hangs
+    under its first occupied edge neighbour's root, which spares a union. Then
+    the saddle pairs of ``events`` (:func:`_saddle_events`) whose block mean is
+    now above u_k join: a saddle pair's mean is below both its cells, so both
+    came in at earlier levels, when the threshold was still above the mean.
+    Spanning is read once per level, so cells tied in value may come in any
+    order. ``offset`` is None without wrap-around, else the torus's offsets.
+    """
     n0, n1 = field.shape
-    parent = np.arange(n0 * n1)
-    last0 = n0 if periodic else n0 - 1
-    last1 = n1 if periodic else n1 - 1
-    for i in range(n0):
-        i1 = i + 1 if i + 1 < n0 else 0
-        for j in range(n1):
+    flat = field.ravel()
+    periodic = offset is not None
+    if threshold is None:
+        n_levels = order.size - 1
+        values = np.empty(order.size)
+        for r in range(order.size):
+            values[r] = flat[order[r]]
+    else:
+        n_levels = 1
+    never = n_levels + 1
+    first0 = never
+    first1 = never
+    largest = np.zeros(3, dtype=np.int64)
+    ptr = 0
+    e = 0
+    for k in range(1, n_levels + 1):
+        if threshold is None:
+            u = 0.5 * (values[k - 1] + values[k])
+        else:
+            u = threshold
+        while ptr < order.size and (values[ptr] if threshold is None else flat[order[ptr]]) > u:
+            c = order[ptr]
+            ptr += 1
+            i = c // n1
+            j = c - i * n1
+            p = (i + 1) * (n1 + 2) + j + 1
+            up, down, left, right, i_up, j_left, faces = _steps(i, j, n0, n1, periodic)
+            o_up = state[p + up] != 0
+            o_down = state[p + down] != 0
+            o_left = state[p + left] != 0
+            o_right = state[p + right] != 0
+            if o_up or o_down or o_left or o_right:
+                if o_up:
+                    first, step0, step1 = p + up, -1, 0
+                elif o_down:
+                    first, step0, step1 = p + down, 1, 0
+                elif o_left:
+                    first, step0, step1 = p + left, 0, -1
+                else:
+                    first, step0, step1 = p + right, 0, 1
+                root, p0, p1 = _find(state, offset, first)
+                p0 -= step0
+                p1 -= step1
+                state[p] = root
+                if offset is not None:
+                    offset[p, 0] = p0
+                    offset[p, 1] = p1
+                packed = (-state[root] + _ONE) | faces
+                state[root] = -packed
+                _note(largest, packed)
+                if o_down and o_up:
+                    root, p0, p1 = _bond(state, offset, root, p0, p1, p + down, 1, 0, largest)
+                if o_left and (o_up or o_down):
+                    root, p0, p1 = _bond(state, offset, root, p0, p1, p + left, 0, -1, largest)
+                if o_right and (o_up or o_down or o_left):
+                    root, p0, p1 = _bond(state, offset, root, p0, p1, p + right, 0, 1, largest)
+            else:
+                root, p0, p1 = p, 0, 0
+                state[p] = -(_ONE | faces)
+                _note(largest, _ONE | faces)
+            # A block mean is read only when its diagonal neighbour is occupied,
+            # which a border cell never is: blocks straddle the edges only on the torus.
+            q = p + down + right
+            if not (o_down or o_right) and state[q] != 0 and _block_mean(field, i, j) > u:
+                root, p0, p1 = _bond(state, offset, root, p0, p1, q, 1, 1, largest)
+            q = p + up + left
+            if not (o_up or o_left) and state[q] != 0 and _block_mean(field, i_up, j_left) > u:
+                root, p0, p1 = _bond(state, offset, root, p0, p1, q, -1, -1, largest)
+            q = p + down + left
+            if not (o_down or o_left) and state[q] != 0 and _block_mean(field, i, j_left) > u:
+                root, p0, p1 = _bond(state, offset, root, p0, p1, q, 1, -1, largest)
+            q = p + up + right
+            if not (o_up or o_right) and state[q] != 0 and _block_mean(field, i_up, j) > u:
+                _bond(state, offset, root, p0, p1, q, -1, 1, largest)
+        while e < events.size and event_means[e] > u:
+            b = events[e] >> 1
+            anti = events[e] & 1
+            e += 1
+            i = b // n1
+            j = b - i * n1
+            i1 = i + 1 if i + 1 < n0 else 0
             j1 = j + 1 if j + 1 < n1 else 0
-            here = field[i, j] > threshold
-            if here and i < last0 and field[i1, j] > threshold:
-                _link(parent, i * n1 + j, i1 * n1 + j)
-            if here and j < last1 and field[i, j1] > threshold:
-                _link(parent, i * n1 + j, i * n1 + j1)
-            if i < last0 and j < last1 and _block_mean(field, i, j) > threshold:
-                if here and field[i1, j1] > threshold:
-                    _link(parent, i * n1 + j, i1 * n1 + j1)
-                if field[i1, j] > threshold and field[i, j1] > threshold:
-                    _link(parent, i1 * n1 + j, i * n1 + j1)
+            if anti:  # (i + 1, j) to (i, j + 1)
+                p, q, step0 = (i1 + 1) * (n1 + 2) + j + 1, (i + 1) * (n1 + 2) + j1 + 1, -1
+            else:  # (i, j) to (i + 1, j + 1)
+                p, q, step0 = (i + 1) * (n1 + 2) + j + 1, (i1 + 1) * (n1 + 2) + j1 + 1, 1
+            root, p0, p1 = _find(state, offset, p)
+            _bond(state, offset, root, p0, p1, q, step0, 1, largest)
+        if first0 == never and largest[1] > 0:
+            first0 = k
+        if first1 == never and largest[2] > 0:
+            first1 = k
+        if first0 != never and first1 != never:
+            break
+    return first0, first1
+
+
+# --- clusters at one threshold --------------------------------------------------
+
+
+@numba.njit(cache=True, nogil=True)
+def _labels(state, offset, n0, n1):
+    """Cluster labels from the union-find state, numbered by first cell in C order."""
     labels = np.zeros((n0, n1), dtype=np.int64)
-    label_of_root = np.zeros(n0 * n1, dtype=np.int64)
+    label_of_root = np.zeros(state.size, dtype=np.int64)
     count = 0
     for i in range(n0):
         for j in range(n1):
-            if field[i, j] > threshold:
-                r = _root(parent, i * n1 + j)
+            p = (i + 1) * (n1 + 2) + j + 1
+            if state[p] != 0:
+                r = _find(state, offset, p)[0]
                 if label_of_root[r] == 0:
                     count += 1
                     label_of_root[r] = count
@@ -101,6 +354,11 @@ def _labels(field, threshold, periodic):
 
 def clusters(field, threshold, periodic=False):
     """Label the connected clusters of cells above a threshold.
+
+    The spanning sweep run for one level at ``threshold``: the occupied cells
+    come in (in C order) and bond to their neighbours. No saddle events are
+    needed, since each diagonal pair is tested at that one threshold when its
+    later cell comes in.
 
     Parameters
     ----------
@@ -120,11 +378,16 @@ def clusters(field, threshold, periodic=False):
         Number of clusters.
     """
     field = _check_field(field)
-    labels, count = _labels(field, float(threshold), bool(periodic))
+    threshold = float(threshold)
+    occupied = np.flatnonzero(field.ravel() > threshold).astype(np.int32)
+    state, offset = _lattice(field.shape, bool(periodic))
+    no_events = np.empty(0, dtype=np.int32), np.empty(0)
+    _sweep(field, occupied, threshold, *no_events, state, offset)
+    labels, count = _labels(state, offset, *field.shape)
     return labels, int(count)
 
 
-# --- the spanning sweep -------------------------------------------------------
+# --- the spanning filling factor ------------------------------------------------
 #
 # Cells join in order of decreasing value. The order comes from one sort of
 # packed 64-bit keys (value key, cell index); ties may come in any order, since
@@ -198,13 +461,9 @@ def _saddles(field, periodic):
         i1 = i + 1 if i + 1 < n0 else 0
         for j in range(nb1):
             j1 = j + 1 if j + 1 < n1 else 0
-            a = field[i, j]
-            b = field[i1, j]
-            c = field[i, j1]
-            d = field[i1, j1]
-            m = 0.25 * (a + b + c + d)  # as _block_mean, so that rounding matches
-            main = m < min(a, d)
-            anti = m < min(b, c)
+            m = _block_mean(field, i, j)
+            main = m < min(field[i, j], field[i1, j1])
+            anti = m < min(field[i1, j], field[i, j1])
             codes[s] = 2 * (i * n1 + j) + anti
             means[s] = m
             s += main | anti
@@ -218,332 +477,17 @@ def _saddle_events(field, periodic):
     return codes[by_mean], means[by_mean]
 
 
-# Cluster state of the non-periodic sweep, one int32 per cell of the slice
-# padded by a border of never-occupied cells (so no bounds tests): 0 empty,
-# > 0 the (padded) index of the parent, < 0 a root holding minus
-# (size << _FLAG_BITS | face flags). One array answers "occupied?", finds the
-# root and holds the cluster's size and faces, so a new cell's neighbour tests
-# and unions touch one array, which fits a core's L2 cache for 256 x 256.
-_FLAG_BITS = 6
-_FLAG_MASK = (1 << _FLAG_BITS) - 1
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _state_root(state, x):
-    """Root of occupied cell ``x``, halving its path."""
-    while state[x] > 0:
-        up = state[x]
-        if state[up] > 0:
-            state[x] = state[up]
-        x = up
-    return x
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _note_packed(largest, packed):
-    """:func:`_note_grown` for a packed size and face flags."""
-    size = packed >> _FLAG_BITS
-    s0 = (packed & 3) == 3
-    s1 = (packed & 12) == 12
-    if size > largest[0]:
-        largest[0] = size
-        largest[1] = s0
-        largest[2] = s1
-    elif size == largest[0]:
-        largest[1] += s0
-        largest[2] += s1
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _merge_roots(state, ra, rb, largest):
-    """Join the clusters of distinct roots ``ra``, ``rb`` (union by size); the new root."""
-    a = -state[ra]
-    b = -state[rb]
-    if a < b:  # sizes sit above the flags, so this compares sizes first
-        ra, rb = rb, ra
-    merged = ((a >> _FLAG_BITS) + (b >> _FLAG_BITS)) << _FLAG_BITS | ((a | b) & _FLAG_MASK)
-    state[rb] = ra
-    state[ra] = -merged
-    _note_packed(largest, merged)
-    return ra
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _join_root(state, root, q, largest):
-    rq = _state_root(state, q)
-    if rq != root:
-        return _merge_roots(state, root, rq, largest)
-    return root
-
-
-@numba.njit(cache=True, nogil=True)
-def _sweep_faces(field, order, events, event_means):
-    """(phi_0, phi_1) without wrap-around: the first levels k / N at which the
-    largest cluster touches both faces normal to array axis 0, and 1.
-
-    Level k = 1 .. N-1 has threshold u_k midway between the k-th and (k+1)-th
-    largest values; ``order`` lists the cells by decreasing value and
-    ``events`` the saddle blocks by decreasing mean (:func:`_saddle_events`).
-    A new cell joins its occupied edge neighbours, and a diagonal neighbour
-    when neither cell between them is occupied (else edges join them already)
-    and their block's mean is above u_k; saddle pairs join when u_k falls
-    below their block's mean (both cells are in by then).
-    """
-    n0, n1 = field.shape
-    n = n0 * n1
-    w = n1 + 2
-    flat = field.ravel()
-    descending = np.empty(n)
-    for r in range(n):
-        descending[r] = flat[order[r]]
-    n_events = events.shape[0]
-    state = np.zeros((n0 + 2) * w, dtype=np.int32)
-    largest = np.zeros(3, dtype=np.int64)
-    one = 1 << _FLAG_BITS
-    phi0 = 1.0
-    phi1 = 1.0
-    found0 = False
-    found1 = False
-    ptr = 0
-    e = 0
-    for k in range(1, n):
-        u = 0.5 * (descending[k - 1] + descending[k])
-        while ptr < n and descending[ptr] > u:
-            c = order[ptr]
-            ptr += 1
-            i = c // n1
-            j = c - i * n1
-            p = c + 2 * i + w + 1  # padded index
-            faces = (
-                (i == 0) * _LOW0
-                | (i == n0 - 1) * _HIGH0
-                | (j == 0) * _LOW1
-                | (j == n1 - 1) * _HIGH1
-            )
-            up = state[p - w] != 0
-            down = state[p + w] != 0
-            left = state[p - 1] != 0
-            right = state[p + 1] != 0
-            if up or down or left or right:
-                # Hang the new cell under its first occupied edge neighbour's root.
-                first = p - w if up else (p + w if down else (p - 1 if left else p + 1))
-                root = _state_root(state, first)
-                packed = (-state[root] + one) | faces
-                state[root] = -packed
-                state[p] = root
-                _note_packed(largest, packed)
-                if down and up:
-                    root = _join_root(state, root, p + w, largest)
-                if left and (up or down):
-                    root = _join_root(state, root, p - 1, largest)
-                if right and (up or down or left):
-                    root = _join_root(state, root, p + 1, largest)
-            else:
-                root = p
-                state[p] = -(one | faces)
-                _note_packed(largest, one | faces)
-            # Diagonal neighbours; border cells are never occupied, so the block
-            # mean is read only for blocks inside the slice.
-            if not (down or right) and state[p + w + 1] != 0 and _block_mean(field, i, j) > u:
-                root = _join_root(state, root, p + w + 1, largest)
-            if not (up or left) and state[p - w - 1] != 0:
-                if _block_mean(field, i - 1, j - 1) > u:
-                    root = _join_root(state, root, p - w - 1, largest)
-            if not (down or left) and state[p + w - 1] != 0 and _block_mean(field, i, j - 1) > u:
-                root = _join_root(state, root, p + w - 1, largest)
-            if not (up or right) and state[p - w + 1] != 0 and _block_mean(field, i - 1, j) > u:
-                root = _join_root(state, root, p - w + 1, largest)
-        while e < n_events and event_means[e] > u:
-            code = events[e]
-            e += 1
-            b = code >> 1
-            p = b + 2 * (b // n1) + w + 1  # padded lower corner
-            if code & 1:
-                ra = _state_root(state, p + w)
-                rb = _state_root(state, p + 1)
-            else:
-                ra = _state_root(state, p)
-                rb = _state_root(state, p + w + 1)
-            if ra != rb:
-                _merge_roots(state, ra, rb, largest)
-        if not found0 and largest[1] > 0:
-            found0 = True
-            phi0 = k / n
-        if not found1 and largest[2] > 0:
-            found1 = True
-            phi1 = k / n
-        if found0 and found1:
-            break
-    return phi0, phi1
-
-
-# The periodic sweep keeps, per cell, an int32 parent (a root holds minus its
-# cluster's size), the unwrapped lattice offset to its parent, and uint8 flags
-# (windings) at roots.
-
-
-@numba.njit(cache=True, nogil=True)
-def _find(parent, offset, x):
-    """Root of ``x``, compressing its path; ``offset[x]`` becomes x's lattice
-    position minus its root's, in unwrapped cells along each axis (roots keep 0)."""
-    r = x
-    d0 = 0
-    d1 = 0
-    while parent[r] >= 0:
-        d0 += offset[r, 0]
-        d1 += offset[r, 1]
-        r = parent[r]
-    while x != r:
-        nxt = parent[x]
-        e0 = offset[x, 0]
-        e1 = offset[x, 1]
-        parent[x] = r
-        offset[x, 0] = d0
-        offset[x, 1] = d1
-        d0 -= e0
-        d1 -= e1
-        x = nxt
-    return r
-
-
-@numba.njit(cache=True, nogil=True)
-def _spans(flags, periodic):
-    if periodic:
-        return (flags & _WIND0) != 0, (flags & _WIND1) != 0
-    return (flags & 3) == 3, (flags & 12) == 12
-
-
-@numba.njit(cache=True, nogil=True)
-def _note_grown(largest, size, flags, periodic):
-    """Record a cluster that has just reached ``size``; ``largest`` holds the
-    largest size and, per axis, how many clusters of that size span."""
-    s0, s1 = _spans(flags, periodic)
-    if size > largest[0]:
-        largest[0] = size
-        largest[1] = s0
-        largest[2] = s1
-    elif size == largest[0]:
-        largest[1] += s0
-        largest[2] += s1
-
-
-@numba.njit(cache=True, nogil=True)
-def _connect(parent, offset, flags, p, q, step0, step1, largest):
-    """Connect cell q = p + step (a lattice step, maybe across the wrap) on the torus."""
-    rp = _find(parent, offset, p)
-    rq = _find(parent, offset, q)
-    # Position of rq minus rp implied by this bond, in unwrapped cells.
-    d0 = offset[p, 0] + step0 - offset[q, 0]
-    d1 = offset[p, 1] + step1 - offset[q, 1]
-    if rp == rq:
-        # A closed path; a mismatch is a multiple of the period: a winding.
-        if d0 != 0 or d1 != 0:
-            old = flags[rp]
-            new = old | (_WIND0 if d0 != 0 else 0) | (_WIND1 if d1 != 0 else 0)
-            if new != old:
-                flags[rp] = new
-                if -parent[rp] == largest[0]:
-                    o0, o1 = _spans(old, True)
-                    s0, s1 = _spans(new, True)
-                    largest[1] += s0 - o0
-                    largest[2] += s1 - o1
-        return
-    if parent[rp] > parent[rq]:  # rp is the smaller cluster: hang it under rq
-        parent[rq] += parent[rp]
-        parent[rp] = rq
-        offset[rp, 0] = -d0
-        offset[rp, 1] = -d1
-        root, other = rq, rp
-    else:
-        parent[rp] += parent[rq]
-        parent[rq] = rp
-        offset[rq, 0] = d0
-        offset[rq, 1] = d1
-        root, other = rp, rq
-    flags[root] |= flags[other]
-    _note_grown(largest, -parent[root], flags[root], True)
-
-
-@numba.njit(cache=True, nogil=True)
-def _sweep_torus(field, order, events, event_means):
-    """(phi_0, phi_1) on the torus: the first levels at which the largest
-    cluster winds round array axis 0, and 1 (see :func:`_sweep_faces`)."""
-    n0, n1 = field.shape
-    n = n0 * n1
-    flat = field.ravel()
-    descending = np.empty(n)
-    for r in range(n):
-        descending[r] = flat[order[r]]
-    n_events = events.shape[0]
-    parent = np.full(n, -1, dtype=np.int32)
-    offset = np.zeros((n, 2), dtype=np.int32)
-    flags = np.zeros(n, dtype=np.uint8)
-    occupied = np.zeros(n, dtype=np.bool_)
-    largest = np.zeros(3, dtype=np.int64)
-    phi0 = 1.0
-    phi1 = 1.0
-    found0 = False
-    found1 = False
-    ptr = 0
-    e = 0
-    for k in range(1, n):
-        u = 0.5 * (descending[k - 1] + descending[k])
-        while ptr < n and descending[ptr] > u:
-            c = order[ptr]
-            ptr += 1
-            i = c // n1
-            j = c - i * n1
-            occupied[c] = True
-            _note_grown(largest, 1, 0, True)
-            for step0, step1 in _NEIGHBOURS:
-                ii = (i + step0) % n0
-                jj = (j + step1) % n1
-                q = ii * n1 + jj
-                if not occupied[q]:
-                    continue
-                if step0 != 0 and step1 != 0:
-                    # With either other cell of their block occupied the pair is
-                    # already joined through it by edges (done first, above).
-                    if occupied[ii * n1 + j] or occupied[i * n1 + jj]:
-                        continue
-                    # The block shared by the diagonal pair has its lower corner at
-                    # the smaller index along each axis.
-                    bi = i if step0 > 0 else ii
-                    bj = j if step1 > 0 else jj
-                    if not _block_mean(field, bi, bj) > u:
-                        continue
-                _connect(parent, offset, flags, c, q, step0, step1, largest)
-        while e < n_events and event_means[e] > u:
-            code = events[e]
-            e += 1
-            b = code >> 1
-            bi = b // n1
-            bj = b - bi * n1
-            bi1 = bi + 1 if bi + 1 < n0 else 0
-            bj1 = bj + 1 if bj + 1 < n1 else 0
-            if code & 1:
-                _connect(parent, offset, flags, bi1 * n1 + bj, bi * n1 + bj1, -1, 1, largest)
-            else:
-                _connect(parent, offset, flags, bi * n1 + bj, bi1 * n1 + bj1, 1, 1, largest)
-        if not found0 and largest[1] > 0:
-            found0 = True
-            phi0 = k / n
-        if not found1 and largest[2] > 0:
-            found1 = True
-            phi1 = k / n
-        if found0 and found1:
-            break
-    return phi0, phi1
-
-
 def _spanning_pair(field, periodic, order=None):
     """(phi_0, phi_1) for a checked, contiguous float64 field; ``order`` from
-    :func:`_descending_order` when the caller has it."""
+    :func:`_descending_order` when the caller has it.
+
+    Spanning only once every cell is in (never before level N) is phi = 1."""
     if order is None:
         order = _descending_order(field)
     events, event_means = _saddle_events(field, periodic)
-    sweep = _sweep_torus if periodic else _sweep_faces
-    return sweep(field, order, events, event_means)
+    state, offset = _lattice(field.shape, periodic)
+    first0, first1 = _sweep(field, order, None, events, event_means, state, offset)
+    return first0 / field.size, first1 / field.size
 
 
 def spanning_filling_factor(field, axis, periodic=False):
