@@ -1,13 +1,16 @@
-"""Clusters and spanning filling factors: breadth-first twins, brute force over
-every threshold, and fields whose answer is known."""
+"""Clusters and spanning filling factors: breadth-first and scipy twins, brute force
+over every threshold, and fields whose answer is known."""
 
 from collections import deque
 
 import numpy as np
 import pytest
 from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from bullseye import BullseyeError, clusters, spanning_filling_factor
+from bullseye.stats import percolation
 from bullseye.stats.thresholds import filling_factor_threshold
 
 EDGES = ((-1, 0), (1, 0), (0, -1), (0, 1))
@@ -90,6 +93,130 @@ def twin_spanning(field, axis, periodic=False):
     labels, count, winds = twin_clusters(field, field.min() - 1, periodic)
     assert count == 1 and (winds[1][axis] if periodic else True)
     return 1.0
+
+
+def scipy_clusters(field, threshold):
+    """Dominik & Shandarin clusters without wrap-around from scipy alone: the
+    4-connected components of ``scipy.ndimage.label``, merged across each
+    diagonal pair whose 2x2 block mean is above the threshold (connected
+    components of the graph of those merges). Returns a component id per cell,
+    -1 where unoccupied."""
+    occupied = field > threshold
+    four, count = ndimage.label(occupied)
+    # Summed in the order of the definition, from the lower corner (rounding matches).
+    means = 0.25 * (field[:-1, :-1] + field[1:, :-1] + field[:-1, 1:] + field[1:, 1:])
+    main = (means > threshold) & occupied[:-1, :-1] & occupied[1:, 1:]
+    anti = (means > threshold) & occupied[1:, :-1] & occupied[:-1, 1:]
+    a = np.concatenate([four[:-1, :-1][main], four[1:, :-1][anti]])
+    b = np.concatenate([four[1:, 1:][main], four[:-1, 1:][anti]])
+    merges = coo_matrix((np.ones(a.size), (a, b)), shape=(count + 1, count + 1))
+    component = connected_components(merges, directed=False)[1]
+    return np.where(occupied, component[four], -1)
+
+
+def brute_force_spanning(field, axis, periodic=False):
+    """phi_axis from clusters found afresh at every filling factor k/N, independently
+    of bullseye's union-find: scipy twin (faces), breadth-first twin (windings)."""
+    n = field.size
+    for k in range(1, n):
+        threshold = filling_factor_threshold(field, k / n)
+        if periodic:
+            labels, _, winds = twin_clusters(field, threshold, periodic=True)
+            labels = np.where(labels > 0, labels, -1)
+        else:
+            labels = scipy_clusters(field, threshold)
+        ids, sizes = np.unique(labels[labels >= 0], return_counts=True)
+        if ids.size == 0:  # tied values: nothing strictly above this threshold
+            continue
+        for label in ids[sizes == sizes.max()]:
+            if periodic:
+                spans = winds[label][axis]
+            else:
+                mask = np.moveaxis(labels == label, axis, 0)
+                spans = mask[0].any() and mask[-1].any()
+            if spans:
+                return k / n
+    return 1.0
+
+
+def same_partition(labels, twin):
+    """Whether bullseye's labels (0 unoccupied) and a twin's (-1 unoccupied) group the
+    occupied cells alike: the pairs (label, twin label) are a one-to-one map."""
+    occupied = labels > 0
+    if not np.array_equal(occupied, twin >= 0):
+        return False
+    if not occupied.any():
+        return True
+    pairs = np.unique(np.stack([labels[occupied], twin[occupied]]), axis=1)
+    return pairs.shape[1] == np.unique(pairs[0]).size == np.unique(pairs[1]).size
+
+
+def random_field(rng, max_side):
+    """Gaussian, smoothed, float32-valued or few-valued (ties) random field."""
+    shape = (rng.integers(2, max_side + 1), rng.integers(2, max_side + 1))
+    kind = rng.integers(4)
+    field = rng.standard_normal(shape)
+    if kind == 1:
+        return ndimage.gaussian_filter(field, 1.5, mode="wrap")
+    if kind == 2:
+        return field.astype(np.float32).astype(np.float64)
+    if kind == 3:
+        return rng.integers(0, 3, shape) * 0.5
+    return field
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_clusters_match_scipy_label_with_diagonal_rule(seed):
+    rng = np.random.default_rng(3000 + seed)
+    field = random_field(rng, 30)
+    for phi in (0.2, 0.45, 0.6, 0.8):
+        threshold = filling_factor_threshold(field, phi)
+        labels, count = clusters(field, threshold)
+        twin = scipy_clusters(field, threshold)
+        assert count == np.unique(twin[twin >= 0]).size
+        assert same_partition(labels, twin)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_spanning_matches_scipy_brute_force_over_every_threshold(seed):
+    # Up to 30 x 30 cells, so that clusters merge many times over before spanning.
+    rng = np.random.default_rng(4000 + seed)
+    field = random_field(rng, 30 if seed % 3 == 0 else 10)
+    for axis in (0, 1):
+        assert spanning_filling_factor(field, axis) == brute_force_spanning(field, axis)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_periodic_spanning_matches_breadth_first_windings(seed):
+    rng = np.random.default_rng(5000 + seed)
+    field = random_field(rng, 9)
+    for axis in (0, 1):
+        assert spanning_filling_factor(field, axis, periodic=True) == brute_force_spanning(
+            field, axis, periodic=True
+        )
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_sweep_with_64_bit_state_matches_32_bit(periodic):
+    # Slices of 2^25 cells or more get an int64 state (sizes packed above 6 flag
+    # bits); the same kernel must give the same answer with either width.
+    rng = np.random.default_rng(6)
+    for _ in range(6):
+        field = ndimage.gaussian_filter(rng.standard_normal((40, 33)), 1.5, mode="wrap")
+        order = percolation._descending_order(field)
+        events = percolation._saddle_events(field, periodic)
+        answers = []
+        for dtype in (np.int32, np.int64):
+            state, offset = percolation._lattice(field.shape, periodic)
+            answers.append(
+                percolation._sweep(field, order, None, *events, state.astype(dtype), offset)
+            )
+        assert answers[0] == answers[1]
+        phi = (
+            spanning_filling_factor(field, 0, periodic),
+            spanning_filling_factor(field, 1, periodic),
+        )
+        assert phi == (answers[0][0] / field.size, answers[0][1] / field.size)
 
 
 @pytest.mark.parametrize("periodic", [False, True])
