@@ -240,6 +240,20 @@ def test_diagonal_rule_both_ways():
     assert clusters(field[::-1], 0.6)[1] == 2
 
 
+def test_a_block_mean_equal_to_the_threshold_does_not_join():
+    # "Above" is strict for block means too. Values 3 > 2 > 1 > 0 with the 3 and
+    # 2 on a diagonal: at level k = 2 the threshold is (2 + 1) / 2 = 1.5, exactly
+    # their block's mean (2 + 3 + 1 + 0) / 4, so they join only at k = 3, when
+    # the 1 comes in. The four orientations put the later cell (the 2) at each
+    # corner, so each of the sweep's four diagonal tests sees the tie.
+    base = np.array([[2.0, 0.0], [1.0, 3.0]])
+    for field in (base, base[::-1], base[:, ::-1], base[::-1, ::-1]):
+        assert clusters(field, 1.5)[1] == 2
+        for axis in (0, 1):
+            assert spanning_filling_factor(field, axis) == 3 / 4
+            assert brute_force_spanning(field, axis) == 3 / 4
+
+
 def test_clusters_bracketed_by_scipy_4_and_8_connectivity():
     rng = np.random.default_rng(5)
     field = ndimage.gaussian_filter(rng.standard_normal((40, 40)), 1.5)
