@@ -63,3 +63,27 @@ def test_shared_private_modules_import_no_stage():
 def test_every_stage_is_a_package_of_the_flow():
     found = {p.name for p in PACKAGE.iterdir() if (p / "__init__.py").exists()}
     assert found == set(STAGES)
+
+
+#: Longest module and function (numba kernels excepted) a reader should meet (issue 12).
+MAX_MODULE_LINES = 700
+MAX_FUNCTION_LINES = 80
+
+
+def _is_numba_kernel(node):
+    return any("numba" in ast.unparse(d) or "njit" in ast.unparse(d) for d in node.decorator_list)
+
+
+def test_modules_and_functions_stay_short():
+    long = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        text = path.read_text()
+        if len(text.splitlines()) > MAX_MODULE_LINES:
+            long.append(f"{path.relative_to(PACKAGE)}: {len(text.splitlines())} lines")
+        for node in ast.walk(ast.parse(text)):
+            if not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            length = node.end_lineno - node.lineno + 1
+            if length > MAX_FUNCTION_LINES and not _is_numba_kernel(node):
+                long.append(f"{path.relative_to(PACKAGE)}: {node.name} is {length} lines")
+    assert not long, "\n".join(long)
