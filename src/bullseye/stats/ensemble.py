@@ -178,7 +178,13 @@ def signed_rank(a, b):
     return float(scipy.stats.wilcoxon(a[keep], b[keep], alternative="greater").pvalue)
 
 
-def _block_means(values, blocks, name):
+def per_block(values, blocks, reduce, name="values"):
+    """Each block's ``reduce`` (np.mean, np.median) of its finite values, blocks sorted.
+
+    Returns the block labels with at least one finite value, and their reductions in
+    the units of ``values``; a one-line error when the labels do not match the values
+    or no value is finite.
+    """
     values = np.asarray(values, dtype=np.float64).ravel()
     blocks = np.asarray(blocks).ravel()
     if blocks.shape != values.shape:
@@ -187,7 +193,11 @@ def _block_means(values, blocks, name):
     labels = np.unique(blocks[keep])
     if labels.size == 0:
         raise BullseyeError(f"{name} has no values (all missing)")
-    return np.array([values[keep][blocks[keep] == label].mean() for label in labels])
+    return labels, np.array([reduce(values[keep][blocks[keep] == label]) for label in labels])
+
+
+def _block_means(values, blocks, name):
+    return per_block(values, blocks, np.mean, name)[1]
 
 
 def _exact_rank_sum(a, b):

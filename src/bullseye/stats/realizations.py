@@ -27,7 +27,7 @@ import numpy as np
 import scipy.stats
 
 from .._errors import BullseyeError
-from .ensemble import _exact_rank_sum, block_median_error
+from .ensemble import _exact_rank_sum, block_median_error, per_block
 
 #: Fewest realizations for which the bootstrap over realizations is used.
 BOOTSTRAP_MIN_REALIZATIONS = 5
@@ -53,14 +53,7 @@ def realization_medians(values, realizations):
     medians : numpy.ndarray
         Their medians, in the units of ``values``.
     """
-    values = np.asarray(values, dtype=np.float64).ravel()
-    realizations = np.asarray(realizations).ravel()
-    if realizations.shape != values.shape:
-        raise BullseyeError(f"{realizations.size} realization labels for {values.size} values")
-    keep = ~np.isnan(values)
-    labels = np.unique(realizations[keep])
-    medians = np.array([np.median(values[keep & (realizations == r)]) for r in labels])
-    return labels, medians
+    return per_block(values, realizations, np.median, "realizations")
 
 
 def rank_test_realizations(a_medians, b_medians):
