@@ -7,7 +7,7 @@ import warnings
 
 import numpy as np
 import pytest
-from scipy import ndimage, stats
+from scipy import stats
 
 from bullseye import (
     BullseyeError,
@@ -18,21 +18,6 @@ from bullseye import (
     signed_rank,
     wilcoxon_rank_sum,
 )
-
-
-def smooth_slices(n_slices, shape, sigma, seed):
-    rng = np.random.default_rng(seed)
-    return np.stack(
-        [
-            ndimage.gaussian_filter(rng.standard_normal(shape), sigma, mode="wrap")
-            for _ in range(n_slices)
-        ]
-    ).astype(np.float32)
-
-
-@pytest.fixture(scope="module")
-def slices():
-    return smooth_slices(5, (48, 40), 2.0, seed=0)
 
 
 def test_ensemble_median_definition():
