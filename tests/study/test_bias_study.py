@@ -284,3 +284,56 @@ def test_a_tagged_model_without_its_b_is_refused():
     del b_values["high_cic_0"]
     with pytest.raises(BullseyeError, match="no measured b for the tagged model"):
         bias_study.verdicts(results, variants, b_values, references)
+
+
+def test_the_example_config_is_the_study_of_issue_13():
+    import tomllib
+    from pathlib import Path
+
+    path = Path(__file__).parents[2] / "examples" / "bias_sensitivity.toml"
+    config = tomllib.loads(path.read_text())
+    assert config["preset"] == "quick" and config["realizations"] >= 12
+    assert config["slices"]["spaces"] == ["redshift"]
+    assert {0.05, 0.1, 0.15, 0.2} <= set(config["statistics"]["filling_factors"])
+    models = {m["name"]: m for m in config["models"]}
+    assert models["high"]["omega_m"] == 1.0 and models["low"]["omega_m"] == 0.34
+    assert models["high"]["seed_group"] == models["low"]["seed_group"]
+    default = {"smoothing_fraction": 0.5, "thickness": 1}
+    tags = {
+        (m["tag"]["kernel"], m["tag"]["nu"], tuple(m.get("slicing", default).values()))
+        for m in models.values()
+        if "tag" in m
+    }
+    kernels = ("cic", "painted", "gaussian", "grid")
+    assert {(k, nu, (0.5, 1)) for k in kernels for nu in (0.5, 1.0, 1.5)} <= tags
+    settings = {(f, t) for f in (0.5, 1.0) for t in (1, 2, 4)}
+    assert {("cic", 1.0, s) for s in settings} <= tags
+    assert len(tags) == 12 + 5  # nothing else is tagged
+    for view_of in ("high", "low"):
+        sliced = {
+            tuple(m["slicing"].values()) for m in models.values() if m.get("view_of") == view_of
+        }
+        assert sliced | {(0.5, 1)} == settings
+    for m in models.values():
+        if m.get("tag", {}).get("kernel") == "gaussian":
+            assert m["tag"]["radius"] == pytest.approx(0.6667)
+
+
+def test_a_realization_without_structure_paths_is_left_out():
+    results, variants, b_values, references = _study(6, 0.05, 0.2, eps=0.004, eps_low=0.002)
+    gone = (
+        (results["model"] == "high_cic_0")
+        & (results["realization"] == 0)
+        & (results["filling_factor"] == 0.05)
+    )
+    results["structure_ratio"] = np.where(gone, np.nan, results["structure_ratio"])
+    rows = bias_study.sensitivity_rows(results, variants, b_values, references)
+    (row,) = [
+        r
+        for r in rows
+        if (r["model"], r["statistic"], r["phi"]) == ("high_cic_0", "structure_ratio", 0.05)
+    ]
+    assert (row["m"], row["error_method"]) == (5, "bootstrap")
+    shifts = [0.05 * (b_values["high_cic_0"][r] - 1) + 0.004 * z for r, z in enumerate(_pattern(6))]
+    assert row["shift"] == pytest.approx(np.mean(shifts[1:]), rel=1e-9)
+    assert row["p_floor"] == pytest.approx(2.0**-5)

@@ -109,7 +109,7 @@ class Reference:
         return slicing_key(self.smoothing_fraction, self.thickness)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Shift:
     """Per-realization medians of one statistic for a model and the model it is compared with.
 
@@ -141,7 +141,7 @@ class Shift:
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PairedShifts:
     """All shifts of a study on shared realization axes, and the joint bootstrap draw.
 

@@ -543,12 +543,13 @@ def verdict_sentence(v):
         return f"{where}: {v['verdict']}; the paper-style numbers alone: {numbers}."
     half = v["two_sigma_factor"] * v["delta_omega_m_error"]
     method = {"bootstrap": "bootstrap over", "student_t": "Student t over"}[v["error_method"]]
+    spread = f"; 2 sigma = {half:.2g}" if math.isfinite(half) else ""
     words = {
         "holds": f"holds: |Delta Omega_m| < {OMEGA_TOLERANCE} at 2 sigma",
         "fails": f"fails: |Delta Omega_m| > {OMEGA_TOLERANCE} at 2 sigma",
     }.get(v["verdict"], f"is undetermined: {v['note']}")
     return (
-        f"{where}: {numbers} ({method} {v['m']} realizations; 2 sigma = {half:.2g}). "
+        f"{where}: {numbers} ({method} {v['m']} realizations{spread}). "
         f"The paper's claim that bias hardly moves the void ratio {words}."
     )
 
