@@ -69,7 +69,7 @@ class DiagonalGeometry(Geometry):
     def slice_planes(self, space):
         return SlicePlanes("y", 0)
 
-    def line_families(self, space, stride=4, offset=0):
+    def line_families(self, space, stride=4, offset=None):
         return {"line_of_sight": Diagonals(1, stride), "transverse": Diagonals(-1, stride)}
 
     def attributes(self):

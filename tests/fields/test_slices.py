@@ -29,15 +29,23 @@ def _labelled_mesh(n):
 
 
 @pytest.mark.parametrize(
-    "axis, plane_axis, los_array_axis", [("x", "z", 0), ("y", "z", 1), ("z", "x", 1)]
+    "space, axis, plane_axis, los_array_axis",
+    [
+        ("redshift", "x", "z", 0),
+        ("redshift", "y", "z", 1),
+        ("redshift", "z", "x", 1),
+        ("real", "x", "z", 0),
+        ("real", "y", "x", 0),
+        ("real", "z", "y", 1),
+    ],
 )
-def test_slice_planes_and_line_of_sight_array_axis(axis, plane_axis, los_array_axis):
+def test_slice_planes_and_line_of_sight_array_axis(space, axis, plane_axis, los_array_axis):
     mesh = _labelled_mesh(8)
-    slices, plane_index = extract_slices(mesh, axis, stride=4)
-    assert slice_geometry(axis) == (plane_axis, los_array_axis)
+    slices, plane_index = extract_slices(mesh, axis, stride=4, space=space)
+    assert slice_geometry(axis, space) == (plane_axis, los_array_axis)
     assert list(plane_index) == [0, 4]
     for s, p in zip(slices, plane_index, strict=True):
-        expected = mesh[:, :, p] if plane_axis == "z" else mesh[p, :, :]
+        expected = {"x": mesh[p, :, :], "y": mesh[:, p, :], "z": mesh[:, :, p]}[plane_axis]
         assert np.array_equal(s, expected)
     # the line-of-sight array axis is the one along which the named axis' index varies
     names = "xyz"
@@ -200,7 +208,7 @@ def test_ensemble_is_the_mesh_planes_each_smoothed_at_its_own_r0(axis):
     # a 1 Mpc/h mesh (finer than the 2 Mpc/h particle grid) gives every slice xi(0) > 1
     got = slice_ensemble(snap, "real", axis, stride=4, cell_size=1.0)
     mesh, cell = snapshot_mesh(snap, "real", axis, cell_size=1.0)
-    raw, planes = extract_slices(mesh, axis, 4)
+    raw, planes = extract_slices(mesh, axis, 4, space="real")
     r0 = np.array([correlation_length(s, cell) for s in raw])
     assert cell == 1.0 and got.n_slices == 8
     np.testing.assert_allclose(got.correlation_length, r0, rtol=1e-12)
@@ -208,7 +216,7 @@ def test_ensemble_is_the_mesh_planes_each_smoothed_at_its_own_r0(axis):
     expected = np.stack([smooth(s, r / 2 / cell) for s, r in zip(raw, r0, strict=True)])
     np.testing.assert_allclose(got.slices, expected, atol=1e-6)  # float32 storage
     assert got.slices.dtype == np.float32
-    assert (got.plane_axis, got.line_of_sight_array_axis) == slice_geometry(axis)
+    assert (got.plane_axis, got.line_of_sight_array_axis) == slice_geometry(axis, "real")
     assert list(got.plane_index) == list(planes) and not got.biased
 
 
@@ -232,6 +240,9 @@ def test_ensembles_of_a_box_are_the_single_ensembles_bit_for_bit():
                 assert np.array_equal(a, b), (space, axis, field.name)
         # redshift space moved the particles: the spaces differ
         assert not np.array_equal(sets["real", "z"].slices, sets["redshift", "z"].slices)
+        # each real-space set cuts its own planes: nothing shared between sets
+        assert [sets["real", a].plane_axis for a in "xyz"] == ["z", "x", "y"]
+        assert not np.shares_memory(sets["real", "x"].slices, sets["real", "y"].slices)
     # a mesh handed in gives the same set as one built inside
     mesh, _ = snapshot_mesh(snap, "redshift", "y", cell_size=1.0)
     given = slice_ensemble(snap, "redshift", "y", mesh=mesh, **options)
@@ -318,7 +329,7 @@ def test_reading_a_broken_slice_file_is_one_line_error(tmp_path):
     with pytest.raises(BullseyeError, match="do not fit"):
         read_slices(tmp_path / "s.h5")
     with h5py.File(tmp_path / "s.h5", "a") as f:
-        f.attrs["plane_axis"] = "x"
+        f.attrs["plane_axis"] = "y"  # real space, line of sight z: planes of constant y
         f["slices"][0, 0, 0] = np.nan
     with pytest.raises(BullseyeError, match="NaN"):
         read_slices(tmp_path / "s.h5")
@@ -326,6 +337,23 @@ def test_reading_a_broken_slice_file_is_one_line_error(tmp_path):
         del f["correlation_length"]
     with pytest.raises(BullseyeError, match="missing correlation_length"):
         read_slices(tmp_path / "s.h5")
+
+
+def test_real_space_files_on_the_old_planes_are_named_as_such(tmp_path):
+    import h5py
+
+    mesh = np.random.default_rng(15).normal(scale=2.0, size=(16, 16, 16))
+    # Real space along x keeps its planes (constant z, x along array axis 0): such a file
+    # of an earlier version reads as before.
+    write_slices(tmp_path / "x.h5", slices_from_mesh(mesh, 2.0, "real", "x"))
+    assert read_slices(tmp_path / "x.h5").plane_axis == "z"
+    # Along y the planes were those of constant z, y along array axis 1 (now constant x).
+    write_slices(tmp_path / "y.h5", slices_from_mesh(mesh, 2.0, "real", "y"))
+    with h5py.File(tmp_path / "y.h5", "a") as f:
+        f.attrs["plane_axis"] = "z"
+        f.attrs["line_of_sight_array_axis"] = 1
+    with pytest.raises(BullseyeError, match=r"y.h5: real-space slices on the planes of "):
+        read_slices(tmp_path / "y.h5")
 
 
 def test_slice_with_variance_below_one_gets_the_median_r0_of_its_set():
@@ -381,10 +409,10 @@ def test_r0_below_one_cell_is_flagged_and_warned_once_per_set(caplog):
 def test_slice_file_records_r0_below_one_cell_and_old_files_read_as_before(tmp_path):
     import h5py
 
-    # real space, line of sight z: slices are the planes of constant x, 0, 4, 8, 12, ...
+    # real space, line of sight z: slices are the planes of constant y, 0, 4, 8, 12, ...
     mesh = _white_noise_mesh(4.0)
-    mesh[4] = _white_noise_mesh(2.0, seed=13)[4]
-    mesh[12] = _white_noise_mesh(2.0, seed=14)[12]
+    mesh[:, 4] = _white_noise_mesh(2.0, seed=13)[:, 4]
+    mesh[:, 12] = _white_noise_mesh(2.0, seed=14)[:, 12]
     s = slices_from_mesh(mesh, 2.0, "real", "z", stride=4)
     flags = np.isin(s.plane_index, [4, 12])
     np.testing.assert_array_equal(s.correlation_length_below_cell, flags)

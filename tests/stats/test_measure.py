@@ -136,11 +136,21 @@ def test_explicit_rows_and_columns_are_the_default_lines(slices):
         given = measure_slices(
             slices, line_of_sight, phi, lines=plane_parallel_lines(line_of_sight, 3), threads=1
         )
+        # the default lines start at stride // 2 = 1; an explicit offset picks others
+        offset_one = measure_slices(slices, line_of_sight, phi, stride=3, offset=1, threads=1)
+        offset_zero = measure_slices(
+            slices, line_of_sight, phi, lines=plane_parallel_lines(line_of_sight, 3, 0), threads=1
+        )
         for name in COLUMNS:
             np.testing.assert_array_equal(default[name], given[name])
+            np.testing.assert_array_equal(default[name], offset_one[name])
+        los = "void_mean_los_cells"
+        assert not np.array_equal(default[los], offset_zero[los])
     lines = plane_parallel_lines(0, 3)
     with pytest.raises(BullseyeError, match="not both"):
         measure_slices(slices, 0, phi, stride=3, lines=lines)
+    with pytest.raises(BullseyeError, match="not both"):
+        measure_slices(slices, 0, phi, offset=0, lines=lines)
     with pytest.raises(BullseyeError, match="line families"):
         measure_slices(slices, 0, phi, lines={"line_of_sight": lines["line_of_sight"]})
     with pytest.raises(BullseyeError, match="line families"):
@@ -198,3 +208,65 @@ def test_a_geometry_defined_only_in_the_tests_reaches_the_table(tmp_path, monkey
     again = measure_slices(back.slices, 0, phi, lines=back.line_families(3), threads=1)
     for name in COLUMNS:
         np.testing.assert_array_equal(again[name], table[name])
+
+
+# --- real-space sets: each on its own planes ----------------------------------------------
+
+
+def _ratio_twin(image, line_of_sight_array_axis, filling_factor, stride, kind):
+    """Brute-force r = mean_L / mean_T of one slice: the threshold from an explicit sort, the
+    lines picked one by one at stride // 2 + l stride, paths walked by the pure-Python twin."""
+    from _geometries import twin_line_path_lengths
+
+    image = np.asarray(image, dtype=np.float64)
+    descending = np.sort(image.ravel())[::-1]
+    k = round(filling_factor * image.size)
+    threshold = 0.5 * (descending[k - 1] + descending[k])
+    picked = range(stride // 2, image.shape[0], stride)
+    columns = [image[:, j] for j in picked]  # lines along array axis 0
+    rows = [image[i, :] for i in picked]  # lines along array axis 1
+    along, across = (columns, rows) if line_of_sight_array_axis == 0 else (rows, columns)
+    means = [twin_line_path_lengths(lines, threshold, kind).mean() for lines in (along, across)]
+    return means[0] / means[1]
+
+
+def test_real_space_sets_are_not_mirror_pairs_on_an_anisotropic_mesh():
+    # A field stretched along z (Gaussian filter 1, 1 and 3 cells along x, y, z). Real x is
+    # measured on the planes of constant z (isotropic there), real y on those of constant x
+    # (line of sight y, transverse z: long transverse paths, r < 1), real z on those of
+    # constant y (line of sight z: r > 1). With real x and y on the same constant-z planes
+    # (bullseye 0.4) every slice gave r_y = 1 / r_x exactly.
+    from bullseye.fields.slices import slices_from_mesh
+
+    n, stride, phi = 32, 4, np.array([0.1, 0.3])
+    noise = np.random.default_rng(21).standard_normal((n, n, n))
+    mesh = ndimage.gaussian_filter(noise, (1.0, 1.0, 3.0), mode="wrap")
+    mesh *= 3.0 / mesh.std()  # xi(0) = 9: every slice has a correlation length
+    ratios, sets = {}, {}
+    for axis in "xyz":
+        sliceset = slices_from_mesh(mesh, 1.0, "real", axis, stride=stride, smoothing_fraction=0)
+        sets[axis] = sliceset
+        table = measure_slices(
+            sliceset.slices,
+            sliceset.line_of_sight_array_axis,
+            phi,
+            lines=sliceset.line_families(stride),
+            threads=1,
+        )
+        _, ratios[axis], _ = path_length_ratios(table, "void")
+        if axis == "y":
+            # Slice 1 is the plane x = 4 (array axes y, z; y along array axis 0), unsmoothed.
+            assert sliceset.plane_axis == "x" and sliceset.plane_index[1] == 4
+            np.testing.assert_allclose(sliceset.slices[1], mesh[4], rtol=1e-6, atol=1e-5)
+            expected = _ratio_twin(sliceset.slices[1], 0, 0.1, stride, "void")
+            assert ratios["y"][1, 0] == pytest.approx(expected, rel=1e-12)
+    product = ratios["x"] * ratios["y"]
+    assert np.all(np.abs(product - 1) > 1e-3)  # no slice of real y mirrors one of real x
+    # The check has teeth: real y on real x's planes (the old rule) mirrors every slice.
+    old_rule = measure_slices(
+        sets["x"].slices, 1, phi, lines=plane_parallel_lines(1, stride), threads=1
+    )
+    _, old_y, _ = path_length_ratios(old_rule, "void")
+    np.testing.assert_allclose(ratios["x"] * old_y, 1.0, rtol=1e-12)
+    assert np.median(ratios["y"][:, 0]) < 0.8 < 1.25 < np.median(ratios["z"][:, 0])
+    assert 0.8 < np.median(ratios["x"][:, 0]) < 1.25

@@ -47,7 +47,8 @@ def test_twin_agrees_exactly_on_random_fields(seed):
         for axis in (0, 1):
             for kind in ("void", "structure"):
                 fast = path_lengths(field, threshold, axis, kind, stride)
-                slow = twin_path_lengths(field, threshold, axis, kind, stride)
+                # the default lines start half a stride in (docs/science.md section 4.1)
+                slow = twin_path_lengths(field, threshold, axis, kind, stride, stride // 2)
                 # Same interpolation formula in the same float64 order: bit-identical.
                 assert np.array_equal(np.sort(fast), np.sort(slow))
 
@@ -63,7 +64,7 @@ def test_curve_is_the_mean_of_the_paths(seed):
             means, counts = path_length_curve(field, phi, axis, kind, stride)
             for p, mean, count in zip(phi, means, counts, strict=True):
                 slow = twin_path_lengths(
-                    field, filling_factor_threshold(field, p), axis, kind, stride
+                    field, filling_factor_threshold(field, p), axis, kind, stride, stride // 2
                 )
                 assert count == slow.size
                 if count == 0:
@@ -118,7 +119,8 @@ def test_checkerboard():
 
 
 def test_no_path_gives_nan():
-    # Rows 0, 4, 8 (stride 4) lie wholly below every threshold: voids of 2n, no structure.
+    # Rows 2, 6, 10 (stride 4, from 2) lie wholly below every threshold: voids of 2n, no
+    # structure.
     field = np.zeros((12, 10))
     field[1::4] = 1.0 + np.arange(10) / 100
     assert np.isnan(mean_path_length(field, 0.25, 1, "structure"))
@@ -193,8 +195,8 @@ def test_offset_rows_and_columns_match_the_twin(seed):
                 fast = path_lengths(field, threshold, lines, kind)
                 slow = twin_path_lengths(field, threshold, axis, kind, stride, offset)
                 assert np.array_equal(np.sort(fast), np.sort(slow))
-                # offset 0 is today's lines, bit for bit
-                if offset == 0:
+                # offset stride // 2 is the default lines, bit for bit
+                if offset == stride // 2:
                     assert np.array_equal(fast, path_lengths(field, threshold, axis, kind, stride))
 
 
@@ -224,14 +226,17 @@ def test_diagonal_lines_match_the_twin_on_the_walked_diagonals(seed):
                 assert mean_path_length(field, p, family, kind) == pytest.approx(mean, rel=1e-12)
 
 
-def test_the_default_lines_are_every_fourth_row_or_column():
+def test_the_default_lines_are_every_fourth_row_or_column_from_the_third():
+    # Rows and columns 2, 6, 10, ...: half a stride off the planes at 0, 4, 8, ...
     field = smooth_gaussian_field((24, 20), (2.0, 2.0), np.random.default_rng(5))
     threshold = filling_factor_threshold(field, 0.2)
     for axis in (0, 1):
         for kind in ("void", "structure"):
             default = path_lengths(field, threshold, axis, kind)
             assert np.array_equal(default, path_lengths(field, threshold, ArrayLines(axis), kind))
-            assert np.array_equal(default, twin_path_lengths(field, threshold, axis, kind, 4))
+            assert np.array_equal(default, twin_path_lengths(field, threshold, axis, kind, 4, 2))
+            on_planes = twin_path_lengths(field, threshold, axis, kind, 4, 0)
+            assert not np.array_equal(np.sort(default), np.sort(on_planes))
 
 
 class _OpenRows(LineFamily):

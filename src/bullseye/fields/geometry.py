@@ -18,7 +18,10 @@ the box (radial distortions, slabs through the observer, rays and arcs) is anoth
 A :class:`LineFamily` samples a 2-D image (optionally with a boolean mask) along its lines and
 returns them as :class:`SampledLines`: one contiguous (n_lines, n) array, whether each line is
 a closed loop, and which samples the mask keeps. :class:`ArrayLines` is every ``stride``-th
-row or column from ``offset``, closed loops round the periodic slice.
+row or column from ``offset`` (default ``stride // 2``), closed loops round the periodic slice.
+
+Planes sit at multiples of the slice stride and lines half a stride off them, so that no line
+of cells is sampled by two real-space slice sets (docs/science.md sections 3.2 and 4.1).
 """
 
 from abc import ABC, abstractmethod
@@ -119,21 +122,25 @@ class ArrayLines(LineFamily):
         Array axis the lines run along.
     stride : int
         Cells between neighbouring lines (the paper's 4).
-    offset : int
-        Index of the first line, in [0, stride). 0 (the default, today's lines) puts the lines
-        on the multiples of ``stride``, where the slice planes also sit; docs/science.md section 4
-        asks for ``stride // 2``.
+    offset : int or None
+        Index of the first line, in [0, stride). None (the default) is ``stride // 2``
+        (2, 6, 10, ... for the paper's 4): half a stride off the multiples of the stride where
+        the slice planes sit, so that a line of cells in the plane normal to one axis is never
+        also a line in a plane normal to another (docs/science.md section 4.1). 0 puts the
+        lines on the planes' multiples (the lines of bullseye 0.4 and earlier).
     """
 
     axis: int
     stride: int = 4
-    offset: int = 0
+    offset: int | None = None
 
     def __post_init__(self):
         if self.axis not in (0, 1):
             raise BullseyeError(f"axis must be 0 or 1, got {self.axis!r}")
         if int(self.stride) != self.stride or self.stride < 1:
             raise BullseyeError(f"stride must be a positive integer, got {self.stride!r}")
+        if self.offset is None:
+            object.__setattr__(self, "offset", int(self.stride) // 2)
         if int(self.offset) != self.offset or not 0 <= self.offset < self.stride:
             raise BullseyeError(
                 f"offset must be an integer in [0, {self.stride}), got {self.offset}"
@@ -155,15 +162,17 @@ class ArrayLines(LineFamily):
         return SampledLines(lines(image), True, None if mask is None else lines(mask))
 
 
-def plane_parallel_lines(line_of_sight_array_axis, stride=4, offset=0):
+def plane_parallel_lines(line_of_sight_array_axis, stride=4, offset=None):
     """The paper's line families: rows and columns of a slice (docs/science.md section 4).
 
     Parameters
     ----------
     line_of_sight_array_axis : {0, 1}
         Array axis of the slice along the line of sight.
-    stride, offset : int
-        As for :class:`ArrayLines`.
+    stride : int
+        Cells between neighbouring lines, as for :class:`ArrayLines`.
+    offset : int or None
+        The first line, as for :class:`ArrayLines`; None is ``stride // 2``.
 
     Returns
     -------
@@ -242,11 +251,11 @@ class Geometry(ABC):
         """The :class:`SlicePlanes` a slice set takes in ``space``."""
 
     @abstractmethod
-    def line_families(self, space, stride=4, offset=0):
+    def line_families(self, space, stride=4, offset=None):
         """``{"line_of_sight": LineFamily, "transverse": LineFamily}`` on a slice in ``space``.
 
-        ``stride`` is the spacing of the lines in cells and ``offset`` their start (see
-        :class:`ArrayLines`)."""
+        ``stride`` is the spacing of the lines in cells and ``offset`` their start, None for
+        ``stride // 2`` (see :class:`ArrayLines`)."""
 
     @abstractmethod
     def attributes(self):
@@ -262,10 +271,19 @@ class Geometry(ABC):
 class PlaneParallel(Geometry):
     """The distant observer: redshift-space distortion along one box axis.
 
-    Redshift space is :func:`bullseye.fields.rsd.redshift_space` along ``axis``. Slices are the
-    paper's planes (docs/science.md section 3): line of sight x or y -> planes of constant z, array
-    axes (x, y); z -> planes of constant x, array axes (y, z); real space takes the same planes,
-    ``axis`` playing the line of sight. The lines are every ``stride``-th row and column
+    Redshift space is :func:`bullseye.fields.rsd.redshift_space` along ``axis``. Slices
+    (docs/science.md section 3.2):
+
+    - redshift space, the paper's planes: line of sight x or y -> planes of constant z, array
+      axes (x, y); z -> planes of constant x, array axes (y, z);
+    - real space ("256 slices along each direction"): each set takes the planes normal to its
+      own axis, the axis that precedes ``axis`` cyclically, so that no plane is in two sets:
+      x -> planes of constant z, array axes (x, y); y -> constant x, (y, z); z -> constant y,
+      (x, z). In the plane normal to d the in-plane axis that follows d (x -> y -> z -> x)
+      plays the line of sight. (Sharing the constant-z planes between real x and real y, as
+      bullseye 0.4 did, makes mirror pairs: r_y = 1 / r_x and delta_phi_y = -delta_phi_x.)
+
+    The lines are every ``stride``-th row and column, half a stride off the planes
     (:func:`plane_parallel_lines`).
 
     Attributes
@@ -296,12 +314,17 @@ class PlaneParallel(Geometry):
 
     def slice_planes(self, space):
         check_space(space)
-        # The paper's planes in both spaces: constant z unless the line of sight is z.
-        normal = "x" if self.axis == "z" else "z"
+        if space == "redshift":
+            # The paper's planes: constant z unless the line of sight is z.
+            normal = "x" if self.axis == "z" else "z"
+        else:
+            # The planes normal to the axis before this one (x -> z, y -> x, z -> y): one
+            # family of planes per set, so that no real-space plane is in two sets.
+            normal = AXIS_NAMES[(AXIS_NAMES.index(self.axis) - 1) % 3]
         array_axes = [a for a in AXIS_NAMES if a != normal]
         return SlicePlanes(normal, array_axes.index(self.axis))
 
-    def line_families(self, space, stride=4, offset=0):
+    def line_families(self, space, stride=4, offset=None):
         return plane_parallel_lines(
             self.slice_planes(space).line_of_sight_array_axis, stride, offset
         )
@@ -363,7 +386,7 @@ def extract_slices(mesh, line_of_sight_axis, stride=4, thickness=1, space="redsh
     -------
     slices : (n_slices, n, n) float64 array
         Array axes the two axes other than the plane axis, in x, y, z order: (x, y) for
-        planes of constant z, (y, z) for constant x.
+        planes of constant z, (x, z) for constant y, (y, z) for constant x.
     plane_index : (n_slices,) int array
         First mesh plane of each slice.
     """

@@ -15,7 +15,14 @@ from .._errors import BullseyeError
 from .._fft import irfftn, rfftn, wavenumbers
 from .._io import atomic_path, attribute_value
 from .._version import __version__
-from .geometry import Geometry, as_geometry, check_space, extract_slices, geometry_from_attributes
+from .geometry import (
+    Geometry,
+    PlaneParallel,
+    as_geometry,
+    check_space,
+    extract_slices,
+    geometry_from_attributes,
+)
 
 #: Reports slice sets whose r0 falls below one cell (one line per set).
 log = logging.getLogger(__name__)
@@ -36,9 +43,10 @@ def slice_geometry(line_of_sight_axis, space="redshift"):
     Returns
     -------
     SlicePlanes
-        A named pair: ``plane_axis`` (the axis normal to the slices: ``"z"`` for a line of
-        sight x or y, ``"x"`` for z) and ``line_of_sight_array_axis`` (0 or 1, the array axis
-        of each slice along the line of sight); see :meth:`Geometry.slice_planes`.
+        A named pair: ``plane_axis`` (the axis normal to the slices; in redshift space ``"z"``
+        for a line of sight x or y and ``"x"`` for z, in real space ``"z"``, ``"x"``, ``"y"``
+        for x, y, z) and ``line_of_sight_array_axis`` (0 or 1, the array axis of each slice
+        along the line of sight); see :meth:`Geometry.slice_planes`.
     """
     return as_geometry(line_of_sight_axis).slice_planes(space)
 
@@ -284,15 +292,16 @@ class SliceSet:
     def n_slices(self):
         return len(self.slices)
 
-    def line_families(self, stride=4, offset=0):
+    def line_families(self, stride=4, offset=None):
         """The lines the path statistics sample on these slices (:meth:`Geometry.line_families`).
 
         Parameters
         ----------
         stride : int
             Cells between neighbouring lines (the paper's 4).
-        offset : int
-            First line, in [0, stride).
+        offset : int or None
+            First line, in [0, stride); None (the default) is ``stride // 2``, half a stride
+            off the planes (docs/science.md section 4.1).
 
         Returns
         -------
@@ -452,10 +461,9 @@ def slice_ensembles(
     """Every (space, line of sight) slice ensemble of one snapshot, sharing work.
 
     The same sets as :func:`slice_ensemble` called for each pair, bit for bit,
-    but the real-space mesh is painted once for all real-space lines of sight,
-    and real space along x and along y (both planes of constant z) share one
-    set of smoothed slices; each redshift-space mesh is built once and freed
-    before the next.
+    but the real-space mesh is painted once for all real-space lines of sight
+    (each takes its own planes: normal to z, x, y for x, y, z); each
+    redshift-space mesh is built once and freed before the next.
 
     Parameters
     ----------
@@ -472,10 +480,7 @@ def slice_ensembles(
     -------
     dict
         ``{(space, axis): SliceSet}`` in the order of ``spaces`` then ``axes``.
-        Sets that share slices share the arrays: copy before changing one.
     """
-    from dataclasses import replace
-
     from .mesh import snapshot_mesh
 
     for space in spaces:
@@ -493,21 +498,8 @@ def slice_ensembles(
     for space in dict.fromkeys(spaces):
         if space == "real":
             mesh, _ = snapshot_mesh(snapshot, "real", "z", tags=tags, cell_size=cell_size)
-            by_plane = {}
             for axis, geometry in geometries.items():
-                planes = geometry.slice_planes(space)
-                if planes.plane_axis in by_plane:
-                    # Same planes, same r0 and smoothing; only the line of sight differs.
-                    out[space, axis] = replace(
-                        by_plane[planes.plane_axis],
-                        line_of_sight_axis=geometry.line_of_sight,
-                        line_of_sight_array_axis=planes.line_of_sight_array_axis,
-                        geometry=geometry,
-                    )
-                else:
-                    out[space, axis] = by_plane[planes.plane_axis] = slice_ensemble(
-                        snapshot, space, geometry, mesh=mesh, **options
-                    )
+                out[space, axis] = slice_ensemble(snapshot, space, geometry, mesh=mesh, **options)
             del mesh
         else:
             for axis, geometry in geometries.items():
@@ -597,7 +589,14 @@ def _file_geometry(path, geometry_attrs, attrs):
             f"the {geometry.kind} geometry along {geometry.line_of_sight!r}"
         )
     expected = geometry.slice_planes(attrs["space"])
-    if (attrs["plane_axis"], int(attrs["line_of_sight_array_axis"])) != expected:
+    recorded = (attrs["plane_axis"], int(attrs["line_of_sight_array_axis"]))
+    if recorded != expected and _old_real_planes(geometry, attrs["space"], recorded):
+        raise BullseyeError(
+            f"{path}: real-space slices on the planes of bullseye 0.4 and earlier (plane_axis "
+            f"{attrs['plane_axis']!r} for line of sight {attrs['line_of_sight_axis']!r}, now "
+            f"{expected[0]!r}: docs/science.md section 3.2); make them again"
+        )
+    if recorded != expected:
         raise BullseyeError(
             f"{path}: plane_axis {attrs['plane_axis']!r} and line_of_sight_array_axis "
             f"{attrs['line_of_sight_array_axis']} do not fit line of sight "
@@ -606,12 +605,24 @@ def _file_geometry(path, geometry_attrs, attrs):
     return geometry
 
 
+def _old_real_planes(geometry, space, recorded):
+    """True for real-space planes as bullseye 0.4 and earlier cut them: the redshift-space
+    planes of the same line of sight (real x and real y both on constant-z planes)."""
+    return (
+        space == "real"
+        and isinstance(geometry, PlaneParallel)
+        and recorded == geometry.slice_planes("redshift")
+    )
+
+
 def read_slices(path):
     """Read and validate a slice file written by :func:`write_slices`.
 
     Raises :class:`BullseyeError` (one line, naming the file) for a missing
     file, a missing dataset or attribute, inconsistent shapes, NaNs, an unknown
-    geometry or planes that do not match the geometry and line of sight.
+    geometry or planes that do not match the geometry and line of sight (among them the
+    real-space planes of bullseye 0.4 and earlier, named as such). The format is unchanged:
+    redshift-space files and real-space files along x of earlier versions read as before.
     """
     try:
         f = h5py.File(path, "r")

@@ -9,7 +9,8 @@ transverse and delta_phi = phi_L - phi_T from it.
 
 "Line of sight" paths run along the lines of the ``"line_of_sight"`` family of
 the slices' geometry (:meth:`bullseye.fields.slices.SliceSet.line_families`), by
-default every ``stride``-th line along the slice's line-of-sight array axis;
+default every ``stride``-th line along the slice's line-of-sight array axis, from
+``stride // 2`` (half a stride off the slice planes, docs/science.md section 4.1);
 "transverse" paths along the ``"transverse"`` family. The spanning filling factor
 ``spanning_phi_los`` is the one at which the largest cluster spans the
 line-of-sight array axis (touches both faces normal to it).
@@ -71,12 +72,17 @@ def _measure_one(field, line_of_sight_array_axis, filling_factors, lines, period
     return out
 
 
-def _checked_lines(lines, line_of_sight_array_axis, stride):
+def _checked_lines(lines, line_of_sight_array_axis, stride, offset):
     """The two line families of :func:`measure_slices`: as given, or rows and columns."""
+    if line_of_sight_array_axis not in (0, 1):
+        raise BullseyeError(
+            f"line_of_sight_array_axis must be 0 or 1, got {line_of_sight_array_axis!r}"
+        )
     if lines is None:
-        return plane_parallel_lines(line_of_sight_array_axis, 4 if stride is None else stride)
-    if stride is not None:
-        raise BullseyeError("give line families or a stride, not both")
+        stride = 4 if stride is None else stride
+        return plane_parallel_lines(line_of_sight_array_axis, stride, offset)
+    if stride is not None or offset is not None:
+        raise BullseyeError("give line families or a stride and offset, not both")
     if (
         not isinstance(lines, Mapping)
         or set(lines) != set(LINE_FAMILIES)
@@ -94,6 +100,7 @@ def measure_slices(
     periodic=False,
     threads=None,
     lines=None,
+    offset=None,
 ):
     """Path-length and percolation statistics of every slice, as table columns.
 
@@ -117,7 +124,10 @@ def measure_slices(
         ``{"line_of_sight": LineFamily, "transverse": LineFamily}``, the lines the
         paths run along, e.g. a slice set's ``line_families(stride)``
         (:mod:`bullseye.fields.geometry`). Default: every ``stride``-th line along and
-        across ``line_of_sight_array_axis``.
+        across ``line_of_sight_array_axis``, from ``offset``.
+    offset : int, optional
+        Without ``lines``: the first row and column, in [0, stride); default ``stride // 2``,
+        half a stride off the slice planes (docs/science.md section 4.1).
 
     Returns
     -------
@@ -134,11 +144,7 @@ def measure_slices(
     slices = np.asarray(slices)
     if slices.ndim != 3:
         raise BullseyeError(f"expected slices shaped (n_slices, n0, n1), got {slices.shape}")
-    if line_of_sight_array_axis not in (0, 1):
-        raise BullseyeError(
-            f"line_of_sight_array_axis must be 0 or 1, got {line_of_sight_array_axis!r}"
-        )
-    lines = _checked_lines(lines, line_of_sight_array_axis, stride)
+    lines = _checked_lines(lines, line_of_sight_array_axis, stride, offset)
     phi = np.atleast_1d(np.asarray(filling_factors, dtype=np.float64))
     if phi.ndim != 1 or phi.size == 0 or np.any(~(phi > 0) | ~(phi < 1)):
         raise BullseyeError(f"filling factors must lie in (0, 1), got {filling_factors}")

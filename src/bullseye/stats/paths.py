@@ -13,8 +13,10 @@ All lengths are in cells (multiply by the slice's cell size for Mpc/h).
 
 The lines are a :class:`bullseye.fields.geometry.LineFamily`, whose sampled
 sequences the path kernels walk: an array axis and a stride stand for
-:class:`~bullseye.fields.geometry.ArrayLines`, where line ``l`` along ``axis=0`` is
-``field[:, l * stride]`` and along ``axis=1`` it is ``field[l * stride, :]``.
+:class:`~bullseye.fields.geometry.ArrayLines` with its default offset ``stride // 2``,
+where line ``l`` along ``axis=0`` is ``field[:, stride // 2 + l * stride]`` and along
+``axis=1`` it is ``field[stride // 2 + l * stride, :]``: half a stride off the multiples of
+the stride where the slice planes sit (docs/science.md section 4.1).
 """
 
 import numba
@@ -43,7 +45,7 @@ def _check_kind(kind):
 
 def _line_family(axis, stride):
     """The lines of a call: a :class:`LineFamily` as given, or every ``stride``-th line
-    (default 4) along array axis ``axis``."""
+    (default 4) along array axis ``axis``, from ``stride // 2``."""
     if isinstance(axis, LineFamily):
         if stride is not None:
             raise BullseyeError("give a line family or a stride, not both")
@@ -122,13 +124,13 @@ def path_lengths(field, threshold, axis, kind, stride=None):
         Contour level, in the units of ``field``; "above" means ``> threshold``.
     axis : {0, 1} or LineFamily
         Array axis the lines run along (lines ``field[:, j]`` for ``axis=0``), or
-        a :class:`bullseye.fields.geometry.LineFamily` (e.g. ``ArrayLines(0, 4, offset=2)``,
-        or a slice set's ``line_families()``).
+        a :class:`bullseye.fields.geometry.LineFamily` (e.g. ``ArrayLines(0, 4, offset=0)``
+        for lines on the multiples of 4, or a slice set's ``line_families()``).
     kind : {"void", "structure"}
         "void": down-crossing to the next up-crossing; "structure": up to down.
     stride : int, optional
-        With an array axis: use every ``stride``-th line (0, stride, 2 stride, ...);
-        default the paper's 4. Not with a family, which has its own.
+        With an array axis: use every ``stride``-th line from ``stride // 2`` (2, 6, 10, ...
+        for the paper's 4, the default). Not with a family, which has its own.
 
     Returns
     -------
@@ -271,7 +273,7 @@ def path_length_curve(field, filling_factors, axis, kind, stride=None):
     kind : {"void", "structure"}
         Path kind.
     stride : int, optional
-        With an array axis: use every ``stride``-th line (default 4).
+        With an array axis: use every ``stride``-th line from ``stride // 2`` (default 4).
 
     Returns
     -------
@@ -309,7 +311,7 @@ def mean_path_length(field, filling_factor, axis, kind, stride=None):
     kind : {"void", "structure"}
         Path kind.
     stride : int, optional
-        With an array axis: use every ``stride``-th line (default 4).
+        With an array axis: use every ``stride``-th line from ``stride // 2`` (default 4).
 
     Returns
     -------

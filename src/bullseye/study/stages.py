@@ -122,11 +122,12 @@ def statistics(task, inputs, tmp):
     sliceset = read_slices(inputs[0])
     # This process's share of the cores (the executor sets it for --workers N), so
     # N workers do not each start a thread per core; the result does not depend on it.
+    lines = sliceset.line_families(p["path_stride"])
     columns = measure_slices(
         sliceset.slices,
         sliceset.line_of_sight_array_axis,
         p["filling_factors"],
-        lines=sliceset.line_families(p["path_stride"]),
+        lines=lines,
         threads=_fft.workers(),
     )
     columns = {k: np.asarray(v) for k, v in columns.items()}
@@ -135,7 +136,8 @@ def statistics(task, inputs, tmp):
     columns["correlation_length_mpc_h"] = np.asarray(sliceset.correlation_length)[index]
     columns["smoothing_length_mpc_h"] = np.asarray(sliceset.smoothing_length)[index]
     savez(tmp, **columns)
-    return {"rows": len(index)}
+    # The first row/column of the lines (cells; path_stride // 2 off the planes) in the record.
+    return {"rows": len(index), "line_offset": getattr(lines["line_of_sight"], "offset", None)}
 
 
 #: Task kind -> its function.
