@@ -316,7 +316,10 @@ def test_tiny_preset_writes_the_table_contracts(tiny_run):
         assert {r["model_a"], r["model_b"]} <= {"high", "high_biased", "low"}
         assert {r["space_a"], r["space_b"]} <= {"real", "redshift"}
         assert 0 <= float(r["p_value"]) <= 1
-        assert int(r["n_a"]) == int(r["n_b"]) == 72  # every slice has a void path (2N rule)
+        # Every slice has a void path (2N rule); a slice-level pair of real and redshift space
+        # is the same plane, which only the sets along x share (constant z, 24 of 72).
+        across = r["statistic"] == "signed_rank" and r["space_a"] != r["space_b"]
+        assert int(r["n_a"]) == int(r["n_b"]) == (24 if across else 72)
         paper = tables.PAPER_P_VALUES.get(
             (
                 int(r["table"]),
@@ -332,7 +335,7 @@ def test_tiny_preset_writes_the_table_contracts(tiny_run):
         else:
             assert float(r["p_value_paper"]) == paper[0]
             assert r["p_value_paper_is_upper_bound"] == ("true" if paper[1] else "false")
-        if r["statistic"] == "ks":
+        if r["statistic"] == "ks" or across:  # no block test (the pairs are one box, x)
             assert r["p_value_blocks"] == ""
         else:  # 3 boxes (axes) per model: a rank test on them cannot go below 1/C(6, 3)
             assert 0.05 - 1e-12 <= float(r["p_value_blocks"]) <= 1

@@ -6,10 +6,16 @@ statistic of :mod:`bullseye.stats.registry` measured per filling factor is
 sampled at one of them; one with a value per slice repeats it on every row of
 the slice, so it is sampled on the rows of the first filling factor. Each value
 keeps its box, (realization, axis), for the correlation-aware tests, and its
-slice, (realization, axis, slice), for pairing.
+slice, (realization, axis, plane normal, plane), for pairing: two values pair only
+when they are the same mesh plane of the same run. Real and redshift space cut
+different planes along y and z (docs/science.md section 3.2), so a slice number
+names different planes in the two; :func:`slice_pairable` says whether two samples
+can be paired slice by slice at all.
 """
 
 import numpy as np
+
+from ..fields.geometry import PlaneParallel
 
 
 def select(results, **where):
@@ -40,16 +46,63 @@ def boxes(results, mask):
     )
 
 
+def plane_normal(space, axis):
+    """The axis (``"x"``, ``"y"`` or ``"z"``) normal to the slices of the set along ``axis``
+    in ``space`` (the plane-parallel geometry's planes, docs/science.md section 3.2)."""
+    return PlaneParallel(axis).slice_planes(space).plane_axis
+
+
 def slice_keys(results, mask):
-    """(realization, axis, slice) of each selected row."""
+    """(realization, axis, plane normal, plane) of each selected row: the mesh plane it is.
+
+    The plane is the table's ``plane_index`` (first mesh plane of the slice along its
+    normal); a table without that column (written by hand, or before it was recorded)
+    falls back to the slice number, which names the same plane only in sets of one stride.
+    """
+    space = results["space"][mask].tolist()
+    axis = results["axis"][mask].tolist()
+    normals = {(s, a): plane_normal(s, a) for s, a in set(zip(space, axis, strict=True))}
+    plane = results["plane_index" if "plane_index" in results else "slice"][mask]
     return list(
         zip(
             results["realization"][mask].tolist(),
-            results["axis"][mask].tolist(),
-            results["slice"][mask].tolist(),
+            axis,
+            [normals[s, a] for s, a in zip(space, axis, strict=True)],
+            np.asarray(plane).astype(np.int64).tolist(),
             strict=True,
         )
     )
+
+
+def slice_pairable(results, a_spec, b_spec):
+    """Whether two samples can be paired slice by slice at all.
+
+    They can when they are in the same space, or when their sets cut the same planes: the
+    same lines of sight, each on planes of the same normal in both spaces. Real against
+    redshift space cannot (the planes differ along y and z, docs/science.md section 3.2):
+    pair those per realization instead.
+
+    Parameters
+    ----------
+    results : dict of arrays
+        The per-slice table.
+    a_spec, b_spec : tuple of str
+        ``(model, space)`` of each sample.
+
+    Returns
+    -------
+    bool
+    """
+    (model_a, space_a), (model_b, space_b) = a_spec, b_spec
+    if space_a == space_b:
+        return True
+
+    def planes(model, space):
+        axes = set(results["axis"][select(results, model=model, space=space)].tolist())
+        return {(axis, plane_normal(space, axis)) for axis in axes}
+
+    mine = planes(model_a, space_a)
+    return bool(mine) and mine == planes(model_b, space_b)
 
 
 def sample(results, statistic, model, space, filling_factor=None):
@@ -73,7 +126,7 @@ def sample(results, statistic, model, space, filling_factor=None):
     boxes : numpy.ndarray of str
         The box of each value.
     keys : list of tuple
-        The (realization, axis, slice) of each value.
+        The (realization, axis, plane normal, plane) of each value (:func:`slice_keys`).
     """
     mask = select(results, model=model, space=space)
     if filling_factor is None:
@@ -88,10 +141,13 @@ def sample(results, statistic, model, space, filling_factor=None):
 
 
 def paired(a, b):
-    """Values and boxes of two samples on the slices they share (same realization, axis, slice).
+    """Values and boxes of two samples on the slices they share: the same mesh plane (same
+    realization, axis, plane normal and plane).
 
     ``a`` and ``b`` are results of :func:`sample`; returns ``(values_a, values_b,
-    boxes_a, boxes_b)``, pair ``i`` being one slice.
+    boxes_a, boxes_b)``, pair ``i`` being one plane. Samples in different spaces share
+    only the planes of the axes whose normal is the same in both (see
+    :func:`slice_pairable`).
     """
     index_b = {k: i for i, k in enumerate(b[2])}
     pairs = [(i, index_b[k]) for i, k in enumerate(a[2]) if k in index_b]
@@ -106,7 +162,7 @@ def per_slice_matrix(results, statistic, model, space, filling_factors):
     ``filling_factors`` is the sorted array of the table's filling factors.
     """
     mask = select(results, model=model, space=space)
-    keys = np.array([f"{r}:{a}:{s}" for r, a, s in slice_keys(results, mask)], dtype=object)
+    keys = np.array([":".join(map(str, k)) for k in slice_keys(results, mask)], dtype=object)
     if not len(keys):
         return np.empty((0, len(filling_factors))), np.empty(0, dtype=object)
     labels, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
