@@ -6,8 +6,16 @@ filling factor for the statistics that have one. The paper's Tables 1-3 are one
 list of them (:func:`paper_comparisons`; the paper's P values are in
 :mod:`bullseye.study.paper`); a study config may list others.
 :func:`comparison_rows` turns any list of them into the rows of
-``tables/wilcoxon.csv``: each comparison is tested by the one-sided Wilcoxon
-rank-sum, the paired signed-rank where it is paired, and the two-sided K-S test.
+``tables/wilcoxon.csv``. Each comparison is tested twice over:
+
+- on slices, as the paper did (optimistic: slices of one box are not
+  independent): the one-sided Wilcoxon rank-sum, the paired signed-rank where the
+  two samples are the same planes of paired runs, and the two-sided K-S test;
+- on realizations, the independent unit (docs/science.md section 6): each
+  sample is summarised by the median of each run over its slices, and the
+  medians are compared by an exact rank-sum test (unpaired, floor
+  1/C(m_a + m_b, m_a)) or by a sign-flip test on the per-run differences
+  (paired, floor 2^-m), with the verdict that floor allows.
 
 Whether a comparison is *paired* is never declared by hand: it follows from the
 provenance of the two models (a tagged subset of the same run, or simulations
@@ -17,6 +25,8 @@ resolves the config.
 
 import math
 from dataclasses import dataclass
+
+import numpy as np
 
 from .._errors import BullseyeError
 from . import paper, samples
@@ -56,6 +66,7 @@ class Comparison:
 WILCOXON_COLUMNS = (
     "table",
     "statistic",
+    "unit",
     "comparison",
     "model_a",
     "space_a",
@@ -63,15 +74,25 @@ WILCOXON_COLUMNS = (
     "space_b",
     "phi",
     "p_value",
+    "p_floor",
+    "p_t",
+    "verdict",
     "p_value_paper",
     "p_value_paper_is_upper_bound",
-    "p_value_blocks",
     "n_a",
     "n_b",
 )
 
-#: The tests of every comparison, in row order; ``signed_rank`` only where it is paired.
+#: The slice-level tests of every comparison, in row order (the paper's unit);
+#: ``signed_rank`` only where the two samples pair slice by slice.
 TESTS = ("wilcoxon", "signed_rank", "ks")
+
+#: The realization-level test of a comparison, unpaired (False) and paired (True); its row
+#: follows the slice-level rows.
+REALIZATION_TESTS = {False: "rank_sum_realizations", True: "sign_flip_realizations"}
+
+#: The verdict of a realization-level test with one realization on a side.
+ONE_REALIZATION = "no verdict (one realization)"
 
 
 def same_particles(model_a, model_b):
@@ -138,6 +159,15 @@ def paper_comparisons(models, spaces, test_filling_factor, paired):
     return out
 
 
+def pairs_slices(comparison):
+    """Whether a paired comparison also pairs slice by slice: both samples in the same space.
+
+    Real and redshift space of one run take different planes (docs/science.md
+    sec. 3), so they pair per realization only, never slice by slice.
+    """
+    return comparison.paired and comparison.space_a == comparison.space_b
+
+
 def _p(result):
     """The P value of a test's result (a float, or a dict with ``p_value``)."""
     return float(result["p_value"] if isinstance(result, dict) else result)
@@ -148,9 +178,9 @@ def _test_row(comparison, test, a_spec, b_spec, a, b):
     from ..stats import ensemble
 
     if test == "signed_rank":
-        va, vb, ba, bb = samples.paired(a, b)
+        va, vb, _, _ = samples.paired(a, b)
     else:
-        va, vb, ba, bb = a[0], b[0], a[1], b[1]
+        va, vb = a[0], b[0]
     enough = len(va) > 1 and len(vb) > 1
     function = {
         "wilcoxon": ensemble.wilcoxon_rank_sum,
@@ -158,9 +188,21 @@ def _test_row(comparison, test, a_spec, b_spec, a, b):
         "ks": ensemble.ks_two_sample,
     }[test]
     p = _p(function(va, vb)) if enough else math.nan
-    p_blocks = math.nan
-    if test != "ks" and enough and len(set(ba)) > 1 and len(set(bb)) > 1:
-        p_blocks = _p(ensemble.block_test(va, ba, vb, bb))
+    published = paper.paper_p_value(comparison.table, comparison.statistic, test, a_spec, b_spec)
+    return _row(
+        comparison,
+        test,
+        "slices",
+        a_spec,
+        b_spec,
+        {"p_value": p, "p_floor": math.nan, "p_t": math.nan, "verdict": None},
+        published,
+        (len(va), len(vb)),
+    )
+
+
+def _row(comparison, test, unit, a_spec, b_spec, result, published, counts):
+    """A row of wilcoxon.csv from a test's ``result`` (p_value, p_floor, p_t, verdict)."""
     (model_a, space_a), (model_b, space_b) = a_spec, b_spec
     name_a = paper.pretty_model(model_a)
     text = (
@@ -168,22 +210,76 @@ def _test_row(comparison, test, a_spec, b_spec, a, b):
         if model_a == model_b
         else f"{name_a} vs {paper.pretty_model(model_b)}"
     )
-    published = paper.paper_p_value(comparison.table, comparison.statistic, test, a_spec, b_spec)
     return {
         "table": comparison.table,
         "statistic": test,
+        "unit": unit,
         "comparison": text,
         "model_a": model_a,
         "space_a": space_a,
         "model_b": model_b,
         "space_b": space_b,
         "phi": comparison.filling_factor,
-        "p_value": p,
+        **{k: result[k] for k in ("p_value", "p_floor", "p_t", "verdict")},
         "p_value_paper": None if published is None else published[0],
         "p_value_paper_is_upper_bound": None if published is None else published[1],
-        "p_value_blocks": p_blocks,
-        "n_a": len(va),
-        "n_b": len(vb),
+        "n_a": counts[0],
+        "n_b": counts[1],
+    }
+
+
+def _medians(sample):
+    """(realizations, medians) of a sample of :func:`samples.sample`: each run's median."""
+    from ..stats import realizations
+
+    if not len(sample[0]):
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    runs = np.array([key[0] for key in sample[2]])  # a slice's key starts with its realization
+    return realizations.realization_medians(sample[0], runs)
+
+
+def realization_test(a, b, paired):
+    """The realization-level test of sample ``a`` against ``b`` (results of samples.sample).
+
+    Each sample is reduced to the median of each realization over all its slices
+    (all lines of sight). Unpaired: the exact rank-sum test over the two sets of
+    medians (:func:`bullseye.stats.realizations.rank_test_realizations`). Paired:
+    the exact sign-flip test (:func:`~bullseye.stats.realizations.sign_flip_test`)
+    on the differences a - b of the realizations present in both, matched by
+    realization number, with the paired t-test beside it.
+
+    Returns
+    -------
+    dict
+        ``p_value`` (P that a is not greater than b), ``p_floor``, ``p_t`` (NaN
+        unpaired), ``verdict`` (:func:`~bullseye.stats.realizations.verdict` at the
+        5% level; ``"no verdict (one realization)"`` with one realization on a
+        side), ``m_a`` and ``m_b`` (realizations tested).
+    """
+    from ..stats import realizations
+
+    (runs_a, medians_a), (runs_b, medians_b) = _medians(a), _medians(b)
+    if paired:
+        _, ia, ib = np.intersect1d(runs_a, runs_b, return_indices=True)
+        medians_a, medians_b = medians_a[ia], medians_b[ib]
+    m_a, m_b = len(medians_a), len(medians_b)
+    out = {"p_value": math.nan, "p_floor": math.nan, "p_t": math.nan, "m_a": m_a, "m_b": m_b}
+    if min(m_a, m_b) == 0:
+        return {**out, "verdict": "no verdict (no values)"}
+    try:
+        if paired:
+            result = realizations.sign_flip_test(medians_a - medians_b)
+            out["p_t"] = result["p_t"]
+        else:
+            result = realizations.rank_test_realizations(medians_a, medians_b)
+    except BullseyeError as exc:  # beyond exact enumeration: refused, not approximated
+        return {**out, "verdict": f"no verdict ({exc})"}
+    out["p_value"], out["p_floor"] = result["p_value"], result["p_floor"]
+    if min(m_a, m_b) == 1:
+        return {**out, "verdict": ONE_REALIZATION}
+    return {
+        **out,
+        "verdict": realizations.verdict(out["p_value"], out["p_floor"], paper.SIGNIFICANCE),
     }
 
 
@@ -209,14 +305,17 @@ def _check(comparison):
 def comparison_rows(results, comparisons):
     """The rows of ``tables/wilcoxon.csv`` for any list of comparisons, in order.
 
-    Each comparison gives a one-sided Wilcoxon rank-sum row, a paired
-    signed-rank row where it is paired, and a two-sided K-S row (named as the
-    paper names it, :func:`bullseye.study.paper.ks_order`). ``p_value`` tests
-    all slices as the paper does; ``p_value_blocks`` is
-    :func:`bullseye.stats.ensemble.block_test` on the boxes (realization,
-    axis), which allows for the correlation of slices of one box (empty for
-    K-S). The paper's P is attached where table, statistic, test, models and
-    spaces are the paper's (:func:`bullseye.study.paper.paper_p_value`).
+    Each comparison gives, on slices (``unit`` ``"slices"``, as the paper; optimistic),
+    a one-sided Wilcoxon rank-sum row, a paired signed-rank row where it pairs
+    slice by slice (:func:`pairs_slices`), and a two-sided K-S row (named as the
+    paper names it, :func:`bullseye.study.paper.ks_order`); then one row on
+    realizations (``unit`` ``"realizations"``, :func:`realization_test`):
+    ``rank_sum_realizations`` unpaired, ``sign_flip_realizations`` paired, with its
+    floor ``p_floor``, the paired t-test's ``p_t`` and its ``verdict``. The paper's
+    P is attached to the slice-level rows where table, statistic, test, models and
+    spaces are the paper's (:func:`bullseye.study.paper.paper_p_value`); its
+    numbers are slice-level. ``n_a``, ``n_b`` count what was tested: slices, or
+    realizations.
 
     Parameters
     ----------
@@ -236,10 +335,14 @@ def comparison_rows(results, comparisons):
         a = samples.sample(results, c.statistic, *a_spec, c.filling_factor)
         b = samples.sample(results, c.statistic, *b_spec, c.filling_factor)
         for test in TESTS:
-            if test == "signed_rank" and not c.paired:
+            if test == "signed_rank" and not pairs_slices(c):
                 continue
             if test == "ks" and paper.ks_order(c.table, a_spec, b_spec) != (a_spec, b_spec):
                 rows.append(_test_row(c, test, b_spec, a_spec, b, a))
             else:
                 rows.append(_test_row(c, test, a_spec, b_spec, a, b))
+        result = realization_test(a, b, c.paired)
+        test = REALIZATION_TESTS[c.paired]
+        counts = (result["m_a"], result["m_b"])
+        rows.append(_row(c, test, "realizations", a_spec, b_spec, result, None, counts))
     return rows

@@ -125,17 +125,28 @@ def ks_order(table, a, b):
 def rank_test_floor(m_a, m_b=None):
     """Smallest one-sided P of a rank test on ``m_a`` and ``m_b`` values: 1/C(m_a + m_b, m_a).
 
-    With m independent boxes (realizations) per model no rank test can go
-    below it: 0.05 for the paper's 3, 3e-4 for 7 (docs/science.md sec. 6).
+    With m realizations per model no rank test over their medians can go below
+    it: 0.05 for the paper's 3, 3e-4 for 7 (docs/science.md sec. 6).
     """
     m_b = m_a if m_b is None else m_b
     return 1.0 / math.comb(m_a + m_b, m_a)
 
 
-def boxes_needed(significance):
-    """Fewest boxes m per model for which the floor 1/C(2m, m) is below ``significance``."""
+def sign_flip_floor(m):
+    """Smallest one-sided P of a sign-flip test on ``m`` paired realizations: 2^-m."""
+    return 2.0**-m
+
+
+def realizations_needed(significance, paired=False):
+    """Fewest realizations m per model whose test floor is below ``significance``.
+
+    Unpaired (a rank test over realization medians) the floor is 1/C(2m, m);
+    paired (a sign-flip test over m paired differences) it is 2^-m
+    (docs/science.md sec. 6): at 0.05, 4 unpaired and 5 paired.
+    """
+    floor = sign_flip_floor if paired else rank_test_floor
     m = 1
-    while rank_test_floor(m) >= significance:
+    while floor(m) >= significance:
         m += 1
     return m
 
@@ -183,14 +194,67 @@ _FINDING_WORDS = {
 }
 
 
-def agreement(row):
+#: The verdict of a realization-level result that a floor or one realization leaves open.
+UNDETERMINED, NO_VERDICT = "undetermined", "no verdict"
+
+
+def is_realization_row(row):
+    """Whether a wilcoxon.csv row tests realizations (the independent unit), not slices."""
+    return row.get("unit") == "realizations"
+
+
+def same_comparison(row, other):
+    """Whether two wilcoxon.csv rows test the same comparison (table, samples, phi)."""
+    keys = ("table", "model_a", "space_a", "model_b", "space_b", "phi")
+    return all(row[k] == other[k] for k in keys)
+
+
+def published_row(row, rows):
+    """The slice-level Wilcoxon row of ``row``'s comparison among ``rows`` (None if absent).
+
+    It carries the paper's P of the comparison; a realization-level row is judged
+    against that finding.
+    """
+    return next(
+        (
+            r
+            for r in rows
+            if not is_realization_row(r)
+            and r["statistic"] == "wilcoxon"
+            and same_comparison(row, r)
+        ),
+        None,
+    )
+
+
+def agreements(rows):
+    """(verdict, sentence) of :func:`agreement` for every row of wilcoxon.csv, in order."""
+    return [agreement(r, published_row(r, rows) if is_realization_row(r) else None) for r in rows]
+
+
+def agreement(row, published=None):
     """(verdict, sentence) on whether one row of wilcoxon.csv agrees with the paper.
 
-    ``verdict`` is ``"agree"``, ``"disagree"``, or ``"neutral"`` where there is
-    nothing to judge (too few slices, or no value of the paper's).
+    A slice-level row (the paper's unit, optimistic) is judged on its own P
+    against the paper's P of the same test. A realization-level row is judged
+    against the paper's finding of its comparison, which ``published`` carries
+    (its slice-level Wilcoxon row; see :func:`published_row`).
+
+    Returns
+    -------
+    (str, str)
+        ``verdict``: ``"agree"`` or ``"disagree"``; for realization rows also
+        ``"undetermined"`` (the test's floor cannot reach the 5% rule: never a
+        disagreement) and ``"no verdict"`` (one realization); ``"neutral"`` where
+        there is nothing to judge (too few values, or no value of the paper's).
     """
+    if is_realization_row(row):
+        return _realization_agreement(row, published)
     p = row["p_value"]
-    what = f"{row['comparison']} ({row['statistic']}, Table {row['table']})"
+    what = (
+        f"{row['comparison']} ({row['statistic']}, Table {row['table']}), "
+        "slice level (optimistic, as the paper)"
+    )
     if p is None or not math.isfinite(p):
         return "neutral", f"{what}: not enough slices to test."
     finding = paper_finding(row)
@@ -204,15 +268,53 @@ def agreement(row):
     ok = reaches_finding(p, finding)
     verb = "agrees" if ok else "does not agree"
     return ("agree" if ok else "disagree"), (
-        f"{what}: P = {p:.3g} against the paper's {paper_value_text(row)}: "
-        f"{verb} with the paper's finding of {_FINDING_WORDS[finding]}."
+        f"{what}: P = {p:.3g} against the paper's {paper_value_text(row)}: {verb} with the "
+        f"paper's finding of {_FINDING_WORDS[finding]}."
     )
 
 
+def _realization_agreement(row, published):
+    """(verdict, sentence) of a realization-level row (see :func:`agreement`)."""
+    p, floor, m = row["p_value"], row["p_floor"], min(row["n_a"], row["n_b"])
+    what = f"{row['comparison']} ({row['statistic']}, Table {row['table']}), {_runs(m)}"
+    if m <= 1 or not math.isfinite(p):
+        return NO_VERDICT, (
+            f"{what}: {row['verdict']}; only the slice-level P (optimistic) stands for it."
+        )
+    tested = f"P = {p:.3g} (floor {floor:.3g})"
+    finding = None if published is None else paper_finding(published)
+    if finding is None:
+        return "neutral", f"{what}: {tested}, {row['verdict']}; the paper gives no finding."
+    if floor >= SIGNIFICANCE:
+        return UNDETERMINED, (
+            f"{what}: {tested}: undetermined (floor {floor:.3g}), since {m} realizations "
+            f"cannot reach the {SIGNIFICANCE:.0%} rule (the paper finds "
+            f"{_FINDING_WORDS[finding]}); {realizations_needed(SIGNIFICANCE, _paired_row(row))} "
+            "would."
+        )
+    ok = reaches_finding(p, finding)
+    verb = "agrees" if ok else "does not agree"
+    return ("agree" if ok else "disagree"), (
+        f"{what}: {tested}: {verb} with the paper's finding of {_FINDING_WORDS[finding]}."
+    )
+
+
+def _runs(m):
+    return f"{m} realization" + ("" if m == 1 else "s")
+
+
+def _paired_row(row):
+    return row["statistic"].startswith("sign_flip")
+
+
 def median_and_error(row):
-    """Median of a path-ratio row and its error (the larger of sqrt(n) and block errors)."""
-    errors = [e for e in (row["median_error"], row["median_error_blocks"]) if math.isfinite(e)]
-    return row["median"], max(errors) if errors else math.nan
+    """Median of a path-ratio row and its realization-level error (NaN at m = 1).
+
+    The error is the half-width of the realization-level 68% interval of the
+    median: the bootstrap's sigma for m >= 5, t_{0.84, m-1} s / sqrt(m) for
+    2 <= m < 5 (wider than s / sqrt(m), as few realizations warrant).
+    """
+    return row["median"], 0.5 * (row["hi68_realizations"] - row["lo68_realizations"])
 
 
 def direction_agreement(path_rows, test_filling_factor):
@@ -223,7 +325,9 @@ def direction_agreement(path_rows, test_filling_factor):
     greater than 0.03", sec. 2.1): agrees when the median void ratio is more
     than 2 errors above 1 (voids longer along the line of sight). Real space,
     at ``test_filling_factor``: agrees when it is within 2 errors of 1 ("the
-    ratios are at or near 1", sec. 2.1).
+    ratios are at or near 1", sec. 2.1). The error is the realization-level one
+    (:func:`median_and_error`); with one realization there is none, and no verdict
+    (``"no verdict"``), only the paper-style error, labelled as such.
     """
     low = min(
         (r["phi"] for r in path_rows if r["phi"] > MEANINGFUL_FILLING_FACTOR),
@@ -240,12 +344,18 @@ def direction_agreement(path_rows, test_filling_factor):
 
 def _direction_sentence(row):
     median, error = median_and_error(row)
+    head = f"{pretty_model(row['model'])}, {row['space']} space: median void path ratio"
+    at = f"at phi = {row['phi']:g}"
+    if not (math.isfinite(error) and row["m_realizations"] > 1):
+        return NO_VERDICT, (
+            f"{head} {median:.3f} {at} ({_runs(row['m_realizations'])}): no "
+            f"realization-level error, so no verdict (paper-style error "
+            f"+- {row['median_error']:.3f}, interval / sqrt(n), optimistic)."
+        )
     sigmas = (median - 1) / error if error > 0 else math.inf
     where = f"{abs(sigmas):.1f} errors {'above' if sigmas > 0 else 'below'} 1"
-    text = (
-        f"{pretty_model(row['model'])}, {row['space']} space: median void path ratio "
-        f"{median:.3f} +- {error:.3f}"
-    )
+    how = f"{row['error_method']}, {row['m_realizations']} realizations"
+    text = f"{head} {median:.3f} +- {error:.3f} ({how})"
     if row["space"] == "redshift":
         ok = sigmas > DIRECTION_ERRORS
         verdict = (
@@ -260,4 +370,4 @@ def _direction_sentence(row):
             if ok
             else "is not isotropic as the paper expects in real space (needs < 2 errors)"
         )
-    return "agree" if ok else "disagree", f"{text} at phi = {row['phi']:g}, {where}: {verdict}."
+    return "agree" if ok else "disagree", f"{text} {at}, {where}: {verdict}."
