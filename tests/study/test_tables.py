@@ -97,9 +97,17 @@ def test_wilcoxon_rows_cover_the_paper_and_follow_the_contract(stats):
     assert t2["phi"] is None and t2["n_a"] == 72 and t2["p_value"] < 1e-10
     # Table 3 in the synthetic truth's direction: biased below low, as the paper found.
     assert by[3, "wilcoxon", "high_biased", "redshift", "low", "redshift"]["p_value"] > 0.99
-    # Correlation-aware P on 6 boxes per model: floor 1/C(12, 6).
-    assert t1["p_value_blocks"] >= 1 / math.comb(12, 6) - 1e-15
-    assert all(math.isnan(r["p_value_blocks"]) for r in rows if r["statistic"] == "ks")
+    # Realization level: 2 runs a side, floors 1/C(4, 2) unpaired and 2^-2 paired, neither
+    # below 5%: undetermined, whatever the data.
+    t1r = by[1, "rank_sum_realizations", "high", "redshift", "low", "redshift"]
+    assert t1r["unit"] == "realizations" and t1r["n_a"] == t1r["n_b"] == 2
+    assert t1r["p_floor"] == 1 / math.comb(4, 2) and t1r["p_value"] == t1r["p_floor"]
+    assert t1r["verdict"] == "undetermined (floor 0.167)" and t1r["p_value_paper"] is None
+    t2r = by[2, "sign_flip_realizations", "low", "redshift", "low", "real"]
+    assert t2r["p_floor"] == 0.25 and t2r["verdict"] == "undetermined (floor 0.25)"
+    # Slice-level rows carry no floor, t-test or verdict; no signed-rank across spaces.
+    assert all(math.isnan(r["p_floor"]) for r in rows if r["unit"] == "slices")
+    assert not any(k[1] == "signed_rank" and k[3] != k[5] for k in by)
 
 
 def test_medians_percolation_and_bias_tables(stats):
@@ -121,17 +129,65 @@ def test_medians_percolation_and_bias_tables(stats):
     p = next(r for r in perc if (r["space"], r["model"]) == ("redshift", "high"))
     assert p["n_slices"] == 72 and abs(p["median_delta_phi"] - 0.08) < 0.005
     assert abs(p["median_phi_l"] - p["median_phi_t"] - 0.08) < 0.005
-    bias = tables.bias_rows({0: {"tagged_fraction": 0.16, "b_sigma8": 1.7, "b_power": 1.75}}, 1.0)
-    assert bias == [
-        {
-            "realization": 0,
-            "nu": 1.0,
-            "tagged_fraction": 0.16,
-            "b_sigma8": 1.7,
-            "b_power": 1.75,
-            "b_paper": 1.8,
-        }
-    ]
+    measures = {
+        0: {"tagged_fraction": 0.16, "b_sigma8": 1.7, "b_power": 1.75, "kernel": "cic"},
+        1: {"tagged_fraction": 0.15, "b_sigma8": 1.5, "b_power": 1.55},  # before kernels
+    }
+    bias = tables.bias_rows(measures, 1.0)
+    assert all(tuple(r) == tables.BIAS_COLUMNS for r in bias)
+    assert bias[0] == {
+        "realization": 0,
+        "nu": 1.0,
+        "kernel": "cic",
+        "tagged_fraction": 0.16,
+        "b_sigma8": 1.7,
+        "b_power": 1.75,
+        "b_paper": 1.8,
+    }
+    assert bias[1]["kernel"] is None
+
+
+@pytest.mark.parametrize("realizations", [1, 3, 6])
+def test_realization_errors_of_the_medians_are_realization_error_called_directly(realizations):
+    from bullseye.stats.realizations import realization_error
+
+    results = synthetic_results(realizations=realizations, n_slices=4)
+    rows = tables.path_ratio_medians(results)
+    method = {1: "none", 3: "student_t", 6: "bootstrap"}[realizations]
+    for r in rows:
+        mask = (
+            (results["model"] == r["model"])
+            & (results["space"] == r["space"])
+            & np.isclose(results["filling_factor"], r["phi"])
+        )
+        direct = realization_error(
+            results[f"{r['kind']}_ratio"][mask],
+            results["realization"][mask],
+            tables.BOOTSTRAP_RESAMPLES,
+            tables.BOOTSTRAP_SEED,
+        )
+        assert r["error_method"] == direct["method"] == method
+        assert r["m_realizations"] == realizations
+        for ours, theirs in (("error_realizations", "error"), ("lo68_realizations", "lo68")):
+            assert r[ours] == direct[theirs] or (math.isnan(r[ours]) and math.isnan(direct[theirs]))
+        assert r["hi68_realizations"] == direct["hi68"] or realizations == 1
+        assert r["median"] == direct["median"]
+    # Percolation: the same error of median delta_phi.
+    for p in tables.percolation(results):
+        mask = (
+            (results["model"] == p["model"])
+            & (results["space"] == p["space"])
+            & (results["filling_factor"] == 0.05)
+        )
+        direct = realization_error(
+            results["delta_phi"][mask],
+            results["realization"][mask],
+            tables.BOOTSTRAP_RESAMPLES,
+            tables.BOOTSTRAP_SEED,
+        )
+        assert p["error_method_delta_phi"] == direct["method"]
+        assert p["m_realizations_delta_phi"] == realizations
+        assert p["error_realizations_delta_phi"] == direct["error"] or realizations == 1
 
 
 def test_writers_csv_markdown_latex(tmp_path, stats):
@@ -197,6 +253,9 @@ def test_a_registered_statistic_is_picked_up_by_the_tables(monkeypatch):
         "lo68_spanning_mean",
         "hi68_spanning_mean",
         "n_slices_spanning_mean",
+        "error_realizations_spanning_mean",
+        "error_method_spanning_mean",
+        "m_realizations_spanning_mean",
     )
     perc = tables.percolation(results)
     assert all(tuple(r) == columns for r in perc)
@@ -208,5 +267,5 @@ def test_a_registered_statistic_is_picked_up_by_the_tables(monkeypatch):
     from bullseye.study.comparisons import Comparison, comparison_rows
 
     c = Comparison("mine", "spanning_mean", "high", "redshift", "low", "redshift")
-    wilcoxon, _ks = comparison_rows(results, [c])
+    wilcoxon, _ks, _realizations = comparison_rows(results, [c])
     assert wilcoxon["n_a"] == 72 and wilcoxon["p_value"] < 1e-10  # 0.49 against 0.475

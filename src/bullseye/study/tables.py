@@ -37,30 +37,50 @@ PATH_RATIO_COLUMNS = (
     "lo68",
     "hi68",
     "median_error",
-    "median_error_blocks",
+    "error_realizations",
+    "lo68_realizations",
+    "hi68_realizations",
+    "error_method",
+    "m_realizations",
     "n_slices",
 )
-BIAS_COLUMNS = ("realization", "nu", "tagged_fraction", "b_sigma8", "b_power", "b_paper")
+BIAS_COLUMNS = (
+    "realization",
+    "nu",
+    "kernel",
+    "tagged_fraction",
+    "b_sigma8",
+    "b_power",
+    "b_paper",
+)
 
-#: Box resamples of the block bootstrap of the median path ratios.
+#: Resamples of the bootstrap over realizations (m >= 5) of each median.
 BOOTSTRAP_RESAMPLES = 500
+#: Seed of that bootstrap: the tables are fixed by it.
+BOOTSTRAP_SEED = 0
 
 #: Percolation-table columns of delta_phi: the contract's names from before the registry.
 _SUMMARY_COLUMNS = {"delta_phi": ("median_delta_phi", "lo68", "hi68", "n_slices")}
+#: The realization-level error of a per-slice statistic's median, after its summary columns.
+_ERROR_COLUMNS = ("error_realizations", "error_method", "m_realizations")
 
 
 def _summary_columns(statistic):
-    """Columns of a per-slice statistic in the percolation table: median, 68% interval, count."""
+    """Columns of a per-slice statistic in the percolation table: median, 68% interval, count,
+    then the realization-level error of the median, its method and the realizations."""
     default = tuple(f"{c}_{statistic.name}" for c in ("median", "lo68", "hi68", "n_slices"))
-    return _SUMMARY_COLUMNS.get(statistic.name, default)
+    errors = tuple(f"{c}_{statistic.name}" for c in _ERROR_COLUMNS)
+    return _SUMMARY_COLUMNS.get(statistic.name, default) + errors
 
 
 def percolation_columns():
     """Columns of ``tables/percolation.csv`` for the statistics registered now.
 
     ``space, model, median_phi_l, median_phi_t``, then for each per-slice
-    statistic its median, 16th and 84th percentiles and slice count (for
-    delta_phi: ``median_delta_phi, lo68, hi68, n_slices``).
+    statistic X its median, 16th and 84th percentiles and slice count (for
+    delta_phi: ``median_delta_phi, lo68, hi68, n_slices``), and the
+    realization-level error of its median: ``error_realizations_X,
+    error_method_X, m_realizations_X``.
     """
     columns = ["space", "model", "median_phi_l", "median_phi_t"]
     for statistic in registry.per_slice():
@@ -94,6 +114,21 @@ def paper_tests(results, test_filling_factor=TABLE_1_FILLING_FACTOR):
     return comparison_rows(results, comparisons)
 
 
+def _realization_errors(matrix, runs):
+    """Realization-level error of the median of each column of ``matrix`` (a dict per column).
+
+    :func:`bullseye.stats.realizations.realization_error`, one call per column, each
+    with the same seed: the bootstrap for m >= 5 draws the same realizations for
+    every filling factor.
+    """
+    from ..stats.realizations import realization_error
+
+    return [
+        realization_error(column, runs, BOOTSTRAP_RESAMPLES, BOOTSTRAP_SEED)
+        for column in np.asarray(matrix).T
+    ]
+
+
 def _median_rows(results, statistic, model, space, phis):
     """Rows of the median table for one statistic, model and space (none without values)."""
     from ..stats import ensemble
@@ -106,14 +141,8 @@ def _median_rows(results, statistic, model, space, phis):
     median, lo68, hi68, error = (
         np.atleast_1d(x) for x in ensemble.ensemble_median(matrix[:, keep])
     )
-    if len(set(blocks)) > 1:
-        # 500 resamples fix the error to ~3% (1/sqrt(2 * 500)), well inside its
-        # own uncertainty from having only a few boxes (tens of per cent).
-        error_blocks = np.atleast_1d(
-            ensemble.block_median_error(matrix[:, keep], blocks, n_resamples=BOOTSTRAP_RESAMPLES)
-        )
-    else:
-        error_blocks = np.full(keep.sum(), np.nan)
+    runs = np.array([int(b.split(":")[0]) for b in blocks])  # a box is "realization:axis"
+    errors = _realization_errors(matrix[:, keep], runs)
     return [
         {
             "space": space,
@@ -124,7 +153,11 @@ def _median_rows(results, statistic, model, space, phis):
             "lo68": float(lo68[i]),
             "hi68": float(hi68[i]),
             "median_error": float(error[i]),
-            "median_error_blocks": float(error_blocks[i]),
+            "error_realizations": errors[i]["error"],
+            "lo68_realizations": errors[i]["lo68"],
+            "hi68_realizations": errors[i]["hi68"],
+            "error_method": errors[i]["method"],
+            "m_realizations": errors[i]["m"],
             "n_slices": int(counts[j]),
         }
         for i, j in enumerate(np.flatnonzero(keep))
@@ -135,10 +168,14 @@ def path_ratio_medians(results):
     """Rows of ``tables/path_ratio_medians.csv``: the median against phi (paper Fig. 5).
 
     One row per space, model, per-filling-factor statistic of the registry
-    (``kind``: ``void``, ``structure``) and filling factor. ``median_error`` is
-    the 68% interval over sqrt(n); ``median_error_blocks`` comes from resampling
-    whole boxes (:func:`bullseye.stats.ensemble.block_median_error`, all filling
-    factors in one call).
+    (``kind``: ``void``, ``structure``) and filling factor. ``lo68``, ``hi68`` are
+    the 16th and 84th percentiles of single slices; ``median_error`` is the
+    paper's error of the median, that interval's half-width over sqrt(n)
+    (optimistic). ``error_realizations`` and its 68% interval
+    ``lo68_realizations``, ``hi68_realizations`` come from the scatter between
+    realizations (:func:`bullseye.stats.realizations.realization_error`:
+    ``error_method`` ``bootstrap`` for m >= 5, ``student_t`` for 2 <= m < 5,
+    ``none`` and NaN for m = 1), ``m_realizations`` the realizations with a value.
     """
     phis = np.array(sorted(set(results["filling_factor"].astype(np.float64).tolist())))
     rows = []
@@ -160,7 +197,8 @@ def _summary(values):
 def percolation(results):
     """Rows of ``tables/percolation.csv``: medians of phi_L, phi_T and each per-slice statistic.
 
-    One row per space and model with the columns :func:`percolation_columns`.
+    One row per space and model with the columns :func:`percolation_columns`; the
+    realization-level error of each median is that of :func:`path_ratio_medians`.
     """
     rows = []
     for space in ("redshift", "real"):
@@ -174,9 +212,16 @@ def percolation(results):
                 "median_phi_l": float(np.nanmedian(results["spanning_phi_los"][mask])),
                 "median_phi_t": float(np.nanmedian(results["spanning_phi_transverse"][mask])),
             }
+            runs = results["realization"][mask]
             for statistic in registry.per_slice():
                 values = results[statistic.name][mask].astype(np.float64)
-                row.update(zip(_summary_columns(statistic), _summary(values), strict=True))
+                summary = _summary(values)
+                if np.isfinite(values).any():
+                    (error,) = _realization_errors(values[:, None], runs)
+                    summary += (error["error"], error["method"], error["m"])
+                else:
+                    summary += (np.nan, None, 0)
+                row.update(zip(_summary_columns(statistic), summary, strict=True))
             rows.append(row)
     return rows
 
@@ -184,12 +229,14 @@ def percolation(results):
 def bias_rows(measures, nu):
     """Rows of ``tables/bias.csv`` from the bias tasks' measures, one per realization.
 
-    ``b_paper`` is the paper's b = 1.8 (sec. 2).
+    ``kernel`` is the tagging field's smoothing kernel the task reports (empty
+    where it reports none); ``b_paper`` is the paper's b = 1.8 (sec. 2).
     """
     return [
         {
             "realization": r,
             "nu": float(m.get("nu", nu)),
+            "kernel": m.get("kernel"),
             "tagged_fraction": m["tagged_fraction"],
             "b_sigma8": m["b_sigma8"],
             "b_power": m["b_power"],
