@@ -126,3 +126,39 @@ def test_a_registered_statistic_is_drawn(tmp_path, monkeypatch):
         for space in ("real", "redshift")
     )
     assert labels == [f"real (median {real:+.3f})", f"redshift (median {redshift:+.3f})"]
+
+
+@pytest.mark.usefixtures("stats")
+def test_fig3_shows_the_same_plane_in_real_and_redshift_space(tmp_path, monkeypatch):
+    """Real and redshift space of line of sight x both take the planes of constant z; the other
+    axes' real sets take other planes, so Fig. 3 draws the x sets, on one shared plane."""
+    from dataclasses import replace
+
+    slice_files = {}
+    sets = {}
+    for i, model in enumerate(("high", "low")):
+        for j, space in enumerate(("real", "redshift")):
+            for axis, plane_axis in (("x", "z"), ("y", "x" if space == "real" else "z")):
+                base = random_slices(seed=100 + 10 * i + 2 * j + (axis == "y"))
+                # The real set lists its planes in another order: plane 4 first, then 0.
+                planes = [4, 0] if space == "real" else [0, 4]
+                s = replace(base, space=space, plane_axis=plane_axis, plane_index=np.array(planes))
+                path = tmp_path / f"{model}_{space}_{axis}.h5"
+                write_slices(path, s)
+                slice_files[model, space, axis, 0] = str(path)
+                sets[model, space, axis] = s
+    drawn = {}
+
+    def capture(slices, filling_factor):
+        drawn.update(slices)
+        return figures.plt.figure()
+
+    monkeypatch.setattr(figures, "contour_figure", capture)
+    made = figures.make_figures(tmp_path / "figures", synthetic_results(), [], slice_files, {})
+    _png, _pdf, caption, sources = made["fig3_contours"]
+    assert sorted(sources) == sorted(p for k, p in slice_files.items() if k[2] == "x")
+    assert "same plane in every panel (z = 4 cells)" in caption and "line of sight x" in caption
+    for (model, space), (image, _los, _cell) in drawn.items():
+        s = sets[model, space, "x"]
+        expected = s.slices[list(s.plane_index).index(4)]
+        np.testing.assert_array_equal(image, expected)

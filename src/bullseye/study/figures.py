@@ -188,7 +188,12 @@ def path_example_figure(slice2d, line_of_sight_array_axis, cell_size, filling_fa
 
 
 def _median_panel(ax, rows, models, statistic, space):
-    """One panel of Fig. 5: each model's median of ``statistic`` in ``space`` against phi."""
+    """One panel of Fig. 5: each model's median of ``statistic`` in ``space`` against phi.
+
+    Thick bars: the realization-level 68% interval of the median (none with one
+    realization); thin bars: the paper's interval / sqrt(n); band: 68% of single
+    slices. The bars are offset a little per model so that they do not hide each other.
+    """
     for m, model in enumerate(models):
         sel = [
             r for r in rows if (r["kind"], r["space"], r["model"]) == (statistic.kind, space, model)
@@ -197,31 +202,40 @@ def _median_panel(ax, rows, models, statistic, space):
             continue
         phi = np.array([r["phi"] for r in sel])
         median = np.array([r["median"] for r in sel])
-        err = np.array([[r["median"] - r["lo68"], r["hi68"] - r["median"]] for r in sel]).T
-        # The error of the median itself (the larger of the sqrt(n) and box-bootstrap
-        # errors) as a band; the single-slice 68% bars, offset a little per model so
-        # that the three models' bars do not hide each other.
-        median_error = np.array(
-            [np.nanmax([r["median_error"], r["median_error_blocks"]]) for r in sel]
-        )
         style = _style(model, m)
         ax.fill_between(
             phi,
-            median - median_error,
-            median + median_error,
+            [r["lo68"] for r in sel],
+            [r["hi68"] for r in sel],
             color=style["color"],
-            alpha=0.2,
+            alpha=0.12,
             linewidth=0,
         )
+        ax.plot(phi, median, label=pretty_model(model), **style)
+        shift = 0.004 * (m - (len(models) - 1) / 2)
+        paper_error = np.array([r["median_error"] for r in sel])
         ax.errorbar(
-            phi + 0.004 * (m - (len(models) - 1) / 2),
+            phi + shift,
             median,
-            yerr=err,
-            capsize=2,
+            yerr=paper_error,
+            fmt="none",
+            ecolor=style["color"],
             elinewidth=0.5,
-            label=pretty_model(model),
-            **style,
+            capsize=0,
         )
+        lo = np.array([r["lo68_realizations"] for r in sel], dtype=np.float64)
+        hi = np.array([r["hi68_realizations"] for r in sel], dtype=np.float64)
+        ok = np.isfinite(lo) & np.isfinite(hi)
+        if ok.any():
+            ax.errorbar(
+                phi[ok] + 2 * shift,
+                median[ok],
+                yerr=[median[ok] - lo[ok], hi[ok] - median[ok]],
+                fmt="none",
+                ecolor=style["color"],
+                elinewidth=1.5,
+                capsize=2,
+            )
     ax.axhline(1, color="0.5", lw=0.6)
     ax.axvline(MEANINGFUL_FILLING_FACTOR, color="0.4", lw=0.8, ls=":")
     ax.set_title(f"{statistic.label}, {space} space")
@@ -252,7 +266,8 @@ def path_ratio_figure(rows):
         ax.set_xlabel("filling factor phi (fraction of cells above threshold)")
     axes[0, 0].legend()
     fig.suptitle(
-        "Median ratio of mean path lengths: bars 68% of single slices, bands error of the median"
+        "Median ratio of mean path lengths: thick bars realization-level 68% of the median, "
+        "thin bars the paper's, bands 68% of single slices"
     )
     fig.tight_layout()
     return fig
@@ -306,11 +321,44 @@ def delta_phi_figure(results):
     return per_slice_figure(results, "delta_phi")
 
 
-def _first_slice(path):
+#: Fig. 3's line of sight: real and redshift space of axis x both take the planes of
+#: constant z, so the two rows of panels show the same plane (docs/science.md sec. 3).
+CONTOUR_AXIS = "x"
+
+
+def _contour_slices(slice_files):
+    """Fig. 3's slices, (model, space) -> (slice2d, los array axis, cell Mpc/h), and a caption
+    part naming the plane; with the files they come from.
+
+    The sets of line of sight x (else the first axis there is) of the first
+    realization; in each, the slice on the first plane of the first set, where every
+    set has it (then real and redshift space show the same plane), else each set's
+    first slice.
+    """
     from ..fields.slices import read_slices
 
-    s = read_slices(path)
-    return s.slices[0], s.line_of_sight_array_axis, s.cell_size
+    axes = sorted({k[2] for k in slice_files})
+    axis = CONTOUR_AXIS if CONTOUR_AXIS in axes else axes[0]
+    first = min(k[3] for k in slice_files if k[2] == axis)
+    chosen = {(m, s): p for (m, s, a, r), p in slice_files.items() if a == axis and r == first}
+    sets = {key: read_slices(path) for key, path in chosen.items()}
+    one = next(iter(sets.values()))
+    plane = (one.plane_axis, int(one.plane_index[0]))
+    where = {
+        key: np.flatnonzero((s.plane_axis == plane[0]) & (np.asarray(s.plane_index) == plane[1]))
+        for key, s in sets.items()
+    }
+    shared = all(len(w) for w in where.values())
+    slices = {
+        key: (s.slices[where[key][0] if shared else 0], s.line_of_sight_array_axis, s.cell_size)
+        for key, s in sets.items()
+    }
+    text = (
+        f"the same plane in every panel ({plane[0]} = {plane[1]} cells)"
+        if shared
+        else "the first slice of each set (the planes differ between panels)"
+    )
+    return slices, f"line of sight {axis}, realization {first}, {text}", chosen
 
 
 def make_figures(directory, results, path_rows, slice_files, point_files, filling_factor=0.15):
@@ -347,13 +395,10 @@ def make_figures(directory, results, path_rows, slice_files, point_files, fillin
             caption,
             list(point_files.values()),
         )
-    # Slice 0 of realization 0, line of sight x (or the first axis there is).
-    axis = sorted({k[2] for k in slice_files})[0] if slice_files else None
-    chosen = {(m, s): p for (m, s, a, r), p in slice_files.items() if a == axis and r == 0}
-    if chosen:
-        slices = {key: _first_slice(path) for key, path in chosen.items()}
+    if slice_files:
+        slices, where, chosen = _contour_slices(slice_files)
         caption = (
-            f"Fig. 3: one smoothed slice (line of sight {axis}), regions above the threshold "
+            f"Fig. 3: one smoothed slice ({where}), regions above the threshold "
             f"that leaves phi = {filling_factor} of the cells above it."
         )
         made["fig3_contours"] = (
@@ -374,9 +419,11 @@ def make_figures(directory, results, path_rows, slice_files, point_files, fillin
     if path_rows:
         caption = (
             "Fig. 5: median over slices of the ratio of mean path lengths (line of sight / "
-            "transverse) against filling factor; bars: 68% of single slices; bands: the error "
-            "of the median (the larger of sqrt(n) and box-bootstrap errors). Only phi > 0.03 "
-            "(dotted line) is meaningful."
+            "transverse) against filling factor; thick bars: the 68% interval of the median "
+            "from the scatter between realizations (bootstrap over realizations for m >= 5, "
+            "Student t for 2 <= m < 5; none for one realization); thin bars: the paper's "
+            "error, the 68% interval of single slices over sqrt(n) (optimistic); bands: 68% of "
+            "single slices. Only phi > 0.03 (dotted line) is meaningful."
         )
         made["fig5_path_ratios"] = (
             *save(path_ratio_figure(path_rows), directory, "fig5_path_ratios"),
