@@ -301,8 +301,8 @@ def test_tiny_preset_writes_the_table_contracts(tiny_run):
         assert "\\begin{tabular}" in (out / "tables" / f"{name}.tex").read_text()
     # Issue 4 item 3: the column names asked for, literally.
     assert _header(out / "tables/wilcoxon.csv") == (
-        "table,statistic,comparison,model_a,space_a,model_b,space_b,phi,p_value,"
-        "p_value_paper,p_value_paper_is_upper_bound,p_value_blocks,n_a,n_b".split(",")
+        "table,statistic,unit,comparison,model_a,space_a,model_b,space_b,phi,p_value,p_floor,"
+        "p_t,verdict,p_value_paper,p_value_paper_is_upper_bound,n_a,n_b".split(",")
     )
     rows = tables.read_csv(out / "tables/wilcoxon.csv")
     keys = {
@@ -312,10 +312,21 @@ def test_tiny_preset_writes_the_table_contracts(tiny_run):
     assert set(tables.PAPER_P_VALUES) <= keys  # Tables 1-3 and the K-S checks of the text
     for r in rows:
         assert r["table"] in ("1", "2", "3")
-        assert r["statistic"] in ("wilcoxon", "ks", "signed_rank")
+        assert r["statistic"] in (
+            "wilcoxon",
+            "ks",
+            "signed_rank",
+            "rank_sum_realizations",
+            "sign_flip_realizations",
+        )
         assert {r["model_a"], r["model_b"]} <= {"high", "high_biased", "low"}
         assert {r["space_a"], r["space_b"]} <= {"real", "redshift"}
         assert 0 <= float(r["p_value"]) <= 1
+        if r["unit"] == "realizations":  # one realization: 1 a side, floor 1/2, no verdict
+            assert int(r["n_a"]) == int(r["n_b"]) == 1 and float(r["p_floor"]) == 0.5
+            assert r["verdict"] == "no verdict (one realization)" and r["p_value_paper"] == ""
+            continue
+        assert r["unit"] == "slices" and r["p_floor"] == r["p_t"] == r["verdict"] == ""
         assert int(r["n_a"]) == int(r["n_b"]) == 72  # every slice has a void path (2N rule)
         paper = tables.PAPER_P_VALUES.get(
             (
@@ -332,10 +343,6 @@ def test_tiny_preset_writes_the_table_contracts(tiny_run):
         else:
             assert float(r["p_value_paper"]) == paper[0]
             assert r["p_value_paper_is_upper_bound"] == ("true" if paper[1] else "false")
-        if r["statistic"] == "ks":
-            assert r["p_value_blocks"] == ""
-        else:  # 3 boxes (axes) per model: a rank test on them cannot go below 1/C(6, 3)
-            assert 0.05 - 1e-12 <= float(r["p_value_blocks"]) <= 1
         assert (r["phi"] == "0.1") == (r["table"] == "1")
     medians = tables.read_csv(out / "tables/path_ratio_medians.csv")
     assert {(r["space"], r["model"], r["kind"]) for r in medians} == {
@@ -346,7 +353,8 @@ def test_tiny_preset_writes_the_table_contracts(tiny_run):
     }
     for r in medians:
         assert float(r["lo68"]) <= float(r["median"]) <= float(r["hi68"])
-        assert float(r["median_error"]) > 0 and float(r["median_error_blocks"]) >= 0
+        assert float(r["median_error"]) > 0 and r["error_realizations"] == ""
+        assert r["error_method"] == "none" and r["m_realizations"] == "1"
         assert 0 < int(r["n_slices"]) <= 72
         assert r["kind"] == "structure" or int(r["n_slices"]) == 72
     percolation = tables.read_csv(out / "tables/percolation.csv")
@@ -384,18 +392,19 @@ def test_tiny_preset_comes_out_in_the_papers_direction(tiny_run):
 
     def value(space, model, phi):
         r = medians[(space, model, phi)]
-        # The larger of the sqrt(n) error and the block bootstrap's: slices of one box are
-        # correlated, so the sqrt(n) error alone is optimistic.
-        return float(r["median"]), max(float(r["median_error"]), float(r["median_error_blocks"]))
+        # One realization: no realization-level error, so the paper's interval / sqrt(n),
+        # which is optimistic (slices of one box are correlated).
+        return float(r["median"]), float(r["median_error"])
 
     for model in ("high", "high_biased", "low"):
         # Redshift space, low phi: voids are longer along the line of sight (the Bull's Eye
-        # infall). Measured over seeds 0-2 at phi = 0.05: 3.3 (low) to 11.5 (high) errors
-        # above 1; asserted: 2 errors.
+        # infall). Measured for seed 0 at phi = 0.05: 3.6 (low) to 11.5 (high) of those
+        # errors above 1 (with the block bootstrap's larger error, over seeds 0-2: 3.3 to
+        # 11.5); asserted: 2 errors.
         median, error = value("redshift", model, 0.05)
         assert median - 1 > 2 * error, (model, median, error)
-        # Real space: no preferred direction. Measured within 1.6 errors of 1 at these phi
-        # over seeds 0-2; asserted: 3 errors.
+        # Real space: no preferred direction. Measured within 0.7 errors of 1 at these phi
+        # for seed 0 (within 1.6 block-bootstrap errors over seeds 0-2); asserted: 3 errors.
         for phi in (0.05, 0.1, 0.15):
             median, error = value("real", model, phi)
             assert abs(median - 1) < 3 * error, (model, phi, median, error)

@@ -10,10 +10,10 @@ from bullseye.study import config as cfg
 from bullseye.study import figures, paper, report, tables
 
 
-def collected(tmp_path):
+def collected(tmp_path, realizations=2):
     from bullseye.stats import registry
 
-    results = synthetic_results()
+    results = synthetic_results(realizations=realizations)
     results.update(registry.derive(results))  # as pipeline.slice_results does
     specs = {
         "wilcoxon": (tables.WILCOXON_COLUMNS, tables.paper_tests(results, 0.1), "Tests"),
@@ -59,7 +59,8 @@ def test_report_renders_in_headless_chromium(tmp_path):
     text = path.read_text()
     assert 'src="http' not in text and "<link" not in text  # self-contained
     assert text.count("data:image/png;base64,") == 5
-    assert "1/C(2m, m)" in text and "0.05" in text
+    assert "1/C(2m, m)" in text and "2^-m" in text and "0.05" in text
+    assert "boxes" not in text and "blocks" not in text
     exe = chromium()
     flags = [
         "--headless",
@@ -88,14 +89,32 @@ def test_report_renders_in_headless_chromium(tmp_path):
     assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+def _summary(text):
+    return re.search(r"<p class='summary'>(.*?)</p>", text).group(1)
+
+
 @pytest.mark.usefixtures("stats")
 def test_summary_counts_and_direction_sentences_are_computed(tmp_path):
-    data = collected(tmp_path)
+    data = collected(tmp_path, realizations=3)
     text = report.render(cfg.preset("tiny"), MANIFEST, data)
-    agree = text.count("<li class='agree'>")
-    disagree = text.count("<li class='disagree'>")
-    assert agree + disagree > 0
-    assert f"<b>{agree} of {agree + disagree}</b>" in text
+    items = re.findall(r"<li class='(\w+)'>([^<]*)</li>", text)
+    slices = [css for css, s in items if "slice level" in s]
+    runs = [css for css, s in items if "slice level" not in s]
+    # Slice level: the paper's verdicts, counted apart and labelled optimistic.
+    agree = slices.count("agree")
+    assert agree + slices.count("disagree") > 0
+    summary = _summary(text)
+    assert f"<b>{agree} of {agree + slices.count('disagree')}</b>" in summary
+    assert "optimistic" in summary
+    # Realization level: 3 realizations a side, floors 0.05 and 0.125: every paper result of
+    # the tables is undetermined, never a disagreement; Fig. 5 is judged in realization errors.
+    counts = {css: runs.count(css) for css in ("agree", "undetermined", "disagree", "noverdict")}
+    assert counts["undetermined"] == 3 + 3 + 3 and counts["noverdict"] == 0
+    assert (
+        f"{counts['agree']} agree, {counts['undetermined']} undetermined (floor 0.05, 0.125), "
+        f"{counts['disagree']} disagree, 0 no verdict" in summary
+    )
+    assert "realizations per model" in text and "m = 3 realizations" in text
     # Changing the numbers changes the verdict: a redshift-space void ratio of exactly 1 at
     # the lowest meaningful filling factor no longer shows the paper's longer voids.
     rows = data["tables"]["path_ratio_medians"][1]
@@ -122,3 +141,19 @@ def test_a_registered_statistic_is_reported(tmp_path, monkeypatch):
     assert "<th>median_spanning_mean</th>" in text and "<th>n_slices_spanning_mean</th>" in text
     assert text.count("data:image/png;base64,") == 6
     assert "spanning_mean per slice" in text
+
+
+@pytest.mark.usefixtures("stats")
+def test_one_realization_renders_with_no_verdict(tmp_path):
+    data = collected(tmp_path, realizations=1)
+    text = report.render(cfg.preset("tiny"), MANIFEST, data)
+    summary = _summary(text)
+    # Nothing is judged at the realization level: every realization row and every Fig. 5
+    # sentence has no verdict (9 comparisons of Tables 1-3 and 6 model-space medians).
+    assert "0 agree, 0 undetermined, 0 disagree, 15 no verdict" in summary
+    assert text.count("<li class='noverdict'>") == 15
+    assert "no verdict (one realization)" in text
+    assert "no realization-level error and no verdict" in text
+    assert "paper-style" in text  # the pivot's errors, labelled
+    # The slice level still stands, labelled optimistic.
+    assert re.search(r"<b>\d+ of \d+</b> agree", summary)

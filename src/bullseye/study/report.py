@@ -2,9 +2,11 @@
 
 Figures are embedded as base64 PNG, so the file can be mailed or opened
 offline. The page shows the run's parameters, each table beside the paper's
-values with a sentence per result on whether it agrees, the correlation-aware
-P values and why they are weaker (the floor 1/C(2m, m) of a rank test on m
-boxes per model), and the run's timing. How to read it: docs/outputs.md.
+values with a sentence per result on whether it agrees, at the level of
+realizations (the independent unit) and, labelled optimistic, of slices (as the
+paper), the realization-level tests and why they are weaker (the floors
+1/C(2m, m) and 2^-m of m realizations per model), and the run's timing. How to
+read it: docs/outputs.md.
 """
 
 import base64
@@ -27,6 +29,7 @@ th, td { border: 1px solid #bbb; padding: 0.2em 0.5em; text-align: right; }
 th { background: #eee; } td.text { text-align: left; }
 .summary { font-size: 1.05em; }
 .agree { color: #0a6b0a; } .disagree { color: #a00; } .neutral { color: #555; }
+.undetermined { color: #8a5a00; } .noverdict { color: #555; font-style: italic; }
 figure { margin: 1.5em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.9em; color: #444; }
 code { background: #f4f4f4; padding: 0 0.2em; }
@@ -66,21 +69,37 @@ def _table_html(columns, rows, text_columns=()):
     return f"<table><tr>{head}</tr>{''.join(body)}</table>"
 
 
+def _css(verdict):
+    """The CSS class of a verdict of :mod:`bullseye.study.paper` ("no verdict" -> noverdict)."""
+    return verdict.replace(" ", "")
+
+
 def _wilcoxon_html(rows):
-    columns = ("table", "statistic", "comparison", "phi", "ours", "paper", "blocks", "n_a", "n_b")
+    columns = ("table", "test", "unit", "comparison", "phi", "P", "floor", "P (t-test)")
+    columns += ("verdict", "paper", "n_a", "n_b")
     head = "".join(f"<th>{c}</th>" for c in columns)
     body = []
-    for row in rows:
-        css, _ = paper.agreement(row)
+    for row, (verdict, _) in zip(rows, paper.agreements(rows), strict=True):
         body.append(
             "<tr>"
             f"<td>{row['table']}</td><td class='text'>{row['statistic']}</td>"
+            f"<td class='text'>{row['unit']}</td>"
             f"<td class='text'>{html.escape(row['comparison'])}</td><td>{_fmt(row['phi'])}</td>"
-            f"<td class='{css}'>{_fmt(row['p_value'])}</td><td>{_paper_text(row)}</td>"
-            f"<td>{_fmt(row['p_value_blocks'])}</td><td>{row['n_a']}</td><td>{row['n_b']}</td>"
+            f"<td class='{_css(verdict)}'>{_fmt(row['p_value'])}</td>"
+            f"<td>{_fmt(row['p_floor'])}</td><td>{_fmt(row['p_t'])}</td>"
+            f"<td class='text'>{html.escape(row['verdict'] or '')}</td>"
+            f"<td>{_paper_text(row)}</td><td>{row['n_a']}</td><td>{row['n_b']}</td>"
             "</tr>"
         )
     return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+
+
+def _median_cell(row):
+    """A pivot cell: median +- the realization-level error, or the paper-style error at m = 1."""
+    median, error = paper.median_and_error(row)
+    if math.isfinite(error):
+        return f"{median:.3f} &plusmn; {error:.3f}"
+    return f"{median:.3f} (&plusmn; {row['median_error']:.3f} paper-style)"
 
 
 def _path_pivot_html(path_rows, phis):
@@ -100,8 +119,7 @@ def _path_pivot_html(path_rows, phis):
                         row.append("<td>&ndash;</td>")
                         continue
                     present = True
-                    median, error = paper.median_and_error(r)
-                    row.append(f"<td>{median:.3f} &plusmn; {error:.3f}</td>")
+                    row.append(f"<td>{_median_cell(r)}</td>")
                 if present:
                     body.append("<tr>" + "".join(row) + "</tr>")
     return f"<table><tr><th>space</th><th>paths</th><th>phi</th>{head}</tr>{''.join(body)}</table>"
@@ -129,15 +147,15 @@ def _head(config):
     ]
 
 
-def _parameters_section(config, manifest, results, boxes):
-    """The run's parameters: models, boxes, slices, filling factors, simulation or snapshots."""
+def _parameters_section(config, manifest, results, runs):
+    """The run's parameters: models, realizations, slices, filling factors, simulation."""
     s, st = config.simulation, config.statistics
     models = list(dict.fromkeys(results["model"].tolist()))
     params = [
         ("config hash", manifest["config_hash"][:12]),
         ("models", ", ".join(pretty_model(m) for m in models)),
         *((f"model {pretty_model(m.name)}", m.describe()) for m in config.models),
-        ("boxes per model (realization x axis)", boxes),
+        ("realizations per model (tested)", _runs_text(runs)),
         ("slices per model and space", int(results["slice"].size and _slices_per(results))),
         ("filling factors", ", ".join(f"{p:g}" for p in st.filling_factors)),
         ("smoothing: lambda / r0", config.slices.smoothing_fraction),
@@ -171,27 +189,72 @@ def _table_title(table, phi):
 
 
 def _verdict_groups(wilcoxon, path_rows, phi):
-    """(title, [(verdict, sentence)]) per group: Fig. 5, then each table of the tests."""
-    groups = [("Path-length ratios (paper Fig. 5)", paper.direction_agreement(path_rows, phi))]
+    """(title, [(verdict, sentence, row)]) per group: Fig. 5, then each table of the tests.
+
+    ``row`` is the wilcoxon.csv row judged (None for the Fig. 5 sentences, which
+    use the realization-level error of the median).
+    """
+    groups = [
+        (
+            "Path-length ratios (paper Fig. 5)",
+            [(v, s, None) for v, s in paper.direction_agreement(path_rows, phi)],
+        )
+    ]
+    judged = paper.agreements(wilcoxon)
     for table in dict.fromkeys(r["table"] for r in wilcoxon):
-        rows = [r for r in wilcoxon if r["table"] == table]
-        groups.append((_table_title(table, phi), [paper.agreement(r) for r in rows]))
+        items = [(*j, r) for r, j in zip(wilcoxon, judged, strict=True) if r["table"] == table]
+        groups.append((_table_title(table, phi), items))
     return groups
 
 
+#: The realization-level outcomes, in the order the report counts them.
+_OUTCOMES = ("agree", paper.UNDETERMINED, "disagree", paper.NO_VERDICT)
+
+
+def _realization_level(row):
+    return row is None or paper.is_realization_row(row)
+
+
+def _count_text(items):
+    """'A agree, U undetermined (floor F), D disagree, N no verdict' of realization-level items."""
+    words = []
+    for outcome in _OUTCOMES:
+        chosen = [
+            row for verdict, _, row in items if verdict == outcome and _realization_level(row)
+        ]
+        word = f"{len(chosen)} {outcome}"
+        floors = sorted({row["p_floor"] for row in chosen if row is not None})
+        if outcome == paper.UNDETERMINED and floors:
+            word += f" (floor {', '.join(f'{f:.3g}' for f in floors)})"
+        words.append(word)
+    return ", ".join(words)
+
+
+def _slice_count(items):
+    """(agreeing, judged) slice-level items."""
+    judged = [v for v, _, row in items if not _realization_level(row) and v != "neutral"]
+    return judged.count("agree"), len(judged)
+
+
 def _paper_section(wilcoxon, path_rows, phi, n_slices):
-    """Results against the paper: the count agreeing, the rule, one sentence per result."""
+    """Results against the paper: the counts at both levels, the rule, one sentence per result."""
     groups = _verdict_groups(wilcoxon, path_rows, phi)
-    judged = [css for _, sentences in groups for css, _ in sentences if css != "neutral"]
+    every = [item for _, items in groups for item in items]
+    agree, judged = _slice_count(every)
     level, upper = f"{paper.SIGNIFICANCE:g}", f"{1 - paper.SIGNIFICANCE:g}"
     parts = [
         "<h2>Results against the paper</h2>",
-        f"<p class='summary'><b>{judged.count('agree')} of {len(judged)}</b> results the paper "
-        "reports come out its way here. A test agrees when it reaches the paper's verdict at "
-        f"the {paper.SIGNIFICANCE:.0%} level: P &lt; {level} where the paper finds a difference, "
+        f"<p class='summary'><b>Realization level</b> (the independent unit): "
+        f"<b>{_count_text(every)}</b>. <b>Slice level</b> (optimistic: slices of one box "
+        f"are not independent; the paper's own unit): <b>{agree} of {judged}</b> agree.</p>",
+        "<p>A test agrees when it reaches the paper's verdict at the "
+        f"{paper.SIGNIFICANCE:.0%} level: P &lt; {level} where the paper finds a difference, "
         f"{level} &le; P &le; {upper} where it finds none, P &gt; {upper} where it finds one "
-        "the other way. Paired tests, which the paper does not give, are shown in grey and not "
-        "counted."
+        "the other way. A realization-level test whose floor cannot go below "
+        f"{level} is <i>undetermined</i>, never a disagreement; with one realization there is "
+        "<i>no verdict</i>. Slice-level paired tests, which the paper does not give, are shown "
+        "in grey and not counted. The Fig. 5 sentences use the realization-level error of the "
+        "median."
         + (
             f" This run has {n_slices} slices per model and space against the paper's "
             f"{paper.PAPER_SLICES}, so the paper's P &lt; 1e-7 results need not all be reached "
@@ -201,12 +264,14 @@ def _paper_section(wilcoxon, path_rows, phi, n_slices):
         )
         + "</p>",
     ]
-    for title, sentences in groups:
-        n_agree = sum(css == "agree" for css, _ in sentences)
-        n_judged = sum(css != "neutral" for css, _ in sentences)
-        parts.append(f"<h3>{html.escape(title)} ({n_agree} of {n_judged} agree)</h3><ul>")
-        for css, sentence in sentences:
-            parts.append(f"<li class='{css}'>{html.escape(sentence)}</li>")
+    for title, items in groups:
+        agree, judged = _slice_count(items)
+        counts = f"realization level: {_count_text(items)}"
+        if judged:
+            counts += f"; slice level (optimistic): {agree} of {judged} agree"
+        parts.append(f"<h3>{html.escape(title)}</h3><p>{html.escape(counts)}.</p><ul>")
+        for verdict, sentence, _ in items:
+            parts.append(f"<li class='{_css(verdict)}'>{html.escape(sentence)}</li>")
         parts.append("</ul>")
     return parts
 
@@ -217,60 +282,79 @@ def _tests_section(wilcoxon, phi):
         "<h2>Tests between ensembles (paper Tables 1&ndash;3)</h2>"
         f"<p>Table 1 compares the void path ratio (line of sight / transverse mean path) in "
         f"redshift space at phi = {phi}; Tables 2 and 3 compare delta_phi = phi_L &minus; phi_T. "
-        "P is the one-sided probability that A is <i>not</i> greater than B (Wilcoxon rank-sum; "
-        "the paired signed-rank test where both come from the same particles); K-S is two-sided. "
-        "&lsquo;paper&rsquo; is the published value (&lt; 1e-7 where the paper says only "
-        "&ldquo;vanishingly small&rdquo;).</p>",
+        "P is the one-sided probability that A is <i>not</i> greater than B; K-S is two-sided. "
+        "Rows of unit <i>slices</i> test every slice as the paper did (Wilcoxon rank-sum; the "
+        "paired signed-rank test where both samples are the same planes of the same "
+        "particles): optimistic. The row of unit <i>realizations</i> tests each run's median "
+        "(rank_sum_realizations; sign_flip_realizations where paired, with the paired t-test "
+        "beside it), with its floor and verdict. &lsquo;paper&rsquo; is the published value "
+        "(&lt; 1e-7 where the paper says only &ldquo;vanishingly small&rdquo;).</p>",
         _wilcoxon_html(wilcoxon),
     ]
 
 
-def _correlation_section(wilcoxon, boxes):
-    """Correlation-aware P values: why the box test is weaker, and how many boxes it needs."""
-    floor = paper.rank_test_floor(max(1, boxes))
-    m, boxes_paper = paper.PAPER_REALIZATIONS, paper.PAPER_REALIZATIONS * paper.PAPER_AXES
-    parts = [
-        "<h3>Correlation-aware P values</h3>"
-        "<p>The slices of one box are not independent: neighbouring slices share structures, "
-        "and the three line-of-sight axes of one run share its particles. The paper's P values "
-        "treat every slice as independent and are therefore optimistic. The column "
-        "&lsquo;blocks&rsquo; repeats each test on the boxes (one per realization and axis) "
-        "instead of the slices, which allows for that correlation. It is necessarily much "
-        "weaker: a rank test on m box values per model cannot give P below 1/C(2m, m), "
-        f"and this run has m = {boxes} boxes per model, so its floor is {floor:.3g}. "
-        f"With the paper's {m} realizations a rank test on realization means cannot go below "
-        f"1/C({2 * m}, {m}) = {paper.rank_test_floor(m):.3g}, and even counting the "
-        f"{boxes_paper} (realization, axis) boxes, which are not independent, it stops at "
-        f"{paper.rank_test_floor(boxes_paper):.2g}.</p>"
-    ]
-    both = [
-        r
-        for r in wilcoxon
-        if math.isfinite(r["p_value"])
-        and r["p_value_blocks"] is not None
-        and math.isfinite(r["p_value_blocks"])
-    ]
-    if both:
-        level = paper.SIGNIFICANCE
-        by_slices = sum(r["p_value"] < level for r in both)
-        by_boxes = sum(r["p_value_blocks"] < level for r in both)
-        at_floor = sum(r["p_value_blocks"] <= floor * (1 + 1e-9) for r in both)
-        parts.append(
-            f"<p>In this run, of the {len(both)} tests with both values, {by_slices} are "
-            f"significant at {level:.0%} on slices and {by_boxes} on boxes; {at_floor} of the box "
-            f"P values sit at the floor {floor:.3g}, where more boxes would be needed to go "
-            "further.</p>"
+def _realization_floors(runs):
+    """A sentence on this run's realizations and the floors they give."""
+    counts = sorted(set(runs.values())) or [0]
+    m = min(counts)
+    if m <= 1:
+        return (
+            f"This run has {_runs_text(runs)} per model: with one realization there is no "
+            "realization-level error and no verdict; only the slice-level P values (optimistic) "
+            "stand."
         )
-    needs = [
-        {
-            "significance": p,
-            "boxes per model": paper.boxes_needed(p),
-            "floor": paper.rank_test_floor(paper.boxes_needed(p)),
-        }
-        for p in (paper.SIGNIFICANCE, 1e-3, 3e-4, 1e-5, paper.VANISHING_BOUND)
+    return (
+        f"This run has {_runs_text(runs)} per model, so its floors are "
+        f"{paper.rank_test_floor(m):.3g} unpaired and {paper.sign_flip_floor(m):.3g} paired."
+    )
+
+
+def _correlation_section(wilcoxon, runs):
+    """Realization-level tests: why they are weaker, and how many realizations they need."""
+    m = paper.PAPER_REALIZATIONS
+    parts = [
+        "<h3>Realization-level tests</h3>"
+        "<p>The slices of one box are not independent: neighbouring slices share structures, "
+        "and the three lines of sight of one run share its particles. The independent unit is "
+        "the realization (one run), so the paper's P values, which treat every slice as "
+        "independent, are optimistic. Each sample is summarised by the median of each "
+        "realization over all its slices. Unpaired comparisons use an exact rank-sum test over "
+        "those medians, whose P cannot go below 1/C(2m, m) for m realizations a side; paired "
+        "ones (a tagged subset and its run, redshift and real space of one run, models with "
+        "shared seeds) use an exact sign-flip test over the m per-realization differences, "
+        f"floor 2^-m, with a paired t-test beside it. {_realization_floors(runs)} The paper's "
+        f"{m} realizations give floors {paper.rank_test_floor(m):.3g} and "
+        f"{paper.sign_flip_floor(m):.3g}: no realization-level test of its design reaches "
+        f"P &lt; {paper.SIGNIFICANCE:g}, so its results are undetermined there, not "
+        "contradicted.</p>"
     ]
-    parts.append("<p>Independent boxes (realizations) per model a rank test needs:</p>")
-    parts.append(_table_html(("significance", "boxes per model", "floor"), needs))
+    slices = [r for r in wilcoxon if not paper.is_realization_row(r) and r["statistic"] != "ks"]
+    tested = [r for r in wilcoxon if paper.is_realization_row(r) and math.isfinite(r["p_value"])]
+    if tested:
+        level = paper.SIGNIFICANCE
+        by_slices = sum(math.isfinite(r["p_value"]) and r["p_value"] < level for r in slices)
+        by_runs = sum(r["p_value"] < level for r in tested)
+        at_floor = sum(r["p_value"] <= r["p_floor"] * (1 + 1e-9) for r in tested)
+        parts.append(
+            f"<p>In this run {by_slices} of {len(slices)} one-sided slice-level tests are "
+            f"significant at {level:.0%}, and {by_runs} of {len(tested)} realization-level "
+            f"tests; {at_floor} of the realization-level P values sit at their floor, where "
+            "more realizations would be needed to go further.</p>"
+        )
+    needs = []
+    for p in (paper.SIGNIFICANCE, 0.01, 1e-3, paper.VANISHING_BOUND):
+        unpaired, paired = paper.realizations_needed(p), paper.realizations_needed(p, True)
+        needs.append(
+            {
+                "significance": p,
+                "unpaired: realizations per model": unpaired,
+                "floor 1/C(2m, m)": paper.rank_test_floor(unpaired),
+                "paired: realizations": paired,
+                "floor 2^-m": paper.sign_flip_floor(paired),
+            }
+        )
+    parts.append("<p>Realizations per model a realization-level test needs:</p>")
+    parts.append(_table_html(tuple(needs[0]), needs))
     return parts
 
 
@@ -289,10 +373,14 @@ def _tables_section(tables, phi):
         if name == "path_ratio_medians":
             phis = [p for p in (0.05, phi, 0.15, 0.3) if any(r["phi"] == p for r in rows)]
             parts.append(
-                f"<p>{html.escape(caption)}: median over slices &plusmn; its error (the larger "
-                "of the 68% interval over sqrt(n) and the box bootstrap), at selected filling "
-                "factors; every filling factor, the 68% intervals and the slice counts are in "
-                "<code>tables/path_ratio_medians.csv</code>. 1 means no preferred direction.</p>"
+                f"<p>{html.escape(caption)}: median over slices &plusmn; the half-width of its "
+                "realization-level 68% interval (bootstrap over realizations for m &ge; 5; "
+                "Student t on s/sqrt(m) for 2 &le; m &lt; 5; with one realization none, and "
+                "the paper-style 68% interval over sqrt(n) instead, labelled as such), at "
+                "selected filling factors; every filling factor, "
+                "the 68% intervals of single slices, the paper's error and the slice counts are "
+                "in <code>tables/path_ratio_medians.csv</code>. 1 means no preferred "
+                "direction.</p>"
             )
             parts.append(_path_pivot_html(rows, phis))
             continue
@@ -351,20 +439,35 @@ def render(config, manifest, collected):
     tables, results = collected["tables"], collected["results"]
     wilcoxon = tables["wilcoxon"][1]
     phi = config.statistics.test_filling_factor
-    boxes = len({(r, a) for r, a in zip(results["realization"], results["axis"], strict=True)})
+    runs = _realizations_per_model(results)
     n_slices = _slices_per(results) if results["slice"].size else 0
     parts = [
         *_head(config),
-        *_parameters_section(config, manifest, results, boxes),
+        *_parameters_section(config, manifest, results, runs),
         *_paper_section(wilcoxon, tables["path_ratio_medians"][1], phi, n_slices),
         *_tests_section(wilcoxon, phi),
-        *_correlation_section(wilcoxon, boxes),
+        *_correlation_section(wilcoxon, runs),
         *_tables_section(tables, phi),
         *_figures_section(collected["figures"]),
         *_timing_section(manifest),
         "</body></html>",
     ]
     return "\n".join(parts)
+
+
+def _realizations_per_model(results):
+    """model -> number of realizations in the per-slice table."""
+    runs = {}
+    for model, realization in zip(results["model"], results["realization"], strict=True):
+        runs.setdefault(str(model), set()).add(int(realization))
+    return {model: len(r) for model, r in runs.items()}
+
+
+def _runs_text(runs):
+    """'3 realizations', or '1-3 realizations' where the models differ."""
+    counts = sorted(set(runs.values())) or [0]
+    m = f"{counts[0]}" if len(counts) == 1 else f"{counts[0]}-{counts[-1]}"
+    return f"m = {m} realization" + ("" if counts == [1] else "s")
 
 
 def _slices_per(results):
