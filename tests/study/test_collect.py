@@ -44,6 +44,7 @@ def test_listed_comparisons_follow_the_papers_and_make_rows():
     assert comparisons[: len(paper)] == paper
     assert comparisons[len(paper) :] == list(listed.comparisons)
     rows = [r for r in comparison_rows(results, comparisons) if r["table"] == "mine"]
-    assert [r["statistic"] for r in rows] == ["wilcoxon", "ks"]  # high vs low: not paired
+    # high vs low: not paired; slice-level tests, then the rank-sum over realizations.
+    assert [r["statistic"] for r in rows] == ["wilcoxon", "ks", "rank_sum_realizations"]
     # The synthetic high ensemble has the larger void ratio (1.35 against 1.12).
     assert rows[0]["p_value"] < 1e-6 and np.isfinite(rows[1]["p_value"])
