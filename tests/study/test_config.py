@@ -1,5 +1,6 @@
 import dataclasses
 import re
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -152,23 +153,38 @@ def test_bullseye_run_with_a_bad_config_writes_nothing(tmp_path, capsys, text):
 EXAMPLES = Path(__file__).parents[2] / "examples"
 DOCS = Path(__file__).parents[2] / "docs"
 
-#: Config hashes of the presets under bullseye 0.3 (taken at 8dd5cbf): the default run
-#: directory of `bullseye run --preset NAME` keeps its name across the move to models lists.
+#: Config hashes of the presets under bullseye 0.3 (taken at 8dd5cbf), when 0.3 tagged on the
+#: grid field: the default run directory of `bullseye run --preset NAME` kept its name across
+#: the move to models lists.
 HASHES_0_3 = {
     "tiny": "b52e6674859b30aa153ff0096aab2004456f9f0089277736745edae5007daf5b",
     "quick": "702e92c5ef942d1c42a9c1bd5ba29fc1c68e2baa93d74893591168ea68755f58",
     "paper": "6e5383ebfb395c4155daae6ad686d088ac92beccabeaa6987bee0d395f3e2408",
 }
 
+#: The presets' hashes since they tag with the cic kernel (issue 13): the 0.3 hash dict
+#: with the kernel added, so their run directories have new names.
+HASHES_CIC = {
+    "tiny": "960866e47899220f547eac2aef4568a7dbc34cc216f67f10e54ab143b352b26e",
+    "quick": "46d138ebc668d0feb3b03d7316cdac8206effc48a926590915394258053809a8",
+    "paper": "e565532c3b4c6a9fd750b3b0f1ef3660eab2d1c2aacaa8e18e334e982ec8cc6b",
+}
 
-def test_presets_are_the_papers_three_models_with_their_0_3_hash():
+
+def test_presets_are_the_papers_three_models_tagged_with_cic():
     for name, config in cfg.PRESETS.items():
         assert config.model_names == ("high", "high_biased", "low")
         high, biased, low = config.models
         assert (high.omega_m, low.omega_m, low.omega_lambda) == (1.0, 0.34, 0.0)
         assert biased.tag.of is high and biased.tag.nu == 1.0
-        assert config.hash() == HASHES_0_3[name], name
+        assert (biased.tag.kernel, biased.tag.radius) == ("cic", None)  # SCIENCE.md sec. 2
         assert config.statistics.contour_filling_factor == 0.15  # the paper's Fig. 3
+        assert config.statistics.pairs == "all"
+        assert config.hash() == HASHES_CIC[name], name
+        # Tagged on the grid field as 0.3 did, a preset is 0.3's study, with 0.3's hash.
+        grid = dataclasses.replace(biased, tag=dataclasses.replace(biased.tag, kernel="grid"))
+        as_0_3 = dataclasses.replace(config, models=(high, grid, low))
+        assert as_0_3.hash() == HASHES_0_3[name], name
 
 
 def test_old_model_keys_translate_into_the_same_models_list(tmp_path):
@@ -299,3 +315,173 @@ def test_docs_four_model_example_is_the_examples_file():
     assert len(config.models) >= 4
     open_flat = [c for c in config.comparisons if c.table == "open_flat"]
     assert len(open_flat) == 2 and all(c.paired for c in open_flat)  # seed group "low"
+
+
+# --- kernels, views, per-model slicing and [statistics] pairs (issue 13) ------------------
+
+#: The hash of a two-model study with no tag, taken before the tag kernel, views, per-model
+#: slicing and pairs were added (at f07d541): none of them may rename a study that uses none.
+UNTAGGED = {
+    "preset": "tiny",
+    "models": [
+        {"name": "high", "omega_m": 1.0},
+        {"name": "low", "omega_m": 0.34, "seed_group": "high"},
+    ],
+}
+UNTAGGED_HASH = "a2282ebdf116f18589f00646b62bafec6f807db72f519cb496b27b139e807ffb"
+
+VIEWS = """preset = "tiny"
+
+[slices]
+thickness = 1
+smoothing_fraction = 0.5
+
+[statistics]
+pairs = "paper"
+
+[[models]]
+name = "high"
+omega_m = 1.0
+
+[[models]]
+name = "high_biased"
+tag = {of = "high", nu = 1.0, kernel = "gaussian", radius = 1.0}
+
+[[models]]
+name = "high_thick"
+view_of = "high_biased"
+slicing = {thickness = 2}
+
+[[models]]
+name = "low"
+omega_m = 0.34
+slicing = {smoothing_fraction = 1.0}
+"""
+
+
+def test_new_keys_leave_the_hash_of_a_study_that_uses_none_of_them():
+    config = cfg.from_dict(UNTAGGED)
+    assert config.hash() == UNTAGGED_HASH
+    assert config.statistics.pairs == "all"
+    paper_pairs = dataclasses.replace(
+        config, statistics=dataclasses.replace(config.statistics, pairs="paper")
+    )
+    assert paper_pairs.hash() != UNTAGGED_HASH
+    high, low = UNTAGGED["models"]
+    thick = cfg.from_dict({**UNTAGGED, "models": [high, {**low, "slicing": {"thickness": 1}}]})
+    # Set, a model's slicing names another study, even at the study's own value.
+    assert thick.hash() != UNTAGGED_HASH and thick.slices_of("low") == config.slices
+
+
+def test_views_slicing_kernel_and_pairs_load_write_back_and_hash(tmp_path):
+    config = cfg.load(write(tmp_path, VIEWS))
+    biased, view = config.model("high_biased"), config.model("high_thick")
+    assert (biased.tag.kernel, biased.tag.radius) == ("gaussian", 1.0)
+    assert view.view_of is biased and config.statistics.pairs == "paper"
+    # Missing keys of a model's slicing are the study's [slices].
+    assert config.slices_of("high_thick") == dataclasses.replace(config.slices, thickness=2)
+    assert config.slices_of("low") == dataclasses.replace(config.slices, smoothing_fraction=1.0)
+    assert config.slices_of("high") is config.slices
+    # A view has the realizations (and so the seeds) of the model it shows.
+    assert config.realizations_of("high_thick") == config.realizations_of("high")
+    text = cfg.to_toml(config)
+    assert 'view_of = "high_biased"' in text and 'pairs = "paper"' in text
+    assert 'kernel = "gaussian", radius = 1.0' in text
+    again = cfg.load(write(tmp_path, text, "resolved.toml"))
+    assert again == config and again.hash() == config.hash()
+    # Each new value names another study.
+    other = VIEWS.replace("thickness = 2", "thickness = 4")
+    hashes = {
+        cfg.load(write(tmp_path, text, f"v{i}.toml")).hash()
+        for i, text in enumerate(
+            (
+                VIEWS,
+                other,
+                VIEWS.replace("radius = 1.0", "radius = 2.0"),
+                VIEWS.replace('kernel = "gaussian", radius = 1.0', 'kernel = "painted"'),
+                VIEWS.replace('pairs = "paper"', 'pairs = "all"'),
+                VIEWS.replace("smoothing_fraction = 1.0}", "smoothing_fraction = 2.0}"),
+            )
+        )
+    }
+    assert len(hashes) == 6
+
+
+def test_a_changed_study_slicing_reaches_the_models_that_leave_it_unset():
+    config = cfg.from_dict({"slices": {"thickness": 3}}, base=cfg.from_dict(tomllib.loads(VIEWS)))
+    assert config.slices_of("high").thickness == 3 and config.slices_of("low").thickness == 3
+    assert config.slices_of("high_thick").thickness == 2
+    assert config.slices_of("low").smoothing_fraction == 1.0
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ('[statistics]\npairs = "some"\n', r"^statistics\.pairs: 'some' is not one of all, paper$"),
+        ("[statistics]\npairs = 1\n", r"^statistics\.pairs: expected a string"),
+        ("[slices]\nthickness = 0\n", r"^slices\.thickness: must be positive, got 0$"),
+        (
+            '[[models]]\nname = "a"\nomega_m = 1\nslicing = {thickness = 0}\n',
+            r"^models\.a\.slicing\.thickness: must be positive, got 0$",
+        ),
+        (
+            '[[models]]\nname = "a"\nomega_m = 1\n[[models]]\nname = "v"\nview_of = "b"\n',
+            r"^models\.v\.view_of: 'b' is not a model of the study$",
+        ),
+        (
+            '[[models]]\nname = "a"\nomega_m = 1\n[[models]]\nname = "v"\nview_of = "a"\n'
+            "sigma8 = 0.8\n",
+            r"^models\.v\.sigma8: a view has the particles, cosmology and tags",
+        ),
+        (
+            '[[models]]\nname = "a"\nomega_m = 1\n[[models]]\nname = "b"\n'
+            'tag = {of = "a", kernel = "top_hat"}\n',
+            r"^models\.b\.tag\.kernel: 'top_hat' is not one of cic, painted, gaussian, grid$",
+        ),
+        (
+            '[[models]]\nname = "a"\nomega_m = 1\n[[models]]\nname = "b"\n'
+            'tag = {of = "a", radius = 0.5}\n',
+            r"^models\.b\.tag\.radius: only the gaussian tagging kernel has a radius, not 'cic'$",
+        ),
+    ],
+)
+def test_bad_new_keys_give_one_line_errors(tmp_path, text, message):
+    path = write(tmp_path, text)
+    with pytest.raises(BullseyeError) as info:
+        cfg.load(path)
+    text = str(info.value).removeprefix(f"{path}: ")
+    assert "\n" not in text and re.search(message, text), text
+
+
+def test_old_keys_tag_with_cic_and_keep_the_kernel_of_their_base():
+    # A 0.3-form file gets the cic kernel like the presets; over a base whose high_biased
+    # tags otherwise, its keys keep that base's kernel (as they keep its other settings).
+    old = cfg.from_dict({"preset": "tiny", "statistics": {"nu": 1.5}})
+    assert old.model("high_biased").tag == dataclasses.replace(
+        cfg.preset("tiny").model("high_biased").tag, nu=1.5
+    )
+    assert old.model("high_biased").tag.kernel == "cic"
+    base = cfg.preset("tiny")
+    high, biased, low = base.models
+    gaussian = dataclasses.replace(biased, tag=dataclasses.replace(biased.tag, kernel="gaussian"))
+    base = dataclasses.replace(base, models=(high, gaussian, low))
+    over = cfg.from_dict({"statistics": {"target_bias": 1.8}}, base=base)
+    tag = over.model("high_biased").tag
+    assert (tag.kernel, tag.target_bias) == ("gaussian", 1.8)
+    assert (
+        over.hash()
+        != cfg.from_dict({"statistics": {"target_bias": 1.8}}, base=cfg.preset("tiny")).hash()
+    )
+
+
+def test_docs_view_and_slicing_example_loads_as_described():
+    text = (DOCS / "config.md").read_text()
+    blocks = re.findall(r"```toml\n(.*?)```", text, re.S)
+    (example,) = [b for b in blocks if "view_of" in b]
+    config = cfg.from_dict(tomllib.loads(example), base=cfg.preset("tiny"))
+    view = config.model("high_biased_thick")
+    assert (
+        view.view_of is config.model("high_biased") and config.slices_of(view.name).thickness == 2
+    )
+    assert config.model("high_biased").tag.radius == 0.6667
+    assert config.slices_of("low").smoothing_fraction == 1.0

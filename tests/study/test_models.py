@@ -6,6 +6,7 @@ from bullseye import BullseyeError
 from bullseye.study import legacy
 from bullseye.study.models import (
     Model,
+    Slicing,
     Tag,
     derive_seed,
     paired,
@@ -78,7 +79,8 @@ def test_a_model_of_each_source_from_toml_tables(tmp_path):
     assert files.source == "snapshots" and files.snapshots == (str(tmp_path / "s_0.h5"),)
     assert biased.source == "tag" and biased.tag.of is open_ and biased.tag.target_bias == 1.8
     # Each writes back to the table it came from (what config.toml holds).
-    assert biased.to_dict() == {"name": "open_biased", "tag": {"of": "open", "target_bias": 1.8}}
+    tag = {"of": "open", "target_bias": 1.8, "kernel": "cic"}  # the default kernel, written
+    assert biased.to_dict() == {"name": "open_biased", "tag": tag}
     assert flat.to_dict()["seed_group"] == "open" and "seed_group" not in open_.to_dict()
     assert parse_models([m.to_dict() for m in models], base_dir="/") == models
 
@@ -106,8 +108,8 @@ def test_a_model_of_each_source_from_toml_tables(tmp_path):
         ([{"name": "a", "snapshots": "none-*.h5"}], r"^models\.a\.snapshots: no file matches"),
         ([{"name": "b", "tag": {"of": "a"}}], r"^models\.b\.tag\.of: 'a' is not a model"),
         (
-            [{"name": "a", "omega_m": 1}, {"name": "b", "tag": {"of": "a", "kernel": "gauss"}}],
-            r"^models\.b\.tag\.kernel: unknown key",
+            [{"name": "a", "omega_m": 1}, {"name": "b", "tag": {"of": "a", "smoothing": 1}}],
+            r"^models\.b\.tag\.smoothing: unknown key",
         ),
         (
             [
@@ -173,3 +175,186 @@ def test_comparisons_derive_paired_and_refuse_it_by_hand():
             models,
             0.1,
         )
+
+
+# --- tagging kernels, views and per-model slicing (issue 13) -------------------------------
+
+
+def test_tag_kernels_parse_and_write_back():
+    from bullseye.fields.bias import PAPER_TAGGING_RADIUS, TAGGING_KERNELS
+
+    tables = [{"name": "high", "omega_m": 1.0}]
+    tables += [{"name": f"t_{k}", "tag": {"of": "high", "kernel": k}} for k in TAGGING_KERNELS]
+    tables += [
+        {"name": "t_default", "tag": {"of": "high"}},
+        {"name": "t_wide", "tag": {"of": "high", "kernel": "gaussian", "radius": 2.0}},
+    ]
+    models = {m.name: m for m in parse_models(tables)}
+    assert [models[f"t_{k}"].tag.kernel for k in TAGGING_KERNELS] == list(TAGGING_KERNELS)
+    # The spec's rule (SCIENCE.md sec. 2) is the default: delta_linear CIC-windowed.
+    assert models["t_default"].tag == Tag(models["high"]) and Tag(models["high"]).kernel == "cic"
+    assert models["t_cic"].tag == models["t_default"].tag and models["t_cic"].tag.radius is None
+    # A gaussian tag without a radius has the paper's R = 1 Mpc = 2/3 Mpc/h, resolved.
+    assert models["t_gaussian"].tag.radius == PAPER_TAGGING_RADIUS
+    assert Tag(models["high"], kernel="gaussian") == models["t_gaussian"].tag
+    assert models["t_wide"].tag.radius == 2.0
+    assert models["t_wide"].to_dict()["tag"] == {
+        "of": "high",
+        "nu": 1.0,
+        "kernel": "gaussian",
+        "radius": 2.0,
+    }
+    assert "gaussian field of R = 2 Mpc/h" in models["t_wide"].describe()
+    assert "cic field" in models["t_default"].describe()
+    assert parse_models([m.to_dict() for m in models.values()]) == tuple(models.values())
+
+
+def test_views_show_the_particles_of_their_root_with_their_own_slicing():
+    models = parse_models(
+        [
+            {"name": "high", "omega_m": 1.0},
+            {"name": "thick2", "view_of": "thick", "slicing": {"smoothing_fraction": 1.0}},
+            {"name": "thick", "view_of": "biased", "slicing": {"thickness": 2}},
+            {"name": "biased", "tag": {"of": "high"}, "slicing": {"thickness": 4}},
+            {"name": "low", "omega_m": 0.34, "slicing": {"smoothing_fraction": 1, "thickness": 1}},
+        ]
+    )
+    high, thick2, thick, biased, low = models
+    assert thick.source == thick2.source == "view"
+    # A view of a view is a view of the root; it keeps only its own slicing (not the
+    # thickness of the view it names, nor that of the root).
+    assert thick.view_of is biased and thick2.view_of is biased and thick2.root is biased
+    assert thick2.slicing == Slicing(smoothing_fraction=1.0)
+    assert thick.slicing.thickness == 2 and thick.slicing.smoothing_fraction is None
+    assert biased.slicing.thickness == 4 and low.slicing.smoothing_fraction == 1.0
+    # The same particles as the model viewed: paired, with its provenance and seed group.
+    assert paired(thick, biased) and paired(thick2, high) and not paired(thick, low)
+    assert provenance(thick) == provenance(biased) == ("simulated", "high")
+    assert thick.particles is high and thick.group == "high"
+    assert thick2.to_dict() == {
+        "name": "thick2",
+        "view_of": "biased",
+        "slicing": {"smoothing_fraction": 1.0},
+    }
+    assert "slicing" not in high.to_dict() and low.to_dict()["slicing"]["thickness"] == 1
+    assert thick.describe() == "thick: a view of biased, sliced at thickness (cells) 2"
+    assert parse_models([m.to_dict() for m in models]) == models
+
+
+@pytest.mark.parametrize(
+    ("tables", "message"),
+    [
+        (
+            [{"name": "b", "tag": {"of": "a", "kernel": "tophat"}}, {"name": "a", "omega_m": 1}],
+            r"^models\.b\.tag\.kernel: 'tophat' is not one of cic, painted, gaussian, grid$",
+        ),
+        (
+            [{"name": "a", "omega_m": 1}, {"name": "b", "tag": {"of": "a", "radius": 1.0}}],
+            r"^models\.b\.tag\.radius: only the gaussian tagging kernel has a radius, not 'cic'$",
+        ),
+        (
+            [
+                {"name": "a", "omega_m": 1},
+                {"name": "b", "tag": {"of": "a", "kernel": "grid", "radius": 1.0}},
+            ],
+            r"^models\.b\.tag\.radius: only the gaussian tagging kernel has a radius, not 'grid'",
+        ),
+        (
+            [
+                {"name": "a", "omega_m": 1},
+                {"name": "b", "tag": {"of": "a", "kernel": "gaussian", "radius": 0}},
+            ],
+            r"^models\.b\.tag\.radius: must be positive \(Mpc/h\), got 0\.0$",
+        ),
+        (
+            [{"name": "a", "omega_m": 1}, {"name": "v", "view_of": "missing"}],
+            r"^models\.v\.view_of: 'missing' is not a model of the study$",
+        ),
+        (
+            [{"name": "a", "omega_m": 1}, {"name": "v", "view_of": "a", "omega_m": 0.3}],
+            r"^models\.v\.omega_m: a view has the particles, cosmology and tags of the model",
+        ),
+        (
+            [{"name": "a", "omega_m": 1}, {"name": "v", "view_of": "a", "realizations": 3}],
+            r"^models\.v\.realizations: a view has the particles",
+        ),
+        (
+            [{"name": "a", "omega_m": 1}, {"name": "v", "view_of": "a", "tag": {"of": "a"}}],
+            r"^models\.v\.view_of: a model has one source of particles, not tag and view_of$",
+        ),
+        (
+            [
+                {"name": "a", "omega_m": 1},
+                {"name": "v", "view_of": "w"},
+                {"name": "w", "view_of": "v"},
+            ],
+            r"^models\.v\.view_of: the views v -> w -> v loop$",
+        ),
+        (
+            [
+                {"name": "a", "omega_m": 1},
+                {"name": "v", "view_of": "a"},
+                {"name": "t", "tag": {"of": "v"}},
+            ],
+            r"^models\.t\.tag\.of: 'v' is not a model with particles of its own$",
+        ),
+        (
+            [{"name": "a", "omega_m": 1, "slicing": {"thickness": 0}}],
+            r"^models\.a\.slicing\.thickness: must be positive, got 0$",
+        ),
+        (
+            [
+                {"name": "a", "omega_m": 1},
+                {"name": "v", "view_of": "a", "slicing": {"thickness": 0}},
+            ],
+            r"^models\.v\.slicing\.thickness: must be positive, got 0$",
+        ),
+        (
+            [{"name": "a", "omega_m": 1, "slicing": {"thickness": 1.5}}],
+            r"^models\.a\.slicing\.thickness: expected an integer, got number 1\.5$",
+        ),
+        (
+            [{"name": "a", "omega_m": 1, "slicing": {"smoothing_fraction": 0}}],
+            r"^models\.a\.slicing\.smoothing_fraction: must lie in \(0, 4\], got 0\.0$",
+        ),
+        (
+            [{"name": "a", "omega_m": 1, "slicing": {"stride": 2}}],
+            r"^models\.a\.slicing\.stride: unknown key \(known: smoothing_fraction, thickness\)$",
+        ),
+    ],
+)
+def test_bad_tags_views_and_slicing_give_one_line_errors(tables, message):
+    with pytest.raises(BullseyeError) as info:
+        parse_models(tables)
+    assert "\n" not in str(info.value) and re.search(message, str(info.value)), str(info.value)
+
+
+def test_models_built_in_code_are_validated_like_parsed_ones():
+    from bullseye.study.models import validate_models
+
+    high = Model("high", 1.0)
+    with pytest.raises(BullseyeError, match=r"^models\.b\.tag\.radius: only the gaussian"):
+        validate_models((high, Model("b", tag=Tag(high, radius=1.0))))
+    with pytest.raises(BullseyeError, match=r"^models\.b\.tag\.kernel: 'box' is not one of"):
+        validate_models((high, Model("b", tag=Tag(high, kernel="box"))))
+    with pytest.raises(BullseyeError, match=r"^models\.v\.view_of: 'low' is not a model of this"):
+        validate_models((high, Model("v", view_of=Model("low", 0.34))))
+    with pytest.raises(BullseyeError, match=r"^models\.high\.slicing\.thickness: must be positive"):
+        validate_models((Model("high", 1.0, slicing=Slicing(thickness=0)),))
+
+
+def test_cli_tagging_options_agree_with_the_config_tag():
+    # `bullseye bias --tagging K --smoothing-radius R` is the study's tag {kernel = K,
+    # radius = R}: the same kernels, the same default (cic), the same default radius.
+    import argparse
+
+    from bullseye.cli.bias import add_tagging_arguments
+    from bullseye.fields.bias import PAPER_TAGGING_RADIUS, TAGGING_KERNELS
+
+    parser = argparse.ArgumentParser()
+    add_tagging_arguments(parser)
+    actions = {a.dest: a for a in parser._actions}
+    assert tuple(actions["tagging"].choices) == TAGGING_KERNELS
+    assert actions["tagging"].default == Tag(Model("high")).kernel == "cic"
+    assert actions["smoothing_radius"].default is None  # None: PAPER_TAGGING_RADIUS
+    assert Tag(Model("high"), kernel="gaussian").radius == PAPER_TAGGING_RADIUS

@@ -25,6 +25,7 @@ from . import _schema, legacy
 from .models import (
     SPACES,
     check_comparisons,
+    check_slicing,
     derive_seed,
     paired,
     parse_comparisons,
@@ -33,6 +34,11 @@ from .models import (
 )
 
 AXES = ("x", "y", "z")
+
+#: ``[statistics] pairs``: the model pairs of the paper's Tables 1 and 3. ``all``: the
+#: paper's pairs, then every pair with a model the paper lacks; ``paper``: only the
+#: paper's pairs among high, high_biased and low.
+PAIRS = ("all", "paper")
 
 #: Filling factors of the path-length curves (docs/science.md sec. 4: 0.01 to 0.5).
 DEFAULT_FILLING_FACTORS = (
@@ -97,12 +103,17 @@ class StatisticsSettings:
     contour_filling_factor : float
         Filling factor of the contour maps and path examples (the paper's Figs. 3
         and 4 use 0.15).
+    pairs : str
+        The model pairs of the paper's Tables 1 and 3 (one of :data:`PAIRS`): ``"all"``,
+        the paper's pairs then every pair with a model the paper lacks; ``"paper"``, only
+        the paper's pairs among high, high_biased and low. Table 2 is per model either way.
     """
 
     filling_factors: tuple = DEFAULT_FILLING_FACTORS
     path_stride: int = 4
     test_filling_factor: float = 0.1
     contour_filling_factor: float = 0.15
+    pairs: str = "all"
 
 
 def _quick_simulation():
@@ -172,6 +183,8 @@ class RunConfig:
         if d is None:
             d = self.to_dict()
             del d["name"]
+            if self.statistics.pairs == "all":
+                del d["statistics"]["pairs"]  # added in 0.5: at its default, the hash of 0.4
             simulated = [m for m in self.models if m.source == "simulate"]
             if not simulated:
                 del d["simulation"], d["seed"]
@@ -214,6 +227,11 @@ class RunConfig:
         if own.snapshots:
             return len(own.snapshots)
         return own.realizations or self.realizations
+
+    def slices_of(self, model):
+        """The slice settings of a model (a name): its own ``slicing``, the study's for the rest."""
+        own = self.model(model).slicing.to_dict()
+        return dataclasses.replace(self.slices, **own) if own else self.slices
 
     @property
     def cell_size(self):
@@ -299,11 +317,7 @@ def validate(config):
     if s.n_side > 2048:
         raise BullseyeError(f"simulation.n_side: at most 2048 on one machine, got {s.n_side}")
     _schema.positive("slices.stride", sl.stride)
-    _schema.positive("slices.thickness", sl.thickness)
-    if not 0 < sl.smoothing_fraction <= 4:
-        raise BullseyeError(
-            f"slices.smoothing_fraction: must lie in (0, 4], got {sl.smoothing_fraction}"
-        )
+    check_slicing("slices", sl.smoothing_fraction, sl.thickness)
     if sl.cell_size is not None:
         _schema.positive("slices.cell_size", sl.cell_size)
     _schema.check_choice("slices.spaces", sl.spaces, SPACES)
@@ -324,6 +338,7 @@ def validate(config):
             f"statistics.test_filling_factor: {st.test_filling_factor} is not one of "
             "statistics.filling_factors"
         )
+    _schema.check_choice("statistics.pairs", [st.pairs], PAIRS)
     if not 0 < st.contour_filling_factor < 1:
         raise BullseyeError(
             f"statistics.contour_filling_factor: must lie in (0, 1), got "

@@ -9,7 +9,9 @@ keys of its tables: ``omega_m_high``, ``omega_m_low``, ``flat_low``, ``sigma8`` 
 :func:`old_keys` reads them back from a models list that they can express.
 
 A study the old keys can express keeps the config hash it had under 0.3
-(:func:`old_hash_dict`), so its default run directory keeps its name.
+(:func:`old_hash_dict`), so its default run directory keeps its name. 0.3 tagged on
+the point-sampled linear density (the ``grid`` kernel); a study tagging with another
+kernel, such as the ``cic`` default, adds its kernel to that hash.
 """
 
 import dataclasses
@@ -47,10 +49,16 @@ OLD_SETTINGS = {
 }
 
 
-def _tag(of, nu, target_bias):
+#: The tagging field of 0.3 (``ic/delta_linear`` as stored), which its hash implies.
+OLD_KERNEL = "grid"
+
+
+def _tag(of, nu, target_bias, kernel, radius):
     check_tag("statistics", nu, target_bias)
     # 0.3 ignored nu when target_bias was set; the tag keeps only what is used.
-    return Tag(of, 1.0, target_bias) if target_bias else Tag(of, nu, 0.0)
+    if target_bias:
+        return Tag(of, 1.0, target_bias, kernel, radius)
+    return Tag(of, nu, 0.0, kernel, radius)
 
 
 def paper_models(
@@ -62,21 +70,27 @@ def paper_models(
     share_seeds=False,
     nu=1.0,
     target_bias=0.0,
+    kernel="cic",
+    radius=None,
 ):
     """The paper's three models (sec. 2): high, its tagged subset high_biased, low.
 
     Both simulated models are open (Omega_Lambda = 0) unless ``flat_low`` makes the
-    low one flat; ``share_seeds`` puts both in the seed group ``shared``.
+    low one flat; ``share_seeds`` puts both in the seed group ``shared``. high_biased
+    tags with ``kernel`` (default ``"cic"``, the paper's CIC smoothing; ``radius`` in
+    Mpc/h for ``"gaussian"``).
     """
     group = "shared" if share_seeds else None
     high = Model("high", omega_m_high, 0.0, sigma8=sigma8, gamma=gamma, seed_group=group)
     omega_lambda = 1.0 - omega_m_low if flat_low else 0.0
     low = Model("low", omega_m_low, omega_lambda, sigma8=sigma8, gamma=gamma, seed_group=group)
-    return (high, Model("high_biased", tag=_tag(high, nu, target_bias)), low)
+    biased = Model("high_biased", tag=_tag(high, nu, target_bias, kernel, radius))
+    return (high, biased, low)
 
 
-def snapshot_models(snapshots, nu=1.0, target_bias=0.0):
-    """Models of snapshot files, ``((label, paths), ...)``; ``high`` also gets high_biased.
+def snapshot_models(snapshots, nu=1.0, target_bias=0.0, kernel="cic", radius=None):
+    """Models of snapshot files, ``((label, paths), ...)``; ``high`` also gets high_biased
+    (tagged with ``kernel`` and ``radius``, as :func:`paper_models`).
 
     high_biased is dropped when the high files carry no ``ic/delta_linear`` to tag
     (the study's plan says so in its log).
@@ -87,7 +101,8 @@ def snapshot_models(snapshots, nu=1.0, target_bias=0.0):
             raise BullseyeError(f"snapshots.{label}: high_biased is made by tagging the high files")
         models.append(Model(label, snapshots=tuple(paths)))
         if label == "high":
-            models.append(Model("high_biased", tag=_tag(models[-1], nu, target_bias)))
+            tag = _tag(models[-1], nu, target_bias, kernel, radius)
+            models.append(Model("high_biased", tag=tag))
     return tuple(models)
 
 
@@ -106,25 +121,30 @@ def read_snapshots_table(key, table, base_dir):
 
 
 def tag_keys(models):
-    """``(nu, target_bias)`` of the tagging of ``high_biased``, or the defaults."""
-    biased = next((m for m in models if m.name == "high_biased" and m.tag is not None), None)
+    """``(nu, target_bias, kernel, radius)`` of the tagging of ``high_biased``, or the
+    defaults."""
+    biased = next((m for m in models if m.name == "high_biased" and m.source == "tag"), None)
     if biased is None:
-        return STATISTICS_KEYS["nu"], STATISTICS_KEYS["target_bias"]
-    return biased.tag.nu, biased.tag.target_bias
+        return STATISTICS_KEYS["nu"], STATISTICS_KEYS["target_bias"], "cic", None
+    tag = biased.tag
+    return tag.nu, tag.target_bias, tag.kernel, tag.radius
 
 
 def old_keys(models):
     """The 0.3 keys that translate into ``models``, or None when none do.
 
     Returns a dict of every key of :data:`SIMULATION_KEYS`, :data:`STATISTICS_KEYS`,
-    :data:`TOP_KEYS` and ``snapshots`` (empty for simulated studies).
+    :data:`TOP_KEYS`, ``snapshots`` (empty for simulated studies), and the ``kernel``
+    and ``radius`` of high_biased's tagging (0.3's keys had none: their kernel was
+    :data:`OLD_KERNEL`).
     """
     keys = {**SIMULATION_KEYS, **STATISTICS_KEYS, **TOP_KEYS, "snapshots": ()}
-    keys["nu"], keys["target_bias"] = tag_keys(models)
+    tagging = ("nu", "target_bias", "kernel", "radius")
+    keys.update(zip(tagging, tag_keys(models), strict=True))
     if all(m.source == "snapshots" or m.name == "high_biased" for m in models):
         keys["snapshots"] = tuple((m.name, m.snapshots) for m in models if m.source != "tag")
         try:
-            translated = snapshot_models(keys["snapshots"], keys["nu"], keys["target_bias"])
+            translated = snapshot_models(keys["snapshots"], *(keys[k] for k in tagging))
         except BullseyeError:
             return None
         return keys if keys["snapshots"] and translated == tuple(models) else None
@@ -139,7 +159,7 @@ def old_keys(models):
         gamma=high.gamma,
         share_seeds=high.seed_group == "shared",
     )
-    simulation = {k: keys[k] for k in (*SIMULATION_KEYS, *TOP_KEYS, *STATISTICS_KEYS)}
+    simulation = {k: keys[k] for k in (*SIMULATION_KEYS, *TOP_KEYS, *tagging)}
     try:
         translated = paper_models(**simulation)
     except BullseyeError:
@@ -158,7 +178,8 @@ def translate(base_models, given):
         )
     keys.update(given)
     if keys["snapshots"]:
-        return snapshot_models(keys["snapshots"], keys["nu"], keys["target_bias"])
+        tagging = (keys[k] for k in ("nu", "target_bias", "kernel", "radius"))
+        return snapshot_models(keys["snapshots"], *tagging)
     del keys["snapshots"]
     return paper_models(**keys)
 
@@ -178,6 +199,10 @@ def old_hash_dict(config):
                 return None
         d[section] = {name: getattr(settings, name) for name in names}
     d["statistics"].update(nu=keys["nu"], target_bias=keys["target_bias"])
+    if keys["kernel"] != OLD_KERNEL:
+        d["statistics"]["kernel"] = keys["kernel"]
+        if keys["radius"] is not None:
+            d["statistics"]["radius"] = keys["radius"]
     d["snapshots"] = {label: list(paths) for label, paths in keys["snapshots"]}
     if keys["snapshots"]:
         del d["simulation"]

@@ -7,7 +7,12 @@ model has exactly one source of particles:
 - snapshot files (``snapshots = "pattern"`` or a list; realization i is the i-th file);
 - a tagged subset of another model's particles (``tag = {of = "high", nu = 1.0}``):
   the Lagrangian bias of Thomas et al. (2003, sec. 2), whose biased model is the
-  subset of the high-Omega run where the linear density exceeds 1 sigma.
+  subset of the high-Omega run where the linear density, CIC-smoothed, exceeds 1 sigma;
+- a view of another model (``view_of = "high"``): its particles (and tags), sliced with
+  the view's own slice settings, with no simulation or tagging of its own.
+
+Any model may set its own slice settings (``slicing = {thickness = 2}``); what it
+leaves out is the study's ``[slices]``.
 
 Seeds: realization r of a simulated model starts from the seed
 sha256(base seed, seed group, r), the seed group being the model's name unless
@@ -20,10 +25,12 @@ initial phases, so that they can also be tested realization by realization
 declared.
 """
 
+import dataclasses
 import hashlib
 from dataclasses import dataclass
 
 from .._errors import BullseyeError
+from ..fields.bias import PAPER_TAGGING_RADIUS, TAGGING_KERNELS
 from ..sim.cosmology import Cosmology
 from . import _schema
 from .comparisons import Comparison
@@ -54,11 +61,70 @@ class Tag:
     target_bias : float
         When > 0, tag each realization at the nu whose b = sigma8(tagged) /
         sigma8(all) equals it (the paper's b is 1.8); 0 is off.
+    kernel : str
+        The tagging field, one of :data:`bullseye.fields.bias.TAGGING_KERNELS`: ``"cic"``
+        (the default: delta_linear times the CIC window of one cell, the paper's "R = 1 Mpc
+        (Cloud in Cell smoothing)"), ``"painted"``, ``"gaussian"`` or ``"grid"``.
+    radius : float or None
+        Radius R of the ``"gaussian"`` kernel, Mpc/h (default
+        :data:`~bullseye.fields.bias.PAPER_TAGGING_RADIUS`, the paper's 1 Mpc); None for
+        the other kernels.
     """
 
     of: "Model"
     nu: float = 1.0
     target_bias: float = 0.0
+    kernel: str = "cic"
+    radius: float | None = None
+
+    def __post_init__(self):
+        # Resolved here, so that a gaussian tag written back (to_dict) reads back equal.
+        if self.kernel == "gaussian" and self.radius is None:
+            object.__setattr__(self, "radius", PAPER_TAGGING_RADIUS)
+
+    def to_dict(self):
+        """The ``tag`` table: the model tagged, its threshold, its kernel (and radius)."""
+        d = {"of": self.of.name}
+        if self.target_bias:
+            d["target_bias"] = self.target_bias
+        else:
+            d["nu"] = self.nu
+        d["kernel"] = self.kernel
+        if self.radius is not None:
+            d["radius"] = self.radius
+        return d
+
+    def describe(self):
+        """The tagging in words: threshold and kernel."""
+        threshold = (
+            f"at the nu giving b = {self.target_bias:g}"
+            if self.target_bias
+            else f"above nu = {self.nu:g} sigma"
+        )
+        field = f"{self.kernel} field"
+        if self.radius is not None:
+            field = f"{self.kernel} field of R = {self.radius:g} Mpc/h"
+        return f"{threshold} of the {field}"
+
+
+@dataclass(frozen=True)
+class Slicing:
+    """A model's own slice settings (its ``slicing`` table); None takes the study's ``[slices]``.
+
+    Attributes
+    ----------
+    smoothing_fraction : float or None
+        Gaussian smoothing length over the slice's correlation length (lambda / r0).
+    thickness : int or None
+        Slice thickness in mesh cells.
+    """
+
+    smoothing_fraction: float | None = None
+    thickness: int | None = None
+
+    def to_dict(self):
+        """The keys that are set."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
 
 @dataclass(frozen=True)
@@ -92,6 +158,11 @@ class Model:
         Snapshot files (resolved, sorted): the model's particles instead of simulations.
     tag : Tag or None
         The model is a tagged subset of another's particles.
+    view_of : Model or None
+        The model is a view of another (never itself a view): the same particles and
+        tags, sliced with this model's ``slicing``.
+    slicing : Slicing
+        The model's own slice settings; those left None are the study's.
     """
 
     name: str
@@ -107,17 +178,30 @@ class Model:
     seed_group: str | None = None
     snapshots: tuple = ()
     tag: Tag | None = None
+    view_of: "Model | None" = None
+    slicing: Slicing = Slicing()
 
     @property
     def source(self):
-        """``"simulate"``, ``"snapshots"`` or ``"tag"``."""
+        """``"simulate"``, ``"snapshots"``, ``"tag"`` or ``"view"``."""
+        if self.view_of is not None:
+            return "view"
         if self.tag is not None:
             return "tag"
         return "snapshots" if self.snapshots else "simulate"
 
     @property
+    def root(self):
+        """The model whose snapshots (and tags) this one slices: the model a view shows,
+        or itself."""
+        return self.view_of if self.view_of is not None else self
+
+    @property
     def particles(self):
-        """The model whose particles this one uses: itself, or the model it tags."""
+        """The model whose particles this one uses: itself, the model it tags, or that of
+        the model it views."""
+        if self.view_of is not None:
+            return self.view_of.particles
         return self.tag.of if self.tag is not None else self
 
     @property
@@ -146,14 +230,20 @@ class Model:
         return Cosmology(**self.cosmology_params())
 
     def to_dict(self):
-        """The model's ``[[models]]`` entry: only the keys that apply to its source."""
+        """The model's ``[[models]]`` entry: only the keys that apply to its source.
+
+        ``slicing`` is written only when the model sets one of its keys, so a study
+        without it writes (and hashes) as before.
+        """
+        d = self._source_dict()
+        slicing = self.slicing.to_dict()
+        return {**d, "slicing": slicing} if slicing else d
+
+    def _source_dict(self):
+        if self.view_of is not None:
+            return {"name": self.name, "view_of": self.view_of.name}
         if self.tag is not None:
-            tag = {"of": self.tag.of.name}
-            if self.tag.target_bias:
-                tag["target_bias"] = self.tag.target_bias
-            else:
-                tag["nu"] = self.tag.nu
-            return {"name": self.name, "tag": tag}
+            return {"name": self.name, "tag": self.tag.to_dict()}
         if self.snapshots:
             return {"name": self.name, "snapshots": list(self.snapshots)}
         d = {"name": self.name, **self.cosmology_params(), "spectrum": self.spectrum}
@@ -167,16 +257,19 @@ class Model:
 
     def describe(self):
         """One line: the model's source (and cosmology), for the report and the log."""
-        if self.tag is not None:
-            threshold = (
-                f"at the nu giving b = {self.tag.target_bias:g}"
-                if self.tag.target_bias
-                else f"above nu = {self.tag.nu:g} sigma"
-            )
-            return f"{self.name}: particles of {self.tag.of.name} tagged {threshold}"
-        if self.snapshots:
-            return f"{self.name}: {len(self.snapshots)} snapshot files"
-        return f"{self.name}: {self.cosmology().summary()}, seed group {self.group}"
+        if self.view_of is not None:
+            text = f"{self.name}: a view of {self.view_of.name}"
+        elif self.tag is not None:
+            text = f"{self.name}: particles of {self.tag.of.name} tagged {self.tag.describe()}"
+        elif self.snapshots:
+            text = f"{self.name}: {len(self.snapshots)} snapshot files"
+        else:
+            text = f"{self.name}: {self.cosmology().summary()}, seed group {self.group}"
+        own = self.slicing.to_dict()
+        if own:
+            words = {"smoothing_fraction": "smoothing fraction", "thickness": "thickness (cells)"}
+            text += ", sliced at " + ", ".join(f"{words[k]} {v:g}" for k, v in own.items())
+        return text
 
 
 def derive_seed(base_seed, group, realization):
@@ -204,9 +297,9 @@ def provenance(model):
 def paired(model_a, model_b):
     """True when two models' samples can be tested pair by pair (docs/science.md sec. 6).
 
-    That is the same model, a tagged subset of the same run, or simulations with
-    the same seed group (common random numbers): realization r of one and of the
-    other then come from the same particles or the same initial phases.
+    That is the same model, a tagged subset of the same run, a view of either, or
+    simulations with the same seed group (common random numbers): realization r of one
+    and of the other then come from the same particles or the same initial phases.
     """
     return provenance(model_a) == provenance(model_b)
 
@@ -215,7 +308,8 @@ def paired(model_a, model_b):
 
 _COSMOLOGY_KEYS = ("omega_m", "omega_lambda", "h", "sigma8", "spectrum", "gamma", "n_s")
 _KEYS = ("name", *_COSMOLOGY_KEYS, "spectrum_file", "realizations", "seed_group")
-_KEYS += ("snapshots", "tag")
+_KEYS += ("snapshots", "tag", "view_of", "slicing")
+_SOURCES = ("snapshots", "tag", "view_of")
 _KINDS = {
     "omega_m": float,
     "omega_lambda": float,
@@ -227,7 +321,8 @@ _KINDS = {
     "realizations": int,
     "seed_group": str,
 }
-_TAG_KEYS = ("of", "nu", "target_bias")
+_TAG_KEYS = ("of", "nu", "target_bias", "kernel", "radius")
+_SLICING_KINDS = {"smoothing_fraction": float, "thickness": int}
 
 
 def parse_models(items, base_dir="."):
@@ -253,31 +348,57 @@ def parse_models(items, base_dir="."):
         _schema.check_table(key, item, _KEYS)
         if any(name == other for _, other, _ in entries):
             raise BullseyeError(f"{key}: two models are called {name!r}")
+        sources = [k for k in _SOURCES if k in item]
+        if len(sources) > 1:
+            raise BullseyeError(
+                f"{key}.{sources[1]}: a model has one source of particles, not "
+                f"{' and '.join(sources)}"
+            )
         entries.append((key, name, item))
     own = {
         name: _own_particles(key, name, item, base_dir)
         for key, name, item in entries
-        if "tag" not in item
+        if not any(k in item for k in ("tag", "view_of"))
     }
-    return tuple(
-        own[name] if "tag" not in item else _tagged(key, name, item, own)
-        for key, name, item in entries
-    )
+    shown = {**own}
+    for key, name, item in entries:
+        if "tag" in item:
+            shown[name] = _tagged(key, name, item, own)
+    views = {name: (key, item) for key, name, item in entries if "view_of" in item}
+    for name in views:
+        shown[name] = _view(name, views, shown)
+    return tuple(shown[name] for _, name, _ in entries)
+
+
+def _slicing(key, item):
+    """A model's ``slicing`` table as :class:`Slicing` (empty when it has none)."""
+    if "slicing" not in item:
+        return Slicing()
+    table = _schema.check_table(f"{key}.slicing", item["slicing"], tuple(_SLICING_KINDS))
+    values = {
+        k: _schema.coerce(f"{key}.slicing.{k}", v, _SLICING_KINDS[k]) for k, v in table.items()
+    }
+    slicing = Slicing(**values)
+    check_slicing(f"{key}.slicing", slicing.smoothing_fraction, slicing.thickness)
+    return slicing
 
 
 def _own_particles(key, name, item, base_dir):
     """A model of simulations or of snapshot files."""
+    slicing = _slicing(key, item)
     if "snapshots" in item:
-        extra = [k for k in item if k not in ("name", "snapshots")]
+        extra = [k for k in item if k not in ("name", "snapshots", "slicing")]
         if extra:
             raise BullseyeError(
                 f"{key}.{extra[0]}: a model of snapshots takes its cosmology and its "
                 "realizations from the files"
             )
         paths = _schema.resolve_patterns(f"{key}.snapshots", item["snapshots"], base_dir)
-        return Model(name, snapshots=paths)
+        return Model(name, snapshots=paths, slicing=slicing)
     if "omega_m" not in item:
-        raise BullseyeError(f"{key}.omega_m: a simulated model needs omega_m (or snapshots, a tag)")
+        raise BullseyeError(
+            f"{key}.omega_m: a simulated model needs omega_m (or snapshots, a tag, view_of)"
+        )
     values = {k: _schema.coerce(f"{key}.{k}", v, _KINDS[k]) for k, v in item.items() if k in _KINDS}
     spectrum = values.get("spectrum", "bbks")
     _schema.check_choice(f"{key}.spectrum", [spectrum], SPECTRA)
@@ -295,12 +416,12 @@ def _own_particles(key, name, item, base_dir):
         )
     if values.get("seed_group") == name:
         del values["seed_group"]  # the default, written once
-    return Model(name, **values)
+    return Model(name, **values, slicing=slicing)
 
 
 def _tagged(key, name, item, own):
     """A model of tagged particles of another model (``own``: the models with particles)."""
-    extra = [k for k in item if k not in ("name", "tag")]
+    extra = [k for k in item if k not in ("name", "tag", "slicing")]
     if extra:
         raise BullseyeError(
             f"{key}.{extra[0]}: a tagged model has the cosmology, realizations and seeds of "
@@ -316,7 +437,35 @@ def _tagged(key, name, item, own):
         raise BullseyeError(f"{key}.tag: give nu or target_bias, not both")
     nu = _schema.coerce(f"{key}.tag.nu", tag.get("nu", 1.0), float)
     target_bias = _schema.coerce(f"{key}.tag.target_bias", tag.get("target_bias", 0.0), float)
-    return Model(name, tag=Tag(own[of], nu, target_bias))
+    kernel = _schema.check_type(f"{key}.tag.kernel", tag.get("kernel", "cic"), str)
+    radius = None
+    if "radius" in tag:
+        radius = _schema.coerce(f"{key}.tag.radius", tag["radius"], float)
+    check_tagging(f"{key}.tag", kernel, radius)
+    tagging = Tag(own[of], nu, target_bias, kernel, radius)
+    return Model(name, tag=tagging, slicing=_slicing(key, item))
+
+
+def _view(name, views, shown):
+    """The view ``name`` of ``views`` (name -> (key, table)), a view of a view being one of
+    the root; ``shown``: the models that are not views."""
+    key, item = views[name]
+    extra = [k for k in item if k not in ("name", "view_of", "slicing")]
+    if extra:
+        raise BullseyeError(
+            f"{key}.{extra[0]}: a view has the particles, cosmology and tags of the model it "
+            "views; it takes only name, view_of and slicing"
+        )
+    chain = [name]
+    while chain[-1] in views:
+        parent_key, parent = views[chain[-1]]
+        of = _schema.check_label(f"{parent_key}.view_of", parent["view_of"])
+        if of in chain:
+            raise BullseyeError(f"{key}.view_of: the views {' -> '.join([*chain, of])} loop")
+        if of not in shown and of not in views:
+            raise BullseyeError(f"{parent_key}.view_of: {of!r} is not a model of the study")
+        chain.append(of)
+    return Model(name, view_of=shown[chain[-1]], slicing=_slicing(key, item))
 
 
 def check_tag(key, nu, target_bias):
@@ -325,6 +474,27 @@ def check_tag(key, nu, target_bias):
         raise BullseyeError(f"{key}.nu: must lie in (-5, 5) sigma, got {nu}")
     if not (target_bias == 0 or 1 < target_bias < 10):
         raise BullseyeError(f"{key}.target_bias: must be 0 (off) or in (1, 10), got {target_bias}")
+
+
+def check_tagging(key, kernel, radius):
+    """A tagging kernel, and the radius (Mpc/h) that only the gaussian one takes."""
+    _schema.check_choice(f"{key}.kernel", [kernel], TAGGING_KERNELS)
+    if kernel != "gaussian" and radius is not None:
+        raise BullseyeError(
+            f"{key}.radius: only the gaussian tagging kernel has a radius, not {kernel!r}"
+        )
+    if radius is not None and not radius > 0:
+        raise BullseyeError(f"{key}.radius: must be positive (Mpc/h), got {radius}")
+
+
+def check_slicing(key, smoothing_fraction, thickness):
+    """Slice settings of ``[slices]`` or of a model (None: not set); ``key`` names the table."""
+    if thickness is not None:
+        _schema.positive(f"{key}.thickness", thickness)
+    if smoothing_fraction is not None and not 0 < smoothing_fraction <= 4:
+        raise BullseyeError(
+            f"{key}.smoothing_fraction: must lie in (0, 4], got {smoothing_fraction}"
+        )
 
 
 _COSMOLOGY_NAMES = ("omega_m", "omega_lambda", "h", "sigma8", "gamma", "n_s")
@@ -344,13 +514,21 @@ def validate_models(models):
         _schema.check_label(f"{key}.name", m.name)
         if names.count(m.name) > 1:
             raise BullseyeError(f"{key}: two models are called {m.name!r}")
-        if m.source == "tag":
-            if m.tag.of not in models or m.tag.of.source == "tag":
+        check_slicing(f"{key}.slicing", m.slicing.smoothing_fraction, m.slicing.thickness)
+        if m.source == "view":
+            if m.view_of not in models or m.view_of.source == "view":
+                raise BullseyeError(
+                    f"{key}.view_of: {m.view_of.name!r} is not a model of this study that is "
+                    "not itself a view"
+                )
+        elif m.source == "tag":
+            if m.tag.of not in models or m.tag.of.source in ("tag", "view"):
                 raise BullseyeError(
                     f"{key}.tag.of: {m.tag.of.name!r} is not a model of this study with "
                     "particles of its own"
                 )
             check_tag(f"{key}.tag", m.tag.nu, m.tag.target_bias)
+            check_tagging(f"{key}.tag", m.tag.kernel, m.tag.radius)
         elif m.source == "simulate":
             _schema.check_choice(f"{key}.spectrum", [m.spectrum], SPECTRA)
             if m.realizations is not None:

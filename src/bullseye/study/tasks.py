@@ -8,10 +8,12 @@ Per model, in the config's order:
 
 - ``simulate/{model}/r{r}``: a PM run (simulated models), or ``snapshot/{model}/r{r}``,
   the user's file (models of snapshots);
-- ``bias/{model}/r{r}``: the tags of a tagged model, from its source's snapshot;
-- ``points/{model}``: the Fig. 2 point map (realization 0);
+- ``bias/{model}/r{r}``: the tags of a tagged model, from its source's snapshot, with
+  its tagging kernel;
+- ``points/{model}``: the Fig. 2 point map (realization 0; none for a view);
 - ``slices/{model}/r{r}``: every space and line of sight of one snapshot (and tags),
-  from one read; its files are parts ``"{space}/{axis}"``;
+  from one read, with the model's slice settings; its files are parts
+  ``"{space}/{axis}"``. A view's take the snapshot (and bias task) of the model it views;
 - ``statistics/{model}/{space}/{axis}/r{r}``: path lengths and percolation of one set.
 """
 
@@ -150,14 +152,29 @@ def _snapshot_tasks(config, tasks):
     return snapshots
 
 
+def bias_params(model, realization):
+    """Parameters of one tagging: the threshold, the kernel and its radius (Mpc/h or None)."""
+    tag = model.tag
+    return {
+        "nu": tag.nu,
+        "target_bias": tag.target_bias,
+        "kernel": tag.kernel,
+        "radius": tag.radius,
+        "realization": realization,
+    }
+
+
 def _bias_tasks(config, tasks, snapshots):
     """The tags of each tagged model: model name -> [(r, snapshot task, bias task or None)].
 
     A tagged model of snapshots without ``ic/delta_linear`` is left out (with a warning):
-    there is no linear density to tag.
+    there is no linear density to tag. A view has the runs of the model it views (and is
+    left out with it), in the config's order.
     """
     runs = {}
     for model in config.models:
+        if model.source == "view":
+            continue
         if model.source != "tag":
             runs[model.name] = [(r, snap, None) for r, snap in snapshots[model.name]]
             continue
@@ -171,15 +188,26 @@ def _bias_tasks(config, tasks, snapshots):
         runs[model.name] = []
         for r, snap in source:
             name = f"bias/{model.name}/r{r}"
-            params = {"nu": model.tag.nu, "target_bias": model.tag.target_bias, "realization": r}
+            params = bias_params(model, r)
             _add(tasks, Task("bias", name, f"bias/{model.name}_r{r}.npz", params, (snap,)))
             runs[model.name].append((r, snap, name))
-    return runs
+    ordered = {}
+    for model in config.models:
+        if model.root.name in runs:
+            ordered[model.name] = runs[model.root.name]
+        elif model.source == "view":
+            log.warning("%s is left out: no %s model to view", model.name, model.root.name)
+    return ordered
 
 
 def _points_tasks(config, tasks, runs):
-    """The Fig. 2 point maps: realization 0, redshift space along x, the first plane."""
+    """The Fig. 2 point maps: realization 0, redshift space along x, the first plane.
+
+    A view has none: its points are those of the model it views.
+    """
     for model, realizations in runs.items():
+        if config.model(model).source == "view":
+            continue
         _, snap, bias = realizations[0]
         inputs = (snap,) if bias is None else (snap, bias)
         params = {
@@ -196,10 +224,12 @@ def _slice_tasks(config, tasks, runs):
     """One slices task per model and realization, then the statistics of each of its sets.
 
     A slices task reads its snapshot (and tags) once and writes the sets of every space
-    and line of sight, sharing the real-space mesh (fields.slices.slice_ensembles).
+    and line of sight, sharing the real-space mesh (fields.slices.slice_ensembles), at
+    the model's own slice settings (:meth:`~bullseye.study.config.RunConfig.slices_of`).
     """
-    sl, st = config.slices, config.statistics
+    st = config.statistics
     for model, realizations in runs.items():
+        sl = config.slices_of(model)
         for r, snap, bias in realizations:
             inputs = (snap,) if bias is None else (snap, bias)
             params = {
