@@ -684,20 +684,15 @@ def test_bias_task_with_a_target_bias_tags_at_the_nu_that_gives_it(tiny_run, tmp
 
     reference, _ = tiny_run
     snapshot_path = str(reference / "snapshots/high_r0.h5")
-    task = Task(
-        "bias",
-        "bias/high_biased/r0",
-        "bias/high_biased_r0.npz",
-        {"nu": 1.0, "target_bias": 1.6},
-        key="k",
-    )
+    params = {"nu": 1.0, "target_bias": 1.6, "kernel": "cic", "radius": None}
+    task = Task("bias", "bias/high_biased/r0", "bias/high_biased_r0.npz", params, key="k")
     record = rundir.execute_task(tmp_path, task, [snapshot_path])
     measured = record["result"]
     assert measured["nu"] != 1.0
     # Brent's root to 1e-3 in nu; b changes by ~0.3 per unit nu here, so b is within 0.01.
     assert measured["b_sigma8"] == pytest.approx(1.6, abs=0.01)
     snapshot = read_snapshot(snapshot_path)
-    tags = tag_particles(snapshot, nu=measured["nu"], kernel="grid")  # the study tags on grid
+    tags = tag_particles(snapshot, nu=measured["nu"], kernel="cic")  # the task's kernel
     with np.load(tmp_path / "bias/high_biased_r0.npz") as f:
         assert np.array_equal(f["tags"], tags)
     k_max = measured["k_max_h_mpc"]

@@ -54,18 +54,29 @@ def simulate(task, inputs, tmp):
 
 
 def bias(task, inputs, tmp):
-    """Lagrangian tags at nu, or at the nu giving ``target_bias``, and their measured b."""
+    """Lagrangian tags at nu, or at the nu giving ``target_bias``, and their measured b.
+
+    The tagging field is the task's ``kernel`` (and ``radius``, Mpc/h, for the gaussian
+    one): :func:`bullseye.fields.bias.tagging_field`. The measured dict names them
+    (``kernel``, and ``radius_mpc_h`` for the gaussian kernel).
+    """
     from ..fields.bias import bias_k_max, find_nu_for_bias, measure_bias, tag_particles
 
+    p = task.params
+    kernel, radius = p["kernel"], p["radius"]
     snapshot = _load_snapshot(inputs[0], initial_conditions=True)
-    nu = task.params["nu"]
-    if task.params.get("target_bias"):
-        nu = find_nu_for_bias(snapshot, task.params["target_bias"], kernel="grid")
-    tags = np.asarray(tag_particles(snapshot, nu=nu, kernel="grid"), dtype=bool)
+    nu = p["nu"]
+    if p.get("target_bias"):
+        nu = find_nu_for_bias(snapshot, p["target_bias"], kernel=kernel, smoothing_radius=radius)
+    tags = tag_particles(snapshot, nu=nu, kernel=kernel, smoothing_radius=radius)
+    tags = np.asarray(tags, dtype=bool)
     k_max = bias_k_max(snapshot.box_size)  # the search's default k_max too
     measured = measure_bias(snapshot, tags, nu=nu, k_max=k_max)
     measured = {k: float(v) for k, v in measured.items()}
     measured["k_max_h_mpc"] = k_max
+    measured["kernel"] = kernel
+    if radius is not None:
+        measured["radius_mpc_h"] = float(radius)
     savez(tmp, tags=tags, id=snapshot.id, measured=np.array(json.dumps(measured)))
     return measured
 
