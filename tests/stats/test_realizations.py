@@ -69,6 +69,24 @@ def test_sign_flip_equals_enumeration_and_floor():
     assert sign_flip_test([-0.1, -0.3, -0.2])["p_value"] == 1.0
 
 
+def test_rank_sum_counting_equals_enumeration_with_ties_and_scales_past_it():
+    from bullseye.stats.ensemble import _exact_rank_sum
+
+    rng = np.random.default_rng(11)
+    for m_a, m_b in ((3, 3), (4, 6), (7, 5)):
+        a = np.round(rng.normal(0.3, 1.0, m_a), 1)  # rounded: ties across the samples
+        b = np.round(rng.normal(0.0, 1.0, m_b), 1)
+        ours = rank_test_realizations(a, b)["p_value"]
+        assert ours == pytest.approx(_exact_rank_sum(a, b), abs=1e-14)
+    # 12 against 12: C(24, 12) = 2704156 splits; complete separation reaches the floor
+    far = rank_test_realizations(np.arange(12) + 100.0, np.arange(12.0))
+    assert far["p_value"] == pytest.approx(far["p_floor"], rel=1e-12)
+    assert far["p_floor"] == 1 / math.comb(24, 12)
+    # and the P of no shift at all is the null's upper tail, P(R_a >= E[R_a]) > 1/2
+    same = rank_test_realizations(np.arange(0.0, 24.0, 2), np.arange(1.0, 24.0, 2))
+    assert 0.5 < same["p_value"] < 0.7
+
+
 def test_bad_input_is_one_line():
     with pytest.raises(BullseyeError, match="missing"):
         sign_flip_test([0.1, np.nan])

@@ -287,36 +287,38 @@ def test_a_tagged_model_without_its_b_is_refused():
 
 
 def test_the_example_config_is_the_study_of_issue_13():
-    import tomllib
     from pathlib import Path
 
+    from bullseye.study import bias_models
+    from bullseye.study import config as cfg
+
     path = Path(__file__).parents[2] / "examples" / "bias_sensitivity.toml"
-    config = tomllib.loads(path.read_text())
-    assert config["preset"] == "quick" and config["realizations"] >= 12
-    assert config["slices"]["spaces"] == ["redshift"]
-    assert {0.05, 0.1, 0.15, 0.2} <= set(config["statistics"]["filling_factors"])
-    models = {m["name"]: m for m in config["models"]}
-    assert models["high"]["omega_m"] == 1.0 and models["low"]["omega_m"] == 0.34
-    assert models["high"]["seed_group"] == models["low"]["seed_group"]
-    default = {"smoothing_fraction": 0.5, "thickness": 1}
-    tags = {
-        (m["tag"]["kernel"], m["tag"]["nu"], tuple(m.get("slicing", default).values()))
-        for m in models.values()
-        if "tag" in m
-    }
+    config = cfg.load(path)  # the loader itself: every key is one it knows
+    assert config.realizations >= 12 and config.slices.spaces == ("redshift",)
+    assert config.simulation.n_side == 128
+    assert config.simulation.box_size / config.simulation.n_side == pytest.approx(4 / 3, 1e-4)
+    assert {0.05, 0.1, 0.15, 0.2} <= set(config.statistics.filling_factors)
+    variants = bias_models.variants(config)
+    tagged = {(v.kernel, v.nu, v.slicing) for v in variants if v.parent is not None}
     kernels = ("cic", "painted", "gaussian", "grid")
-    assert {(k, nu, (0.5, 1)) for k in kernels for nu in (0.5, 1.0, 1.5)} <= tags
+    assert {(k, nu, (0.5, 1)) for k in kernels for nu in (0.5, 1.0, 1.5)} <= tagged
     settings = {(f, t) for f in (0.5, 1.0) for t in (1, 2, 4)}
-    assert {("cic", 1.0, s) for s in settings} <= tags
-    assert len(tags) == 12 + 5  # nothing else is tagged
-    for view_of in ("high", "low"):
-        sliced = {
-            tuple(m["slicing"].values()) for m in models.values() if m.get("view_of") == view_of
-        }
-        assert sliced | {(0.5, 1)} == settings
-    for m in models.values():
-        if m.get("tag", {}).get("kernel") == "gaussian":
-            assert m["tag"]["radius"] == pytest.approx(0.6667)
+    assert {("cic", 1.0, s) for s in settings} <= tagged
+    assert len(tagged) == 12 + 5  # nothing else is tagged
+    # each tagged variant's parent is the unbiased high model sliced the same way
+    by_name = {v.name: v for v in variants}
+    for v in variants:
+        if v.parent is not None:
+            assert by_name[v.parent].parent is None and by_name[v.parent].slicing == v.slicing
+    # one paired high/low lever arm per slicing setting
+    references = bias_models.references(config)
+    assert {r.slicing for r in references} == settings
+    assert all(r.paired and (r.omega_high, r.omega_low) == (1.0, 0.34) for r in references)
+    for m in config.models:
+        if m.tag is not None and m.tag.kernel == "gaussian":
+            assert m.tag.radius == pytest.approx(0.6667)
+    # the cic subset at other slicings reuses high_biased's tags: no bias task of its own
+    assert sum(m.tag is not None for m in config.models) == 12
 
 
 def test_a_realization_without_structure_paths_is_left_out():

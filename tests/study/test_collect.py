@@ -48,3 +48,27 @@ def test_listed_comparisons_follow_the_papers_and_make_rows():
     assert [r["statistic"] for r in rows] == ["wilcoxon", "ks", "rank_sum_realizations"]
     # The synthetic high ensemble has the larger void ratio (1.35 against 1.12).
     assert rows[0]["p_value"] < 1e-6 and np.isfinite(rows[1]["p_value"])
+
+
+def test_pairs_paper_keeps_only_the_papers_pairs_and_table_2_per_model():
+    results = synthetic_results()
+    extra = np.where(results["model"] == "low", "low_flat", results["model"])
+    both = {k: np.concatenate([v, v if k != "model" else extra]) for k, v in results.items()}
+    models = [
+        {"name": "high", "omega_m": 1.0},
+        {"name": "high_biased", "tag": {"of": "high"}},
+        {"name": "low", "omega_m": 0.34},
+        {"name": "low_flat", "omega_m": 0.34, "omega_lambda": 0.66},
+    ]
+    every = study_comparisons(cfg.from_dict({"models": models}), both)
+    paper = study_comparisons(
+        cfg.from_dict({"models": models, "statistics": {"pairs": "paper"}}), both
+    )
+    pairs = {(c.table, c.model_a, c.model_b) for c in paper}
+    assert {p for p in pairs if p[0] in "13"} == {
+        (t, a, b)
+        for t in "13"
+        for a, b in (("high", "low"), ("high_biased", "low"), ("high", "high_biased"))
+    }
+    assert {a for t, a, _ in pairs if t == "2"} == {"high", "high_biased", "low", "low_flat"}
+    assert any("low_flat" in (c.model_a, c.model_b) and c.table != "2" for c in every)

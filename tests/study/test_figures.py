@@ -162,3 +162,13 @@ def test_fig3_shows_the_same_plane_in_real_and_redshift_space(tmp_path, monkeypa
         s = sets[model, space, "x"]
         expected = s.slices[list(s.plane_index).index(4)]
         np.testing.assert_array_equal(image, expected)
+
+
+def test_figures_show_the_papers_models_first_and_at_most_six():
+    from bullseye.study.figures import MAX_FIGURE_MODELS, figure_models
+
+    many = ["a", "low", "b", "high", "c", "d", "e", "f", "high_biased"]
+    shown = figure_models(many)
+    assert shown[:3] == ["low", "high", "high_biased"] and len(shown) == MAX_FIGURE_MODELS == 6
+    assert shown[3:] == ["a", "b", "c"]
+    assert figure_models(["x", "y"]) == ["x", "y"]

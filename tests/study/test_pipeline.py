@@ -797,3 +797,27 @@ def test_four_model_example_runs_end_to_end_and_leaves_the_papers_three_alone(ti
     rows = tables.read_csv(out / "tables/wilcoxon.csv")
     assert any({r["model_a"], r["model_b"]} == {"low", "low_flat"} for r in rows)
     assert (out / "report.html").exists()
+
+
+def test_the_tiny_run_states_the_bias_verdict_of_its_own_setting(tiny_run):
+    """One realization: the paper-style numbers, carried to b = 1.8, and no verdict."""
+    from bullseye.study import tables
+
+    out, _ = tiny_run
+    (v,) = [r for r in tables.read_csv(out / "tables/bias_verdicts.csv") if r["scope"] == "kernel"]
+    assert v["verdict"] == "no verdict (one realization)" and v["kernel"] == "cic"
+    (b,) = [float(r["b_sigma8"]) for r in tables.read_csv(out / "tables/bias.csv")]
+    shift = [
+        float(r["shift"])
+        for r in tables.read_csv(out / "tables/bias_sensitivity.csv")
+        if r["comparison"] == "biased_minus_unbiased"
+        and r["statistic"] == "void_ratio"
+        and float(r["phi"]) == 0.1
+    ]
+    # one tagged point: the line through (1, 0) and (b, shift), carried to b = 1.8
+    assert float(v["shift_at_b"]) == pytest.approx(shift[0] * 0.8 / (b - 1), rel=1e-9)
+    assert v["extrapolated"] == ("true" if b < 1.8 else "false")
+    slope = float(v["slope"])
+    assert float(v["delta_omega_m"]) == pytest.approx(float(v["shift_at_b"]) / slope, rel=1e-9)
+    assert (out / "figures/bias_sensitivity.png").stat().st_size > 0
+    assert "Does bias change the answer?" in (out / "report.html").read_text()

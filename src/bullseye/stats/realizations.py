@@ -27,12 +27,13 @@ import numpy as np
 import scipy.stats
 
 from .._errors import BullseyeError
-from .ensemble import _exact_rank_sum, block_median_error, per_block
+from .ensemble import block_median_error, per_block
 
 #: Fewest realizations for which the bootstrap over realizations is used.
 BOOTSTRAP_MIN_REALIZATIONS = 5
-#: Exact enumeration up to this many splits or sign patterns (20 realizations
-#: paired, 10 a side unpaired); beyond it the exact P is refused, not approximated.
+#: Exact enumeration of the sign patterns of a paired test up to this many (20
+#: realizations); beyond it the exact P is refused, not approximated. The unpaired
+#: rank test counts its splits instead (:func:`_rank_sum_tail`): no such limit.
 _MAX_EXACT = 2**20
 
 
@@ -75,14 +76,35 @@ def rank_test_realizations(a_medians, b_medians):
     a = _checked(a_medians, "first sample")
     b = _checked(b_medians, "second sample")
     n_splits = math.comb(a.size + b.size, a.size)
-    if n_splits > _MAX_EXACT:
-        raise BullseyeError(f"{n_splits} splits of {a.size} + {b.size} realizations: too many")
     return {
-        "p_value": float(_exact_rank_sum(a, b)),
+        "p_value": float(_rank_sum_tail(a, b)),
         "p_floor": 1.0 / n_splits,
         "m_a": int(a.size),
         "m_b": int(b.size),
     }
+
+
+def _rank_sum_tail(a, b):
+    """Exact P(R_a >= observed) over all C(m_a + m_b, m_a) splits, ties as midranks.
+
+    The splits are counted, not enumerated: midranks are multiples of 1/2, so twice
+    them are integers and the number of size-j subsets of the first i pooled values
+    with each doubled rank sum obeys the 0/1-knapsack recursion
+    N_i(j, s) = N_{i-1}(j, s) + N_{i-1}(j - 1, s - 2 r_i). That is O(n m_a n^2) work
+    for n pooled values (20 a side is ~10^7), where enumeration would be C(40, 20).
+    Counts are exact in float64 up to 2^53 (C(50, 25) ~ 1.3e14 is the largest
+    split count allowed).
+    """
+    pooled = np.concatenate([a, b])
+    if math.comb(pooled.size, a.size) > 2**53:
+        raise BullseyeError(f"{a.size} + {b.size} realizations: too many to count exactly")
+    doubled = np.rint(2.0 * scipy.stats.rankdata(pooled)).astype(np.int64)
+    observed = int(doubled[: a.size].sum())
+    ways = np.zeros((a.size + 1, int(doubled.sum()) + 1))
+    ways[0, 0] = 1.0
+    for r in doubled:
+        ways[1:, r:] += ways[:-1, :-r].copy()  # the copy: each value joins a subset once
+    return ways[a.size, observed:].sum() / ways[a.size].sum()
 
 
 def sign_flip_test(differences):

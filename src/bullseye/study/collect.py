@@ -61,6 +61,7 @@ def study_comparisons(config, results):
     (:func:`bullseye.study.models.paired`): a tagged subset of the same run, the same
     model, or simulations with a shared seed group.
     """
+    from . import paper
     from .comparisons import paper_comparisons
     from .models import paired
 
@@ -72,6 +73,12 @@ def study_comparisons(config, results):
         config.statistics.test_filling_factor,
         paired=lambda a, b: paired(by_name[a], by_name[b]),
     )
+    if config.statistics.pairs == "paper":  # only the paper's pairs, and Table 2 per model
+        paper_list = [
+            c
+            for c in paper_list
+            if c.table == "2" or {c.model_a, c.model_b} <= set(paper.MODEL_NAMES)
+        ]
     return [*paper_list, *config.comparisons]
 
 
@@ -175,4 +182,27 @@ def collect_outputs(run_dir, config, tasks, records):
             outputs[str(path.relative_to(run_dir))] = {"made_from": ["slice_results.csv"]}
     made, figure_outputs = _figures(run_dir, config, tasks, results, specs["path_ratio_medians"][1])
     outputs.update(figure_outputs)
-    return {"results": results, "tables": specs, "figures": made, "outputs": outputs}
+    bias_study = _bias_study(run_dir, config, tasks, records, results, outputs)
+    return {
+        "results": results,
+        "tables": specs,
+        "figures": made,
+        "outputs": outputs,
+        "bias_study": bias_study,
+    }
+
+
+def _bias_study(run_dir, config, tasks, records, results, outputs):
+    """The bias-sensitivity tables, figure and verdicts (docs/bias.md), or None without a
+    tagged model and an Omega_m lever arm; their files are added to ``outputs``."""
+    from .bias_models import bias_study_inputs
+    from .bias_study import write_bias_study
+
+    inputs = bias_study_inputs(config, tasks, records)
+    if inputs is None or "redshift" not in set(results["space"].tolist()):
+        return None
+    variants, b_values, references, default = inputs
+    written = write_bias_study(run_dir, results, variants, b_values, references, default)
+    for path in [*written["tables"], *written["figures"]]:
+        outputs[str(Path(path).relative_to(run_dir))] = {"made_from": ["slice_results.csv"]}
+    return written

@@ -25,7 +25,7 @@ import numpy as np  # noqa: E402
 
 from .._io import atomic_path  # noqa: E402
 from ..stats import registry  # noqa: E402
-from .paper import MEANINGFUL_FILLING_FACTOR, pretty_model  # noqa: E402
+from .paper import MEANINGFUL_FILLING_FACTOR, MODEL_NAMES, pretty_model  # noqa: E402
 
 #: Line styles of the paper's Fig. 5: solid high, dash-dot high (biased), long dash low.
 STYLES = {
@@ -361,6 +361,29 @@ def _contour_slices(slice_files):
     return slices, f"line of sight {axis}, realization {first}, {text}", chosen
 
 
+#: Most models a figure of the paper draws (one panel or line each): a study of many
+#: models (docs/bias.md has 29) shows the paper's models first, then the others in order.
+MAX_FIGURE_MODELS = 6
+
+
+def figure_models(models):
+    """The models the paper's figures show: the paper's (high, high_biased, low) that are
+    present, then the others in the study's order, at most :data:`MAX_FIGURE_MODELS`."""
+    models = list(dict.fromkeys(models))
+    ordered = [m for m in models if m in MODEL_NAMES] + [m for m in models if m not in MODEL_NAMES]
+    return ordered[:MAX_FIGURE_MODELS]
+
+
+def _only(shown, results, path_rows, slice_files, point_files):
+    """The figures' inputs restricted to the models in ``shown``."""
+    keep = np.isin(results["model"], shown)
+    results = {k: v[keep] for k, v in results.items()}
+    path_rows = [r for r in path_rows if r["model"] in shown]
+    slice_files = {k: v for k, v in slice_files.items() if k[0] in shown}
+    point_files = {m: point_files[m] for m in shown if m in point_files}
+    return results, path_rows, slice_files, point_files
+
+
 def make_figures(directory, results, path_rows, slice_files, point_files, filling_factor=0.15):
     """Write every figure of a run into ``directory``.
 
@@ -378,8 +401,13 @@ def make_figures(directory, results, path_rows, slice_files, point_files, fillin
     Returns
     -------
     dict
-        name -> (png path, pdf path, caption, source files).
+        name -> (png path, pdf path, caption, source files). Only the models of
+        :func:`figure_models` are drawn.
     """
+    shown = figure_models(results["model"].tolist())
+    results, path_rows, slice_files, point_files = _only(
+        shown, results, path_rows, slice_files, point_files
+    )
     made = {}
     if point_files:
         points = {}

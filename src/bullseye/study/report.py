@@ -389,6 +389,30 @@ def _tables_section(tables, phi):
     return parts
 
 
+def _bias_section(study):
+    """The bias-sensitivity verdict of the run's own setting (docs/bias.md), if it has one."""
+    if not study:
+        return []
+    parts = [
+        "<h2>Does bias change the answer? (docs/bias.md)</h2>",
+        "<p>The shift of the median void ratio at phi = 0.1, tagged minus unbiased particles of "
+        "the same runs, carried to the paper's b = 1.8 and turned into an Omega_m shift by this "
+        "run's high-minus-low slope. The paper's claim holds if |Delta Omega_m| + 2 sigma &lt; "
+        "0.1, fails if |Delta Omega_m| - 2 sigma &gt; 0.1, and is otherwise undetermined; "
+        "errors come from the realizations. Every shift is in "
+        "<code>tables/bias_sensitivity.csv</code>.</p>",
+    ]
+    slicings = {(v["smoothing_fraction"], v["thickness_cells"]) for v in study["verdicts"]}
+    for row, sentence in zip(study["verdicts"], study["sentences"], strict=True):
+        if row["scope"] == "slicing" and len(slicings) < 2:
+            continue  # one slicing setting: the same verdict as its kernel's
+        parts.append(f"<p>{html.escape(sentence)}</p>")
+    pngs = [p for p in study["figures"] if str(p).endswith(".png")]
+    caption = "Median void and structure path ratios against phi, per tagging variant"
+    parts += [_figure_html(png, caption) for png in pngs]
+    return parts
+
+
 def _figures_section(figures):
     """Every figure, embedded."""
     parts = ["<h2>Figures</h2>"]
@@ -447,6 +471,7 @@ def render(config, manifest, collected):
         *_paper_section(wilcoxon, tables["path_ratio_medians"][1], phi, n_slices),
         *_tests_section(wilcoxon, phi),
         *_correlation_section(wilcoxon, runs),
+        *_bias_section(collected.get("bias_study")),
         *_tables_section(tables, phi),
         *_figures_section(collected["figures"]),
         *_timing_section(manifest),
