@@ -1,7 +1,4 @@
-"""The study's models as the bias-sensitivity analysis reads them (study.bias_models), and the
-run's own verdict (the paper preset's shape at the tiny size)."""
-
-import pytest
+"""The study's models as the bias-sensitivity analysis reads them (study.bias_models)."""
 
 from bullseye.study import bias_models
 from bullseye.study import config as cfg
@@ -81,7 +78,8 @@ def test_b_values_come_from_the_bias_records_and_views_share_them(tmp_path):
 
 def test_no_bias_study_without_a_lever_arm(tmp_path):
     config = _config(
-        'preset = "tiny"\n[[models]]\nname = "high"\nomega_m = 1.0\n[[models]]\nname = "t"\ntag = {of = "high"}\n',
+        'preset = "tiny"\n[[models]]\nname = "high"\nomega_m = 1.0\n'
+        '[[models]]\nname = "t"\ntag = {of = "high"}\n',
         tmp_path,
     )
     assert bias_models.bias_study_inputs(config, {}, {}) is None
