@@ -1,8 +1,9 @@
 """The tables of the tiny and quick presets, bit for bit.
 
-The hashes below were taken at commit 8dd5cbf, before the study was reorganised into a list
-of models (issue 12), with ``bullseye run --preset tiny`` and ``--preset quick``. The
-reorganisation changes no science, and neither may any later change that does not mean to:
+The hashes below were first taken at commit 8dd5cbf, before the study was reorganised into a
+list of models (issue 12), and held through 0.4.0; 0.5.0 re-took them with ``bullseye run
+--preset tiny`` and ``--preset quick`` after the corrections of issue 13. No change may move
+them that does not mean to:
 a changed hash is a changed result. A change that means to change results updates these
 constants in the same commit and says why.
 """
@@ -14,30 +15,36 @@ import pytest
 from bullseye.pipeline import run
 from bullseye.study import config as cfg
 
-#: sha256 of every tables/*.csv, taken at 8dd5cbf.
+#: sha256 of every tables/*.csv, taken at 0.5.0 (issue 13 changes the science on purpose:
+#: the tagging kernel cic, real-space planes normal to their own axis, path lines at offset
+#: stride/2, realization-level columns, and the bias-sensitivity tables). Before: 8dd5cbf.
 GOLDEN = {
     "tiny": {
-        "bias.csv": "d9ad71f6de603b5bfd7471b9de529f03c44436dbb7f5c3b15352a58296a319ec",
+        "bias.csv": "5709d0b897bb137a55986496ee2721dbf9230fd40a809b235856640edbd02762",
+        "bias_sensitivity.csv": "76393bd26d898dc95ca57e78a19385a9936f404876ec0dbbd79b1fbbe7943e35",
+        "bias_verdicts.csv": "a183b8342fc3cbb1ba2ba69f4d256d95e23595e76cb68bbc0e4e2b00e91b7560",
         "path_ratio_medians.csv": (
-            "8b7d91f5dea2431440b468c86b3abd4a5aee172a86b56ed9a0bafff54f586093"
+            "64376b20ae268ebde8592aa6ee895d3ce53ef33d4f4a0ef6f8a4194dd3e93506"
         ),
-        "percolation.csv": "8c39bda905290b6764dd3fd88725ea6772e6dc0e57bd323ad2f406d4df9e96fc",
-        "wilcoxon.csv": "88b35fe94f2cc89d6277239295bbb7a8ea493122890a3caae44e7b2a56414a35",
+        "percolation.csv": "eb9bc46a8c41be7221a31ab90cee9efef2e680a5ac26b37cee97dd52bfd9d111",
+        "wilcoxon.csv": "ba8342a8a413d0ec6e2a69acaf541529e239230269549edba615b88ef66691de",
     },
     "quick": {
-        "bias.csv": "9bb1f8c30b91773cad97b99c4fef43257552015d3aa88c1f18ac950810287ebe",
+        "bias.csv": "40e1fa2782fb021027c5bb15db7bddd782821e68998f6f6d711724191b5a1497",
+        "bias_sensitivity.csv": "b6448969ab1e957bf456ee7cc36650e4cc0a2d9f6ec3e304a6110a687e41bf7f",
+        "bias_verdicts.csv": "e610c9c78c2a2e22eec0ff407e1584f6e2499081b9260a437d8f3e3dd34c8584",
         "path_ratio_medians.csv": (
-            "8e4a01f3073fbc44ff88b89341e671d51d918e728e973a52342371e8e606220e"
+            "2d462990c32fb9359b76dcaed13b1b52f0b032a5944399c0653dcee38111b67e"
         ),
-        "percolation.csv": "affb9c0f4bed571729be1f6b017bab26bc2267cc88adf528a699bccd42022b4d",
-        "wilcoxon.csv": "bb0c8e0ff6a1349216f6b555fa4c782f80a868003d3d8d5bca7a6ac393a3aea9",
+        "percolation.csv": "a4cf6eb1dca378a6a92bcfa5a8a6071e60f1f2aa2c0c3489d1352f8770e93c78",
+        "wilcoxon.csv": "455080a0863fde62a7bf9afd763f834451da1c58194ecff2f1a7639db2a7afcd",
     },
 }
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(GOLDEN))
-def test_preset_tables_are_bit_for_bit_those_of_8dd5cbf(name, tmp_path):
+def test_preset_tables_are_bit_for_bit_the_golden_ones(name, tmp_path):
     run(cfg.preset(name), tmp_path, quiet=True)
     got = {
         path.name: hashlib.sha256(path.read_bytes()).hexdigest()
