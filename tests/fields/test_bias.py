@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from _snapshots import lattice_snapshot as _snapshot
 from bullseye import BullseyeError
 from bullseye.fields.bias import (
     bias_from_meshes,
@@ -14,35 +15,8 @@ from bullseye.fields.bias import (
 )
 from bullseye.fields.mesh import density_contrast
 from bullseye.sim.cosmology import Cosmology, tophat_window
-from bullseye.sim.ic import linear_field, lpt_displacements
+from bullseye.sim.ic import linear_field
 from bullseye.sim.snapshot import Snapshot
-
-
-def _snapshot(delta_linear, box, displacement_scale=0.0, order=None):
-    """Particles on the Lagrangian lattice moved by Zel'dovich displacements of
-    ``delta_linear`` times ``displacement_scale`` (Mpc/h), ids in lattice order
-    (or permuted by ``order``)."""
-    n = delta_linear.shape[0]
-    q = (np.indices((n, n, n)).reshape(3, -1).T + 0.5) * (box / n)
-    ids = np.arange(n**3, dtype=np.uint64)
-    if displacement_scale:
-        psi1, _ = lpt_displacements(delta_linear, box, lpt_order=1)
-        q = q + displacement_scale * psi1
-    if order is not None:
-        q, ids = q[order], ids[order]
-    position = np.mod(q, box).astype(np.float32)
-    return Snapshot(
-        box_size=box,
-        scale_factor=1.0,
-        omega_m=1.0,
-        omega_lambda=0.0,
-        h=2 / 3,
-        position=position,
-        velocity=np.zeros_like(position),
-        id=ids,
-        delta_linear=delta_linear.astype(np.float32),
-        attrs={"n_side": n},
-    )
 
 
 def test_tagged_fraction_for_nu_1_on_a_gaussian_field():

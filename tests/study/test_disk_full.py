@@ -300,7 +300,7 @@ def test_full_disk_while_writing_the_tables_is_one_line_and_the_rerun_completes(
     assert main(argv) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert all(stage["ran"] == 0 for stage in manifest["stages"].values() if "ran" in stage)
-    assert csv_tables(out) == csv_tables(tiny_reference) and len(csv_tables(out)) == 4
+    assert csv_tables(out) == csv_tables(tiny_reference) and len(csv_tables(out)) == 6
     assert (out / "slice_results.csv").read_bytes() == (
         tiny_reference / "slice_results.csv"
     ).read_bytes()
@@ -349,7 +349,7 @@ def test_a_real_full_disk_is_one_line_and_the_rerun_gives_the_same_tables(
     assert main(argv) == 0
     manifest = json.loads((out / "manifest.json").read_text())
     assert manifest["stages"]["simulate"]["ran"] == 0  # resumed: the snapshots were kept
-    assert csv_tables(out) == csv_tables(tiny_reference) and len(csv_tables(out)) == 4
+    assert csv_tables(out) == csv_tables(tiny_reference) and len(csv_tables(out)) == 6
     assert not temporaries(out)
 
 

@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from _snapshots import lattice_snapshot
 from bullseye.fields.bias import (
     PAPER_TAGGING_RADIUS,
     find_nu_for_bias,
@@ -12,8 +13,7 @@ from bullseye.fields.bias import (
     tag_particles,
 )
 from bullseye.sim.cosmology import Cosmology
-from bullseye.sim.ic import linear_field, lpt_displacements
-from bullseye.sim.snapshot import Snapshot
+from bullseye.sim.ic import linear_field
 from bullseye.snapshots.format import read_snapshot, write_snapshot
 from bullseye.study import rundir
 from bullseye.study.models import Model, Tag
@@ -25,21 +25,7 @@ def snapshot_path(tmp_path_factory):
     """A 32^3 Zel'dovich snapshot of a BBKS field in 64 Mpc/h (2 Mpc/h cells), ids in
     lattice order, with its ic/delta_linear."""
     n, box = 32, 64.0
-    delta = linear_field(n, box, Cosmology(), seed=7)
-    psi1, _ = lpt_displacements(delta, box, lpt_order=1)
-    q = (np.indices((n, n, n)).reshape(3, -1).T + 0.5) * (box / n)
-    position = np.mod(q + psi1, box).astype(np.float32)
-    snapshot = Snapshot(
-        box_size=box,
-        scale_factor=1.0,
-        omega_m=1.0,
-        omega_lambda=0.0,
-        h=2 / 3,
-        position=position,
-        velocity=np.zeros_like(position),
-        id=np.arange(n**3, dtype=np.uint64),
-        delta_linear=delta.astype(np.float32),
-    )
+    snapshot = lattice_snapshot(linear_field(n, box, Cosmology(), seed=7), box, 1.0)
     path = tmp_path_factory.mktemp("snapshot") / "high_r0.h5"
     write_snapshot(path, snapshot)
     return path
