@@ -377,7 +377,8 @@ def test_tiny_preset_writes_the_table_contracts(tiny_run):
     assert set(manifest["stages"]) == {*pipeline.STAGES, "tables, figures"}
     assert "done in" in (out / "run.log").read_text()
     assert len(list((out / "figures").glob("*.png"))) == len(list((out / "figures").glob("*.pdf")))
-    assert len(list((out / "figures").glob("*.png"))) == 5
+    # Figs. 2-5, the delta_phi histograms and the bias-sensitivity figure
+    assert len(list((out / "figures").glob("*.png"))) == 6
 
 
 def test_tiny_preset_comes_out_in_the_papers_direction(tiny_run):

@@ -3,7 +3,7 @@
 The analysis works on plain descriptors, not on the config: a :class:`Variant` per model (a
 tagged model names its unbiased parent: the untagged model of the same particles and the same
 slicing), a :class:`Reference` per slicing setting (the highest and the lowest Omega_m among the
-simulated models sliced that way: the lever arm that turns a ratio shift into an Omega_m shift),
+untagged models sliced that way: the lever arm that turns a ratio shift into an Omega_m shift),
 and the measured b of each tagged model's realizations. This module reads them off a
 :class:`~bullseye.study.config.RunConfig` and the bias tasks' records.
 """
@@ -53,28 +53,45 @@ def variants(config, nu_of=None):
     return out
 
 
-def references(config):
-    """One :class:`Reference` per slicing setting with two simulated Omega_m values.
+def omega_m(model):
+    """Omega_m today of a model's particles: its cosmology when simulated, the ``omega_m``
+    attribute of its first snapshot file otherwise (None when that cannot be read)."""
+    own = model.particles
+    if own.source == "simulate":
+        return own.omega_m
+    import h5py
 
-    The high model is the untagged simulated model (or view of one) of the largest Omega_m
-    at that setting, the low one that of the smallest; the first of the config's order wins
-    a tie. ``paired`` follows provenance (:func:`bullseye.study.models.paired`).
+    try:
+        with h5py.File(own.snapshots[0], "r") as f:
+            return float(f.attrs["omega_m"])
+    except (OSError, KeyError, IndexError):
+        return None
+
+
+def references(config):
+    """One :class:`Reference` per slicing setting with two Omega_m values.
+
+    The high model is the untagged model (or view of one) of the largest Omega_m at that
+    setting (:func:`omega_m`), the low one that of the smallest; the first of the config's
+    order wins a tie. ``paired`` follows provenance (:func:`bullseye.study.models.paired`).
     """
     from .models import paired
 
     by_slicing = {}
     for m in config.models:
-        if _tag(m) is None and m.particles.source == "simulate":
-            by_slicing.setdefault(_slicing(config, m), []).append(m)
+        omega = omega_m(m) if _tag(m) is None else None
+        if omega is not None:
+            by_slicing.setdefault(_slicing(config, m), []).append((omega, m))
     out = []
     for slicing, models in by_slicing.items():
-        high = max(models, key=lambda m: m.particles.omega_m)
-        low = min(models, key=lambda m: m.particles.omega_m)
-        if high.particles.omega_m == low.particles.omega_m:
-            continue
-        omega = (high.particles.omega_m, low.particles.omega_m)
-        out.append(Reference(high.name, low.name, *omega, *slicing, paired(high, low)))
+        (o_high, high), (o_low, low) = max(models, key=_first), min(models, key=_first)
+        if o_high != o_low:
+            out.append(Reference(high.name, low.name, o_high, o_low, *slicing, paired(high, low)))
     return out
+
+
+def _first(pair):
+    return pair[0]
 
 
 def b_values(config, tasks, records):
