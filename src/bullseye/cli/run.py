@@ -46,12 +46,18 @@ def handle(args):
     from ..study import config as cfg
     from ..study.executor import make_executor
     from ..study.pipeline import check_out_dir, run
+    from ..study.rundir import remove_stale_temporaries
 
     base = cfg.preset(args.preset) if args.preset else None
     config = cfg.load(args.config, base=base) if args.config else (base or cfg.preset("quick"))
     config = cfg.with_overrides(config, realizations=args.realizations, snapshots=args.snapshots)
     out_dir = args.out or config.default_out_dir()
     check_out_dir(out_dir)  # before starting workers: nothing is written for a bad --out
-    with make_executor(args.workers, args.scheduler, args.dask_local) as executor:
-        run(config, out_dir, executor=executor, quiet=args.quiet)
+    try:
+        with make_executor(args.workers, args.scheduler, args.dask_local) as executor:
+            run(config, out_dir, executor=executor, quiet=args.quiet)
+    finally:
+        # A worker that failed writing may still have been alive when the error was
+        # reported; once the pool is shut down its temporaries are stale.
+        remove_stale_temporaries(out_dir)
     return 0
