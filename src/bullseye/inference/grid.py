@@ -1,0 +1,273 @@
+"""The calibration grid and the held-out boxes of the estimator, as studies.
+
+A calibration config (``bullseye/data/calibration.toml``, docs/estimate.md) is a study
+config (docs/config.md) without ``[[models]]`` plus two tables:
+
+``[grid]``
+    ``omega_m`` and ``sigma8`` (of the mass, at a = 1): the nodes, every pair simulated;
+    ``background``: ``"flat"`` (Omega_Lambda = 1 - Omega_m, the default) or ``"open"``;
+    ``nu``: the Lagrangian-bias thresholds every node is tagged at (sigma of the linear
+    density), ``kernel`` the tagging kernel; ``realizations`` per node; ``seed_group``,
+    shared by all nodes (common random numbers).
+``[held_out]``
+    ``omega_m``, ``sigma8``: off-grid nodes; ``b``: the biases each box is tagged at (the
+    nu giving that b = sigma8(tagged) / sigma8(all) in that box); ``realizations`` per
+    node; ``seed_group``, which must differ from the grid's, so that no held-out box
+    shares a seed with a calibration box.
+
+:func:`calibration_config` and :func:`held_out_config` expand them into ordinary
+:class:`~bullseye.study.config.RunConfig` studies, run by the usual resumable pipeline.
+"""
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+from .._errors import BullseyeError
+from ..study import _schema
+from ..study import config as config_module
+
+BACKGROUNDS = ("flat", "open")
+
+_GRID_KEYS = ("omega_m", "sigma8", "background", "nu", "kernel", "realizations", "seed_group")
+_HELD_OUT_KEYS = ("omega_m", "sigma8", "b", "realizations", "seed_group")
+
+
+def _tag(value):
+    """A number in a model name: 0.93 -> 0p93."""
+    return f"{value:.2f}".replace(".", "p").replace("-", "m")
+
+
+def node_name(omega_m, sigma8, prefix="om"):
+    """The model name of a node, e.g. ``om0p30_s0p93``."""
+    return f"{prefix}{_tag(omega_m)}_s{_tag(sigma8)}"
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The ``[grid]`` table: the calibration nodes (see the module docstring).
+
+    Attributes
+    ----------
+    omega_m, sigma8 : tuple of float
+        Matter density today and the mass's sigma8 at a = 1 of the nodes.
+    background : str
+        ``flat`` or ``open``.
+    nu : tuple of float
+        Tagging thresholds (standard deviations of the linear density).
+    kernel : str
+        Tagging kernel (:data:`bullseye.fields.bias.TAGGING_KERNELS`).
+    realizations : int
+        Boxes per node.
+    seed_group : str
+    """
+
+    omega_m: tuple = (0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
+    sigma8: tuple = (0.75, 0.93, 1.1)
+    background: str = "flat"
+    nu: tuple = (0.5, 1.0, 1.5)
+    kernel: str = "cic"
+    realizations: int = 10
+    seed_group: str = "calibration"
+
+
+@dataclass(frozen=True)
+class HeldOut:
+    """The ``[held_out]`` table: the validation boxes (see the module docstring).
+
+    Attributes
+    ----------
+    omega_m, sigma8 : tuple of float
+    b : tuple of float
+        Target biases of the tagged subsets of every box.
+    realizations : int
+        Boxes per node.
+    seed_group : str
+    """
+
+    omega_m: tuple = (0.35, 0.45, 0.7)
+    sigma8: tuple = (0.85, 1.0)
+    b: tuple = (1.3, 2.0)
+    realizations: int = 17
+    seed_group: str = "held_out"
+
+
+@dataclass(frozen=True)
+class CalibrationSpec:
+    """A parsed calibration config.
+
+    Attributes
+    ----------
+    base : dict
+        The study part of the file (everything but ``[grid]`` and ``[held_out]``).
+    grid : Grid
+    held_out : HeldOut
+    source : str
+        Where it came from (a path, or ``bullseye/data/calibration.toml``).
+    """
+
+    base: dict
+    grid: Grid
+    held_out: HeldOut
+    source: str
+
+
+def _floats(key, values, low, high):
+    out = _schema.coerce(key, values, (float,))
+    for v in out:
+        if not low < v <= high:
+            raise BullseyeError(f"{key}: {v} is outside ({low}, {high}]")
+    if len(set(out)) != len(out):
+        raise BullseyeError(f"{key}: a value is repeated")
+    return tuple(sorted(out))
+
+
+def _read_grid(table):
+    _schema.check_table("grid", table, _GRID_KEYS)
+    changes = {}
+    if "omega_m" in table:
+        changes["omega_m"] = _floats("grid.omega_m", table["omega_m"], 0.0, 1.0)
+    if "sigma8" in table:
+        changes["sigma8"] = _floats("grid.sigma8", table["sigma8"], 0.0, 3.0)
+    if "nu" in table:
+        changes["nu"] = _floats("grid.nu", table["nu"], -3.0, 4.0)
+    if "background" in table:
+        background = _schema.check_type("grid.background", table["background"], str)
+        if background not in BACKGROUNDS:
+            raise BullseyeError(f"grid.background: expected flat or open, got {background!r}")
+        changes["background"] = background
+    if "kernel" in table:
+        changes["kernel"] = _schema.check_type("grid.kernel", table["kernel"], str)
+    if "realizations" in table:
+        changes["realizations"] = _schema.coerce("grid.realizations", table["realizations"], int)
+        if changes["realizations"] < 2:
+            raise BullseyeError("grid.realizations: at least 2 per node (the covariance)")
+    if "seed_group" in table:
+        changes["seed_group"] = _schema.check_label("grid.seed_group", table["seed_group"])
+    return dataclasses.replace(Grid(), **changes)
+
+
+def _read_held_out(table):
+    _schema.check_table("held_out", table, _HELD_OUT_KEYS)
+    changes = {}
+    if "omega_m" in table:
+        changes["omega_m"] = _floats("held_out.omega_m", table["omega_m"], 0.0, 1.0)
+    if "sigma8" in table:
+        changes["sigma8"] = _floats("held_out.sigma8", table["sigma8"], 0.0, 3.0)
+    if "b" in table:
+        changes["b"] = _floats("held_out.b", table["b"], 0.0, 10.0)
+    if "realizations" in table:
+        n = _schema.coerce("held_out.realizations", table["realizations"], int)
+        if n < 1:
+            raise BullseyeError("held_out.realizations: at least 1 per node")
+        changes["realizations"] = n
+    if "seed_group" in table:
+        changes["seed_group"] = _schema.check_label("held_out.seed_group", table["seed_group"])
+    return dataclasses.replace(HeldOut(), **changes)
+
+
+DEFAULT_CONFIG = "calibration.toml"
+
+
+def load_spec(path=None):
+    """Read a calibration config (default: the package's ``data/calibration.toml``)."""
+    if path is None:
+        text = resources.files("bullseye").joinpath("data", DEFAULT_CONFIG).read_text()
+        source, base_dir = f"bullseye/data/{DEFAULT_CONFIG}", "."
+    else:
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise BullseyeError(
+                f"{path}: cannot read the calibration config ({exc.strerror})"
+            ) from None
+        source, base_dir = str(path), str(Path(path).parent)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise BullseyeError(f"{source}: not valid TOML ({exc})") from None
+    if "models" in data:
+        raise BullseyeError(f"{source}: models: a calibration config sets [grid], not [[models]]")
+    grid = _read_grid(data.pop("grid", {}))
+    held_out = _read_held_out(data.pop("held_out", {}))
+    if held_out.seed_group == grid.seed_group:
+        raise BullseyeError(
+            "held_out.seed_group: must differ from grid.seed_group (held-out seeds are never "
+            "calibration seeds)"
+        )
+    data["_base_dir"] = base_dir
+    return CalibrationSpec(base=data, grid=grid, held_out=held_out, source=source)
+
+
+def _omega_lambda(omega_m, background):
+    return round(1.0 - omega_m, 12) if background == "flat" else 0.0
+
+
+def _study(spec, models):
+    data = {k: v for k, v in spec.base.items() if k != "_base_dir"}
+    data["models"] = models
+    return config_module.from_dict(data, base_dir=spec.base.get("_base_dir", "."))
+
+
+def calibration_models(grid):
+    """The ``[[models]]`` tables of the grid: each node, then its tagged subsets."""
+    models = []
+    for om in grid.omega_m:
+        for s8 in grid.sigma8:
+            name = node_name(om, s8)
+            models.append(
+                {
+                    "name": name,
+                    "omega_m": om,
+                    "omega_lambda": _omega_lambda(om, grid.background),
+                    "sigma8": s8,
+                    "realizations": grid.realizations,
+                    "seed_group": grid.seed_group,
+                }
+            )
+            for nu in grid.nu:
+                models.append(
+                    {
+                        "name": f"{name}_nu{_tag(nu)}",
+                        "tag": {"of": name, "nu": nu, "kernel": grid.kernel},
+                    }
+                )
+    return models
+
+
+def held_out_models(held_out, background, kernel):
+    """The ``[[models]]`` tables of the held-out boxes: each node, then its b subsets."""
+    models = []
+    for om in held_out.omega_m:
+        for s8 in held_out.sigma8:
+            name = node_name(om, s8, prefix="ho")
+            models.append(
+                {
+                    "name": name,
+                    "omega_m": om,
+                    "omega_lambda": _omega_lambda(om, background),
+                    "sigma8": s8,
+                    "realizations": held_out.realizations,
+                    "seed_group": held_out.seed_group,
+                }
+            )
+            for b in held_out.b:
+                models.append(
+                    {
+                        "name": f"{name}_b{_tag(b)}",
+                        "tag": {"of": name, "target_bias": b, "kernel": kernel},
+                    }
+                )
+    return models
+
+
+def calibration_config(spec):
+    """The calibration grid as a study (:class:`~bullseye.study.config.RunConfig`)."""
+    return _study(spec, calibration_models(spec.grid))
+
+
+def held_out_config(spec):
+    """The held-out validation boxes as a study."""
+    return _study(spec, held_out_models(spec.held_out, spec.grid.background, spec.grid.kernel))
