@@ -13,7 +13,8 @@ config (docs/config.md) without ``[[models]]`` plus two tables:
     ``omega_m``, ``sigma8``: off-grid nodes; ``b``: the biases each box is tagged at (the
     nu giving that b = sigma8(tagged) / sigma8(all) in that box); ``realizations`` per
     node; ``seed_group``, which must differ from the grid's, so that no held-out box
-    shares a seed with a calibration box.
+    shares a seed with a calibration box (each held-out node draws from its own group,
+    ``<seed_group>_<node>``, so that the held-out boxes are independent of each other).
 
 :func:`calibration_config` and :func:`held_out_config` expand them into ordinary
 :class:`~bullseye.study.config.RunConfig` studies, run by the usual resumable pipeline.
@@ -250,7 +251,8 @@ def held_out_models(held_out, background, kernel):
                     "omega_lambda": _omega_lambda(om, background),
                     "sigma8": s8,
                     "realizations": held_out.realizations,
-                    "seed_group": held_out.seed_group,
+                    # A group per node: held-out boxes are independent of each other too.
+                    "seed_group": f"{held_out.seed_group}_{name}",
                 }
             )
             for b in held_out.b:

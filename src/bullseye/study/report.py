@@ -413,6 +413,21 @@ def _bias_section(study):
     return parts
 
 
+#: Markers of the estimator's section, which ``bullseye estimate`` fills in later
+#: (:func:`bullseye.inference.report.insert_estimate_section`).
+ESTIMATE_BEGIN, ESTIMATE_END = "<!-- estimate:begin -->", "<!-- estimate:end -->"
+
+
+def _estimate_section():
+    """Placeholder of the Omega_0 estimate (the inference stage comes after the study)."""
+    return [
+        ESTIMATE_BEGIN,
+        "<h2>Omega_0 from the Bull's Eye (docs/estimate.md)</h2>",
+        "<p>Not estimated yet: <code>bullseye estimate RUN_DIR</code> fills this section.</p>",
+        ESTIMATE_END,
+    ]
+
+
 def _figures_section(figures):
     """Every figure, embedded."""
     parts = ["<h2>Figures</h2>"]
@@ -472,6 +487,7 @@ def render(config, manifest, collected):
         *_tests_section(wilcoxon, phi),
         *_correlation_section(wilcoxon, runs),
         *_bias_section(collected.get("bias_study")),
+        *_estimate_section(),
         *_tables_section(tables, phi),
         *_figures_section(collected["figures"]),
         *_timing_section(manifest),

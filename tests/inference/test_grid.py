@@ -1,0 +1,87 @@
+"""The calibration grid and held-out boxes expand into studies with the promised seeds."""
+
+import pytest
+
+from bullseye import BullseyeError
+from bullseye.inference import grid
+from bullseye.study.tasks import plan
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "calibration.toml"
+    path.write_text(text)
+    return path
+
+
+def test_the_default_grid_is_the_issues_minimum():
+    spec = grid.load_spec()
+    g = spec.grid
+    assert set(g.omega_m) >= {0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0}
+    assert set(g.sigma8) >= {0.75, 0.93, 1.1}
+    assert len(g.nu) >= 3 and g.realizations >= 10
+    config = grid.calibration_config(spec)
+    simulated = [m for m in config.models if m.tag is None]
+    assert len(simulated) == len(g.omega_m) * len(g.sigma8)
+    assert len(config.models) == len(simulated) * (1 + len(g.nu))
+    # the paper's cell: 1.333 Mpc/h
+    assert config.simulation.box_size / config.simulation.n_side == pytest.approx(4 / 3, 1e-3)
+    for m in simulated:
+        assert m.omega_lambda == pytest.approx(1 - m.omega_m)  # flat by default
+
+
+def test_held_out_seeds_never_appear_in_the_calibration():
+    spec = grid.load_spec()
+    calibration, held_out = grid.calibration_config(spec), grid.held_out_config(spec)
+    seeds = {
+        calibration.seed_for(m.name, r)
+        for m in calibration.models
+        if m.tag is None
+        for r in range(calibration.realizations_of(m.name))
+    }
+    held = {
+        held_out.seed_for(m.name, r)
+        for m in held_out.models
+        if m.tag is None
+        for r in range(held_out.realizations_of(m.name))
+    }
+    assert len(held) >= 100 and not seeds & held
+    # common random numbers: every node of the grid starts from the same seeds
+    per_node = {
+        m.name: [calibration.seed_for(m.name, r) for r in range(spec.grid.realizations)]
+        for m in calibration.models
+        if m.tag is None
+    }
+    assert len({tuple(v) for v in per_node.values()}) == 1
+
+
+def test_held_out_parameters_are_off_the_grid():
+    spec = grid.load_spec()
+    assert not set(spec.held_out.omega_m) & set(spec.grid.omega_m)
+    assert not set(spec.held_out.sigma8) & set(spec.grid.sigma8)
+    tagged = [m for m in grid.held_out_config(spec).models if m.tag is not None]
+    assert {m.tag.target_bias for m in tagged} == set(spec.held_out.b)
+
+
+def test_an_open_grid_has_no_lambda(tmp_path):
+    path = _write(tmp_path, '[grid]\nomega_m = [0.3, 1.0]\nsigma8 = [0.9]\nbackground = "open"\n')
+    config = grid.calibration_config(grid.load_spec(path))
+    assert all(m.omega_lambda == 0.0 for m in config.models if m.tag is None)
+    assert len(plan(config)) > 0
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("[grid]\nomega_m = [0.3, 1.5]\n", "grid.omega_m: 1.5 is outside"),
+        ("[grid]\nbackground = 'closed'\n", "grid.background: expected flat or open"),
+        ("[grid]\nrealizations = 1\n", "grid.realizations: at least 2"),
+        ("[grid]\nsize = 3\n", "grid.size: unknown key"),
+        ("[held_out]\nseed_group = 'calibration'\n", "held_out.seed_group: must differ"),
+        ("[[models]]\nname = 'x'\n", "a calibration config sets [grid]"),
+        ("[grid\n", "not valid TOML"),
+    ],
+)
+def test_bad_calibration_configs_are_one_line(tmp_path, text, message):
+    with pytest.raises(BullseyeError, match=message.replace("[", r"\[")) as info:
+        grid.load_spec(_write(tmp_path, text))
+    assert "\n" not in str(info.value)
