@@ -236,16 +236,18 @@ def _cell_widths(grid):
 def weighted_quantiles(values, weights, probabilities):
     """Quantiles of a weighted sample, interpolating the midpoint CDF.
 
-    The sorted values carry the CDF sum_{j<k} w_j + w_k / 2 (each value at the middle
-    of its own mass), linearly interpolated, so a fine grid converges to the
-    continuous quantile.
+    Equal values are merged first (a parameter's mesh repeats each grid value), then
+    each distinct value sits at the middle of its own mass: the CDF there is
+    sum_{v_j < v_k} w_j + w_k / 2, linearly interpolated. For a parameter whose cells
+    end halfway to the neighbours this is the CDF of the gridded density to second
+    order in the spacing.
     """
-    order = np.argsort(values, kind="stable")
-    sorted_values, sorted_weights = values[order], weights[order]
-    keep = sorted_weights > 0
-    sorted_values, sorted_weights = sorted_values[keep], sorted_weights[keep]
-    cdf = (np.cumsum(sorted_weights) - 0.5 * sorted_weights) / sorted_weights.sum()
-    return np.interp(probabilities, cdf, sorted_values)
+    distinct, inverse = np.unique(values, return_inverse=True)
+    mass = np.bincount(inverse.ravel(), weights=weights.ravel(), minlength=distinct.size)
+    keep = mass > 0
+    distinct, mass = distinct[keep], mass[keep]
+    cdf = (np.cumsum(mass) - 0.5 * mass) / mass.sum()
+    return np.interp(probabilities, cdf, distinct)
 
 
 @dataclass(frozen=True, eq=False)
