@@ -39,9 +39,9 @@ MAX_DEGREE = 4
 NODES_PER_COEFFICIENT = 2
 #: The trial inadequacies: 0 and this many log-spaced values over the range below,
 #: in units of the standard deviation of the component over the nodes, then a finer grid.
-_TAU_TRIALS = 40
+_TAU_TRIALS = 24
 _TAU_RANGE = (1e-5, 3.0)
-_TAU_REFINE = 12
+_TAU_REFINE = 8
 
 
 def _terms(degree, caps):
@@ -112,7 +112,7 @@ def _fit_component(z, values, errors, caps, degree):
     best = None
     for d in candidates:
         design = _design(z, _terms(d, caps))
-        if np.linalg.matrix_rank(design) < design.shape[1]:
+        if design.shape[1] >= values.size or np.linalg.matrix_rank(design) < design.shape[1]:
             continue  # nodes too few or too regular for this degree
         tau, score = _choose_tau(design, values, errors)
         if best is None or score < best[2]:
