@@ -121,6 +121,21 @@ def test_held_out_points_are_covered_at_the_stated_rate():
     assert abs(np.mean(within2) - 0.9545) < 3 * error2 + 0.02
 
 
+def test_leaving_a_group_out_makes_its_prediction_blind_to_it():
+    params = _nodes()
+    means = _polynomial(params)
+    errors = np.full(means.shape, 1e-3)
+    level = np.searchsorted(OMEGA_M, params[:, 0])  # leave whole Omega_m levels out
+    loo = Emulator.fit(params, means, errors, degree=2).leave_one_out(groups=level)
+    np.testing.assert_allclose(loo["residuals"], 0.0, atol=1e-8)  # exact in Omega_m too
+    shifted = means.copy()
+    shifted[level == 3] += 1.0  # a level's own means cannot move its prediction
+    moved = Emulator.fit(params, shifted, errors, degree=2).leave_one_out(groups=level)
+    difference = moved["residuals"] - loo["residuals"]
+    np.testing.assert_allclose(difference[level == 3], 1.0, atol=1e-8)
+    assert np.all(np.abs(difference[level != 3]) > 1e-3)  # it moved the others' fits
+
+
 def test_inadequacy_term_grows_when_the_model_cannot_follow():
     # a wiggle a low degree cannot follow, with tiny node errors: the stated error
     # must come from the inadequacy term, and cover the truth at held-out points

@@ -24,6 +24,16 @@ The stated 1-sigma error of a prediction is sqrt(x^T V x + tau^2): the covarianc
 the fitted coefficients (the statistical error) plus the inadequacy. :meth:`Emulator.
 leave_one_out` refits without each node *including* the choice of tau and D, so the
 node it predicts has not tuned the error it is judged by.
+
+Limits, measured on synthetic functions (tests/stats/test_emulator.py): tau is an
+independent-node term, so a smooth misfit much smaller than the node errors but
+comparable to the (smaller) statistical error of the fit is not fully seen; and
+leaving single nodes out cannot test interpolation *between* the levels of a parameter
+sampled at few values (three sigma8 levels: the quadratic in ln sigma8 passes through
+them). ``leave_one_out(groups=...)`` leaves whole levels out to probe the latter; the
+held-out boxes between levels are the real test. Where the polynomial is exact, the
+fitted tau is zero in about half of the noise draws and up to ~0.5 node errors in the
+others, which makes the stated error conservative.
 """
 
 from dataclasses import dataclass
@@ -128,6 +138,22 @@ def _fit_component(z, values, errors, caps, degree):
     coefficients = np.linalg.solve(r, q.T @ (values * root_weight))
     r_inverse = np.linalg.inv(r)
     return d, tau, coefficients, r_inverse @ r_inverse.T
+
+
+def _caps(log_params):
+    """Per parameter, the highest degree its distinct node values determine."""
+    return np.array([np.unique(np.round(c, 12)).size - 1 for c in log_params.T])
+
+
+def _packed(fits, caps):
+    """Coefficients (d, t) and covariances (d, t, t) of all components, NaN-padded."""
+    size = max(len(_terms(f[0], caps)) for f in fits)
+    coefficients = np.full((len(fits), size), np.nan)
+    covariance = np.full((len(fits), size, size), np.nan)
+    for k, (_, _, beta, cov) in enumerate(fits):
+        coefficients[k, : beta.size] = beta
+        covariance[k, : beta.size, : beta.size] = cov
+    return coefficients, covariance
 
 
 def _as_matrix(values, name, columns=None):
@@ -247,7 +273,7 @@ class Emulator:
         low, high = log_params.min(axis=0), log_params.max(axis=0)
         center = 0.5 * (low + high)
         scale = np.where(high > low, 0.5 * (high - low), 1.0)
-        caps = np.array([np.unique(np.round(c, 12)).size - 1 for c in log_params.T])
+        caps = _caps(log_params)
         requested = _degrees(degree, d)
         z = (log_params - center) / scale
         fits = []
@@ -257,12 +283,7 @@ class Emulator:
                 raise BullseyeError(f"component {names[k]} is measured at fewer than 2 nodes")
             wanted = None if requested[k] < 0 else int(requested[k])
             fits.append(_fit_component(z[use], means[use, k], errors[use, k], caps, wanted))
-        size = max(len(_terms(f[0], caps)) for f in fits)
-        coefficients = np.full((d, size), np.nan)
-        covariance = np.full((d, size, size), np.nan)
-        for k, (_, _, beta, cov) in enumerate(fits):
-            coefficients[k, : beta.size] = beta
-            covariance[k, : beta.size, : beta.size] = cov
+        coefficients, covariance = _packed(fits, caps)
         return cls(
             parameter_names,
             names,
@@ -315,8 +336,16 @@ class Emulator:
             sigma[:, group] = np.sqrt(statistical + self.inadequacy[group] ** 2)
         return mean, sigma
 
-    def leave_one_out(self):
+    def leave_one_out(self, groups=None):
         """Predict each node from a fit without it (degree and tau chosen again).
+
+        Parameters
+        ----------
+        groups : (n,) array_like, optional
+            A label per node: all nodes sharing the left-out node's label are left out
+            together (e.g. a whole Omega_m level, to test interpolation between
+            levels, which leaving single nodes out cannot see); the per-parameter
+            degree caps are then recounted from the nodes kept. Default: one node.
 
         Returns
         -------
@@ -324,24 +353,36 @@ class Emulator:
             ``residuals`` (n, d): node mean minus that prediction; ``sigma`` (n, d):
             the prediction's stated error and the node's own error in quadrature;
             ``z`` = residuals / sigma; ``degrees`` and ``inadequacy`` (n, d): what
-            each refit chose. NaN where the node is not measured.
+            each refit chose. NaN where the node is not measured, or where the nodes
+            kept cannot determine a fit.
         """
         z = (np.log(self.params) - self.center) / self.scale
         shape = self.means.shape
+        labels = np.arange(shape[0]) if groups is None else np.asarray(groups)
+        if labels.shape != (shape[0],):
+            raise BullseyeError(f"groups must have one label per node ({shape[0]})")
         out = {key: np.full(shape, np.nan) for key in ("residuals", "sigma", "degrees")}
         out["inadequacy"] = np.full(shape, np.nan)
         for k in range(shape[1]):
-            measured = np.flatnonzero(np.isfinite(self.means[:, k]))
+            measured = np.isfinite(self.means[:, k])
             wanted = None if self.requested_degrees[k] < 0 else int(self.requested_degrees[k])
-            for i in measured:
-                keep = measured[measured != i]
-                degree, tau, beta, cov = _fit_component(
-                    z[keep], self.means[keep, k], self.errors[keep, k], self.caps, wanted
+            for label in np.unique(labels[measured]):
+                out_of_fit = measured & (labels == label)
+                keep = measured & ~out_of_fit
+                caps = self.caps if groups is None else _caps(z[keep])
+                try:
+                    degree, tau, beta, cov = _fit_component(
+                        z[keep], self.means[keep, k], self.errors[keep, k], caps, wanted
+                    )
+                except BullseyeError:
+                    continue  # the nodes kept cannot determine this degree
+                x = _design(z[out_of_fit], _terms(degree, caps))
+                statistical = np.einsum("it,ts,is->i", x, cov, x)
+                out["residuals"][out_of_fit, k] = self.means[out_of_fit, k] - x @ beta
+                out["sigma"][out_of_fit, k] = np.sqrt(
+                    statistical + tau**2 + self.errors[out_of_fit, k] ** 2
                 )
-                x = _design(z[i : i + 1], _terms(degree, self.caps))[0]
-                out["residuals"][i, k] = self.means[i, k] - x @ beta
-                out["sigma"][i, k] = np.sqrt(x @ cov @ x + tau**2 + self.errors[i, k] ** 2)
-                out["degrees"][i, k], out["inadequacy"][i, k] = degree, tau
+                out["degrees"][out_of_fit, k], out["inadequacy"][out_of_fit, k] = degree, tau
         out["z"] = out["residuals"] / out["sigma"]
         return out
 
