@@ -4,8 +4,10 @@ Per box (a snapshot, or its tagged particles), the tracers are painted by CIC in
 plane-parallel redshift space along each box axis in turn, their multipoles measured
 (:func:`bullseye.fields.multipoles.power_multipoles`, CIC window divided out) and
 beta = f / b found by inverting the linear Kaiser (1987) ratio P2/P0 over the shells
-up to ``k_max`` (``beta_ratio`` of :func:`bullseye.fields.multipoles.kaiser_beta`);
-the box's beta is the mean over the lines of sight.
+up to ``k_max`` (the ratio inversion, ``beta_ratio``, of
+:func:`bullseye.fields.multipoles.kaiser_beta`); the box's beta is that of P2/P0
+averaged over the three lines of sight (one inversion, which a noisy axis's ratio
+outside Kaiser's range does not turn into NaN).
 
 ``k_max`` is :data:`K_MAX` = 0.1 h/Mpc by default: the scale below which the study
 measures b (:func:`bullseye.fields.bias.bias_k_max`), so that beta and b see the
@@ -24,6 +26,7 @@ missing one through an executor, so the work resumes and runs in parallel.
 
 import hashlib
 import json
+import math
 import time
 from pathlib import Path
 
@@ -103,14 +106,15 @@ def box_kaiser_beta(
     Returns
     -------
     dict
-        ``beta`` (mean over ``axes``, dimensionless), ``beta_error`` (the mean of the
-        per-axis Gaussian errors: an upper bound for the mean, since the axes share the
-        box's modes), ``beta_axes`` and ``beta_error_axes`` (per axis), ``k_max``
+        ``beta`` (dimensionless: from P2/P0 averaged over ``axes``), ``beta_error``
+        (the mean of the axes' Gaussian P2/P0 errors carried through: an upper bound,
+        since the axes share the box's modes), ``ratio`` (the mean P2/P0),
+        ``beta_axes`` and ``beta_error_axes`` (each axis's own inversion), ``k_max``
         (h/Mpc), ``n_modes`` (independent modes per axis below k_max), ``beta_by_k_max``
-        (k_max as text -> mean beta at :data:`EXTRA_K_MAX` too), ``n_tracers``,
+        (k_max as text -> beta, at :data:`EXTRA_K_MAX` too), ``n_tracers``,
         ``number_density`` (tracers per (Mpc/h)^3), ``box_size`` (Mpc/h), ``n_mesh``,
         ``shot_noise_subtracted``, ``axes``, ``model``, ``snapshot``, ``tags``,
-        ``seconds`` (wall time of the measurement).
+        ``seconds`` (wall time of the snapshot's measurement, all its tracer sets).
     """
     options = {"k_max": k_max, "axes": axes, "cell_size": cell_size}
     options["subtract_shot_noise"] = subtract_shot_noise
@@ -169,17 +173,15 @@ def snapshot_kaiser_betas(
     ):
         n_tracers = snapshot.n_particles if tags is None else int(np.count_nonzero(tags))
         beta_axes = [float(b["beta_ratio"][primary]) for b in per_axis]
-        errors = [float(b["beta_ratio_error"][primary]) for b in per_axis]
-        by_k_max = {
-            f"{k:g}": float(np.mean([b["beta_ratio"][i] for b in per_axis]))
-            for i, k in enumerate(k_values)
-        }
+        beta, error = _mean_ratio_beta(per_axis, primary)
+        by_k_max = {f"{k:g}": _mean_ratio_beta(per_axis, i)[0] for i, k in enumerate(k_values)}
         out.append(
             {
-                "beta": float(np.mean(beta_axes)),
-                "beta_error": float(np.mean(errors)),
+                "beta": beta,
+                "beta_error": error,
+                "ratio": float(np.mean([b["ratio"][primary] for b in per_axis])),
                 "beta_axes": beta_axes,
-                "beta_error_axes": errors,
+                "beta_error_axes": [float(b["beta_ratio_error"][primary]) for b in per_axis],
                 "k_max": float(k_max),
                 "n_modes": int(per_axis[0]["n_modes"][primary]),
                 "beta_by_k_max": by_k_max,
@@ -196,6 +198,23 @@ def snapshot_kaiser_betas(
             }
         )
     return out
+
+
+def _mean_ratio_beta(per_axis, i):
+    """(beta, error) from P2/P0 averaged over the lines of sight (row ``i`` of each
+    axis's :func:`~bullseye.fields.multipoles.kaiser_beta`). The error is the mean of the
+    axes' P2/P0 errors carried through the Kaiser relation: an upper bound, since the
+    axes share the box's modes. NaN when the mean ratio is outside Kaiser's range."""
+    from ..fields.multipoles import beta_from_ratio, kaiser_ratio
+
+    ratio = float(np.mean([b["ratio"][i] for b in per_axis]))
+    ratio_error = float(np.mean([b["ratio_error"][i] for b in per_axis]))
+    beta = float(beta_from_ratio(ratio))
+    if not np.isfinite(beta):
+        return math.nan, math.nan
+    step = 1e-6 * max(1.0, abs(beta))  # d(P2/P0)/d(beta), central difference
+    slope = float(kaiser_ratio(beta + step) - kaiser_ratio(beta - step)) / (2 * step)
+    return beta, ratio_error / slope
 
 
 def cache_path(run_dir, model, realization):
