@@ -1,0 +1,73 @@
+import dataclasses
+import json
+
+import pytest
+
+from bullseye import BullseyeError
+from bullseye.inference.setup import RTOL, Setup, compare, setup_of, setup_of_slices
+from bullseye.study import config as config_module
+
+
+def test_paper_boxes_against_a_quick_calibration_name_the_box_side():
+    quick = setup_of(config_module.preset("quick"), "high", [0.42])
+    paper = setup_of(config_module.preset("paper"), "high", [0.42])
+    lines = compare(quick, paper)
+    assert "box side: data 341.333 Mpc/h, calibration 170.667 Mpc/h" in lines
+    assert "particles per side: data 256, calibration 128" in lines
+    assert all("\n" not in line for line in lines)
+    # 341.333 / 256 and 170.667 / 128 differ by 2.9e-6 relative: above the tolerance
+    assert any(line.startswith("cell size: data 1.333332") for line in lines)
+    assert compare(quick, quick) == []
+
+
+def test_tolerance_edge():
+    cal = Setup(tracer_density=(0.05, 0.5))
+    inside = dataclasses.replace(cal, box_size=cal.box_size * (1 + 0.9 * RTOL))
+    outside = dataclasses.replace(cal, box_size=cal.box_size * (1 + 1.1 * RTOL))
+    assert compare(cal, inside) == []
+    assert [line.split(":")[0] for line in compare(cal, outside)] == ["box side"]
+
+
+def test_tracer_density_must_lie_in_the_calibration_range():
+    cal = Setup(tracer_density=(0.05, 0.5))
+    assert compare(cal, dataclasses.replace(cal, tracer_density=(0.42, 0.42))) == []
+    assert compare(cal, dataclasses.replace(cal, tracer_density=(0.01, 0.01))) == [
+        "tracer density: data 0.01 per (Mpc/h)^3, calibration 0.05 to 0.5 per (Mpc/h)^3"
+    ]
+
+
+def test_the_data_may_measure_more_than_the_calibration_uses():
+    cal = Setup(tracer_density=(0.05, 0.5))
+    more = dataclasses.replace(
+        cal, spaces=("real", "redshift"), filling_factors=(0.05, 0.075, 0.1, 0.15, 0.2)
+    )
+    assert compare(cal, more) == []
+    fewer = dataclasses.replace(cal, filling_factors=(0.1, 0.2), spaces=("real",))
+    assert [line.split(":")[0] for line in compare(cal, fewer)] == ["spaces", "filling factors"]
+
+
+def test_unknown_quantities_are_refused_unless_skipped():
+    cal = Setup(tracer_density=(0.05, 0.5))
+    slices = dataclasses.replace(cal, pm_steps=None, tracer_density=None)
+    assert compare(cal, slices) == [
+        "PM steps: data unknown, calibration 30",
+        "tracer density: data unknown, calibration 0.05 to 0.5 per (Mpc/h)^3",
+    ]
+    assert compare(cal, slices, unknown="skip") == []
+
+
+def test_dict_round_trip_through_json():
+    setup = setup_of(config_module.preset("quick"), "high", [0.1, 0.42])
+    assert setup.tracer_density == (0.1, 0.42)
+    assert Setup.from_dict(json.loads(json.dumps(setup.to_dict()))) == setup
+    with pytest.raises(BullseyeError, match="unknown key"):
+        Setup.from_dict({**setup.to_dict(), "colour": "red"})
+
+
+def test_slice_files_record_their_slicing(tiny_study):
+    run_dir, config = tiny_study
+    paths = [run_dir / f"slices/high_redshift_{a}_r0.h5" for a in "xyz"]
+    from_files = setup_of_slices(paths, path_stride=2, filling_factors=(0.05, 0.1, 0.15, 0.2))
+    study = setup_of(config, "high")
+    assert compare(study, from_files, unknown="skip") == []
+    assert compare(study, from_files)[0] == "particles per side: data unknown, calibration 48"
