@@ -42,6 +42,9 @@ K_MAX = 0.1
 EXTRA_K_MAX = (0.15, 0.2)
 #: Lines of sight of the box average.
 AXES = ("x", "y", "z")
+#: Names the estimator in the cache key: a change of its definition must rekey the cache
+#: (the version alone does not change between commits).
+ESTIMATOR = "beta_ratio of P2/P0 averaged over the lines of sight; noise off tagged sets"
 #: Where a run directory keeps the cache.
 CACHE_DIR = Path("inference") / "kaiser"
 
@@ -223,9 +226,14 @@ def cache_path(run_dir, model, realization):
 
 
 def kaiser_key(params, input_keys):
-    """sha256 of the measurement's parameters, its inputs' task keys and the version."""
+    """sha256 of the estimator, its parameters, its inputs' task keys and the version."""
     text = json.dumps(
-        {"params": params, "inputs": list(input_keys), "version": __version__},
+        {
+            "estimator": ESTIMATOR,
+            "params": params,
+            "inputs": list(input_keys),
+            "version": __version__,
+        },
         sort_keys=True,
         separators=(",", ":"),
     )
