@@ -181,19 +181,19 @@ def test_cpu_engine_kick_then_drift_is_its_fused_pass():
 def test_unknown_backend_is_a_one_line_error(registry):
     config = pm.SimulationConfig(n_side=8, box_size=30.0, steps=1)
     for make in (
-        lambda: pm.SimulationConfig(backend="gpu"),
-        lambda: pm.simulate(COSMOLOGY, config, backend="gpu"),
+        lambda: pm.SimulationConfig(backend="tpu"),
+        lambda: pm.simulate(COSMOLOGY, config, backend="tpu"),
     ):
         with pytest.raises(BullseyeError) as error:
             make()
         message = str(error.value)
-        assert "\n" not in message and "'gpu'" in message and "cpu" in message
-    engine.register_engine("gpu", ReferenceEngine)
-    assert pm.SimulationConfig(backend="gpu").backend == "gpu"
+        assert "\n" not in message and "'tpu'" in message and "cpu, gpu" in message
+    engine.register_engine("tpu", ReferenceEngine)
+    assert pm.SimulationConfig(backend="tpu").backend == "tpu"
 
 
 def test_register_engine_rejects_bad_registrations(registry):
     for name, factory in (("cpu", ReferenceEngine), ("", ReferenceEngine), ("x", None)):
         with pytest.raises(ValueError):
             engine.register_engine(name, factory)
-    assert set(registry) == {"cpu"}
+    assert set(registry) == {"cpu", "gpu"}

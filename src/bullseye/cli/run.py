@@ -33,6 +33,12 @@ def register(subparsers):
     p.add_argument(
         "--out", metavar="DIR", help="run directory (default bullseye-run-<config hash>)"
     )
+    p.add_argument(
+        "--backend",
+        metavar="NAME",
+        help='PM engine of the simulated models: "cpu" or "gpu" (JAX; needs the [gpu] extra); '
+        "overrides [simulation] backend and enters the config hash",
+    )
     p.add_argument("--workers", type=int, default=1, metavar="N", help="local worker processes")
     p.add_argument("--scheduler", metavar="ADDRESS", help="run the tasks on this Dask scheduler")
     p.add_argument(
@@ -43,6 +49,8 @@ def register(subparsers):
 
 
 def handle(args):
+    import dataclasses
+
     from ..study import config as cfg
     from ..study.executor import make_executor
     from ..study.pipeline import check_out_dir, run
@@ -51,6 +59,9 @@ def handle(args):
     base = cfg.preset(args.preset) if args.preset else None
     config = cfg.load(args.config, base=base) if args.config else (base or cfg.preset("quick"))
     config = cfg.with_overrides(config, realizations=args.realizations, snapshots=args.snapshots)
+    if args.backend is not None:  # SimulationConfig checks the name (and that JAX is there)
+        simulation = dataclasses.replace(config.simulation, backend=args.backend)
+        config = dataclasses.replace(config, simulation=simulation)
     out_dir = args.out or config.default_out_dir()
     check_out_dir(out_dir)  # before starting workers: nothing is written for a bad --out
     try:

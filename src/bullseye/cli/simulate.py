@@ -47,6 +47,12 @@ def register(subparsers):
     p.add_argument("--steps", type=int, help="kick-drift-kick steps, linear in a")
     p.add_argument("--a-start", type=float, help="scale factor of the initial conditions")
     p.add_argument("--mesh-factor", type=int, help="mesh cells per particle spacing (1 or 2)")
+    p.add_argument(
+        "--backend",
+        metavar="NAME",
+        help='PM engine: "cpu" (default) or "gpu" (JAX on its default device; needs the '
+        "[gpu] extra)",
+    )
     p.add_argument("--threads", type=int, metavar="N", help="threads for CIC and FFTs")
     p.add_argument("--quiet", action="store_true", help="no progress bar or summary")
     p.set_defaults(handler=handle)
@@ -104,7 +110,7 @@ def handle(args):
         cosmology_args["power_spectrum_file"] = args.power_spectrum
     cosmology = Cosmology(**cosmology_args)
     config_args = {"n_side": values["n_side"], "box_size": values["box_size"]}
-    for name in ("seed", "steps", "a_start", "mesh_factor"):
+    for name in ("seed", "steps", "a_start", "mesh_factor", "backend"):
         if getattr(args, name) is not None:
             config_args[name] = getattr(args, name)
     config = SimulationConfig(**config_args)

@@ -17,9 +17,12 @@ Lagrangian particle order (the particle id is the index). The force is
 inside the engine.
 
 Engines are chosen by name (``SimulationConfig.backend``) from :data:`ENGINES`;
-:func:`register_engine` adds one.
+:func:`register_engine` adds one. Backend ``"gpu"`` is the JAX engine of
+:mod:`bullseye.sim.jax_engine`, imported only when it is asked for: without JAX
+installed, asking for it is a one-line error naming what to install.
 """
 
+import importlib
 from typing import Protocol
 
 import numba
@@ -42,6 +45,8 @@ class Engine(Protocol):
     An engine may also offer ``kick_drift(kick_factor, drift_factor)``: a kick
     followed by a drift with the new momentum, as one pass. The integrator uses
     it where it exists; it must give the result of ``kick`` then ``drift``.
+    An engine may offer ``provenance()``: a dict of further snapshot attributes
+    saying where the run was computed (the JAX engine names its device).
     """
 
     def set_state(self, displacement, momentum):
@@ -132,8 +137,34 @@ class CPUEngine:
         return self.displacement, self.momentum
 
 
+#: Backends whose engine needs an optional dependency: name -> module of the engine.
+_OPTIONAL = {"gpu": "bullseye.sim.jax_engine"}
+
+#: What to install for the optional backends, by name.
+INSTALL_HINTS = {"gpu": 'pip install "bullseye[gpu]" (or pip install jax)'}
+
+
+def _gpu_engine(cosmology, config):
+    """The JAX engine (:class:`bullseye.sim.jax_engine.JaxEngine`), imported on first use."""
+    return _optional_module("gpu").JaxEngine(cosmology, config)
+
+
+def _optional_module(backend):
+    """Import the module of an optional backend, or raise a one-line BullseyeError
+    naming what to install when its dependency (JAX) is missing."""
+    try:
+        return importlib.import_module(_OPTIONAL[backend])
+    except ImportError as exc:
+        if (exc.name or "").split(".")[0] not in ("jax", "jaxlib"):
+            raise  # a broken bullseye module is a bug, not a missing extra
+        raise BullseyeError(
+            f"simulation backend {backend!r} needs JAX, which is not installed: "
+            f"{INSTALL_HINTS[backend]}"
+        ) from None
+
+
 #: The engines by backend name: ``factory(cosmology, config) -> Engine``.
-ENGINES = {"cpu": CPUEngine}
+ENGINES = {"cpu": CPUEngine, "gpu": _gpu_engine}
 
 
 def register_engine(name, factory):
@@ -156,10 +187,13 @@ def register_engine(name, factory):
 
 
 def check_backend(name):
-    """Raise a one-line BullseyeError unless ``name`` is a registered backend."""
+    """Raise a one-line BullseyeError unless ``name`` is a registered backend whose
+    dependencies are installed (``"gpu"`` needs JAX)."""
     if not isinstance(name, str) or name not in ENGINES:
         known = ", ".join(sorted(ENGINES))
         raise BullseyeError(f"unknown simulation backend {name!r}; known backends: {known}")
+    if name in _OPTIONAL:
+        _optional_module(name)
 
 
 def make_engine(cosmology, config):

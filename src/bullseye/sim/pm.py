@@ -400,7 +400,8 @@ def simulate(cosmology, config, progress=None, backend=None):
     -------
     Snapshot
         Particles at a = 1 (positions Mpc/h, velocities km/s, Lagrangian ids),
-        ``delta_linear`` at a = 1, source ``"bullseye"``, and the run attributes.
+        ``delta_linear`` at a = 1, source ``"bullseye"``, and the run attributes
+        (with the engine's ``provenance()``, e.g. the JAX engine's ``device``).
     """
     from .engine import make_engine
     from .ic import initial_conditions
@@ -434,6 +435,7 @@ def simulate(cosmology, config, progress=None, backend=None):
     del displacement, momentum
     integrate(engine, cosmology, config.scale_factors(), progress)
     displacement, momentum = engine.state()
+    attrs = {**_run_attributes(cosmology, config), **getattr(engine, "provenance", dict)()}
     del engine
     position = lattice_positions(displacement, n, box, out=displacement)
     del displacement
@@ -449,5 +451,5 @@ def simulate(cosmology, config, progress=None, backend=None):
         id=np.arange(n**3, dtype=np.uint64),
         delta_linear=delta_linear,
         source="bullseye",
-        attrs=_run_attributes(cosmology, config),
+        attrs=attrs,
     )
