@@ -91,6 +91,8 @@ def test_a_64_cubed_run_matches_the_cpu_engine(jax_engine):
     cell = box / n
     difference = _displacements(gpu, n) - _displacements(cpu, n)
     rms = np.sqrt(np.mean(np.sum(difference**2, axis=1)))
+    # Measured on JAX's CPU backend: rms 1.4e-6 cell (max 1.1e-5), |Delta P/P| <= 1.8e-7,
+    # 1 - r <= 1e-13 in the 16 shells below half Nyquist.
     assert rms <= 1e-3 * cell
     # The run moved the particles by many cells: the agreement is not that of the ICs.
     assert np.sqrt(np.mean(np.sum(_displacements(cpu, n) ** 2, axis=1))) > 2 * cell

@@ -49,9 +49,10 @@ MAX_MESH = 1290
 
 
 def device_name(device=None):
-    """The device JAX runs on, in words (e.g. ``"gpu NVIDIA H100 80GB HBM3"``)."""
+    """The device JAX runs on, in words (``"cpu"``, ``"gpu NVIDIA H100 80GB HBM3"``)."""
     device = device or jax.devices()[0]
-    return f"{device.platform} {device.device_kind}"
+    kind = str(device.device_kind)
+    return device.platform if kind == device.platform else f"{device.platform} {kind}"
 
 
 class _Geometry(NamedTuple):
