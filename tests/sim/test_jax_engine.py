@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 
-from bullseye import BullseyeError
+from bullseye import BullseyeError, read_snapshot
 from bullseye.cli import main
 from bullseye.fields.mesh import density_contrast
 from bullseye.fields.multipoles import mode_power
@@ -128,6 +128,20 @@ def test_engine_keeps_the_protocol(jax_engine):
     displacement, momentum = fused.state()
     fused.drift(0.5)
     np.testing.assert_allclose(fused.state()[0], displacement + 0.5 * momentum, atol=1e-6)
+
+
+def test_simulate_command_runs_the_gpu_backend(jax_engine, tmp_path):
+    out = tmp_path / "s.h5"
+    args = ["simulate", str(out), "--n-side", "8", "--box-size", "20", "--steps", "2",
+            "--backend", "gpu", "--quiet"]  # fmt: skip
+    assert main(args) == 0
+    snapshot = read_snapshot(out)
+    assert snapshot.attrs["backend"] == "gpu"
+    assert snapshot.attrs["device"] == jax_engine.device_name()
+    cpu = pm.simulate(Cosmology(omega_m=1.0), pm.SimulationConfig(n_side=8, box_size=20.0, steps=2))
+    difference = snapshot.position.astype(np.float64) - cpu.position
+    difference -= 20.0 * np.round(difference / 20.0)  # periodic: a particle may wrap
+    assert np.max(np.abs(difference)) < 1e-4  # Mpc/h, in a 2.5 Mpc/h cell
 
 
 def test_missing_jax_is_one_line_and_exit_2(tmp_path, capsys, monkeypatch):
