@@ -1,0 +1,301 @@
+"""Redshift catalogues in and out: FITS, CSV or ECSV through astropy.table (docs/survey.md).
+
+:func:`read_catalog` takes RA and Dec in degrees and a redshift (or cz in km/s) from columns
+the user names, checks them (one-line :class:`BullseyeError` for missing columns, Dec outside
+[-90, 90], negative or non-finite redshifts, an empty catalogue), and converts to comoving
+distances (Mpc/h) and observer-frame positions in a flat Lambda-CDM background of the given
+Omega_m (astropy.cosmology, :class:`bullseye.survey.sky.DistanceRedshift`).
+
+Without randoms, :func:`selection_function` estimates the radial selection from the
+catalogue's own n(z), smoothed (the method is in its docstring and docs/survey.md), and
+:func:`catalog_randoms` draws randoms from it inside the footprint.
+"""
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import BullseyeError
+from .._io import atomic_path
+from .sky import SPEED_OF_LIGHT, DistanceRedshift, cartesian_from_radec
+
+#: Columns bullseye writes: name -> (astropy unit string or None, description). Lengths are
+#: comoving Mpc/h (h = H0 / 100 km/s/Mpc); FITS has no unit for Mpc/h, so there the unit is in
+#: the name (``_MPCH``) and the description.
+CATALOG_COLUMNS = {
+    "RA": ("deg", "right ascension, observer frame, deg"),
+    "DEC": ("deg", "declination, observer frame, deg"),
+    "Z": ("", "observed redshift (cosmological + peculiar)"),
+    "Z_COS": ("", "cosmological redshift of the real-space distance"),
+    "DIST_MPCH": (None, "comoving distance of Z, Mpc/h"),
+    "X_MPCH": (None, "observer-frame x (towards RA 0, Dec 0), comoving Mpc/h"),
+    "Y_MPCH": (None, "observer-frame y (towards RA 90, Dec 0), comoving Mpc/h"),
+    "Z_MPCH": (None, "observer-frame z (towards Dec 90), comoving Mpc/h"),
+    "ID": ("", "particle id"),
+}
+
+#: Formats by file suffix.
+_FORMATS = {".fits": "fits", ".fit": "fits", ".ecsv": "ascii.ecsv", ".csv": "ascii.csv"}
+
+
+def _format(path):
+    suffix = Path(path).suffix.lower()
+    if suffix not in _FORMATS:
+        raise BullseyeError(f"{path}: unknown catalogue format (use .fits, .ecsv or .csv)")
+    return _FORMATS[suffix]
+
+
+def write_catalog(path, table):
+    """Write a catalogue table atomically (temporary name, then rename) as FITS, ECSV or CSV
+    by the suffix of ``path``; units of the Mpc/h columns are in their names."""
+    import warnings
+
+    fmt = _format(path)
+    with atomic_path(path) as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # astropy warns about long FITS header strings
+        table.write(tmp, format=fmt, overwrite=True)
+
+
+def catalog_provenance(table):
+    """The ``PROVENANCE`` meta of a bullseye catalogue as a dict."""
+    text = table.meta.get("PROVENANCE", table.meta.get("provenance"))
+    if text is None:
+        raise BullseyeError("the catalogue has no bullseye PROVENANCE meta (not a mock)")
+    return json.loads(text) if isinstance(text, str) else dict(text)
+
+
+def read_table(path):
+    """An astropy Table from a FITS, ECSV or CSV file (one-line error when unreadable)."""
+    from astropy.table import Table
+
+    fmt = _format(path)
+    if not Path(path).is_file():
+        raise BullseyeError(f"{path}: no such file")
+    try:
+        return Table.read(path, format=fmt)
+    except Exception as exc:  # astropy raises many kinds for a malformed file
+        message = " ".join(str(exc).split())[:200]
+        raise BullseyeError(f"{path}: not a readable {fmt} catalogue ({message})") from None
+
+
+@dataclass(frozen=True)
+class SurveyCatalog:
+    """Galaxies of a redshift survey, in the observer frame.
+
+    Attributes
+    ----------
+    ra, dec : (N,) float64
+        Degrees.
+    redshift : (N,) float64
+        Observed redshift.
+    distance : (N,) float64
+        Comoving distance of the redshift, Mpc/h.
+    position : (N, 3) float64
+        Observer-frame positions, comoving Mpc/h (:mod:`bullseye.survey.sky`).
+    weight : (N,) float64
+        Per-galaxy weights (1 without a weight column).
+    omega_m : float
+        Matter density of the flat background used for the distances.
+    source : str
+        Where the catalogue came from.
+    """
+
+    ra: np.ndarray
+    dec: np.ndarray
+    redshift: np.ndarray
+    distance: np.ndarray
+    position: np.ndarray
+    weight: np.ndarray
+    omega_m: float
+    source: str = ""
+
+    @property
+    def n_galaxies(self):
+        return len(self.ra)
+
+    def select(self, keep):
+        """The galaxies where ``keep`` is True, as a new catalogue."""
+        return SurveyCatalog(
+            self.ra[keep],
+            self.dec[keep],
+            self.redshift[keep],
+            self.distance[keep],
+            self.position[keep],
+            self.weight[keep],
+            self.omega_m,
+            self.source,
+        )
+
+
+def _column(table, name, path, role):
+    if name not in table.colnames:
+        near = [c for c in table.colnames if c.upper().startswith(name.upper()[:1])]
+        hint = f" (columns starting alike: {', '.join(near)})" if near else ""
+        raise BullseyeError(f"{path}: no {role} column {name!r}{hint}")
+    values = np.ma.filled(np.asarray(table[name], dtype=np.float64), np.nan)
+    if not np.all(np.isfinite(values)):
+        raise BullseyeError(f"{path}: column {name!r} has missing or non-finite values")
+    return values
+
+
+def catalog_from_table(
+    table, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, omega_m=0.3, source=""
+):
+    """A :class:`SurveyCatalog` from an astropy Table; see :func:`read_catalog`."""
+    path = source or "catalogue"
+    if len(table) == 0:
+        raise BullseyeError(f"{path}: the catalogue has no rows")
+    ra_deg = _column(table, ra, path, "RA") % 360.0
+    dec_deg = _column(table, dec, path, "Dec")
+    if np.any(np.abs(dec_deg) > 90):
+        bad = dec_deg[np.abs(dec_deg) > 90][0]
+        raise BullseyeError(f"{path}: Dec outside [-90, 90] deg (e.g. {bad:g}) in {dec!r}")
+    if cz is not None:
+        z = _column(table, cz, path, "cz") / SPEED_OF_LIGHT
+        label = f"cz column {cz!r} (km/s)"
+    else:
+        z = _column(table, redshift, path, "redshift")
+        label = f"redshift column {redshift!r}"
+    if np.any(z < 0):
+        raise BullseyeError(f"{path}: negative redshift (e.g. {z[z < 0][0]:g}) in {label}")
+    w = np.ones(len(z)) if weight is None else _column(table, weight, path, "weight")
+    if np.any(w < 0):
+        raise BullseyeError(f"{path}: negative weight in {weight!r}")
+    distance = DistanceRedshift(omega_m).distance(z)
+    position = cartesian_from_radec(ra_deg, dec_deg, distance)
+    return SurveyCatalog(ra_deg, dec_deg, z, distance, position, w, float(omega_m), str(source))
+
+
+def read_catalog(path, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, omega_m=0.3):
+    """Read a redshift catalogue (FITS, ECSV or CSV by suffix) into the observer frame.
+
+    Parameters
+    ----------
+    path : path
+        The file.
+    ra, dec : str
+        Names of the RA and Dec columns, degrees.
+    redshift : str
+        Name of the redshift column; where a catalogue has several frames (heliocentric,
+        CMB, ...) this picks one.
+    cz : str, optional
+        Name of a cz column in km/s, used instead of ``redshift`` (z = cz / c).
+    weight : str, optional
+        Name of a per-galaxy weight column; default all 1.
+    omega_m : float
+        Omega_m of the flat Lambda-CDM background for the comoving distances (Mpc/h).
+
+    Returns
+    -------
+    SurveyCatalog
+
+    Raises
+    ------
+    BullseyeError
+        One line: unreadable file, missing column, Dec outside [-90, 90], negative or missing
+        redshift, negative weight, no rows.
+    """
+    table = read_table(path)
+    return catalog_from_table(table, ra, dec, redshift, cz, weight, omega_m, str(path))
+
+
+def selection_function(
+    distance, solid_angle, weight=None, bin_width=5.0, smoothing=25.0, max_distance=None
+):
+    """The radial selection n(r) of a catalogue from its own distances, smoothed.
+
+    Method: histogram the comoving distances in bins of ``bin_width`` Mpc/h out to the
+    farthest galaxy (or ``max_distance``), smooth the counts N(r) with a Gaussian of
+    ``smoothing`` Mpc/h (reflected at r = 0 and at the far edge, so that no count is lost),
+    and divide by the volume of each spherical shell within the footprint,
+    Omega r^2 dr. The smoothing must be wider than the radial structures the statistics look
+    for (walls, fingers, the rings of the Bull's Eye), or the selection absorbs them; the
+    default 25 Mpc/h is several correlation lengths.
+
+    Parameters
+    ----------
+    distance : (N,) array
+        Comoving distances, Mpc/h.
+    solid_angle : float
+        Solid angle of the footprint, sr.
+    weight : (N,) array, optional
+        Weights of the galaxies.
+    bin_width, smoothing : float
+        Histogram bin and Gaussian sigma, Mpc/h.
+    max_distance : float, optional
+        Far edge, Mpc/h; default the farthest galaxy.
+
+    Returns
+    -------
+    radius : (n_bins,) array
+        Bin centres, Mpc/h.
+    density : (n_bins,) array
+        n(r) in galaxies (or weight) per (Mpc/h)^3.
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    distance = np.asarray(distance, dtype=np.float64)
+    if len(distance) == 0:
+        raise BullseyeError("no galaxies to estimate a selection function from")
+    far = float(distance.max()) if max_distance is None else float(max_distance)
+    n_bins = max(int(np.ceil(far / bin_width)), 1)
+    edges = np.linspace(0.0, n_bins * bin_width, n_bins + 1)
+    counts, _ = np.histogram(distance, edges, weights=weight)
+    smoothed = gaussian_filter1d(counts.astype(np.float64), smoothing / bin_width, mode="reflect")
+    shells = solid_angle * (edges[1:] ** 3 - edges[:-1] ** 3) / 3.0
+    return 0.5 * (edges[1:] + edges[:-1]), smoothed / shells
+
+
+def catalog_randoms(catalog, footprint, factor=10, seed=1, max_distance=None, **selection):
+    """Randoms in the footprint whose distances follow the catalogue's smoothed n(z).
+
+    Directions are uniform inside ``footprint``; distances are drawn from the smoothed
+    radial distribution of the galaxies (:func:`selection_function` times r^2, by inverse
+    transform sampling, uniform within each bin).
+
+    Parameters
+    ----------
+    catalog : SurveyCatalog
+        The galaxies.
+    footprint : Footprint
+        The sky covered.
+    factor : float
+        Randoms per galaxy.
+    seed : int
+        Random seed.
+    max_distance : float, optional
+        Far edge, Mpc/h.
+    **selection
+        ``bin_width``, ``smoothing`` of :func:`selection_function`.
+
+    Returns
+    -------
+    (M, 3) array
+        Observer-frame positions of the randoms, Mpc/h.
+    """
+    radius, density = selection_function(
+        catalog.distance,
+        footprint.solid_angle(),
+        catalog.weight,
+        max_distance=max_distance,
+        **selection,
+    )
+    width = radius[1] - radius[0] if len(radius) > 1 else 2 * radius[0]
+    mass = (
+        density
+        * footprint.solid_angle()
+        * ((radius + width / 2) ** 3 - (radius - width / 2) ** 3)
+        / 3.0
+    )
+    rng = np.random.default_rng(seed)
+    n = int(np.ceil(factor * catalog.n_galaxies))
+    cdf = np.concatenate([[0.0], np.cumsum(mass)])
+    u = rng.random(n) * cdf[-1]
+    b = np.clip(np.searchsorted(cdf, u, side="right") - 1, 0, len(radius) - 1)
+    lo = radius[b] - width / 2
+    # uniform in volume within the bin
+    r = np.cbrt(lo**3 + rng.random(n) * ((lo + width) ** 3 - lo**3))
+    ra, dec = footprint.random_directions(n, rng)
+    return cartesian_from_radec(ra, dec, r)

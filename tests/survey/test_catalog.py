@@ -1,0 +1,117 @@
+"""Reading redshift catalogues: formats, column choices, one-line errors, the selection
+function from the catalogue's own n(z)."""
+
+import numpy as np
+import pytest
+from astropy.table import Table
+
+from bullseye import BullseyeError
+from bullseye.survey.catalog import (
+    catalog_from_table,
+    catalog_randoms,
+    read_catalog,
+    selection_function,
+    write_catalog,
+)
+from bullseye.survey.footprint import Footprint
+from bullseye.survey.sky import DistanceRedshift, cartesian_from_radec
+
+
+def small_table(n=50, seed=0):
+    rng = np.random.default_rng(seed)
+    return Table(
+        {
+            "ra": rng.uniform(150, 220, n),
+            "dec": rng.uniform(-5, 5, n),
+            "z_helio": rng.uniform(0.01, 0.1, n),
+            "z_cmb": rng.uniform(0.01, 0.1, n),
+            "cz": rng.uniform(3000, 30000, n),
+            "w": rng.uniform(0.5, 2, n),
+        }
+    )
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".ecsv", ".fits"])
+def test_formats_and_column_choice(tmp_path, suffix):
+    table = small_table()
+    path = tmp_path / f"cat{suffix}"
+    write_catalog(path, table)
+    cat = read_catalog(path, ra="ra", dec="dec", redshift="z_cmb", weight="w", omega_m=0.3)
+    distance = DistanceRedshift(0.3).distance(np.asarray(table["z_cmb"]))
+    np.testing.assert_allclose(cat.distance, distance)
+    np.testing.assert_allclose(
+        cat.position, cartesian_from_radec(table["ra"], table["dec"], distance)
+    )
+    np.testing.assert_allclose(cat.weight, table["w"])
+    helio = read_catalog(path, ra="ra", dec="dec", redshift="z_helio")
+    np.testing.assert_allclose(helio.redshift, table["z_helio"])
+    by_cz = read_catalog(path, ra="ra", dec="dec", cz="cz")
+    np.testing.assert_allclose(by_cz.redshift, table["cz"] / 299792.458)
+
+
+def _bad(table, **columns):
+    options = dict(ra="ra", dec="dec", redshift="z_cmb") | columns
+    with pytest.raises(BullseyeError) as info:
+        catalog_from_table(table, source="bad.csv", **options)
+    message = str(info.value)
+    assert "\n" not in message and message.startswith("bad.csv")
+    return message
+
+
+def test_bad_catalogues_are_one_line_errors(tmp_path):
+    table = small_table()
+    assert "no redshift column 'Z'" in _bad(table, redshift="Z")
+    assert "no RA column" in _bad(table, ra="RA")
+    assert "no weight column" in _bad(table, weight="weights")
+    wrong_dec = small_table()
+    wrong_dec["dec"][3] = 91.0
+    assert "Dec outside [-90, 90]" in _bad(wrong_dec)
+    negative = small_table()
+    negative["z_cmb"][7] = -0.001
+    assert "negative redshift" in _bad(negative)
+    missing = small_table()
+    missing["z_cmb"][1] = np.nan
+    assert "non-finite" in _bad(missing)
+    assert "no rows" in _bad(table[:0])
+    for path, text in (
+        (tmp_path / "none.fits", "no such file"),
+        (tmp_path / "cat.txt", "unknown catalogue format"),
+    ):
+        with pytest.raises(BullseyeError, match=text) as info:
+            read_catalog(path)
+        assert "\n" not in str(info.value)
+    broken = tmp_path / "broken.fits"
+    broken.write_text("not a fits file")
+    with pytest.raises(BullseyeError, match="not a readable") as info:
+        read_catalog(broken)
+    assert "\n" not in str(info.value)
+
+
+def test_selection_function_of_a_uniform_sample_is_its_density():
+    rng = np.random.default_rng(1)
+    footprint = Footprint.from_bounds(150, 225, -5, 5)
+    density = 0.02
+    volume = footprint.bounds_solid_angle * 300.0**3 / 3
+    n = rng.poisson(density * volume)
+    r = np.linalg.norm(footprint.random_positions(n, 300.0, rng), axis=1)
+    radius, estimate = selection_function(r, footprint.bounds_solid_angle, max_distance=300.0)
+    # Away from both edges (the reflecting smoothing keeps counts, not the r^2 slope) the
+    # smoothed estimate is the density within its Poisson noise (a few percent beyond 100).
+    far = (radius > 100) & (radius < 250)
+    np.testing.assert_allclose(estimate[far], density, rtol=0.08)
+
+
+def test_catalog_randoms_follow_the_galaxies_distances():
+    rng = np.random.default_rng(2)
+    footprint = Footprint.from_bounds(150, 225, -5, 5)
+    r = np.concatenate([rng.normal(120, 30, 4000), rng.uniform(10, 250, 1000)])
+    r = np.abs(r)
+    ra, dec = footprint.random_directions(len(r), rng)
+    table = Table({"RA": ra, "DEC": dec, "Z": DistanceRedshift(0.3).redshift(r)})
+    cat = catalog_from_table(table)
+    randoms = catalog_randoms(cat, footprint, factor=10, seed=3)
+    assert len(randoms) == 10 * len(r)
+    dist = np.linalg.norm(randoms, axis=1)
+    # smoothed by 25 Mpc/h: the mean is kept, the spread grows in quadrature
+    assert np.mean(dist) == pytest.approx(np.mean(r), abs=2.0)
+    assert np.std(dist) == pytest.approx(np.sqrt(np.var(r) + 25.0**2), rel=0.05)
