@@ -68,6 +68,18 @@ def _tracer_indices(snapshot, tracers):
     return index
 
 
+def _subsample(candidates, box, density, rng):
+    """A random subsample of the ``candidates`` (indices) at ``density`` (h/Mpc)^3 in a box of
+    side ``box`` (Mpc/h): each kept with the same probability."""
+    rate = density * box**3 / max(len(candidates), 1)
+    if not 0 < rate <= 1:
+        raise BullseyeError(
+            f"number density {density:g} (h/Mpc)^3 is not in "
+            f"(0, {len(candidates) / box**3:.4g}], the density of the tracers"
+        )
+    return candidates[rng.random(len(candidates)) < rate]
+
+
 def _selection_table(n_of_z):
     """(z, n) arrays of a tabulated n(z) ((h/Mpc)^3 per redshift), checked."""
     z, n = (np.asarray(a, dtype=np.float64) for a in n_of_z)
@@ -205,8 +217,7 @@ def mock_catalog(
         Depth of the volume-limited sample, comoving Mpc/h (in the catalogue's own space);
         default half the box (no replication).
     number_density : float
-        Galaxies per (Mpc/h)^3 (default the L* density 0.037 of the paper's Fig. 2); not used
-        with ``n_of_z``.
+        Galaxies per (Mpc/h)^3 (default the L* density 0.037 of the paper's Fig. 2).
     footprint : Footprint, optional
         The sky covered; default the whole sky.
     seed : int
@@ -214,10 +225,9 @@ def mock_catalog(
     space : {"redshift", "real"}
         Positions and Z with (redshift) or without (real, the null) peculiar velocities.
     tracers : (N,) bool array or array of particle ids, optional
-        Sample galaxies only from these particles (a tagged subset); default all.
+        Sample only these particles (a tagged subset); default all.
     n_of_z : (z, n) pair of arrays, optional
-        A tabulated selection n(z) in (h/Mpc)^3, linear between nodes and zero outside them,
-        instead of the constant ``number_density``.
+        A tabulated n(z) in (h/Mpc)^3 (linear, zero outside) instead of ``number_density``.
     min_distance : float
         Galaxies nearer than this (Mpc/h) are not observed.
     source : str
@@ -226,39 +236,28 @@ def mock_catalog(
     Returns
     -------
     astropy.table.Table
-        Columns of :data:`bullseye.survey.catalog.CATALOG_COLUMNS` (RA, DEC deg; Z, Z_COS;
-        DIST_MPCH, X_MPCH, Y_MPCH, Z_MPCH comoving Mpc/h in the observer frame; ID), meta
-        ``PROVENANCE`` (JSON), ``REPLICAS`` and, when replicated, ``WARNING``.
+        Columns of :data:`bullseye.survey.catalog.CATALOG_COLUMNS`; meta ``PROVENANCE``
+        (JSON), ``REPLICAS`` and, beyond half a box, ``WARNING``.
     """
     check_space(space)
-    footprint = Footprint() if footprint is None else footprint
+    footprint = footprint or Footprint()
     observer, max_distance = _check_survey(snapshot, observer, max_distance, min_distance)
     table = None if n_of_z is None else _selection_table(n_of_z)
     density_max = float(number_density) if table is None else float(table[1].max())
-    candidates = _tracer_indices(snapshot, tracers)
-    box = float(snapshot.box_size)
-    rate = density_max * box**3 / max(len(candidates), 1)
-    if not 0 < rate <= 1:
-        raise BullseyeError(
-            f"number density {density_max:g} (h/Mpc)^3 is not in "
-            f"(0, {len(candidates) / box**3:.4g}], the density of the tracers"
-        )
     rng = np.random.default_rng(seed)
-    chosen = candidates[rng.random(len(candidates)) < rate]
-    columns, used = _replicated_view(
+    candidates = _tracer_indices(snapshot, tracers)
+    chosen = _subsample(candidates, float(snapshot.box_size), density_max, rng)
+    (ra, dec, distance, real_distance, seen, ids), used = _replicated_view(
         snapshot, chosen, observer, max_distance, float(min_distance), footprint, space
     )
     relation = DistanceRedshift(snapshot.omega_m, snapshot.omega_lambda)
-    ra, dec, distance, real_distance, seen, ids = columns
     redshift = relation.redshift(distance)
-    if table is not None:
+    if table is not None:  # keep each with probability n(z) / max n
         keep = rng.random(len(redshift)) < np.interp(redshift, *table, 0, 0) / density_max
-        ra, dec, distance, real_distance, seen, ids, redshift = (
-            a[keep] for a in (ra, dec, distance, real_distance, seen, ids, redshift)
+        ra, dec, distance, real_distance, seen, ids, redshift = _rows(
+            keep, ra, dec, distance, real_distance, seen, ids, redshift
         )
-    provenance = {
-        "bullseye_version": __version__,
-        "kind": "mock catalogue",
+    settings = {
         "space": space,
         "observer_mpch": observer.tolist(),
         "max_distance_mpch": max_distance,
@@ -268,16 +267,32 @@ def mock_catalog(
         "footprint": footprint.attributes(),
         "seed": seed,
         "tracers": "all particles" if tracers is None else f"{len(candidates)} tagged particles",
+    }
+    provenance = _mock_provenance(snapshot, source, settings, used)
+    z_cos = relation.redshift(real_distance)
+    return _catalog_table(ra, dec, redshift, z_cos, distance, seen, ids, provenance)
+
+
+def _rows(keep, *arrays):
+    return [a[keep] for a in arrays]
+
+
+def _mock_provenance(snapshot, source, settings, used):
+    """The provenance of a mock: version, settings, replication, the snapshot's own."""
+    box = float(snapshot.box_size)
+    return {
+        "bullseye_version": __version__,
+        "kind": "mock catalogue",
+        **settings,
         "omega_m": float(snapshot.omega_m),
         "omega_lambda": float(snapshot.omega_lambda),
         "replicated": used,
         # Nearest images of a sphere narrower than the box never repeat a particle.
-        "replication_warning": REPLICATION_WARNING if max_distance > box / 2 else "",
+        "replication_warning": (
+            REPLICATION_WARNING if settings["max_distance_mpch"] > box / 2 else ""
+        ),
         "snapshot": _snapshot_provenance(snapshot, source),
     }
-    return _catalog_table(
-        ra, dec, redshift, relation.redshift(real_distance), distance, seen, ids, provenance
-    )
 
 
 def _snapshot_provenance(snapshot, source):
