@@ -1,0 +1,151 @@
+"""The paper's path statistics in a survey's own geometry: slabs, wedges, ratios radial over
+transverse per slab, and the double ratio against a real-space null (docs/survey.md).
+
+Choices set from the tracer density (documented in docs/survey.md):
+
+- slab thickness: the paper's 1.333 Mpc/h by default; the grid cell equals it;
+- smoothing: a Gaussian sigma of at least the shot-noise floor
+  ``sqrt(galaxies / (4 pi n thickness))``, where 4 pi sigma^2 is the effective area of a 2-D
+  Gaussian (1 / integral of its square) and ``galaxies`` (default 5) the galaxies it should
+  hold. At the L* density 0.037 (h/Mpc)^3 a 1.333 Mpc/h slab has 0.049 galaxies per
+  (Mpc/h)^2: the paper's lambda = r0 / 2 of about 2 Mpc/h holds 2.5 galaxies, and the floor
+  is 2.8 Mpc/h.
+"""
+
+import numpy as np
+
+from .._errors import BullseyeError
+from .catalog import selection_function
+from .slabs import PAPER_THICKNESS, survey_slabs, wedge_density, wedge_grid
+from .wedge_paths import wedge_path_ratios
+
+#: The filling factors reported by default (the paper's phi = 0.1 and a few around it).
+DEFAULT_FILLING_FACTORS = (0.05, 0.1, 0.15, 0.2, 0.3)
+
+
+def shot_noise_smoothing(number_density, thickness=PAPER_THICKNESS, galaxies=5.0):
+    """Gaussian sigma (Mpc/h) whose effective area 4 pi sigma^2 holds ``galaxies`` galaxies of
+    a slab of ``thickness`` (Mpc/h) at ``number_density`` ((h/Mpc)^3)."""
+    if not number_density > 0:
+        raise BullseyeError(f"number density must be positive, got {number_density}")
+    return float(np.sqrt(galaxies / (4 * np.pi * number_density * thickness)))
+
+
+def constant_selection(density):
+    """n(r) = ``density`` (h/Mpc)^3 at every distance (a volume-limited sample)."""
+    return lambda r: np.full(np.shape(r), float(density))
+
+
+def tabulated_selection(radius, density):
+    """n(r) interpolated linearly in a table (Mpc/h, (h/Mpc)^3), zero beyond it."""
+    return lambda r: np.interp(r, radius, density, left=density[0], right=0.0)
+
+
+def slab_statistics(
+    position,
+    footprint,
+    max_distance,
+    selection,
+    slabs=None,
+    filling_factors=DEFAULT_FILLING_FACTORS,
+    smoothing_length=None,
+    weight=None,
+    min_galaxies=10,
+    stride=4.0,
+    cell_size=None,
+):
+    """Path ratios radial over transverse in every slab of a survey.
+
+    Parameters
+    ----------
+    position : (N, 3) array
+        Observer-frame galaxy positions, Mpc/h.
+    footprint : Footprint
+        The sky covered.
+    max_distance : float
+        Depth, Mpc/h.
+    selection : callable
+        n(r) in (h/Mpc)^3 (:func:`constant_selection`, :func:`tabulated_selection`).
+    slabs : list of Slab, optional
+        Default :func:`bullseye.survey.slabs.survey_slabs` of the footprint.
+    filling_factors : sequence of float
+        Filling factors of the thresholds.
+    smoothing_length : float, optional
+        Gaussian sigma, Mpc/h; default the shot-noise floor at the mean n of the wedge.
+    weight : (N,) array, optional
+        Galaxy weights.
+    min_galaxies : int
+        A slab with fewer galaxies raises (too few galaxies for one slab).
+    stride : float
+        Spacing of rays and arcs, cells.
+    cell_size : float, optional
+        Grid cell, Mpc/h; default the slab thickness.
+
+    Returns
+    -------
+    list of dict
+        One row per slab and filling factor: ``slab``, ``tilt_deg``, ``n_galaxies``,
+        ``smoothing_mpch``, ``filling_factor`` and the entries of
+        :func:`~bullseye.survey.wedge_paths.wedge_path_ratios` at it.
+    """
+    position = np.asarray(position, dtype=np.float64)
+    slabs = survey_slabs(footprint, max_distance) if slabs is None else slabs
+    rows = []
+    for index, slab in enumerate(slabs):
+        inside = slab.contains(position)
+        n = int(np.count_nonzero(inside))
+        if n < min_galaxies:
+            raise BullseyeError(
+                f"too few galaxies for one slab: {n} in the slab at tilt {slab.tilt:.3g} deg "
+                f"(need {min_galaxies})"
+            )
+        grid = wedge_grid(slab, footprint, max_distance, cell_size)
+        if smoothing_length is None:
+            mean_n = float(np.mean(selection(grid.distance[grid.mask])))
+            sigma = shot_noise_smoothing(mean_n, slab.thickness)
+        else:
+            sigma = float(smoothing_length)
+        w = None if weight is None else np.asarray(weight)[inside]
+        image = wedge_density(grid, slab.project(position[inside]), selection, sigma, w)
+        ratios = wedge_path_ratios(image, grid, filling_factors, stride)
+        for k, phi in enumerate(filling_factors):
+            row = {
+                "slab": index,
+                "tilt_deg": slab.tilt,
+                "n_galaxies": n,
+                "smoothing_mpch": sigma,
+                "filling_factor": float(phi),
+            }
+            row.update({name: values[k].item() for name, values in ratios.items()})
+            rows.append(row)
+    return rows
+
+
+def catalog_selection(catalog, footprint, randoms=None, max_distance=None, **options):
+    """n(r) of a catalogue: from randoms scaled to the galaxies' total weight, or without
+    them from the catalogue's own smoothed n(z)
+    (:func:`bullseye.survey.catalog.selection_function`)."""
+    far = float(catalog.distance.max()) if max_distance is None else float(max_distance)
+    solid_angle = footprint.solid_angle()
+    if randoms is None:
+        radius, density = selection_function(
+            catalog.distance, solid_angle, catalog.weight, max_distance=far, **options
+        )
+    else:
+        r = np.linalg.norm(np.asarray(randoms, dtype=np.float64), axis=1)
+        radius, density = selection_function(r, solid_angle, max_distance=far, **options)
+        density = density * catalog.weight.sum() / len(r)
+    return tabulated_selection(radius, density)
+
+
+def double_ratio(redshift_rows, real_rows, kind="void"):
+    """Per slab and filling factor: the ratio in redshift space over the ratio in the
+    real-space null of the same slabs (rows of :func:`slab_statistics`, paired in order)."""
+    if len(redshift_rows) != len(real_rows):
+        raise BullseyeError("the redshift and real-space statistics have different slabs")
+    out = []
+    for z_row, r_row in zip(redshift_rows, real_rows, strict=True):
+        if (z_row["slab"], z_row["filling_factor"]) != (r_row["slab"], r_row["filling_factor"]):
+            raise BullseyeError("the redshift and real-space rows are not paired")
+        out.append(z_row[f"{kind}_ratio"] / r_row[f"{kind}_ratio"])
+    return np.array(out)
