@@ -17,7 +17,17 @@ from .._errors import BullseyeError, hide_hdf5_teardown_reports, os_error_messag
 from .._version import __version__
 
 #: Subcommand modules, in the order of the data flow.
-COMMANDS = ["simulate", "import_", "run", "bias", "slices", "multipoles", "measure"]
+COMMANDS = [
+    "simulate",
+    "import_",
+    "run",
+    "bias",
+    "slices",
+    "multipoles",
+    "measure",
+    "mock",
+    "survey",
+]
 
 
 class _Parser(argparse.ArgumentParser):

@@ -40,7 +40,7 @@ CATALOG_COLUMNS = {
 _FORMATS = {".fits": "fits", ".fit": "fits", ".ecsv": "ascii.ecsv", ".csv": "ascii.csv"}
 
 
-def _format(path):
+def catalog_format(path):
     suffix = Path(path).suffix.lower()
     if suffix not in _FORMATS:
         raise BullseyeError(f"{path}: unknown catalogue format (use .fits, .ecsv or .csv)")
@@ -52,7 +52,7 @@ def write_catalog(path, table):
     by the suffix of ``path``; units of the Mpc/h columns are in their names."""
     import warnings
 
-    fmt = _format(path)
+    fmt = catalog_format(path)
     with atomic_path(path) as tmp, warnings.catch_warnings():
         warnings.simplefilter("ignore")  # astropy warns about long FITS header strings
         table.write(tmp, format=fmt, overwrite=True)
@@ -70,7 +70,7 @@ def read_table(path):
     """An astropy Table from a FITS, ECSV or CSV file (one-line error when unreadable)."""
     from astropy.table import Table
 
-    fmt = _format(path)
+    fmt = catalog_format(path)
     if not Path(path).is_file():
         raise BullseyeError(f"{path}: no such file")
     try:

@@ -149,3 +149,38 @@ def double_ratio(redshift_rows, real_rows, kind="void"):
             raise BullseyeError("the redshift and real-space rows are not paired")
         out.append(z_row[f"{kind}_ratio"] / r_row[f"{kind}_ratio"])
     return np.array(out)
+
+
+def survey_statistics(catalog, footprint, randoms=None, max_distance=None, **options):
+    """Per-slab path ratios of a catalogue in its footprint, from catalogue to statistics.
+
+    Parameters
+    ----------
+    catalog : SurveyCatalog
+        The galaxies (:func:`bullseye.survey.catalog.read_catalog`).
+    footprint : Footprint
+        The sky covered; galaxies outside it are left out.
+    randoms : (M, 3) array, optional
+        Observer-frame randoms (Mpc/h) for the selection; default the catalogue's own
+        smoothed n(z).
+    max_distance : float, optional
+        Depth, Mpc/h; default the farthest galaxy.
+    **options
+        Passed to :func:`slab_statistics` (``slabs``, ``filling_factors``,
+        ``smoothing_length``, ``min_galaxies``, ``stride``, ``cell_size``).
+
+    Returns
+    -------
+    list of dict
+        The rows of :func:`slab_statistics`.
+    """
+    inside = footprint.contains(catalog.ra, catalog.dec)
+    if not inside.any():
+        raise BullseyeError("empty footprint: no galaxy of the catalogue lies inside it")
+    catalog = catalog.select(inside)
+    far = float(catalog.distance.max()) if max_distance is None else float(max_distance)
+    catalog = catalog.select(catalog.distance <= far)
+    selection = catalog_selection(catalog, footprint, randoms, far)
+    return slab_statistics(
+        catalog.position, footprint, far, selection, weight=catalog.weight, **options
+    )

@@ -1,0 +1,116 @@
+"""``bullseye survey``: the path statistics of a redshift catalogue in its own slabs."""
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "survey",
+        help="path-length ratios radial / transverse in planar slabs of a redshift catalogue",
+        description="Read CATALOG (FITS, ECSV or CSV: RA, Dec in deg and a redshift or cz), "
+        "place it in a flat Lambda-CDM background of Omega_m, cut planar slabs through the "
+        "observer across the footprint, smooth each wedge respecting its mask and write "
+        "DIR/slab_statistics.csv: per slab and filling factor the mean void and structure "
+        "path lengths along rays and arcs (cells) and their ratio, censored edge paths "
+        "dropped; with --null (a real-space catalogue of the same footprint) the double "
+        "ratio too.",
+    )
+    parser.add_argument("catalog", metavar="CATALOG", help="FITS, ECSV or CSV catalogue")
+    parser.add_argument("--randoms", metavar="R", help="randoms catalogue (same columns)")
+    parser.add_argument("--null", metavar="REAL", help="real-space catalogue, same footprint")
+    parser.add_argument("--ra-col", default="RA", help="RA column, deg (default RA)")
+    parser.add_argument("--dec-col", default="DEC", help="Dec column, deg (default DEC)")
+    parser.add_argument("--z-col", default="Z", help="redshift column, picks the frame")
+    parser.add_argument("--cz-col", default=None, help="cz column in km/s instead of --z-col")
+    parser.add_argument("--weight-col", default=None, help="weight column (default none)")
+    parser.add_argument("--omega-m", type=float, default=0.3, help="flat background Omega_m")
+    parser.add_argument(
+        "--ra-range",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        help="footprint RA bounds, deg (default the catalogue's range)",
+    )
+    parser.add_argument(
+        "--dec-range",
+        type=float,
+        nargs=2,
+        metavar=("MIN", "MAX"),
+        help="footprint Dec bounds, deg (default the catalogue's range)",
+    )
+    parser.add_argument(
+        "--max-distance",
+        type=float,
+        default=None,
+        metavar="MPC_H",
+        help="depth, comoving Mpc/h (default the farthest galaxy)",
+    )
+    parser.add_argument(
+        "--smoothing",
+        type=float,
+        default=None,
+        metavar="MPC_H",
+        help="Gaussian sigma, Mpc/h (default the shot-noise floor)",
+    )
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    parser.set_defaults(handler=run)
+
+
+def _read(path, args):
+    from ..survey.catalog import read_catalog
+
+    return read_catalog(
+        path,
+        ra=args.ra_col,
+        dec=args.dec_col,
+        redshift=args.z_col,
+        cz=args.cz_col,
+        weight=args.weight_col,
+        omega_m=args.omega_m,
+    )
+
+
+def _write_rows(path, rows):
+    import csv
+
+    from .._io import atomic_path
+
+    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def run(args):
+    from pathlib import Path
+
+    import numpy as np
+
+    from .._errors import BullseyeError
+    from ..survey.footprint import Footprint
+    from ..survey.statistics import double_ratio, survey_statistics
+    from .slices import check_output
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise BullseyeError(f"{out} exists and is not a directory")
+    check_output(out)
+    catalog = _read(args.catalog, args)
+    ra = args.ra_range or (float(catalog.ra.min()), float(np.nextafter(catalog.ra.max(), 361)))
+    dec = args.dec_range or (float(catalog.dec.min()), float(catalog.dec.max()))
+    footprint = Footprint.from_bounds(*ra, *dec)
+    randoms = _read(args.randoms, args).position if args.randoms else None
+    options = dict(max_distance=args.max_distance, smoothing_length=args.smoothing)
+    rows = survey_statistics(catalog, footprint, randoms, **options)
+    if args.null:
+        real = survey_statistics(_read(args.null, args), footprint, randoms, **options)
+        for kind in ("void", "structure"):
+            for row, value in zip(rows, double_ratio(rows, real, kind), strict=True):
+                row[f"{kind}_double_ratio"] = float(value)
+    out.mkdir(exist_ok=True)
+    _write_rows(out / "slab_statistics.csv", rows)
+    at_01 = [r["void_ratio"] for r in rows if r["filling_factor"] == 0.1]
+    print(
+        f"{out / 'slab_statistics.csv'}: {len({r['slab'] for r in rows})} slabs, "
+        f"{catalog.n_galaxies} galaxies; median void ratio at phi = 0.1: "
+        f"{np.nanmedian(at_01):.4g}"
+    )
+    return 0

@@ -1,0 +1,140 @@
+"""``bullseye mock`` and ``bullseye survey`` end to end: files written, bad input gives one
+line and exit status 2 with nothing written."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from bullseye.cli import main
+from bullseye.sim.snapshot import Snapshot
+from bullseye.snapshots.format import write_snapshot
+
+
+@pytest.fixture(scope="module")
+def snapshot_file(tmp_path_factory):
+    rng = np.random.default_rng(0)
+    n, box = 100000, 150.0
+    snap = Snapshot(
+        box_size=box,
+        scale_factor=1.0,
+        omega_m=0.3,
+        omega_lambda=0.7,
+        h=0.7,
+        position=(rng.random((n, 3)) * box).astype(np.float32),
+        velocity=rng.normal(0, 300, (n, 3)).astype(np.float32),
+        id=np.arange(n, dtype=np.uint64),
+    )
+    path = tmp_path_factory.mktemp("snap") / "snap.h5"
+    write_snapshot(path, snap)
+    return path
+
+
+def _one_line_error(capsys, argv, where):
+    before = sorted(p.name for p in where.iterdir())
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "error" in err
+    assert sorted(p.name for p in where.iterdir()) == before
+    return err
+
+
+def test_mock_then_survey(tmp_path, snapshot_file, capsys):
+    cat = tmp_path / "cat.fits"
+    real = tmp_path / "real.fits"
+    common = [
+        str(snapshot_file),
+        "--max-distance",
+        "100",
+        "--ra-range",
+        "150",
+        "225",
+        "--dec-range",
+        "-5",
+        "5",
+        "--density",
+        "0.025",
+    ]
+    assert main(["mock", *common, "--out", str(cat), "--randoms", str(tmp_path / "r.fits")]) == 0
+    assert main(["mock", *common, "--out", str(real), "--space", "real"]) == 0
+    assert "box replica" in capsys.readouterr().out
+    out = tmp_path / "stats"
+    argv = [
+        "survey",
+        str(cat),
+        "--null",
+        str(real),
+        "--omega-m",
+        "0.3",
+        "--ra-range",
+        "150",
+        "225",
+        "--dec-range",
+        "-5",
+        "5",
+        "--out",
+        str(out),
+    ]
+    assert main(argv) == 0
+    with open(out / "slab_statistics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) > 0 and "void_double_ratio" in rows[0]
+    assert {float(r["filling_factor"]) for r in rows} == {0.05, 0.1, 0.15, 0.2, 0.3}
+    # with the randoms instead of the catalogue's own n(z)
+    argv = [
+        "survey",
+        str(cat),
+        "--randoms",
+        str(tmp_path / "r.fits"),
+        "--out",
+        str(tmp_path / "stats_r"),
+        "--ra-range",
+        "150",
+        "225",
+        "--dec-range",
+        "-5",
+        "5",
+    ]
+    assert main(argv) == 0
+
+
+def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):
+    table = tmp_path / "bad.csv"
+    table.write_text("RA,DEC,Z\n10,95,0.1\n20,5,0.2\n")
+    err = _one_line_error(capsys, ["survey", str(table), "--out", str(tmp_path / "o")], tmp_path)
+    assert "Dec outside" in err
+    table.write_text("RA,DEC,Z\n10,5,-0.1\n20,5,0.2\n")
+    assert "negative redshift" in _one_line_error(
+        capsys, ["survey", str(table), "--out", str(tmp_path / "o")], tmp_path
+    )
+    assert "no redshift column" in _one_line_error(
+        capsys, ["survey", str(table), "--z-col", "ZHEL", "--out", str(tmp_path / "o")], tmp_path
+    )
+    table.write_text("RA,DEC,Z\n10,-10,0.01\n20,10,0.02\n12,0,0.015\n")
+    assert "too few galaxies" in _one_line_error(
+        capsys, ["survey", str(table), "--out", str(tmp_path / "o")], tmp_path
+    )
+    assert "empty footprint" in _one_line_error(
+        capsys,
+        [
+            "survey",
+            str(table),
+            "--ra-range",
+            "100",
+            "110",
+            "--dec-range",
+            "0",
+            "10",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        tmp_path,
+    )
+    assert "empty footprint" in _one_line_error(
+        capsys,
+        ["mock", str(snapshot_file), "--dec-range", "5", "5", "--out", str(tmp_path / "m.fits")],
+        tmp_path,
+    )
+    assert "unknown catalogue format" in _one_line_error(
+        capsys, ["mock", str(snapshot_file), "--out", str(tmp_path / "m.txt")], tmp_path
+    )
