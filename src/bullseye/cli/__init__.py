@@ -27,6 +27,8 @@ COMMANDS = [
     "measure",
     "mock",
     "survey",
+    "calibrate",
+    "estimate",
 ]
 
 

@@ -1,0 +1,149 @@
+"""``bullseye calibrate``: run the calibration grid and write the calibration file.
+
+The grid (:mod:`bullseye.inference.grid`) is an ordinary study, run by the resumable
+pipeline on any executor (local processes or Dask), without its tables and figures.
+Each node's per-realization summaries (:mod:`bullseye.inference.summaries`), the
+emulator of their means (:class:`bullseye.stats.emulator.Emulator`) and the setup they
+were made with (:mod:`bullseye.inference.setup`) go into one HDF5 file
+(:mod:`bullseye.inference.calibration`), with the config's text and hash and the
+held-out declaration, so that the validation can show its boxes were kept apart.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import BullseyeError
+from ..study.pipeline import run
+from . import grid as grid_module
+from .posterior import PARAMETERS, CalibratedModel
+
+#: The calibration shipped with the package (made by ``bullseye calibrate``).
+DEFAULT_CALIBRATION = "calibration_default.h5"
+
+
+def default_calibration_path():
+    """Path of the shipped calibration file (``bullseye/data/calibration_default.h5``)."""
+    from importlib import resources
+
+    return Path(str(resources.files("bullseye").joinpath("data", DEFAULT_CALIBRATION)))
+
+
+def _say(message, quiet):
+    if not quiet:
+        print(message, file=sys.stderr, flush=True)
+
+
+def node_parameters(nodes):
+    """(n, 3): Omega_m, sigma8 of the mass and mean measured b of each node."""
+    return np.array([[n.omega_m, n.sigma8, float(np.nanmean(n.b))] for n in nodes])
+
+
+def node_arrays(nodes):
+    """Node parameters (n, 3), mean summaries (n, d) and their standard errors (n, d)."""
+    means, errors = [], []
+    for n in nodes:
+        values = np.asarray(n.values, dtype=np.float64)
+        count = np.sum(np.isfinite(values), axis=0)
+        means.append(np.nanmean(values, axis=0))
+        spread = np.nanstd(values, axis=0, ddof=1) if len(values) > 1 else np.nan * count
+        errors.append(spread / np.sqrt(np.maximum(count, 1)))
+    return node_parameters(nodes), np.array(means), np.array(errors)
+
+
+def fit_model(names, nodes, background, emulator=None):
+    """The :class:`~bullseye.inference.posterior.CalibratedModel` of calibration nodes."""
+    return CalibratedModel.from_nodes(
+        names, node_parameters(nodes), [n.values for n in nodes], background, emulator=emulator
+    )
+
+
+def calibration_setup(config, summaries):
+    """The setup of the grid (every node's, checked equal), with the tracer-density range."""
+    from .setup import compare, setup_of
+
+    setups = [setup_of(config, name) for name in summaries]
+    for other in setups[1:]:
+        if differences := compare(setups[0], other, unknown="skip"):
+            raise BullseyeError(f"calibration: the nodes differ in setup: {differences[0]}")
+    densities = np.concatenate([s.tracer_density for s in summaries.values()])
+    return setups[0].with_tracer_density(densities)
+
+
+def calibrate(config_path=None, out_dir=None, output=None, executor=None, quiet=False):
+    """Run (or resume) the calibration grid and write its calibration file.
+
+    Parameters
+    ----------
+    config_path : path or None
+        Calibration config (default: the package's ``data/calibration.toml``).
+    out_dir : path or None
+        Run directory of the grid (default ``bullseye-calibration-<config hash>``).
+    output : path or None
+        Calibration file (default ``<out_dir>/calibration.h5``).
+    executor : bullseye.study.executor.Executor or None
+    quiet : bool
+
+    Returns
+    -------
+    Path
+        The calibration file.
+    """
+    from .calibration import Calibration, nodes_from_summaries, provenance_of, write_calibration
+    from .summaries import study_summaries, summary_units
+
+    spec = grid_module.load_spec(config_path)
+    config = grid_module.calibration_config(spec)
+    out_dir = Path(out_dir or f"bullseye-calibration-{config.hash()[:12]}")
+    run(config, out_dir, executor=executor, quiet=quiet, collect=False)
+    _say("calibrate: summaries of every node", quiet)
+    summaries = study_summaries(out_dir, config, executor=executor)
+    names = tuple(next(iter(summaries.values())).names)
+    nodes = nodes_from_summaries(config, summaries, spec.grid.background)
+    _say("calibrate: fitting the emulator", quiet)
+    model = fit_model(names, nodes, spec.grid.background)
+    calibration = Calibration(
+        provenance=provenance_of(spec, config),
+        setup=calibration_setup(config, summaries),
+        names=names,
+        units=tuple(summary_units(names)),
+        nodes=nodes,
+        emulator=model.emulator.to_arrays(),
+    )
+    output = Path(output or out_dir / "calibration.h5")
+    write_calibration(output, calibration)
+    _say(f"calibrate: wrote {output} ({len(nodes)} nodes, {len(names)} summaries)", quiet)
+    return output
+
+
+def model_of(calibration):
+    """The fitted model of a calibration (its stored emulator; refitted when absent)."""
+    from ..stats.emulator import Emulator
+
+    emulator = Emulator.from_arrays(calibration.emulator) if calibration.emulator else None
+    return fit_model(
+        calibration.names, calibration.nodes, calibration.nodes[0].background, emulator=emulator
+    )
+
+
+def study_data(calibration):
+    """The calibration config's study part (a dict for ``config.from_dict``): the settings
+    data must be sliced and measured with."""
+    import tomllib
+
+    data = tomllib.loads(calibration.provenance["config_toml"])
+    data.pop("grid", None)
+    data.pop("held_out", None)
+    return data
+
+
+__all__ = [
+    "PARAMETERS",
+    "calibrate",
+    "default_calibration_path",
+    "fit_model",
+    "model_of",
+    "node_arrays",
+    "study_data",
+]

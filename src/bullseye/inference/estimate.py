@@ -1,0 +1,384 @@
+"""``bullseye estimate``: f, f sigma8, Omega_m and b of a data set from a calibration.
+
+The data are the boxes of a study's model (a run directory), snapshots (sliced and
+measured here with the calibration's own settings) or slice files. Their summary
+vector is the mean over boxes of each box's summaries
+(:mod:`bullseye.inference.summaries`); analysed together, m boxes of the calibration's
+size have ``volume_factor = m``. The posterior
+(:func:`bullseye.inference.posterior.posterior_summary`) is given for each statistic
+alone, the Bull's Eye statistics together, the Kaiser beta with b known (with b
+marginalised over a flat prior the Kaiser beta = f/b alone constrains little), and all
+jointly: one row each in ``estimate.csv``.
+"""
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import BullseyeError
+from ..study.table_formats import write_csv
+from .posterior import QUANTITIES, posterior_summary
+
+#: (statistic set, b known) of the rows of an estimate, in order.
+ESTIMATES = (
+    ("paths", False),
+    ("delta_phi", False),
+    ("kaiser", False),
+    ("kaiser", True),
+    ("bullseye", False),
+    ("joint", False),
+)
+#: Statistic set -> what it holds (docs/estimate.md).
+SET_DESCRIPTIONS = {
+    "paths": "median void and structure path ratios at the calibration's filling factors",
+    "delta_phi": "median delta_phi = phi_L - phi_T",
+    "kaiser": "Kaiser beta from P2/P0 of the same boxes",
+    "bullseye": "paths and delta_phi",
+    "joint": "paths, delta_phi and Kaiser beta",
+}
+STATISTICS = ("median", "lo68", "hi68", "lo95", "hi95")
+#: Columns of estimate.csv (f, Omega_m, sigma8, b and f sigma8 are dimensionless).
+COLUMNS = (
+    "data",
+    "statistics",
+    "b_known",
+    "n_boxes",
+    "volume_factor",
+    *(f"{q}_{s}" for q in QUANTITIES for s in STATISTICS),
+)
+
+
+def set_components(names, statistic_set):
+    """The component names of a statistic set among a calibration's ``names``."""
+    paths = [n for n in names if n.startswith(("void_ratio", "structure_ratio"))]
+    groups = {
+        "paths": paths,
+        "delta_phi": [n for n in names if n == "delta_phi"],
+        "kaiser": [n for n in names if n == "kaiser_beta"],
+    }
+    groups["bullseye"] = groups["paths"] + groups["delta_phi"]
+    groups["joint"] = groups["bullseye"] + groups["kaiser"]
+    if statistic_set not in groups:
+        raise BullseyeError(f"unknown statistic set {statistic_set!r} (known: {', '.join(groups)})")
+    return groups[statistic_set]
+
+
+def estimate_rows(model, values, label, b=None, priors=None, volume_factor=None, sets=None):
+    """The rows of one data set: a posterior summary per statistic set.
+
+    Parameters
+    ----------
+    model : bullseye.inference.posterior.CalibratedModel
+    values : (m, d) array
+        Per-box summary vectors of the data (``model.names`` order; NaN where missing).
+    label : str
+        The data's name in the ``data`` column.
+    b : float or None
+        The tracers' bias when known (its mean over boxes); rows with b known are left
+        out without it.
+    priors : dict or None
+        Flat prior bounds, name -> (low, high).
+    volume_factor : float or None
+        Analysed volume over one calibration box (default: the number of boxes).
+    sets : sequence of (set, b known) or None
+        The rows (default :data:`ESTIMATES`).
+
+    Returns
+    -------
+    list of dict
+        Keyed by :data:`COLUMNS`.
+    """
+    values = np.atleast_2d(np.asarray(values, dtype=np.float64))
+    data = _mean_over_boxes(values)
+    m = values.shape[0]
+    volume_factor = float(m if volume_factor is None else volume_factor)
+    rows = []
+    for statistic_set, b_known in sets or ESTIMATES:
+        names = set_components(model.names, statistic_set)
+        idx = model.component_indices(names)
+        if not names or not np.all(np.isfinite(data[idx])):
+            continue  # e.g. slice files carry no Kaiser beta
+        if b_known and (b is None or not math.isfinite(b)):
+            continue
+        fixed = {"b": float(b)} if b_known else None
+        summary = posterior_summary(
+            model, data, idx, volume_factor=volume_factor, fixed=fixed, priors=priors
+        )
+        row = {
+            "data": label,
+            "statistics": statistic_set,
+            "b_known": bool(b_known),
+            "n_boxes": m,
+            "volume_factor": volume_factor,
+        }
+        for q in QUANTITIES:
+            for s in STATISTICS:
+                row[f"{q}_{s}"] = summary[q][s]
+        rows.append(row)
+    return rows
+
+
+def _mean_over_boxes(values):
+    out = np.full(values.shape[1], math.nan)
+    for j in range(values.shape[1]):
+        column = values[:, j][np.isfinite(values[:, j])]
+        if len(column) == values.shape[0]:
+            out[j] = column.mean()
+    return out
+
+
+# --- data sets in, estimate.csv and figures out ---------------------------------------
+
+
+@dataclass(frozen=True)
+class DataSet:
+    """One data set: its name, per-box summaries (m, d), bias if known, and setup.
+
+    ``truth`` holds the parameters of a simulated model (omega_m, sigma8, b), for the
+    figures; None for snapshots and slices of unknown origin. ``unknown`` is how the setup
+    check treats what the data do not record (slice files carry no PM or spectrum
+    record: ``"skip"``; everything else ``"refuse"``).
+    """
+
+    label: str
+    values: np.ndarray
+    b: float | None
+    setup: object
+    truth: dict | None = None
+    unknown: str = "refuse"
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What :func:`estimate` returns: the rows of ``estimate.csv`` and where it went."""
+
+    rows: list
+    output: Path
+    figures: list = field(default_factory=list)
+
+
+def _is_run_dir(path):
+    return path.is_dir() and (path / "config.toml").exists()
+
+
+def run_dir_datasets(run_dir, calibration, models=None, executor=None):
+    """The data sets of a run directory: one per model (all of it unless ``models``)."""
+    from ..study import config as config_module
+    from .setup import setup_of
+    from .summaries import study_summaries
+
+    config = config_module.load(run_dir / "config.toml")
+    known = [m.name for m in config.models]
+    for name in models or ():
+        if name not in known:
+            raise BullseyeError(f"--models: {name!r} is not a model of {run_dir}")
+    names = list(models or known)
+    summaries = study_summaries(run_dir, config, models=names, executor=executor)
+    out = []
+    for model in config.models:
+        if model.name not in names:
+            continue
+        s = summaries[model.name]
+        values = _reordered(s.values, s.names, calibration.names)
+        b = float(np.mean(s.b)) if s.b is not None and len(s.b) else None
+        parent = model if model.tag is None else model.tag.of
+        truth = None
+        if getattr(parent, "source", None) == "simulate":
+            truth = {"omega_m": parent.omega_m, "sigma8": parent.sigma8, "b": b}
+        setup = setup_of(config, model.name).with_tracer_density(s.tracer_density)
+        out.append(DataSet(model.name, values, b, setup, truth))
+    return out
+
+
+def _reordered(values, names, wanted):
+    values = np.atleast_2d(np.asarray(values, dtype=np.float64))
+    out = np.full((values.shape[0], len(wanted)), math.nan)
+    for j, name in enumerate(wanted):
+        if name in names:
+            out[:, j] = values[:, list(names).index(name)]
+    return out
+
+
+def snapshot_run(paths, calibration, work_dir=None, executor=None, quiet=True):
+    """Slice and measure snapshot files with the calibration's own settings; the run dir."""
+    from ..study import config as config_module
+    from ..study.pipeline import run
+    from .calibrate import study_data
+
+    data = study_data(calibration)
+    data["models"] = [{"name": "data", "snapshots": [str(Path(p).resolve()) for p in paths]}]
+    config = config_module.from_dict(data)
+    work_dir = Path(work_dir or f"bullseye-estimate-{config.hash()[:12]}")
+    run(config, work_dir, executor=executor, quiet=quiet, collect=False)
+    return work_dir
+
+
+def load_datasets(inputs, calibration, models=None, executor=None, quiet=True):
+    """The data sets of the command line's inputs and the directory outputs go to."""
+    paths = [Path(p) for p in inputs]
+    for p in paths:
+        if not p.exists():
+            raise BullseyeError(f"{p}: no such file or directory")
+    if len(paths) == 1 and _is_run_dir(paths[0]):
+        return run_dir_datasets(paths[0], calibration, models, executor), paths[0]
+    if any(p.is_dir() for p in paths):
+        raise BullseyeError(f"{paths[0]}: not a run directory (it has no config.toml)")
+    if _are_slice_files(paths):
+        from .setup import setup_of_slices
+        from .summaries import slice_summaries
+
+        setup = calibration.setup
+        phis, stride = setup.filling_factors, setup.path_stride
+        s = slice_summaries([str(p) for p in paths], filling_factors=phis, path_stride=stride)
+        values = _reordered(s.values, s.names, calibration.names)
+        slices_setup = setup_of_slices([str(p) for p in paths], stride, phis)
+        return [DataSet("slices", values, None, slices_setup, unknown="skip")], paths[0].parent
+    run_dir = snapshot_run(paths, calibration, executor=executor, quiet=quiet)
+    return run_dir_datasets(run_dir, calibration, ["data"], executor), run_dir
+
+
+def _are_slice_files(paths):
+    """True when every file is a slice set of ``bullseye slices`` (else: snapshots)."""
+    import h5py
+
+    kinds = []
+    for p in paths:
+        try:
+            with h5py.File(p, "r") as f:
+                kinds.append("slices" in f and "smoothing_fraction" in f.attrs)
+        except OSError:
+            raise BullseyeError(f"{p}: not an HDF5 snapshot or slice file") from None
+    if any(kinds) and not all(kinds):
+        raise BullseyeError("inputs: give snapshot files or slice files, not both")
+    return all(kinds)
+
+
+def check_setup(calibration, dataset):
+    """Refuse, in one line, a data set whose setup differs from the calibration's."""
+    from .setup import compare
+
+    differences = compare(calibration.setup, dataset.setup, unknown=dataset.unknown)
+    if differences:
+        raise BullseyeError(
+            f"{dataset.label}: the calibration does not apply: {'; '.join(differences)}"
+        )
+
+
+def estimate(
+    inputs,
+    calibration=None,
+    output=None,
+    models=None,
+    b=None,
+    priors=None,
+    figures=True,
+    executor=None,
+    quiet=True,
+):
+    """f, f sigma8, Omega_m, sigma8 and b of each data set of ``inputs``.
+
+    Parameters
+    ----------
+    inputs : path or list of paths
+        A run directory, snapshot files, or slice files.
+    calibration : path or None
+        Calibration file (default: the shipped ``bullseye/data/calibration_default.h5``).
+    output : path or None
+        The CSV (default ``<run dir>/estimate/estimate.csv``).
+    models : list of str or None
+        The run's models to estimate (default: all).
+    b : float or None
+        The tracers' bias, when known (default: the measured b of a tagged model, 1 for
+        an untagged simulated one, unknown otherwise).
+    priors : dict or None
+        name -> (low, high) flat priors on omega_m, sigma8, b.
+    figures : bool
+        Write the posterior and calibration figures beside the CSV.
+    executor : Executor or None
+    quiet : bool
+
+    Returns
+    -------
+    Estimate
+    """
+    from .calibrate import default_calibration_path, model_of
+    from .calibration import read_calibration
+
+    if isinstance(inputs, str | Path):
+        inputs = [inputs]
+    calibration = read_calibration(calibration or default_calibration_path())
+    calibrated = model_of(calibration)
+    datasets, base = load_datasets(inputs, calibration, models, executor, quiet)
+    for dataset in datasets:
+        check_setup(calibration, dataset)
+    rows, figure_paths = [], []
+    output = Path(output or base / "estimate" / "estimate.csv")
+    for dataset in datasets:
+        known = b if b is not None else dataset.b
+        new = estimate_rows(calibrated, dataset.values, dataset.label, known, priors)
+        rows += new
+        if figures:
+            figure_paths += _figures(calibrated, calibration, dataset, known, priors, output.parent)
+    output.parent.mkdir(parents=True, exist_ok=True)
+    write_csv(output, COLUMNS, rows)
+    return Estimate(rows, output, figure_paths)
+
+
+def _figures(calibrated, calibration, dataset, b, priors, directory):
+    from .figures import calibration_figure, posterior_figure, write_figure
+
+    values = dataset.values
+    data = _mean_over_boxes(values)
+    posteriors = {}
+    for statistic_set, b_known in ESTIMATES:
+        idx = calibrated.component_indices(set_components(calibrated.names, statistic_set))
+        if not idx or not np.all(np.isfinite(data[idx])) or (b_known and b is None):
+            continue
+        _, posterior, grid = posterior_summary(
+            calibrated,
+            data,
+            idx,
+            volume_factor=values.shape[0],
+            fixed={"b": b} if b_known else None,
+            priors=priors,
+            full=True,
+        )
+        posteriors[statistic_set + (" (b known)" if b_known else "")] = (posterior, grid)
+    paths = write_figure(
+        posterior_figure(posteriors, dataset.truth, title=dataset.label),
+        directory,
+        f"posterior_{dataset.label}",
+    )
+    from .calibrate import node_arrays
+
+    params, means, errors = node_arrays(calibration.nodes)
+    error = (
+        np.nanstd(values, axis=0, ddof=1) / np.sqrt(values.shape[0])
+        if len(values) > 1
+        else (np.sqrt(np.diag(calibrated.covariance)))
+    )
+    sigma8 = (dataset.truth or {}).get("sigma8") or float(np.median(params[:, 1]))
+    paths += write_figure(
+        calibration_figure(calibrated, params, means, errors, data, error, sigma8),
+        directory,
+        f"calibration_{dataset.label}",
+    )
+    return paths
+
+
+def format_rows(rows):
+    """The rows as an aligned text table: f and f sigma8 with their 68% intervals."""
+    lines = [f"{'data':<22} {'statistics':<18} {'f (68%)':<24} {'f sigma8 (68%)':<24} Omega_m"]
+    for r in rows:
+        label = r["statistics"] + (" (b known)" if r["b_known"] else "")
+
+        def interval(q, r=r):
+            return f"{r[q + '_median']:.3f} [{r[q + '_lo68']:.3f}, {r[q + '_hi68']:.3f}]"
+
+        lines.append(
+            f"{r['data']:<22} {label:<18} {interval('f'):<24} {interval('f_sigma8'):<24} "
+            f"{interval('omega_m')}"
+        )
+    return "\n".join(lines)

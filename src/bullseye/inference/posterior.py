@@ -1,0 +1,206 @@
+"""The likelihood model of a calibration and the posterior of one data vector.
+
+A calibration's nodes (each a simulated model, or a tagged subset of one, at known
+Omega_m, sigma8 of the mass and measured bias b) carry the per-realization summary
+vectors of :mod:`bullseye.inference.summaries`. :class:`CalibratedModel` turns them into
+what the likelihood needs: an emulator of the mean summary over (Omega_m, sigma8, b)
+(:class:`bullseye.stats.emulator.Emulator`), the covariance of one box's summary pooled
+over nodes with its degrees of freedom (:func:`bullseye.stats.likelihood.pooled_covariance`),
+and the parameter ranges the calibration covers. :func:`posterior_summary` evaluates the
+posterior of a data vector on a grid over those ranges (flat priors) and summarises
+Omega_m, sigma8, b and the derived growth rate f and f sigma8.
+
+The growth rate is the linear f = dlnD/dlna at a = 1 of the calibration's background
+(flat: Omega_Lambda = 1 - Omega_m; open: Omega_Lambda = 0), from
+:class:`bullseye.sim.cosmology.Cosmology`; f sigma8 multiplies it by the mass's sigma8.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._errors import BullseyeError
+from ..sim.cosmology import Cosmology
+from ..stats.emulator import Emulator
+from ..stats.likelihood import grid_posterior, pooled_covariance
+
+#: The parameters of the posterior, in the emulator's order.
+PARAMETERS = ("omega_m", "sigma8", "b")
+#: Every summarised quantity: the parameters and the derived growth rate and f sigma8.
+QUANTITIES = ("f", "f_sigma8", "omega_m", "sigma8", "b")
+#: Grid points per parameter of the posterior (Omega_m, sigma8, b).
+GRID_POINTS = (49, 29, 41)
+
+
+def growth_rate(omega_m, background):
+    """Linear growth rate f at a = 1 (dimensionless) for an array of Omega_m.
+
+    ``background`` is ``"flat"`` (Omega_Lambda = 1 - Omega_m) or ``"open"``
+    (Omega_Lambda = 0), as in the calibration.
+    """
+    omega_m = np.asarray(omega_m, dtype=np.float64)
+    values = np.unique(omega_m)
+    rates = {}
+    for om in values.tolist():
+        omega_lambda = 1.0 - om if background == "flat" else 0.0
+        rates[om] = float(Cosmology(omega_m=om, omega_lambda=omega_lambda).growth_rate(1.0))
+    return np.vectorize(rates.__getitem__, otypes=[np.float64])(omega_m)
+
+
+@dataclass(frozen=True)
+class CalibratedModel:
+    """Emulator, pooled covariance and parameter ranges of a calibration.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Summary components (dimensionless), in the order of the data vectors.
+    emulator : Emulator
+        Mean summary over (Omega_m, sigma8 of the mass, b).
+    covariance : (d, d) ndarray
+        Covariance of one calibration box's summary vector, pooled over nodes.
+    dof : int
+        Degrees of freedom of ``covariance`` (realizations minus one, summed over nodes).
+    ranges : dict
+        Parameter name -> (low, high) covered by the nodes (the flat prior's default).
+    background : str
+        ``flat`` or ``open``: how f follows from Omega_m.
+    """
+
+    names: tuple
+    emulator: Emulator
+    covariance: np.ndarray
+    dof: int
+    ranges: dict
+    background: str
+
+    @classmethod
+    def from_nodes(cls, names, params, groups, background, emulator=None):
+        """Fit the model to calibration nodes.
+
+        Parameters
+        ----------
+        names : sequence of str
+            Summary components.
+        params : (n, 3) array
+            Omega_m, sigma8 of the mass and mean measured b of each node.
+        groups : list of (m_i, d) arrays
+            Each node's per-realization summary vectors.
+        background : str
+        emulator : Emulator or None
+            A stored fit to reuse (a calibration file's); fitted here when None.
+        """
+        params = np.asarray(params, dtype=np.float64)
+        if len(groups) != len(params):
+            raise BullseyeError("calibration: one group of summaries per node is needed")
+        means = np.array([np.nanmean(g, axis=0) for g in groups])
+        counts = np.array([np.sum(np.isfinite(g), axis=0) for g in groups])
+        spread = np.array([_nanstd(g) for g in groups])
+        errors = spread / np.sqrt(np.maximum(counts, 1))
+        if emulator is None:
+            emulator = Emulator.fit(
+                params, means, errors, names=list(names), parameter_names=list(PARAMETERS)
+            )
+        covariance, dof = pooled_covariance([np.asarray(g, dtype=np.float64) for g in groups])
+        ranges = {
+            name: (float(params[:, i].min()), float(params[:, i].max()))
+            for i, name in enumerate(PARAMETERS)
+        }
+        return cls(tuple(names), emulator, covariance, int(dof), ranges, background)
+
+    def component_indices(self, names):
+        """Indices of the named components (a statistic set), each one present."""
+        missing = [n for n in names if n not in self.names]
+        if missing:
+            raise BullseyeError(f"calibration has no summary {missing[0]!r}")
+        return [self.names.index(n) for n in names]
+
+    def axes(self, priors=None, points=GRID_POINTS):
+        """The posterior grid: ``points`` values per parameter across the prior ranges."""
+        priors = dict(priors or {})
+        axes = {}
+        for name, n in zip(PARAMETERS, points, strict=True):
+            low, high = priors.get(name, self.ranges[name])
+            lo, hi = self.ranges[name]
+            if low < lo - 1e-9 or high > hi + 1e-9 or not low < high:
+                raise BullseyeError(
+                    f"prior on {name}: [{low}, {high}] must lie inside the calibration's "
+                    f"range [{lo:.4g}, {hi:.4g}] (the emulator does not extrapolate)"
+                )
+            axes[name] = np.linspace(low, high, n)
+        return axes
+
+
+def _nanstd(group):
+    group = np.asarray(group, dtype=np.float64)
+    out = np.full(group.shape[1], math.nan)
+    for j in range(group.shape[1]):
+        column = group[:, j][np.isfinite(group[:, j])]
+        if len(column) > 1:
+            out[j] = column.std(ddof=1)
+    return out
+
+
+def posterior_summary(
+    model,
+    data,
+    components,
+    volume_factor=1.0,
+    fixed=None,
+    priors=None,
+    method="sellentin-heavens",
+    points=GRID_POINTS,
+    full=False,
+):
+    """Median and 68%/95% intervals of f, f sigma8, Omega_m, sigma8 and b.
+
+    Parameters
+    ----------
+    model : CalibratedModel
+    data : (d,) array
+        The data's summary vector (the mean over its boxes), in ``model.names`` order;
+        components outside ``components`` may be NaN.
+    components : list of int
+        The components used (a statistic alone, or jointly).
+    volume_factor : float
+        Analysed volume over one calibration box (m boxes of the calibration's size: m).
+    fixed : dict or None
+        Parameters held at a value (e.g. ``{"b": 1.7}``: b known).
+    priors : dict or None
+        name -> (low, high) of the flat priors (default: the calibration's ranges).
+    method : str
+        Likelihood of :func:`bullseye.stats.likelihood.log_likelihood`.
+    points : tuple of int
+        Grid points per parameter.
+    full : bool
+        Also return the :class:`~bullseye.stats.likelihood.GridPosterior` and the
+        quantities on its grid (for figures).
+
+    Returns
+    -------
+    dict
+        quantity -> dict(median, lo68, hi68, lo95, hi95), for :data:`QUANTITIES`
+        (f and Omega_m, sigma8, b dimensionless); with ``full``, ``(that dict,
+        posterior, quantity -> array on the grid)``.
+    """
+    data = np.asarray(data, dtype=np.float64)
+    if not np.all(np.isfinite(data[components])):
+        raise BullseyeError("data: a summary used by the estimate is not finite")
+    axes = model.axes(priors, points)
+    posterior = grid_posterior(
+        data,
+        model.emulator.predict,
+        model.covariance,
+        model.dof,
+        axes,
+        fixed=fixed,
+        components=components,
+        volume_factor=volume_factor,
+        method=method,
+    )
+    grid = {name: posterior.mesh(name) for name in PARAMETERS}
+    f = growth_rate(grid["omega_m"], model.background)
+    values = {"f": f, "f_sigma8": f * grid["sigma8"], **grid}
+    summary = {q: posterior.summarize(values[q]) for q in QUANTITIES}
+    return (summary, posterior, values) if full else summary

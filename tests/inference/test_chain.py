@@ -1,0 +1,147 @@
+"""calibrate -> estimate -> validate end to end on a tiny grid, through the CLI and Python.
+
+The grid is the tiny preset's (48^3 particles in 64 Mpc/h, 8 PM steps): too small for
+physics, big enough that every stage runs for real. What is checked here is what the
+machinery promises: the calibration records its provenance and setup, the estimate of
+a grid node's own boxes brackets that node, a mismatched setup is refused in one line
+with nothing written, and the validation runs only against the declared held-out boxes
+and records the calibration's hash.
+"""
+
+import csv
+import json
+
+import numpy as np
+import pytest
+
+from bullseye import BullseyeError
+from bullseye.cli import main
+from bullseye.inference.calibrate import calibrate, model_of
+from bullseye.inference.calibration import file_hash, read_calibration
+from bullseye.inference.estimate import estimate
+
+pytestmark = pytest.mark.slow
+
+CONFIG = """
+preset = "tiny"
+
+[slices]
+spaces = ["redshift"]
+
+[statistics]
+filling_factors = [0.05, 0.1, 0.15, 0.2]
+
+[grid]
+omega_m = [0.3, 0.6, 1.0]
+sigma8 = [0.8, 1.0]
+nu = [1.0]
+realizations = 3
+
+[held_out]
+omega_m = [0.45]
+sigma8 = [0.9]
+b = [1.5]
+realizations = 2
+"""
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    root = tmp_path_factory.mktemp("chain")
+    config = root / "calibration.toml"
+    config.write_text(CONFIG)
+    path = calibrate(config, root / "grid", quiet=True)
+    return root, config, path
+
+
+def test_the_calibration_records_its_provenance_and_nodes(calibrated):
+    _, _, path = calibrated
+    calibration = read_calibration(path)
+    assert len(calibration.nodes) == 3 * 2 * 2
+    assert "[held_out]" in calibration.provenance["config_toml"]
+    assert calibration.provenance["held_out"]["omega_m"] == [0.45]
+    assert calibration.setup.box_size == pytest.approx(64.0)
+    lo, hi = calibration.setup.tracer_density
+    assert lo < hi  # tagged subsets are sparser than all particles
+    for node in calibration.nodes:
+        assert node.values.shape == (3, len(calibration.names))
+    model = model_of(calibration)
+    assert model.ranges["omega_m"] == (0.3, 1.0)
+    assert model.ranges["b"][0] == pytest.approx(1.0)
+
+
+def test_a_grid_node_estimated_from_its_own_boxes_is_bracketed(calibrated):
+    root, _, path = calibrated
+    result = estimate(root / "grid", calibration=path, models=["om1p00_s1p00"], figures=True)
+    rows = {(r["statistics"], r["b_known"]): r for r in result.rows}
+    joint = rows[("joint", False)]
+    # the node sits at the top of the prior: the 95% interval must reach it
+    assert joint["omega_m_hi95"] >= 0.9
+    for r in result.rows:
+        for q in ("f", "f_sigma8", "omega_m", "b"):
+            assert r[f"{q}_lo95"] <= r[f"{q}_lo68"] <= r[f"{q}_median"] <= r[f"{q}_hi68"]
+            assert r[f"{q}_hi68"] <= r[f"{q}_hi95"]
+        # f follows Omega_m through the flat background: f ~ Omega_m^0.55
+        assert r["f_median"] == pytest.approx(r["omega_m_median"] ** 0.55, abs=0.03)
+    with open(result.output) as f:
+        assert len(list(csv.DictReader(f))) == len(result.rows)
+    assert any(str(p).endswith(".png") for p in result.figures)
+
+
+def test_kaiser_with_b_known_uses_the_measured_bias(calibrated):
+    root, _, path = calibrated
+    result = estimate(root / "grid", calibration=path, models=["om0p60_s0p80_nu1p00"])
+    known = [r for r in result.rows if r["b_known"]]
+    assert known and all(r["b_lo95"] == r["b_hi95"] for r in known)
+
+
+def test_a_mismatched_setup_is_refused_in_one_line(calibrated, tmp_path, capsys):
+    root, _, path = calibrated
+    other = tmp_path / "other.toml"
+    other.write_text('preset = "tiny"\n[simulation]\nbox_size = 80.0\n')
+    run2 = tmp_path / "other"
+    assert main(["run", "--config", str(other), "--out", str(run2), "--quiet"]) == 0
+    capsys.readouterr()
+    status = main(["estimate", str(run2), "--calibration", str(path)])
+    err = capsys.readouterr().err.strip()
+    assert status == 2 and len(err.splitlines()) == 1
+    assert "box side: data 80 Mpc/h, calibration 64 Mpc/h" in err, err
+    assert not (run2 / "estimate").exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["estimate", "/nonexistent/run"], "no such file or directory"),
+        (["estimate", "RUN", "--calibration", "/nonexistent.h5"], "no such file"),
+        (["estimate", "RUN", "--prior", "omega_m=0.1,0.5"], "must lie inside"),
+        (["estimate", "RUN", "--models", "nope"], "is not a model"),
+    ],
+)
+def test_bad_estimate_input_is_one_line(calibrated, args, message, capsys):
+    root, _, path = calibrated
+    args = [str(root / "grid") if a == "RUN" else a for a in args]
+    if "--calibration" not in args:
+        args += ["--calibration", str(path)]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+
+
+def test_validation_uses_only_the_declared_held_out_boxes(calibrated, tmp_path):
+    root, config, path = calibrated
+    from bullseye.inference.validate import validate
+
+    result = validate(path, config, root / "held", quiet=True)
+    assert result["calibration_sha256"] == file_hash(path)
+    assert result["boxes"] == 2
+    coverage = (root / "held" / "validation" / "coverage.csv").read_text()
+    assert "joint" in coverage
+    assert (root / "held" / "validation" / "coverage.png").exists()
+    # a config whose [held_out] differs from the frozen declaration is refused
+    changed = tmp_path / "changed.toml"
+    changed.write_text(CONFIG.replace("omega_m = [0.45]", "omega_m = [0.5]"))
+    with pytest.raises(BullseyeError, match="differs from the one the calibration was frozen"):
+        validate(path, changed, tmp_path / "held2", quiet=True)
+    json.loads((root / "held" / "validation" / "validation.json").read_text())
+    assert np.isfinite(result["joint"][0]["mean_z"])
