@@ -54,8 +54,7 @@ def estimate_html(result, run_dir, calibration_path):
         )
     rows.append("</table>")
     figures = [
-        f"<figure><img src='{html.escape(_relative(p, run_dir))}' "
-        "style='max-width:100%'></figure>"
+        f"<figure><img src='{html.escape(_relative(p, run_dir))}' style='max-width:100%'></figure>"
         for p in result.figures
         if str(p).endswith(".png")
     ]
