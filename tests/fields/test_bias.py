@@ -407,3 +407,14 @@ def test_smoothed_kernels_tag_fewer_small_scale_peaks_and_raise_b():
     # (measured here: grid 1.48, cic 1.65, gaussian 1.71, painted 1.85)
     assert b["cic"] > b["grid"] + 0.1 and b["gaussian"] > b["grid"] + 0.1
     assert b["painted"] > b["grid"] + 0.1
+
+
+def test_a_bias_below_that_of_nu_zero_is_found_at_negative_nu():
+    n, box = 32, 128.0
+    snapshot = _snapshot(linear_field(n, box, Cosmology(), seed=4), box, displacement_scale=1.0)
+    b0 = measure_bias(snapshot, tag_particles(snapshot, nu=0.0))["b_sigma8"]
+    target = 1.0 + 0.5 * (b0 - 1.0)
+    nu = find_nu_for_bias(snapshot, target)
+    assert nu < 0
+    b = measure_bias(snapshot, tag_particles(snapshot, nu=nu))["b_sigma8"]
+    assert b == pytest.approx(target, abs=0.01)

@@ -58,6 +58,10 @@ def handle(args):
             executor=executor,
             quiet=args.quiet,
         )
+    import sys
+
+    for line in result.refused:
+        print(f"bullseye estimate: not estimated: {line}", file=sys.stderr)
     print(format_rows(result.rows))
     print(f"wrote {result.output}")
     if len(args.inputs) == 1:

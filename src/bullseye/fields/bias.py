@@ -377,6 +377,10 @@ def measure_bias(snapshot, tags, nu=None, cell_size=None, k_max=None, subtract_s
     }
 
 
+#: Lowest nu of the search when b is below that of nu = 0 (b of nu = -1.5 is near 1).
+LOW_BIAS_NU = -1.5
+
+
 def find_nu_for_bias(
     snapshot,
     target_bias,
@@ -405,7 +409,8 @@ def find_nu_for_bias(
     cell_size : float, optional
         Mesh cell, Mpc/h.
     nu_range : (float, float)
-        Search interval for nu.
+        Search interval for nu; at the default, a target below the b of nu = 0 is
+        searched for down to :data:`LOW_BIAS_NU`.
     k_max : float, optional
         Upper end of the power ratio, h/Mpc; default :func:`bias_k_max` of the
         box. The search matches b_sigma8; a box with no mode below ``k_max``
@@ -433,6 +438,12 @@ def find_nu_for_bias(
 
     lo, hi = (float(v) for v in nu_range)
     f_lo, f_hi = excess(lo), excess(hi)
+    if f_lo > 0 and lo == 0.0 and nu_range == (0.0, 3.0):
+        # A b below that of nu = 0 (about 1.35 at the paper's cell): tag also part of the
+        # underdense particles. The default interval is tried first, so every b it
+        # reaches gets the nu it always did.
+        lo = LOW_BIAS_NU
+        f_lo = excess(lo)
     if f_lo * f_hi > 0:
         raise BullseyeError(
             f"b = {target} is outside the range {f_lo + target:.3g} to {f_hi + target:.3g} "

@@ -152,11 +152,14 @@ class DataSet:
 
 @dataclass(frozen=True)
 class Estimate:
-    """What :func:`estimate` returns: the rows of ``estimate.csv`` and where it went."""
+    """What :func:`estimate` returns: the rows of ``estimate.csv``, where it went, its
+    figures, and the one-line reasons of the run's models the calibration does not apply
+    to (estimated are the others)."""
 
     rows: list
     output: Path
     figures: list = field(default_factory=list)
+    refused: list = field(default_factory=list)
 
 
 def _is_run_dir(path):
@@ -311,6 +314,22 @@ def estimate(
     calibration = read_calibration(calibration or default_calibration_path())
     calibrated = model_of(calibration)
     datasets, base = load_datasets(inputs, calibration, models, executor, quiet)
+    refused = []
+    if models is None and len(datasets) > 1:
+        # A whole run directory: estimate the models the calibration applies to, and
+        # name the others (an open low-Omega model against a flat calibration, say).
+        kept = []
+        for dataset in datasets:
+            try:
+                check_setup(calibration, dataset)
+                kept.append(dataset)
+            except BullseyeError as exc:
+                refused.append(str(exc))
+        if not kept:
+            raise BullseyeError(
+                refused[0] + (f" (and {len(refused) - 1} more models)" if len(refused) > 1 else "")
+            )
+        datasets = kept
     for dataset in datasets:
         check_setup(calibration, dataset)
     rows, figure_paths = [], []
@@ -323,7 +342,7 @@ def estimate(
             figure_paths += _figures(calibrated, calibration, dataset, known, priors, output.parent)
     output.parent.mkdir(parents=True, exist_ok=True)
     write_csv(output, COLUMNS, rows)
-    return Estimate(rows, output, figure_paths)
+    return Estimate(rows, output, figure_paths, refused)
 
 
 def _figures(calibrated, calibration, dataset, b, priors, directory):

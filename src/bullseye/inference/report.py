@@ -53,6 +53,7 @@ def estimate_html(result, run_dir, calibration_path):
             f"<td>{r['n_boxes']}</td>{cells}</tr>"
         )
     rows.append("</table>")
+    rows += [f"<p>Not estimated: {html.escape(line)}</p>" for line in result.refused]
     figures = [
         f"<figure><img src='{html.escape(_relative(p, run_dir))}' style='max-width:100%'></figure>"
         for p in result.figures
