@@ -33,7 +33,7 @@ from ..study import config as config_module
 BACKGROUNDS = ("flat", "open")
 
 _GRID_KEYS = ("omega_m", "sigma8", "background", "nu", "kernel", "realizations", "seed_group")
-_HELD_OUT_KEYS = ("omega_m", "sigma8", "b", "realizations", "seed_group")
+_HELD_OUT_KEYS = ("omega_m", "sigma8", "b", "nu", "realizations", "seed_group")
 
 
 def _tag(value):
@@ -82,7 +82,11 @@ class HeldOut:
     ----------
     omega_m, sigma8 : tuple of float
     b : tuple of float
-        Target biases of the tagged subsets of every box.
+        Target biases of the tagged subsets of every box (each box searched for the nu
+        giving it), used when ``nu`` is empty.
+    nu : tuple of float
+        Tagging thresholds of the subsets instead (each box's measured b is its truth):
+        a search per box costs about ten taggings.
     realizations : int
         Boxes per node.
     seed_group : str
@@ -91,6 +95,7 @@ class HeldOut:
     omega_m: tuple = (0.35, 0.45, 0.7)
     sigma8: tuple = (0.85, 1.0)
     b: tuple = (1.3, 2.0)
+    nu: tuple = ()
     realizations: int = 17
     seed_group: str = "held_out"
 
@@ -159,6 +164,8 @@ def _read_held_out(table):
         changes["sigma8"] = _floats("held_out.sigma8", table["sigma8"], 0.0, 3.0)
     if "b" in table:
         changes["b"] = _floats("held_out.b", table["b"], 0.0, 10.0)
+    if "nu" in table:
+        changes["nu"] = _floats("held_out.nu", table["nu"], -3.0, 4.0)
     if "realizations" in table:
         n = _schema.coerce("held_out.realizations", table["realizations"], int)
         if n < 1:
@@ -255,7 +262,14 @@ def held_out_models(held_out, background, kernel):
                     "seed_group": f"{held_out.seed_group}_{name}",
                 }
             )
-            for b in held_out.b:
+            for nu in held_out.nu:
+                models.append(
+                    {
+                        "name": f"{name}_nu{_tag(nu)}",
+                        "tag": {"of": name, "nu": nu, "kernel": kernel},
+                    }
+                )
+            for b in () if held_out.nu else held_out.b:
                 models.append(
                     {
                         "name": f"{name}_b{_tag(b)}",

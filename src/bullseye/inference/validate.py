@@ -193,11 +193,11 @@ def validate(calibration_path=None, config_path=None, out_dir=None, executor=Non
     tagged = [m for m in config.models if m.tag is not None]
     summaries = study_summaries(out_dir, config, models=[m.name for m in tagged], executor=executor)
     calibrated = model_of(calibration)
-    b_values = list(spec.held_out.b)
+    levels = {m.name: [t.name for t in tagged if t.tag.of.name == m.tag.of.name] for m in tagged}
 
     def samples(model, r):
-        b = model.tag.target_bias
-        return "independent" if b_values.index(b) == r % len(b_values) else "extra"
+        siblings = levels[model.name]
+        return "independent" if siblings.index(model.name) == r % len(siblings) else "extra"
 
     rows = []
     for model in tagged:
