@@ -28,6 +28,9 @@ from .fields.slices import (
     smooth,
     write_slices,
 )
+from .inference.calibrate import calibrate
+from .inference.estimate import estimate
+from .inference.validate import validate
 from .sim.cosmology import PAPER_HIGH, PAPER_LOW, Cosmology
 from .sim.ic import InitialConditions, initial_conditions, linear_field
 from .sim.pm import SimulationConfig, simulate
@@ -48,6 +51,9 @@ from .stats.percolation import clusters, spanning_filling_factor
 from .stats.thresholds import filling_factor_threshold, filling_factor_thresholds
 
 __all__ = [
+    "calibrate",
+    "estimate",
+    "validate",
     "BullseyeError",
     "Cosmology",
     "InitialConditions",

@@ -59,7 +59,10 @@ def test_held_out_parameters_are_off_the_grid():
     assert not set(spec.held_out.omega_m) & set(spec.grid.omega_m)
     assert not set(spec.held_out.sigma8) & set(spec.grid.sigma8)
     tagged = [m for m in grid.held_out_config(spec).models if m.tag is not None]
-    assert {m.tag.target_bias for m in tagged} == set(spec.held_out.b)
+    # two levels per node: fixed nu (b about 1.3 and 2.0), or the b themselves
+    levels = spec.held_out.nu or spec.held_out.b
+    key = (lambda m: m.tag.nu) if spec.held_out.nu else (lambda m: m.tag.target_bias)
+    assert {key(m) for m in tagged} == set(levels)
 
 
 def test_an_open_grid_has_no_lambda(tmp_path):
