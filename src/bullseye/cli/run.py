@@ -45,6 +45,11 @@ def register(subparsers):
         "--dask-local", type=int, metavar="N", help="start a Dask cluster of N workers here"
     )
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument(
+        "--no-estimate",
+        action="store_true",
+        help="skip the Omega_0 estimate with the shipped calibration (docs/estimate.md)",
+    )
     p.set_defaults(handler=handle)
 
 
@@ -67,8 +72,32 @@ def handle(args):
     try:
         with make_executor(args.workers, args.scheduler, args.dask_local) as executor:
             run(config, out_dir, executor=executor, quiet=args.quiet)
+            if not args.no_estimate:
+                _estimate(out_dir, executor, args.quiet)
     finally:
         # A worker that failed writing may still have been alive when the error was
         # reported; once the pool is shut down its temporaries are stale.
         remove_stale_temporaries(out_dir)
     return 0
+
+
+def _estimate(out_dir, executor, quiet):
+    """The shipped calibration's estimate into the report, or the line saying why not."""
+    import sys
+
+    from ..inference.calibrate import default_calibration_path
+    from ..inference.report import estimate_into_report
+
+    if not default_calibration_path().exists():
+        return
+    from .._errors import os_error_message, system_error
+
+    try:
+        refused = estimate_into_report(out_dir, executor=executor)
+    except (OSError, RuntimeError) as exc:
+        if (error := system_error(exc)) is None:
+            raise
+        refused = os_error_message(error)  # the study's outputs stand; only this is lost
+    if not quiet:
+        line = f"estimate: not made: {refused}" if refused else "estimate: in the report"
+        print(line, file=sys.stderr, flush=True)

@@ -166,10 +166,16 @@ def _is_run_dir(path):
     return path.is_dir() and (path / "config.toml").exists()
 
 
-def run_dir_datasets(run_dir, calibration, models=None, executor=None):
-    """The data sets of a run directory: one per model (all of it unless ``models``)."""
+def run_dir_datasets(run_dir, calibration, models=None, executor=None, refused=None):
+    """The data sets of a run directory: one per model (all of it unless ``models``).
+
+    A model whose setup differs from the calibration's in what is known before its
+    summaries are measured (box, slicing, spectrum, background) is refused before that
+    cost: with ``models`` given, as an error; else its one line goes to ``refused`` (a
+    list) and the others are measured.
+    """
     from ..study import config as config_module
-    from .setup import setup_of
+    from .setup import compare, setup_of
     from .summaries import study_summaries
 
     config = config_module.load(run_dir / "config.toml")
@@ -177,7 +183,19 @@ def run_dir_datasets(run_dir, calibration, models=None, executor=None):
     for name in models or ():
         if name not in known:
             raise BullseyeError(f"--models: {name!r} is not a model of {run_dir}")
-    names = list(models or known)
+    names = []
+    for name in models or known:
+        differences = compare(calibration.setup, setup_of(config, name), unknown="skip")
+        if not differences:
+            names.append(name)
+            continue
+        line = f"{name}: the calibration does not apply: {'; '.join(differences)}"
+        if models or refused is None:
+            raise BullseyeError(line)
+        refused.append(line)
+    if not names:
+        more = f" (and {len(refused) - 1} more models)" if len(refused) > 1 else ""
+        raise BullseyeError(refused[0] + more)
     summaries = study_summaries(run_dir, config, models=names, executor=executor)
     out = []
     for model in config.models:
@@ -218,14 +236,15 @@ def snapshot_run(paths, calibration, work_dir=None, executor=None, quiet=True):
     return work_dir
 
 
-def load_datasets(inputs, calibration, models=None, executor=None, quiet=True):
-    """The data sets of the command line's inputs and the directory outputs go to."""
+def load_datasets(inputs, calibration, models=None, executor=None, quiet=True, refused=None):
+    """The data sets of the command line's inputs and the directory outputs go to
+    (models of a run directory refused early are added to ``refused``)."""
     paths = [Path(p) for p in inputs]
     for p in paths:
         if not p.exists():
             raise BullseyeError(f"{p}: no such file or directory")
     if len(paths) == 1 and _is_run_dir(paths[0]):
-        return run_dir_datasets(paths[0], calibration, models, executor), paths[0]
+        return run_dir_datasets(paths[0], calibration, models, executor, refused), paths[0]
     if any(p.is_dir() for p in paths):
         raise BullseyeError(f"{paths[0]}: not a run directory (it has no config.toml)")
     if _are_slice_files(paths):
@@ -313,9 +332,9 @@ def estimate(
         inputs = [inputs]
     calibration = read_calibration(calibration or default_calibration_path())
     calibrated = model_of(calibration)
-    datasets, base = load_datasets(inputs, calibration, models, executor, quiet)
     refused = []
-    if models is None and len(datasets) > 1:
+    datasets, base = load_datasets(inputs, calibration, models, executor, quiet, refused)
+    if models is None and (len(datasets) > 1 or refused):
         # A whole run directory: estimate the models the calibration applies to, and
         # name the others (an open low-Omega model against a flat calibration, say).
         kept = []
