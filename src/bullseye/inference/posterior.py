@@ -15,6 +15,7 @@ The growth rate is the linear f = dlnD/dlna at a = 1 of the calibration's backgr
 :class:`bullseye.sim.cosmology.Cosmology`; f sigma8 multiplies it by the mass's sigma8.
 """
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -40,12 +41,16 @@ def growth_rate(omega_m, background):
     (Omega_Lambda = 0), as in the calibration.
     """
     omega_m = np.asarray(omega_m, dtype=np.float64)
-    values = np.unique(omega_m)
-    rates = {}
-    for om in values.tolist():
-        omega_lambda = 1.0 - om if background == "flat" else 0.0
-        rates[om] = float(Cosmology(omega_m=om, omega_lambda=omega_lambda).growth_rate(1.0))
-    return np.vectorize(rates.__getitem__, otypes=[np.float64])(omega_m)
+    values, inverse = np.unique(omega_m, return_inverse=True)
+    rates = np.array([_growth_rate(om, background) for om in values.tolist()])
+    return rates[inverse].reshape(omega_m.shape)
+
+
+@functools.lru_cache(maxsize=4096)
+def _growth_rate(omega_m, background):
+    # one ODE solve per Omega_m (0.1 s): the posterior grid repeats the same few
+    omega_lambda = 1.0 - omega_m if background == "flat" else 0.0
+    return float(Cosmology(omega_m=omega_m, omega_lambda=omega_lambda).growth_rate(1.0))
 
 
 @dataclass(frozen=True)
@@ -142,6 +147,28 @@ def _nanstd(group):
     return out
 
 
+#: Emulator predictions by (emulator, parameter chunk): every data set of a calibration is
+#: evaluated on the same grid, so its emulator is evaluated once per grid.
+_PREDICTIONS = {}
+
+
+def _cached_predict(emulator):
+    import hashlib
+
+    cache = _PREDICTIONS.setdefault(id(emulator), {})
+    if len(_PREDICTIONS) > 8:  # a few calibrations at most; forget the oldest
+        _PREDICTIONS.pop(next(iter(_PREDICTIONS)))
+
+    def predict(params):
+        params = np.ascontiguousarray(params, dtype=np.float64)
+        key = (params.shape, hashlib.sha1(params.tobytes()).hexdigest())
+        if key not in cache:
+            cache[key] = emulator.predict(params)
+        return cache[key]
+
+    return predict
+
+
 def posterior_summary(
     model,
     data,
@@ -190,7 +217,7 @@ def posterior_summary(
     axes = model.axes(priors, points)
     posterior = grid_posterior(
         data,
-        model.emulator.predict,
+        _cached_predict(model.emulator),
         model.covariance,
         model.dof,
         axes,
