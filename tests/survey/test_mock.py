@@ -153,3 +153,18 @@ def test_catalogue_file_round_trip(tmp_path, suffix):
     assert table.meta["REPLICAS"] == cat.meta["REPLICAS"] == 7
     assert json.loads(table.meta["PROVENANCE"])["snapshot"]["box_size_mpch"] == BOX
     assert str(table["RA"].unit) == "deg"
+
+
+def test_pruned_replicas_hold_every_point_of_the_footprint():
+    from bullseye.survey.mock import replica_offsets
+
+    rng = np.random.default_rng(5)
+    observer = np.array([-700.0, 50.0, 13.0])
+    for footprint in (Footprint.from_bounds(358, 2, -1, 1), Footprint.from_bounds(20, 80, 30, 60)):
+        shifts = replica_offsets(observer, BOX, 1200.0, footprint, near=900.0)
+        kept = {tuple(s) for s in shifts}
+        points = footprint.random_positions(20000, 1200.0, rng, 900.0) + observer
+        cubes = {tuple(c) for c in np.floor(points / BOX).astype(int)}
+        assert cubes <= kept
+        # and the cone leaves out most of the sphere's replicas
+        assert len(kept) < 0.2 * len(replica_offsets(observer, BOX, 1200.0))

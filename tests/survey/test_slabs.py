@@ -105,3 +105,34 @@ def test_uniform_galaxies_give_zero_contrast_in_the_mean():
     # averages to zero within the noise of ~1e4 galaxies
     far = grid.mask & (grid.distance > 50) & (grid.distance < 145)
     assert abs(image[far].mean()) < 0.03
+
+
+def test_wedge_grid_crop_is_the_whole_disc_crop():
+    # the coarse pass that finds the wedge's box must keep every cell of the full disc's mask
+    from bullseye.survey.slabs import _wedge_cells
+
+    for footprint, far, near in (
+        (Footprint.from_bounds(150, 225, -5, 5), 300.0, 0.0),
+        (Footprint.from_bounds(359, 1, -0.05, 0.05), 900.0, 800.0),  # thin and distant
+    ):
+        slab = survey_slabs(footprint, far, tilts=[0.0])[0]
+        grid = wedge_grid(slab, footprint, far, 1.0, near)
+        n = int(np.ceil(far))
+        centres = np.arange(-n, n) + 0.5
+        full, _ = _wedge_cells(slab, footprint, centres, centres, near, far)
+        assert np.count_nonzero(grid.mask) == np.count_nonzero(full)
+
+
+def test_cic_profile_is_one_plane_of_a_cic_mesh():
+    slab = Slab([0, 0, 1.0], [1.0, 0, 0], thickness=2.0, profile="cic")
+    points = np.array([[5.0, 0, 0], [5.0, 0, 1.0], [5.0, 0, -1.5], [5.0, 0, 2.0]])
+    np.testing.assert_allclose(slab.weights(points), [1.0, 0.5, 0.25, 0.0])
+    assert slab.contains(points).tolist() == [True, True, True, False]
+    # the weights of uniform points integrate to the thickness, as the top-hat's do
+    d = np.linspace(-3, 3, 600001)
+    line = np.stack([np.zeros_like(d), np.zeros_like(d), d], axis=1)
+    for profile in ("cic", "top-hat"):
+        weight = Slab([0, 0, 1.0], [1.0, 0, 0], 2.0, profile=profile).weights(line)
+        assert weight.sum() * (d[1] - d[0]) == pytest.approx(2.0, rel=1e-4)
+    with pytest.raises(BullseyeError, match="profile"):
+        Slab([0, 0, 1.0], [1.0, 0, 0], profile="gaussian")

@@ -37,7 +37,7 @@ from ..fields.points import LSTAR_DENSITY
 from ..fields.rsd import velocity_to_distance
 from .catalog import CATALOG_COLUMNS, catalog_provenance
 from .footprint import Footprint
-from .sky import DistanceRedshift, radec_from_cartesian
+from .sky import DistanceRedshift, radec_from_cartesian, unit_vectors
 
 #: The warning a replicated mock carries (meta ``WARNING`` and docs/survey.md).
 REPLICATION_WARNING = (
@@ -92,16 +92,61 @@ def _selection_table(n_of_z):
     return z, n
 
 
-def replica_offsets(observer, box_size, reach):
+def footprint_cap(footprint, samples=512):
+    """A cone around the footprint: (unit vector of its centre, angular radius in rad), or
+    None when the RA/Dec bounds are wider than half the sky in RA (no useful cone).
+
+    The largest angle from the centre over an RA/Dec rectangle without the centre's antipode
+    is reached on its boundary; the boundary is sampled ``samples`` times per side and the
+    largest step between samples is added, so the cone contains the footprint."""
+    if footprint.ra_width > 180.0:
+        return None
+    centre = unit_vectors(*footprint.centre)
+    ra = footprint.ra_min + np.linspace(0.0, footprint.ra_width, samples)
+    dec = np.linspace(footprint.dec_min, footprint.dec_max, samples)
+    sides = [
+        (ra, np.full(samples, footprint.dec_min)),
+        (ra, np.full(samples, footprint.dec_max)),
+        (np.full(samples, footprint.ra_min), dec),
+        (np.full(samples, footprint.ra_min + footprint.ra_width), dec),
+    ]
+    radius = 0.0
+    for side_ra, side_dec in sides:
+        points = unit_vectors(side_ra, side_dec)
+        angle = np.arccos(np.clip(points @ centre, -1.0, 1.0))
+        step = np.arccos(np.clip(np.einsum("ij,ij->i", points[1:], points[:-1]), -1.0, 1.0))
+        radius = max(radius, float(angle.max() + step.max()))
+    return centre, radius
+
+
+def replica_offsets(observer, box_size, reach, footprint=None, near=0.0):
     """Integer shifts (k, 3) of the periodic box whose cube [k L, (k + 1) L)^3 comes within
-    ``reach`` (Mpc/h) of ``observer`` (Mpc/h): the replicas a survey of that depth touches."""
+    ``reach`` (Mpc/h) of ``observer`` (Mpc/h): the replicas a survey of that depth touches.
+
+    With a ``footprint``, replicas whose bounding sphere lies outside the cone of
+    :func:`footprint_cap` are left out (a radial shift keeps a galaxy's direction, so no
+    galaxy of theirs can be seen), and so are those wholly nearer than ``near`` (Mpc/h): a
+    thin, distant wedge needs a few replicas, not all those of the sphere."""
     box = float(box_size)
     lo = np.floor((observer - reach) / box).astype(int)
     hi = np.floor((observer + reach) / box).astype(int)
     grids = np.meshgrid(*[np.arange(a, b + 1) for a, b in zip(lo, hi, strict=True)], indexing="ij")
     shifts = np.stack([g.ravel() for g in grids], axis=1)
     nearest = np.clip(observer, shifts * box, (shifts + 1) * box)
-    return shifts[np.linalg.norm(nearest - observer, axis=1) <= reach]
+    shifts = shifts[np.linalg.norm(nearest - observer, axis=1) <= reach]
+    corners = np.abs(np.stack([shifts * box - observer, (shifts + 1) * box - observer]))
+    shifts = shifts[np.linalg.norm(corners.max(axis=0), axis=1) >= near]
+    cap = None if footprint is None else footprint_cap(footprint)
+    if cap is None:
+        return shifts
+    centre, radius = cap
+    middle = (shifts + 0.5) * box - observer
+    distance = np.linalg.norm(middle, axis=1)
+    sphere = 0.5 * np.sqrt(3.0) * box
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cosine = np.clip(middle @ centre / distance, -1.0, 1.0)
+        width = np.arcsin(np.clip(sphere / distance, 0.0, 1.0))
+    return shifts[(distance <= sphere) | (np.arccos(cosine) <= radius + width)]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -166,7 +211,8 @@ def _replicated_view(snapshot, chosen, observer, max_distance, min_distance, foo
     if space == "real":
         shift = 0.0
     parts, used = [], 0
-    for offset in replica_offsets(observer, box, reach):
+    near = min_distance - (shift * speed if space == "redshift" else 0.0)
+    for offset in replica_offsets(observer, box, reach, footprint, near):
         near, real_distance, seen = _observe(
             separation, velocity, offset * box, shift, reach, min_distance, max_distance
         )

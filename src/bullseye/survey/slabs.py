@@ -27,6 +27,9 @@ from .sky import radec_from_cartesian, unit_vectors
 #: The paper's slice thickness, one cell of its 256^3 mesh in a 341.333 Mpc/h box (Mpc/h).
 PAPER_THICKNESS = 341.333 / 256
 
+#: Slab profiles (:class:`Slab`).
+SLAB_PROFILES = ("top-hat", "cic")
+
 
 @dataclass(frozen=True, eq=False)
 class Slab:
@@ -42,12 +45,18 @@ class Slab:
         Comoving Mpc/h.
     tilt : float
         Angle of the plane from the footprint's central plane, deg (a label).
+    profile : {"top-hat", "cic"}
+        Weight of a galaxy at distance d (Mpc/h) from the mid-plane: 1 for |d| <= t / 2
+        (top-hat), or 1 - |d| / t for |d| < t (cic: the weight a plane of a cloud-in-cell
+        mesh of cell t gives it, so that a slab is one plane of the box's mesh). Both have
+        the effective thickness t.
     """
 
     normal: np.ndarray
     axis_u: np.ndarray
     thickness: float = PAPER_THICKNESS
     tilt: float = 0.0
+    profile: str = "top-hat"
 
     def __post_init__(self):
         normal = np.asarray(self.normal, dtype=np.float64)
@@ -60,6 +69,8 @@ class Slab:
             raise BullseyeError("the slab's u axis lies along its normal")
         if not self.thickness > 0:
             raise BullseyeError(f"slab thickness must be positive, got {self.thickness} Mpc/h")
+        if self.profile not in SLAB_PROFILES:
+            raise BullseyeError(f"slab profile must be top-hat or cic, got {self.profile!r}")
         object.__setattr__(self, "normal", normal)
         object.__setattr__(self, "axis_u", axis_u / np.linalg.norm(axis_u))
 
@@ -69,8 +80,17 @@ class Slab:
         return np.cross(self.normal, self.axis_u)
 
     def contains(self, position):
-        """True for observer-frame positions (Mpc/h) within half the thickness of the plane."""
-        return np.abs(np.asarray(position) @ self.normal) <= 0.5 * self.thickness
+        """True for observer-frame positions (Mpc/h) of non-zero weight: within half the
+        thickness of the plane (top-hat) or within the thickness (cic)."""
+        d = np.abs(np.asarray(position) @ self.normal)
+        return d <= 0.5 * self.thickness if self.profile == "top-hat" else d < self.thickness
+
+    def weights(self, position):
+        """The profile's weight of observer-frame positions (Mpc/h), 0 outside the slab."""
+        d = np.abs(np.asarray(position, dtype=np.float64) @ self.normal)
+        if self.profile == "top-hat":
+            return (d <= 0.5 * self.thickness).astype(np.float64)
+        return np.clip(1.0 - d / self.thickness, 0.0, None)
 
     def project(self, position):
         """(M, 2) plane coordinates (u, v) in Mpc/h of observer-frame positions."""
@@ -83,7 +103,9 @@ class Slab:
         return u[..., None] * self.axis_u + v[..., None] * self.axis_v
 
 
-def survey_slabs(footprint, max_distance, thickness=PAPER_THICKNESS, stride=4, tilts=None):
+def survey_slabs(
+    footprint, max_distance, thickness=PAPER_THICKNESS, stride=4, tilts=None, profile="top-hat"
+):
     """Slabs through the observer across a footprint, tilted about its central east axis.
 
     The plane of tilt t (deg) contains the footprint's east direction (normal x u) at its centre
@@ -105,6 +127,8 @@ def survey_slabs(footprint, max_distance, thickness=PAPER_THICKNESS, stride=4, t
         Slab spacing at the far edge, in thicknesses.
     tilts : array_like, optional
         The tilts in deg instead.
+    profile : {"top-hat", "cic"}
+        The slabs' profile (:class:`Slab`).
 
     Returns
     -------
@@ -129,7 +153,7 @@ def survey_slabs(footprint, max_distance, thickness=PAPER_THICKNESS, stride=4, t
         t = np.radians(tilt)
         axis_u = np.cos(t) * centre + np.sin(t) * north
         normal = -np.sin(t) * centre + np.cos(t) * north
-        out.append(Slab(normal, axis_u, float(thickness), float(tilt)))
+        out.append(Slab(normal, axis_u, float(thickness), float(tilt), profile))
     return out
 
 
@@ -167,6 +191,15 @@ class WedgeGrid:
         return (np.asarray(uv, dtype=np.float64) - self.origin) / self.cell_size - 0.5
 
 
+def _wedge_cells(slab, footprint, centres_u, centres_v, min_distance, max_distance):
+    """(mask, distance) of the plane cells centred at ``centres_u`` x ``centres_v`` (Mpc/h):
+    inside the footprint and the distance range, and their distances (Mpc/h)."""
+    u, v = np.meshgrid(centres_u, centres_v, indexing="ij")
+    ra, dec, distance = radec_from_cartesian(slab.points(u, v).reshape(-1, 3))
+    mask = (distance > min_distance) & (distance <= max_distance) & footprint.contains(ra, dec)
+    return mask.reshape(u.shape), distance.reshape(u.shape)
+
+
 def wedge_grid(slab, footprint, max_distance, cell_size=None, min_distance=0.0):
     """The grid and mask of a slab's wedge: the cells of the plane inside the survey.
 
@@ -177,11 +210,32 @@ def wedge_grid(slab, footprint, max_distance, cell_size=None, min_distance=0.0):
     if not cell > 0:
         raise BullseyeError(f"cell size must be positive, got {cell} Mpc/h")
     n = int(np.ceil(max_distance / cell))
-    centres = (np.arange(-n, n) + 0.5) * cell
-    u, v = np.meshgrid(centres, centres, indexing="ij")
-    ra, dec, distance = radec_from_cartesian(slab.points(u, v).reshape(-1, 3))
-    mask = (distance > min_distance) & (distance <= max_distance) & footprint.contains(ra, dec)
-    mask = mask.reshape(u.shape)
+    span = [(-n, n), (-n, n)]
+    # A thin, distant wedge fills little of its disc: find its bounding box on a coarse grid
+    # first (blocks of `coarse` cells, the distance range widened by a block's diagonal and
+    # the box by a block each side), then fill in the cells there only.
+    coarse = max(n // 64, 1)
+    if coarse > 1:
+        blocks = (np.arange(-n, n, coarse) + 0.5 * coarse) * cell
+        pad = coarse * cell * np.sqrt(2.0)
+        rough, _ = _wedge_cells(
+            slab, footprint, blocks, blocks, max(min_distance - pad, 0.0), max_distance + pad
+        )
+        if rough.any():
+            for axis, keep in enumerate((rough.any(axis=1), rough.any(axis=0))):
+                first, last = np.flatnonzero(keep)[[0, -1]]
+                span[axis] = (max(-n + (first - 1) * coarse, -n), min(-n + (last + 2) * coarse, n))
+    centres = [(np.arange(lo, hi) + 0.5) * cell for lo, hi in span]
+    mask, distance = _wedge_cells(slab, footprint, *centres, min_distance, max_distance)
+    edges = [
+        mask[0].any() and span[0][0] > -n,
+        mask[-1].any() and span[0][1] < n,
+        mask[:, 0].any() and span[1][0] > -n,
+        mask[:, -1].any() and span[1][1] < n,
+    ]
+    if any(edges):  # the coarse pass missed part of the wedge: do it all
+        centres = [(np.arange(-n, n) + 0.5) * cell] * 2
+        mask, distance = _wedge_cells(slab, footprint, *centres, min_distance, max_distance)
     if not mask.any():
         raise BullseyeError(
             f"empty footprint: the slab at tilt {slab.tilt:g} deg misses the survey"
@@ -189,8 +243,8 @@ def wedge_grid(slab, footprint, max_distance, cell_size=None, min_distance=0.0):
     rows = np.flatnonzero(mask.any(axis=1))
     cols = np.flatnonzero(mask.any(axis=0))
     crop = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
-    origin = np.array([centres[rows[0]], centres[cols[0]]]) - 0.5 * cell
-    return WedgeGrid(slab, cell, origin, mask[crop], distance.reshape(u.shape)[crop])
+    origin = np.array([centres[0][rows[0]], centres[1][cols[0]]]) - 0.5 * cell
+    return WedgeGrid(slab, cell, origin, mask[crop], distance[crop])
 
 
 def paint_cic_2d(grid, uv, weight=None):

@@ -53,6 +53,7 @@ def slab_statistics(
     min_galaxies=10,
     stride=4.0,
     cell_size=None,
+    min_distance=0.0,
 ):
     """Path ratios radial over transverse in every slab of a survey.
 
@@ -80,6 +81,8 @@ def slab_statistics(
         Spacing of rays and arcs, cells.
     cell_size : float, optional
         Grid cell, Mpc/h; default the slab thickness.
+    min_distance : float
+        Near edge of the survey, Mpc/h (cells nearer are outside the wedge).
 
     Returns
     -------
@@ -99,13 +102,15 @@ def slab_statistics(
                 f"too few galaxies for one slab: {n} in the slab at tilt {slab.tilt:.3g} deg "
                 f"(need {min_galaxies})"
             )
-        grid = wedge_grid(slab, footprint, max_distance, cell_size)
+        grid = wedge_grid(slab, footprint, max_distance, cell_size, min_distance)
         if smoothing_length is None:
             mean_n = float(np.mean(selection(grid.distance[grid.mask])))
             sigma = shot_noise_smoothing(mean_n, slab.thickness)
         else:
             sigma = float(smoothing_length)
-        w = None if weight is None else np.asarray(weight)[inside]
+        w = slab.weights(position[inside])
+        if weight is not None:
+            w = w * np.asarray(weight, dtype=np.float64)[inside]
         image = wedge_density(grid, slab.project(position[inside]), selection, sigma, w)
         ratios = wedge_path_ratios(image, grid, filling_factors, stride)
         for k, phi in enumerate(filling_factors):
