@@ -1,0 +1,342 @@
+"""Tracers chosen by a bias model the calibration never saw, and how far they move the estimate.
+
+Issue 14 asks for "a bias model that is not in the calibration": the calibration's tracers
+are Lagrangian-threshold subsets (:mod:`bullseye.fields.bias`). Here, on held-out boxes,
+(a) the particles of friends-of-friends groups above a size (Davis et al. 1985, ApJ 292,
+371; linking length 0.2 of the mean interparticle spacing) and (b) the same fraction of
+particles of highest final real-space density are written as snapshots of the selected
+particles only and estimated as any snapshot is (:func:`alternative_bias_shifts`).
+
+The groups use scipy's cKDTree (periodic ``boxsize``) for the pairs closer than the
+linking length and scipy.sparse.csgraph for their connected components: both are
+dependencies already, exact (every pair within the linking length, no approximation),
+and take seconds for 128^3 particles.
+"""
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .._errors import BullseyeError
+from .._io import atomic_path
+from .estimate import check_setup, estimate_rows, run_dir_datasets
+from .posterior import growth_rate
+
+#: Linking length of the groups, in units of the mean interparticle spacing.
+LINKING_LENGTH = 0.2
+#: Default smallest group (particles) of the FoF tracers.
+MIN_GROUP_SIZE = 20
+#: Columns of the per-box rows and of the summary of :func:`alternative_bias_shifts`.
+SHIFT_QUANTITIES = ("f", "omega_m")
+BOX_COLUMNS = (
+    "tracers",
+    "box",
+    "statistics",
+    "b_known",
+    "setup",
+    "min_group_size",
+    "tracer_fraction",
+    "tracer_density",
+    "b_measured",
+    "omega_m_true",
+    "sigma8_true",
+    "f_true",
+    *(f"{q}_{s}" for q in SHIFT_QUANTITIES for s in ("median", "lo68", "hi68", "shift", "z")),
+)
+SHIFT_COLUMNS = (
+    "tracers",
+    "statistics",
+    "b_known",
+    "n_boxes",
+    "n_refused",
+    "b_mean",
+    *(f"{q}_{s}" for q in SHIFT_QUANTITIES for s in ("shift", "shift_error", "z", "z_error")),
+)
+
+
+def fof_labels(position, box_size, linking_length):
+    """Friends-of-friends group of each particle in a periodic box.
+
+    Parameters
+    ----------
+    position : (N, 3) array
+        Comoving positions, Mpc/h, in [0, box_size).
+    box_size : float
+        Box side, Mpc/h.
+    linking_length : float
+        Particles closer than this (Mpc/h, periodic distance) are friends.
+
+    Returns
+    -------
+    (N,) int
+        Group label per particle (0, 1, ...; a lone particle is a group of one).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    position = np.asarray(position, dtype=np.float64) % float(box_size)
+    position[position >= box_size] = 0.0  # float rounding: cKDTree wants [0, box)
+    n = len(position)
+    pairs = cKDTree(position, boxsize=float(box_size)).query_pairs(
+        float(linking_length), output_type="ndarray"
+    )
+    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), (n, n))
+    _, labels = connected_components(graph, directed=False)
+    return labels
+
+
+def fof_tracers(snapshot, min_group_size=MIN_GROUP_SIZE, linking_length=LINKING_LENGTH):
+    """Particles of groups of at least ``min_group_size`` members ((N,) bool).
+
+    ``linking_length`` is in units of the mean interparticle spacing box / N^(1/3).
+    """
+    spacing = snapshot.box_size / snapshot.n_particles ** (1 / 3)
+    labels = fof_labels(snapshot.position, snapshot.box_size, linking_length * spacing)
+    sizes = np.bincount(labels)
+    return sizes[labels] >= int(min_group_size)
+
+
+def particle_density(snapshot, n_mesh=None):
+    """Final real-space CIC density contrast, Gaussian-smoothed at one cell, at each particle.
+
+    The mesh is the snapshot's (:func:`bullseye.fields.mesh.mesh_size`); the Gaussian's
+    sigma is one cell; the value is read back at each particle by CIC (dimensionless).
+    """
+    from .._fft import irfftn, rfftn, wavenumbers
+    from ..fields.mesh import density_contrast, mesh_size
+    from ..sim._cic_reference import readout
+
+    n = int(n_mesh or mesh_size(snapshot))
+    box = float(snapshot.box_size)
+    delta = density_contrast(snapshot.position, box, n)
+    cell = box / n
+    k = wavenumbers(n, box)
+    kz = wavenumbers(n, box, real=True)
+    k2 = k[:, None, None] ** 2 + k[None, :, None] ** 2 + kz[None, None, :] ** 2
+    smoothed = irfftn(rfftn(delta) * np.exp(-0.5 * k2 * cell**2), delta.shape)
+    return readout(np.ascontiguousarray(smoothed), snapshot.position, box)
+
+
+def density_tracers(snapshot, fraction, n_mesh=None):
+    """The ``fraction`` of particles of highest smoothed final density ((N,) bool).
+
+    Exactly round(fraction N) particles (:func:`particle_density`; ties broken by order).
+    """
+    if not 0 < fraction <= 1:
+        raise BullseyeError(f"tracer fraction must lie in (0, 1], got {fraction}")
+    density = particle_density(snapshot, n_mesh)
+    count = int(round(fraction * len(density)))
+    tags = np.zeros(len(density), dtype=bool)
+    if count:
+        tags[np.argsort(-density, kind="stable")[:count]] = True
+    return tags
+
+
+def subset_snapshot(snapshot, tags):
+    """The snapshot of the tagged particles only, with the parent's attributes."""
+    return dataclasses.replace(
+        snapshot,
+        position=snapshot.position[tags],
+        velocity=snapshot.velocity[tags],
+        id=snapshot.id[tags],
+        delta_linear=None,
+        attrs=dict(snapshot.attrs),
+    )
+
+
+def box_snapshots(run_dir, config, boxes=None):
+    """(label, model, realization, snapshot path) of finished simulated boxes of a study.
+
+    Default: realization 0 of every simulated model (one box per held-out node).
+    """
+    from ..study import rundir
+    from ..study.tasks import plan
+
+    tasks = plan(config)
+    if boxes is None:
+        boxes = [(m.name, 0) for m in config.models if m.source == "simulate"]
+    out = []
+    for model, r in boxes:
+        task = tasks.get(f"simulate/{model}/r{r}")
+        if task is None:
+            raise BullseyeError(f"{model} r{r}: not a simulated box of {run_dir}")
+        if not rundir.is_done(run_dir, task):
+            raise BullseyeError(f"{model} r{r}: its simulation is not finished in {run_dir}")
+        out.append((f"{model}_r{r}", config.model(model), r, Path(run_dir) / task.output))
+    return out
+
+
+def _tracer_sets(path, directory, min_group_size):
+    """Write (once) the FoF and density-threshold tracer snapshots of one box.
+
+    Returns tracer kind -> (subset snapshot path, record dict: fraction, b, sizes).
+    """
+    from ..fields.bias import measure_bias
+    from ..snapshots.format import read_snapshot, write_snapshot
+
+    record_file = directory / f"{path.stem}.json"
+    files = {kind: directory / f"{path.stem}_{kind}.h5" for kind in ("fof", "density")}
+    if record_file.exists() and all(f.exists() for f in files.values()):
+        record = json.loads(record_file.read_text())
+        if record.get("min_group_size") == int(min_group_size):
+            return {kind: (files[kind], record[kind]) for kind in files}
+    snapshot = read_snapshot(path, load_initial_conditions=False)
+    fof = fof_tracers(snapshot, min_group_size)
+    selections = {"fof": fof, "density": density_tracers(snapshot, float(fof.mean()))}
+    record = {"min_group_size": int(min_group_size)}
+    for kind, tags in selections.items():
+        bias = measure_bias(snapshot, tags)
+        write_snapshot(files[kind], subset_snapshot(snapshot, tags))
+        record[kind] = {
+            "tracer_fraction": float(tags.mean()),
+            "b_sigma8": float(bias["b_sigma8"]),
+        }
+    with atomic_path(record_file) as tmp:
+        Path(tmp).write_text(json.dumps(record, indent=1))
+    return {kind: (files[kind], record[kind]) for kind in files}
+
+
+def _truth(model, background):
+    parent = model.particles
+    f = float(growth_rate(np.array([parent.omega_m]), background)[0])
+    return {"omega_m": parent.omega_m, "sigma8": parent.sigma8, "f": f}
+
+
+def _shift_row(base, row, truth):
+    """``base`` with the estimate of one statistic set and its shift from the truth."""
+    out = {**base, "statistics": row["statistics"], "b_known": row["b_known"]}
+    for q in SHIFT_QUANTITIES:
+        sigma = 0.5 * (row[f"{q}_hi68"] - row[f"{q}_lo68"])
+        out.update({f"{q}_{s}": row[f"{q}_{s}"] for s in ("median", "lo68", "hi68")})
+        out[f"{q}_shift"] = row[f"{q}_median"] - truth[q]
+        out[f"{q}_z"] = out[f"{q}_shift"] / sigma if sigma > 0 else math.nan
+    return out
+
+
+def _estimate_tracers(label, kind, path, record, truth, calibration, calibrated, work, executor):
+    """The rows of one tracer snapshot (one per statistic set; one refused row if refused)."""
+    from .estimate import snapshot_run
+
+    run_dir = snapshot_run(
+        [path], calibration, work_dir=work / f"{label}_{kind}", executor=executor
+    )
+    dataset = run_dir_datasets(run_dir, calibration, ["data"], executor)[0]
+    density = dataset.setup.tracer_density
+    base = {
+        "tracers": kind,
+        "box": label,
+        "tracer_fraction": record["tracer_fraction"],
+        "tracer_density": density[0] if density else math.nan,
+        "b_measured": record["b_sigma8"],
+        **{f"{q}_true": truth[q] for q in ("omega_m", "sigma8", "f")},
+    }
+    try:
+        check_setup(calibration, dataset)
+    except BullseyeError as exc:
+        return [{**base, "statistics": "", "b_known": False, "setup": f"refused: {exc}"}]
+    rows = estimate_rows(calibrated, dataset.values, label, b=record["b_sigma8"])
+    return [_shift_row({**base, "setup": "accepted"}, row, truth) for row in rows]
+
+
+def shift_summary(rows):
+    """Per (tracers, statistic set, b known): mean shift of f and Omega_m and its error."""
+    out = []
+    keys = dict.fromkeys((r["tracers"], r["statistics"], r["b_known"]) for r in rows)
+    for tracers, statistics, b_known in keys:
+        group = [
+            r
+            for r in rows
+            if (r["tracers"], r["statistics"], r["b_known"]) == (tracers, statistics, b_known)
+        ]
+        accepted = [r for r in group if r["setup"] == "accepted"]
+        row = {"tracers": tracers, "statistics": statistics, "b_known": b_known}
+        row.update(n_boxes=len(accepted), n_refused=len(group) - len(accepted))
+        row["b_mean"] = float(np.mean([r["b_measured"] for r in group]))
+        for q in SHIFT_QUANTITIES:
+            for column in ("shift", "z"):
+                values = np.array([r[f"{q}_{column}"] for r in accepted], dtype=np.float64)
+                mean, error = mean_and_error(values)
+                row[f"{q}_{column}"], row[f"{q}_{column}_error"] = mean, error
+        out.append(row)
+    return out
+
+
+def mean_and_error(values):
+    values = values[np.isfinite(values)]
+    if not len(values):
+        return math.nan, math.nan
+    error = values.std(ddof=1) / math.sqrt(len(values)) if len(values) > 1 else math.nan
+    return float(values.mean()), float(error)
+
+
+def alternative_bias_shifts(
+    held_out_run_dir,
+    config,
+    calibration,
+    out_dir=None,
+    boxes=None,
+    min_group_size=MIN_GROUP_SIZE,
+    executor=None,
+):
+    """Shifts of f and Omega_m for tracers of a bias model the calibration never saw.
+
+    On each box (default: realization 0 of every held-out node), (a) the particles of
+    friends-of-friends groups of at least ``min_group_size`` members (linking length
+    :data:`LINKING_LENGTH` of the mean interparticle spacing) and (b) the same fraction
+    of particles of highest final real-space density (:func:`density_tracers`) are
+    written as snapshots of those particles only, sliced and measured with the
+    calibration's settings (:func:`bullseye.inference.estimate.snapshot_run`) and
+    estimated; b is measured (sigma8 ratio, :func:`bullseye.fields.bias.measure_bias`)
+    and used for the b-known rows. A tracer set whose setup the calibration refuses
+    (e.g. a tracer density outside its range) gets one row saying so and no estimate.
+    Resumable: the tracer files and their run directories are kept in ``out_dir``.
+
+    Parameters
+    ----------
+    held_out_run_dir : path
+        The held-out study's run directory (its simulations finished).
+    config : RunConfig or None
+        The held-out study (default: the run directory's ``config.toml``).
+    calibration : Calibration or path
+    out_dir : path, optional
+        Default ``<held_out_run_dir>/robustness/alternative_bias``.
+    boxes : list of (model, realization), optional
+    min_group_size : int
+        Particles.
+    executor : Executor, optional
+
+    Returns
+    -------
+    dict
+        ``boxes``: rows of :data:`BOX_COLUMNS`; ``summary``: rows of
+        :data:`SHIFT_COLUMNS` (shifts dimensionless; z in units of the estimate's
+        half 68% width).
+    """
+    from ..study import config as config_module
+    from .calibrate import model_of
+
+    run_dir = Path(held_out_run_dir)
+    config = config or config_module.load(run_dir / "config.toml")
+    calibration = _calibration(calibration)
+    calibrated = model_of(calibration)
+    work = Path(out_dir or run_dir / "robustness" / "alternative_bias")
+    (work / "tracers").mkdir(parents=True, exist_ok=True)
+    rows = []
+    for label, model, _, path in box_snapshots(run_dir, config, boxes):
+        truth = _truth(model, calibrated.background)
+        for kind, (file, record) in _tracer_sets(path, work / "tracers", min_group_size).items():
+            new = _estimate_tracers(
+                label, kind, file, record, truth, calibration, calibrated, work, executor
+            )
+            rows += [{**r, "min_group_size": int(min_group_size)} for r in new]
+    return {"boxes": rows, "summary": shift_summary(rows)}
+
+
+def _calibration(calibration):
+    from .calibration import Calibration, read_calibration
+
+    return calibration if isinstance(calibration, Calibration) else read_calibration(calibration)
