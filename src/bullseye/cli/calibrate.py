@@ -44,6 +44,11 @@ def register(subparsers):
     p.add_argument(
         "--out", metavar="DIR", help="run directory (default bullseye-validation-<hash>)"
     )
+    p.add_argument(
+        "--robustness",
+        action="store_true",
+        help="also write DIR/validation/precision.csv, alternative_bias.csv and sensitivity.csv",
+    )
     _executor_arguments(p)
     p.set_defaults(handler=handle_validate)
 
@@ -71,4 +76,11 @@ def handle_validate(args):
             f"{row['quantity']}: 68% covers {row['covered68']}/{row['n_boxes']}, 95% covers "
             f"{row['covered95']}/{row['n_boxes']}, mean z {row['mean_z']:+.3f}"
         )
+    if args.robustness:
+        from ..inference.robustness import held_out_dir, robustness
+
+        run_dir = held_out_dir(args.config, args.out)
+        with make_executor(args.workers, args.scheduler, args.dask_local) as executor:
+            extra = robustness(args.calibration, run_dir, executor=executor, quiet=args.quiet)
+        print("\n".join(extra["precision"]["answer"]))
     return 0

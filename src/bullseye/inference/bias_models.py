@@ -27,8 +27,11 @@ from .posterior import growth_rate
 
 #: Linking length of the groups, in units of the mean interparticle spacing.
 LINKING_LENGTH = 0.2
-#: Default smallest group (particles) of the FoF tracers.
-MIN_GROUP_SIZE = 20
+#: Default smallest group (particles) of the FoF tracers: b = 1.93 (sigma8 ratio), tracer
+#: fraction 0.34, in a 128^3-particle 170.667 Mpc/h box at Omega_m 0.3, sigma8 0.93 (5
+#: particles give b = 1.87, 20 give 2.00, 80 give 2.41: the particles are too heavy for
+#: groups of b 1.5).
+MIN_GROUP_SIZE = 10
 #: Columns of the per-box rows and of the summary of :func:`alternative_bias_shifts`.
 SHIFT_QUANTITIES = ("f", "omega_m")
 BOX_COLUMNS = (
@@ -41,6 +44,7 @@ BOX_COLUMNS = (
     "tracer_fraction",
     "tracer_density",
     "b_measured",
+    "b_inside_calibration",
     "omega_m_true",
     "sigma8_true",
     "f_true",
@@ -226,12 +230,15 @@ def _estimate_tracers(label, kind, path, record, truth, calibration, calibrated,
     )
     dataset = run_dir_datasets(run_dir, calibration, ["data"], executor)[0]
     density = dataset.setup.tracer_density
+    low, high = calibrated.ranges["b"]
     base = {
         "tracers": kind,
         "box": label,
         "tracer_fraction": record["tracer_fraction"],
         "tracer_density": density[0] if density else math.nan,
         "b_measured": record["b_sigma8"],
+        # outside the nodes' b the prior stops at the edge and the emulator would extrapolate
+        "b_inside_calibration": low <= record["b_sigma8"] <= high,
         **{f"{q}_true": truth[q] for q in ("omega_m", "sigma8", "f")},
     }
     try:

@@ -106,10 +106,12 @@ def zoomed_summary(model, data, components, volume_factor, fixed=None, points=GR
     mass), clipped to the ranges, until the window stops shrinking.
     """
     priors = None
-    summary = posterior_summary(model, data, components, volume_factor, fixed=fixed, points=points)
+    # the first pass only finds the window: half the points
+    coarse = tuple(max(5, n // 2 + 1) for n in points)
+    summary = posterior_summary(model, data, components, volume_factor, fixed=fixed, points=coarse)
     for _ in range(ZOOM_PASSES):
         window, shrunk = {}, False
-        for p, n in zip(PARAMETERS, points, strict=True):
+        for p, n in zip(PARAMETERS, coarse if priors is None else points, strict=True):
             if fixed and p in fixed:
                 continue
             old = (priors or model.ranges)[p]
@@ -119,7 +121,7 @@ def zoomed_summary(model, data, components, volume_factor, fixed=None, points=GR
             high = min(model.ranges[p][1], summary[p]["hi95"] + ZOOM_MARGIN * width)
             shrunk |= (high - low) < 0.7 * (old[1] - old[0])
             window[p] = (low, high)
-        if not shrunk:
+        if not shrunk and priors is not None:
             break
         priors = {**(priors or {}), **window}
         summary = posterior_summary(
@@ -255,6 +257,7 @@ SENSITIVITY_COLUMNS = (
     "derivative",
     "derivative_error",
     "units",
+    "refused",
 )
 
 
@@ -308,30 +311,36 @@ def finite_differences(parameter, low, high, estimates):
 
 
 def _per_box_estimates(calibration, calibrated, run_dir, config, models, bypass, executor):
-    """model -> {(realization, set, b known): {quantity: median}}, each box estimated alone.
+    """model -> {(realization, set, b known): {quantity: median}}, each box estimated alone,
+    and the refusals (one line each).
 
     The setup check is that of :func:`bullseye.inference.estimate.check_setup` with the
-    one quantity ``bypass`` taken as the calibration's (all else is still refused).
+    one quantity ``bypass`` taken as the calibration's (all else is still refused: such a
+    model is left out and its refusal returned).
     """
     from .estimate import DataSet
     from .setup import setup_of
     from .summaries import study_summaries
 
     summaries = study_summaries(run_dir, config, models=models, executor=executor)
-    out = {}
+    out, refusals = {}, []
     for name in models:
         s = summaries[name]
         setup = setup_of(config, name).with_tracer_density(s.tracer_density)
         setup = dataclasses.replace(setup, **{bypass: getattr(calibration.setup, bypass)})
         values = _reordered(s.values, s.names, calibration.names)
-        check_setup(calibration, DataSet(name, values, None, setup))
+        try:
+            check_setup(calibration, DataSet(name, values, None, setup))
+        except BullseyeError as exc:
+            refusals.append(str(exc))
+            continue
         out[name] = {}
         for i, r in enumerate(np.asarray(s.realizations).tolist()):
             b = float(s.b[i]) if math.isfinite(s.b[i]) else None
             for row in estimate_rows(calibrated, values[i : i + 1], name, b=b):
                 medians = {q: row[f"{q}_median"] for q in ("f", "f_sigma8", "omega_m")}
                 out[name][(r, row["statistics"], row["b_known"])] = medians
-    return out
+    return out, refusals
 
 
 def _reordered(values, names, wanted):
@@ -354,8 +363,8 @@ def _tag(value):
 def smoothing_study(calibration, boxes, fractions=SMOOTHING_FRACTIONS, nu=1.0):
     """The study re-slicing ``boxes`` (label, snapshot path) at each smoothing fraction.
 
-    Each box is a snapshot model, tagged at ``nu`` (the calibration's kernel), with a
-    view of the tagged particles per smoothing fraction. Returns (RunConfig, {fraction:
+    Each box is a snapshot model, tagged at ``nu`` (the calibration's kernel; None: all
+    particles), with a view per smoothing fraction. Returns (RunConfig, {fraction:
     [view names]}).
     """
     from ..study import config as config_module
@@ -366,9 +375,10 @@ def smoothing_study(calibration, boxes, fractions=SMOOTHING_FRACTIONS, nu=1.0):
     models, views = [], {x: [] for x in fractions}
     for i, (_, path) in enumerate(boxes):
         name = f"box{i}"
-        tagged = f"{name}_nu{_tag(nu)}"
         models.append({"name": name, "snapshots": [str(Path(path).resolve())]})
-        models.append({"name": tagged, "tag": {"of": name, "nu": nu, "kernel": kernel}})
+        tagged = name if nu is None else f"{name}_nu{_tag(nu)}"
+        if nu is not None:
+            models.append({"name": tagged, "tag": {"of": name, "nu": nu, "kernel": kernel}})
         for x in fractions:
             view = f"{tagged}_sf{_tag(x)}"
             models.append({"name": view, "view_of": tagged, "slicing": {"smoothing_fraction": x}})
@@ -416,7 +426,7 @@ def _differences(parameter, values, per_model):
     for value, names in values.items():
         estimates[value] = {}
         for i, name in enumerate(names):
-            for (r, statistics, b_known), medians in per_model[name].items():
+            for (r, statistics, b_known), medians in per_model.get(name, {}).items():
                 estimates[value][(f"{i}/{r}", statistics, b_known)] = medians
     low, high = sorted(values)
     return finite_differences(parameter, low, high, estimates)
@@ -432,19 +442,21 @@ def sensitivity(
     gammas=GAMMAS,
     gamma_node=None,
     realizations=6,
+    nu=1.0,
     executor=None,
     quiet=True,
 ):
     """Shift of the estimate per unit smoothing fraction and per unit Gamma.
 
     (a) ``n_boxes`` boxes of ``run_dir`` (realization 0 of its first simulated models),
-    tagged at nu = 1, re-sliced at each of ``fractions``; (b) :data:`GAMMA_NODE`
-    simulated at each of ``gammas`` with ``realizations`` boxes, the same seeds at each
-    Gamma. Every box is estimated alone, with the setup check bypassed for the varied
-    quantity only; the derivative is the mean over boxes of the paired difference of
-    the posterior medians over the parameter step (:func:`finite_differences`). Both
-    studies are ordinary resumable runs in ``out_dir`` (default
-    ``<run_dir>/robustness/sensitivity``).
+    tagged at ``nu`` (None: all particles), re-sliced at each of ``fractions``;
+    (b) :data:`GAMMA_NODE` simulated at each of ``gammas`` with ``realizations`` boxes,
+    the same seeds at each Gamma. Every box is estimated alone, with the setup check
+    bypassed for the varied quantity only (a box refused for anything else is left out
+    and its refusal given in the ``refused`` column); the derivative is the mean over
+    boxes of the paired difference of the posterior medians over the parameter step
+    (:func:`finite_differences`). Both studies are ordinary resumable runs in
+    ``out_dir`` (default ``<run_dir>/robustness/sensitivity``).
 
     Returns
     -------
@@ -463,17 +475,21 @@ def sensitivity(
     boxes = [(label, path) for label, _, _, path in box_snapshots(run_dir, config)][:n_boxes]
     rows = []
     studies = (
-        ("smoothing_fraction", smoothing_study(calibration, boxes, fractions), "smoothing"),
+        ("smoothing_fraction", smoothing_study(calibration, boxes, fractions, nu), "smoothing"),
         ("gamma", gamma_study(calibration, gammas, gamma_node, realizations), "gamma"),
     )
     for parameter, (study, values), directory in studies:
         run(study, work / directory, executor=executor, quiet=quiet, collect=False)
         values = {k: v if isinstance(v, list) else [v] for k, v in values.items()}
         names = [n for names in values.values() for n in names]
-        per_model = _per_box_estimates(
+        per_model, refusals = _per_box_estimates(
             calibration, calibrated, work / directory, study, names, parameter, executor
         )
-        rows += _differences(parameter, values, per_model)
+        new = _differences(parameter, values, per_model)
+        note = f"{len(refusals)} of {len(names)} models: {refusals[0]}" if refusals else ""
+        if not new:  # every box refused: one row that says so
+            new = [{"parameter": parameter, "n_boxes": 0}]
+        rows += [{**r, "refused": note} for r in new]
     return rows
 
 
@@ -482,6 +498,16 @@ def sensitivity(
 
 def _write(path, columns, rows):
     write_csv(path, columns, [{c: r.get(c) for c in columns} for r in rows])
+
+
+def held_out_dir(config_path=None, out_dir=None):
+    """The run directory :func:`bullseye.inference.validate.validate` uses for its boxes."""
+    from . import grid as grid_module
+
+    if out_dir is not None:
+        return Path(out_dir)
+    config = grid_module.held_out_config(grid_module.load_spec(config_path))
+    return Path(f"bullseye-validation-{config.hash()[:12]}")
 
 
 def robustness(calibration_path, held_out_run_dir, config=None, executor=None, quiet=True):
@@ -498,6 +524,10 @@ def robustness(calibration_path, held_out_run_dir, config=None, executor=None, q
     run_dir = Path(held_out_run_dir)
     directory = run_dir / "validation"
     directory.mkdir(parents=True, exist_ok=True)
+    if calibration_path is None:
+        from .calibrate import default_calibration_path
+
+        calibration_path = default_calibration_path()
     calibration = _calibration(calibration_path)
     precision = precision_table(calibration, output=directory / "precision.csv")
     with atomic_path(directory / "precision.txt") as tmp:
