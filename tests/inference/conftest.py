@@ -4,6 +4,7 @@ filling factors. Its statistics run once per session (seconds, after numba's com
 
 import pytest
 
+from _inference import TINY_GRID
 from bullseye.study import config as config_module
 from bullseye.study import pipeline
 
@@ -22,3 +23,14 @@ def tiny_study(tmp_path_factory):
     out = tmp_path_factory.mktemp("inference") / "run"
     pipeline.run(config, out, quiet=True, collect=False)
     return out, config
+
+
+@pytest.fixture(scope="session")
+def tiny_grid(tmp_path_factory):
+    """(root, calibration config path, calibration file path) of the tiny grid, made once."""
+    from bullseye.inference.calibrate import calibrate
+
+    root = tmp_path_factory.mktemp("tiny_grid")
+    config = root / "calibration.toml"
+    config.write_text(TINY_GRID)
+    return root, config, calibrate(config, root / "grid", quiet=True)

@@ -14,44 +14,19 @@ import json
 import numpy as np
 import pytest
 
+from _inference import TINY_GRID as CONFIG
 from bullseye import BullseyeError
 from bullseye.cli import main
-from bullseye.inference.calibrate import calibrate, model_of
+from bullseye.inference.calibrate import model_of
 from bullseye.inference.calibration import file_hash, read_calibration
 from bullseye.inference.estimate import estimate
 
 pytestmark = pytest.mark.slow
 
-CONFIG = """
-preset = "tiny"
-
-[slices]
-spaces = ["redshift"]
-
-[statistics]
-filling_factors = [0.05, 0.1, 0.15, 0.2]
-
-[grid]
-omega_m = [0.3, 0.6, 1.0]
-sigma8 = [0.8, 1.0]
-nu = [1.0]
-realizations = 3
-
-[held_out]
-omega_m = [0.45]
-sigma8 = [0.9]
-b = [1.5]
-realizations = 2
-"""
-
 
 @pytest.fixture(scope="module")
-def calibrated(tmp_path_factory):
-    root = tmp_path_factory.mktemp("chain")
-    config = root / "calibration.toml"
-    config.write_text(CONFIG)
-    path = calibrate(config, root / "grid", quiet=True)
-    return root, config, path
+def calibrated(tiny_grid):
+    return tiny_grid
 
 
 def test_the_calibration_records_its_provenance_and_nodes(calibrated):

@@ -122,39 +122,14 @@ def test_the_finite_differences_recover_a_synthetic_slope():
 
 # --- on the tiny calibration grid (slow: the grid runs once for the module) ---------------
 
-CONFIG = """
-preset = "tiny"
-
-[slices]
-spaces = ["redshift"]
-
-[statistics]
-filling_factors = [0.05, 0.1, 0.15, 0.2]
-
-[grid]
-omega_m = [0.3, 0.6, 1.0]
-sigma8 = [0.8, 1.0]
-nu = [1.0]
-realizations = 3
-
-[held_out]
-omega_m = [0.45]
-sigma8 = [0.9]
-b = [1.5]
-realizations = 2
-"""
-
 
 @pytest.fixture(scope="module")
-def tiny_calibration(tmp_path_factory):
-    """(root, calibration) of the tiny grid of tests/inference/test_chain.py."""
-    from bullseye.inference.calibrate import calibrate
+def tiny_calibration(tiny_grid):
+    """(root, calibration) of the session's tiny grid (tests/inference/conftest.py)."""
     from bullseye.inference.calibration import read_calibration
 
-    root = tmp_path_factory.mktemp("robustness")
-    config = root / "calibration.toml"
-    config.write_text(CONFIG)
-    return root, read_calibration(calibrate(config, root / "grid", quiet=True))
+    root, _, path = tiny_grid
+    return root, read_calibration(path)
 
 
 @pytest.mark.slow
