@@ -41,6 +41,14 @@ def tabulated_selection(radius, density):
     return lambda r: np.interp(r, radius, density, left=density[0], right=0.0)
 
 
+def _slab_smoothing(grid, slab, selection, smoothing_length):
+    """Gaussian sigma of a slab, Mpc/h: given, or the shot-noise floor at the wedge's mean n."""
+    if smoothing_length is not None:
+        return float(smoothing_length)
+    mean_n = float(np.mean(selection(grid.distance[grid.mask])))
+    return shot_noise_smoothing(mean_n, slab.thickness)
+
+
 def slab_statistics(
     position,
     footprint,
@@ -103,11 +111,7 @@ def slab_statistics(
                 f"(need {min_galaxies})"
             )
         grid = wedge_grid(slab, footprint, max_distance, cell_size, min_distance)
-        if smoothing_length is None:
-            mean_n = float(np.mean(selection(grid.distance[grid.mask])))
-            sigma = shot_noise_smoothing(mean_n, slab.thickness)
-        else:
-            sigma = float(smoothing_length)
+        sigma = _slab_smoothing(grid, slab, selection, smoothing_length)
         w = slab.weights(position[inside])
         if weight is not None:
             w = w * np.asarray(weight, dtype=np.float64)[inside]
