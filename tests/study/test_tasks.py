@@ -164,3 +164,23 @@ def test_a_small_study_with_a_view_at_thickness_2_runs_end_to_end(tmp_path):
     # One bias table: the view is not a tagging of its own.
     assert sorted(p.name for p in (out / "tables").glob("bias*.csv")) == ["bias.csv"]
     assert not (out / "figures/data/points_biased_thick.npz").exists()
+
+
+def test_a_release_reruns_only_the_stages_whose_numbers_changed(monkeypatch):
+    """Task keys hold each stage's numbers version (bullseye._numerics), not the package
+    version: a new release keeps every key; bumping one stage rekeys it and what reads it."""
+    from bullseye import _numerics
+    from bullseye.study import tasks as tasks_module
+
+    tables = VIEW_MODELS[:3]
+    _, before = _plan(tables)
+    monkeypatch.setattr("bullseye._version.__version__", "99.0.0")
+    _, release = _plan(tables)
+    assert {n: t.key for n, t in release.items()} == {n: t.key for n, t in before.items()}
+    monkeypatch.setitem(_numerics.STAGE_VERSIONS, "bias", "99.0.0")
+    assert tasks_module.stage_version("bias") == "99.0.0"
+    _, bumped = _plan(tables)
+    changed = {n for n in before if before[n].key != bumped[n].key}
+    # The tags, and the point map, slices and statistics made from them; nothing else.
+    made_from_tags = ("bias/", "points/high_biased", "slices/high_biased/", "statistics/high_")
+    assert changed == {n for n in before if n.startswith(made_from_tags)}

@@ -34,7 +34,7 @@ import numpy as np
 
 from .._errors import BullseyeError
 from .._io import atomic_path
-from .._version import __version__
+from .._numerics import stage_version
 
 #: Default upper end of the P2/P0 shells, h/Mpc (module docstring).
 K_MAX = 0.1
@@ -226,13 +226,14 @@ def cache_path(run_dir, model, realization):
 
 
 def kaiser_key(params, input_keys):
-    """sha256 of the estimator, its parameters, its inputs' task keys and the version."""
+    """sha256 of the estimator, its parameters, its inputs' task keys and the
+    version of its numbers (:mod:`bullseye._numerics`)."""
     text = json.dumps(
         {
             "estimator": ESTIMATOR,
             "params": params,
             "inputs": list(input_keys),
-            "version": __version__,
+            "version": stage_version("kaiser"),
         },
         sort_keys=True,
         separators=(",", ":"),

@@ -1,8 +1,9 @@
 """The one place that maps a study (:class:`~bullseye.study.config.RunConfig`) to tasks.
 
 Each :class:`Task` has a key: the sha256 of its kind, its own parameters, the keys
-of its inputs and the bullseye version (an imported snapshot's key is the hash of
-its bytes), so a task is redone exactly when something that makes its output changed.
+of its inputs and the version of its stage's numbers (:mod:`bullseye._numerics`; an
+imported snapshot's key is the hash of its bytes), so a task is redone exactly when
+something that makes its output changed, and not at every release.
 
 Per model, in the config's order:
 
@@ -23,7 +24,7 @@ import json
 import logging
 
 from .._errors import BullseyeError
-from .._version import __version__
+from .._numerics import stage_version
 from ..fields.points import LSTAR_DENSITY
 from ._schema import file_hash
 
@@ -82,7 +83,7 @@ def _add(tasks, task):
             "kind": task.kind,
             "params": task.params,
             "inputs": [_input_key(tasks, ref) for ref in task.inputs],
-            "version": __version__,
+            "version": stage_version(task.kind),
         }
     )
     tasks[task.name] = task
