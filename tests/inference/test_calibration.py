@@ -1,3 +1,4 @@
+import dataclasses
 import hashlib
 
 import h5py
@@ -47,7 +48,11 @@ def calibration():
         setup=Setup(tracer_density=(0.03, 0.42)),
         names=names,
         units=summary_units(names),
-        nodes=(_node("om0p30_s0p93", rng), _node("om0p30_s0p93_nu1p00", rng, nu=1.0)),
+        nodes=(
+            _node("om0p30_s0p93", rng),
+            _node("om0p30_s0p93_nu1p00", rng, nu=1.0),
+            dataclasses.replace(_node("an0p30_s0p93", rng), role="anchor"),
+        ),
         emulator={
             "kind": "gaussian process",
             "length_scales": rng.random(3),
@@ -64,8 +69,8 @@ def test_round_trip_is_bit_exact(calibration, tmp_path):
     assert back.setup == calibration.setup
     assert back.names == calibration.names and back.units == calibration.units
     for a, b in zip(calibration.nodes, back.nodes, strict=True):
-        assert (a.model, a.omega_m, a.omega_lambda, a.sigma8, a.nu, a.background) == (
-            b.model, b.omega_m, b.omega_lambda, b.sigma8, b.nu, b.background
+        assert (a.model, a.omega_m, a.omega_lambda, a.sigma8, a.nu, a.background, a.role) == (
+            b.model, b.omega_m, b.omega_lambda, b.sigma8, b.nu, b.background, b.role
         )  # fmt: skip
         for key in ("values", "b", "realizations", "seeds", "tracer_density"):
             x, y = getattr(a, key), getattr(b, key)

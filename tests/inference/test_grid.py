@@ -21,8 +21,12 @@ def test_the_default_grid_is_the_issues_minimum():
     assert len(g.nu) >= 3 and g.realizations >= 10
     config = grid.calibration_config(spec)
     simulated = [m for m in config.models if m.tag is None]
-    assert len(simulated) == len(g.omega_m) * len(g.sigma8)
+    # every node, and the anchor (40 independent boxes at one central node)
+    assert len(simulated) == len(g.omega_m) * len(g.sigma8) + 1
     assert len(config.models) == len(simulated) * (1 + len(g.nu))
+    anchor = config.model(grid.node_name(spec.anchor.omega_m, spec.anchor.sigma8, prefix="an"))
+    assert (anchor.omega_m, anchor.sigma8) in {(m.omega_m, m.sigma8) for m in simulated[:-1]}
+    assert config.realizations_of(anchor.name) == spec.anchor.realizations >= 40
     # the paper's cell: 1.333 Mpc/h
     assert config.simulation.box_size / config.simulation.n_side == pytest.approx(4 / 3, 1e-3)
     for m in simulated:
@@ -49,9 +53,17 @@ def test_held_out_seeds_never_appear_in_the_calibration():
     per_node = {
         m.name: [calibration.seed_for(m.name, r) for r in range(spec.grid.realizations)]
         for m in calibration.models
-        if m.tag is None
+        if m.tag is None and m.group == spec.grid.seed_group
     }
+    assert len(per_node) == len(spec.grid.omega_m) * len(spec.grid.sigma8)
     assert len({tuple(v) for v in per_node.values()}) == 1
+    # the anchor's boxes: each its own seed, none a grid's or a held-out box's
+    anchor = [m for m in calibration.models if m.tag is None and m.group == spec.anchor.seed_group]
+    anchor_seeds = {
+        calibration.seed_for(anchor[0].name, r) for r in range(spec.anchor.realizations)
+    }
+    assert len(anchor) == 1 and len(anchor_seeds) == spec.anchor.realizations
+    assert not anchor_seeds & set(per_node[next(iter(per_node))]) and not anchor_seeds & held
 
 
 def test_held_out_parameters_are_off_the_grid():
@@ -82,6 +94,16 @@ def test_an_open_grid_has_no_lambda(tmp_path):
         ("[held_out]\nseed_group = 'calibration'\n", "held_out.seed_group: must differ"),
         ("[[models]]\nname = 'x'\n", "a calibration config sets [grid]"),
         ("[grid\n", "not valid TOML"),
+        (
+            "[anchor]\nomega_m = 0.35\nsigma8 = 0.93\n",
+            "anchor: Omega_m 0.35, sigma8 0.93 is not a node",
+        ),
+        ("[anchor]\nsigma8 = 0.93\n", "anchor.omega_m: missing"),
+        ("[anchor]\nomega_m = 0.4\nsigma8 = 0.93\nrealizations = 1\n", "at least 2"),
+        (
+            "[anchor]\nomega_m = 0.4\nsigma8 = 0.93\nseed_group = 'calibration'\n",
+            "anchor.seed_group: must differ",
+        ),
     ],
 )
 def test_bad_calibration_configs_are_one_line(tmp_path, text, message):

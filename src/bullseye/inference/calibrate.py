@@ -35,6 +35,14 @@ def _say(message, quiet):
         print(message, file=sys.stderr, flush=True)
 
 
+def grid_and_anchor(nodes):
+    """The grid's nodes and the anchor's (role ``anchor``), each in their order."""
+    return (
+        [n for n in nodes if n.role != "anchor"],
+        [n for n in nodes if n.role == "anchor"],
+    )
+
+
 def node_parameters(nodes):
     """(n, 3): Omega_m, sigma8 of the mass and mean measured b of each node."""
     return np.array([[n.omega_m, n.sigma8, float(np.nanmean(n.b))] for n in nodes])
@@ -53,9 +61,17 @@ def node_arrays(nodes):
 
 
 def fit_model(names, nodes, background, emulator=None):
-    """The :class:`~bullseye.inference.posterior.CalibratedModel` of calibration nodes."""
+    """The :class:`~bullseye.inference.posterior.CalibratedModel` of calibration nodes
+    (the grid's; anchored to the anchor's when there are any)."""
+    grid, anchor = grid_and_anchor(nodes)
+    anchors = (node_parameters(anchor), [n.values for n in anchor]) if anchor else None
     return CalibratedModel.from_nodes(
-        names, node_parameters(nodes), [n.values for n in nodes], background, emulator=emulator
+        names,
+        node_parameters(grid),
+        [n.values for n in grid],
+        background,
+        emulator=emulator,
+        anchors=anchors,
     )
 
 
@@ -100,7 +116,8 @@ def calibrate(config_path=None, out_dir=None, output=None, executor=None, quiet=
     _say("calibrate: summaries of every node", quiet)
     summaries = study_summaries(out_dir, config, executor=executor)
     names = tuple(next(iter(summaries.values())).names)
-    nodes = nodes_from_summaries(config, summaries, spec.grid.background)
+    anchor_group = spec.anchor.seed_group if spec.anchor else None
+    nodes = nodes_from_summaries(config, summaries, spec.grid.background, anchor_group)
     _say("calibrate: fitting the emulator", quiet)
     model = fit_model(names, nodes, spec.grid.background)
     calibration = Calibration(
@@ -109,7 +126,8 @@ def calibrate(config_path=None, out_dir=None, output=None, executor=None, quiet=
         names=names,
         units=tuple(summary_units(names)),
         nodes=nodes,
-        emulator=model.emulator.to_arrays(),
+        # the grid's own fit: reading the file anchors it again from the anchor's nodes
+        emulator=getattr(model.emulator, "base", model.emulator).to_arrays(),
     )
     output = Path(output or out_dir / "calibration.h5")
     write_calibration(output, calibration)
@@ -133,8 +151,8 @@ def study_data(calibration):
     import tomllib
 
     data = tomllib.loads(calibration.provenance["config_toml"])
-    data.pop("grid", None)
-    data.pop("held_out", None)
+    for table in ("grid", "anchor", "held_out"):
+        data.pop(table, None)
     return data
 
 
@@ -143,6 +161,7 @@ __all__ = [
     "calibrate",
     "default_calibration_path",
     "fit_model",
+    "grid_and_anchor",
     "model_of",
     "node_arrays",
     "study_data",

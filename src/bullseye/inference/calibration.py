@@ -80,6 +80,9 @@ class Node:
         Realization index and the seed of its simulation.
     tracer_density : (m,) float
         Tracers per (Mpc/h)^3.
+    role : str
+        ``grid`` (a node of the common-random-number grid) or ``anchor`` (independent
+        boxes at one grid node: :class:`~bullseye.inference.posterior.AnchoredEmulator`).
     """
 
     model: str
@@ -93,6 +96,7 @@ class Node:
     realizations: np.ndarray
     seeds: np.ndarray
     tracer_density: np.ndarray
+    role: str = "grid"
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,9 +181,10 @@ def provenance_of(spec, config, created=None, **extra):
     }
 
 
-def nodes_from_summaries(config, summaries, background):
+def nodes_from_summaries(config, summaries, background, anchor_group=None):
     """:class:`Node` of every simulated or tagged model of ``summaries`` (model ->
-    :class:`~.summaries.ModelSummaries`), in their order."""
+    :class:`~.summaries.ModelSummaries`), in their order; those whose particles come from
+    seed group ``anchor_group`` are the anchor's (role ``anchor``)."""
     nodes = []
     for name, s in summaries.items():
         if s.parameters is None:
@@ -199,6 +204,7 @@ def nodes_from_summaries(config, summaries, background):
                 realizations=np.asarray(s.realizations, dtype=np.int64),
                 seeds=np.asarray(s.seeds, dtype=np.int64),
                 tracer_density=np.asarray(s.tracer_density, dtype=np.float64),
+                role="anchor" if config.model(name).group == anchor_group else "grid",
             )
         )
     return tuple(nodes)
@@ -248,6 +254,7 @@ def _write_node(group, node, n_names):
     group.attrs["nu"] = float("nan") if node.nu is None else float(node.nu)
     group.attrs["nu_units"] = "sigma of the linear density (NaN: all particles)"
     group.attrs["background"] = node.background
+    group.attrs["role"] = node.role
     datasets = {
         "values": np.asarray(node.values, dtype=np.float64),
         "b": np.asarray(node.b, dtype=np.float64),
@@ -324,6 +331,7 @@ def _read_node(name, g):
         realizations=g["realization"][()],
         seeds=g["seed"][()],
         tracer_density=g["tracer_density"][()],
+        role=str(attribute_value(g.attrs.get("role", "grid"))),
     )
 
 

@@ -389,9 +389,9 @@ def _figures(calibrated, calibration, dataset, b, priors, directory):
         directory,
         f"posterior_{dataset.label}",
     )
-    from .calibrate import node_arrays
+    from .calibrate import grid_and_anchor, node_arrays
 
-    params, means, errors = node_arrays(calibration.nodes)
+    params, means, errors = node_arrays(grid_and_anchor(calibration.nodes)[0])
     error = (
         np.nanstd(values, axis=0, ddof=1) / np.sqrt(values.shape[0])
         if len(values) > 1

@@ -9,6 +9,13 @@ config (docs/config.md) without ``[[models]]`` plus two tables:
     ``nu``: the Lagrangian-bias thresholds every node is tagged at (sigma of the linear
     density), ``kernel`` the tagging kernel; ``realizations`` per node; ``seed_group``,
     shared by all nodes (common random numbers).
+``[anchor]`` (optional)
+    ``omega_m``, ``sigma8``: one node of the grid; ``realizations`` boxes there, each from
+    its own seed of ``seed_group`` (not the grid's): the independent boxes that fix the
+    absolute level of the common-random-number means (see
+    :class:`~bullseye.inference.posterior.CalibratedModel`). The grid's nodes share one
+    set of seeds, so their means are off by that set's fluctuation, the same at every node;
+    leave-one-out cannot see it, and it biases every estimate alike.
 ``[held_out]``
     ``omega_m``, ``sigma8``: off-grid nodes; ``b``: the biases each box is tagged at (the
     nu giving that b = sigma8(tagged) / sigma8(all) in that box); ``realizations`` per
@@ -34,6 +41,7 @@ BACKGROUNDS = ("flat", "open")
 
 _GRID_KEYS = ("omega_m", "sigma8", "background", "nu", "kernel", "realizations", "seed_group")
 _HELD_OUT_KEYS = ("omega_m", "sigma8", "b", "nu", "realizations", "seed_group")
+_ANCHOR_KEYS = ("omega_m", "sigma8", "realizations", "seed_group")
 
 
 def _tag(value):
@@ -101,6 +109,25 @@ class HeldOut:
 
 
 @dataclass(frozen=True)
+class Anchor:
+    """The ``[anchor]`` table: independent boxes at one grid node (module docstring).
+
+    Attributes
+    ----------
+    omega_m, sigma8 : float
+        The node (one of the grid's).
+    realizations : int
+        Boxes, each from its own seed.
+    seed_group : str
+    """
+
+    omega_m: float
+    sigma8: float
+    realizations: int = 40
+    seed_group: str = "anchor"
+
+
+@dataclass(frozen=True)
 class CalibrationSpec:
     """A parsed calibration config.
 
@@ -111,6 +138,7 @@ class CalibrationSpec:
     grid : Grid
     held_out : HeldOut
     source : str
+    anchor : Anchor or None
         Where it came from (a path, or ``bullseye/data/calibration.toml``).
     """
 
@@ -118,6 +146,7 @@ class CalibrationSpec:
     grid: Grid
     held_out: HeldOut
     source: str
+    anchor: Anchor | None = None
 
 
 def _floats(key, values, low, high):
@@ -176,6 +205,27 @@ def _read_held_out(table):
     return dataclasses.replace(HeldOut(), **changes)
 
 
+def _read_anchor(table, grid):
+    _schema.check_table("anchor", table, _ANCHOR_KEYS)
+    for key in ("omega_m", "sigma8"):
+        if key not in table:
+            raise BullseyeError(f"anchor.{key}: missing (the anchor is one node of the grid)")
+    omega_m = _schema.coerce("anchor.omega_m", table["omega_m"], float)
+    sigma8 = _schema.coerce("anchor.sigma8", table["sigma8"], float)
+    if omega_m not in grid.omega_m or sigma8 not in grid.sigma8:
+        raise BullseyeError(
+            f"anchor: Omega_m {omega_m:g}, sigma8 {sigma8:g} is not a node of the grid"
+        )
+    changes = {}
+    if "realizations" in table:
+        changes["realizations"] = _schema.coerce("anchor.realizations", table["realizations"], int)
+        if changes["realizations"] < 2:
+            raise BullseyeError("anchor.realizations: at least 2 (the level's error)")
+    if "seed_group" in table:
+        changes["seed_group"] = _schema.check_label("anchor.seed_group", table["seed_group"])
+    return dataclasses.replace(Anchor(omega_m, sigma8), **changes)
+
+
 DEFAULT_CONFIG = "calibration.toml"
 
 
@@ -200,13 +250,19 @@ def load_spec(path=None):
         raise BullseyeError(f"{source}: models: a calibration config sets [grid], not [[models]]")
     grid = _read_grid(data.pop("grid", {}))
     held_out = _read_held_out(data.pop("held_out", {}))
+    anchor = _read_anchor(data.pop("anchor"), grid) if "anchor" in data else None
     if held_out.seed_group == grid.seed_group:
         raise BullseyeError(
             "held_out.seed_group: must differ from grid.seed_group (held-out seeds are never "
             "calibration seeds)"
         )
+    if anchor is not None and anchor.seed_group in (grid.seed_group, held_out.seed_group):
+        raise BullseyeError(
+            "anchor.seed_group: must differ from grid.seed_group and held_out.seed_group "
+            "(its boxes are independent of both)"
+        )
     data["_base_dir"] = base_dir
-    return CalibrationSpec(base=data, grid=grid, held_out=held_out, source=source)
+    return CalibrationSpec(base=data, grid=grid, held_out=held_out, source=source, anchor=anchor)
 
 
 def _omega_lambda(omega_m, background):
@@ -219,29 +275,42 @@ def _study(spec, models):
     return config_module.from_dict(data, base_dir=spec.base.get("_base_dir", "."))
 
 
-def calibration_models(grid):
-    """The ``[[models]]`` tables of the grid: each node, then its tagged subsets."""
+def _node_models(grid, name, omega_m, sigma8, realizations, seed_group):
+    """A node's simulated model and its tagged subsets at the grid's nu."""
+    models = [
+        {
+            "name": name,
+            "omega_m": omega_m,
+            "omega_lambda": _omega_lambda(omega_m, grid.background),
+            "sigma8": sigma8,
+            "realizations": realizations,
+            "seed_group": seed_group,
+        }
+    ]
+    for nu in grid.nu:
+        models.append(
+            {"name": f"{name}_nu{_tag(nu)}", "tag": {"of": name, "nu": nu, "kernel": grid.kernel}}
+        )
+    return models
+
+
+#: Prefix of the anchor's model names (``an0p40_s0p93``, ``an0p40_s0p93_nu0p50``, ...).
+ANCHOR_PREFIX = "an"
+
+
+def calibration_models(grid, anchor=None):
+    """The ``[[models]]`` tables of the grid: each node, then its tagged subsets; then the
+    anchor's (:class:`Anchor`), when there is one."""
     models = []
     for om in grid.omega_m:
         for s8 in grid.sigma8:
             name = node_name(om, s8)
-            models.append(
-                {
-                    "name": name,
-                    "omega_m": om,
-                    "omega_lambda": _omega_lambda(om, grid.background),
-                    "sigma8": s8,
-                    "realizations": grid.realizations,
-                    "seed_group": grid.seed_group,
-                }
-            )
-            for nu in grid.nu:
-                models.append(
-                    {
-                        "name": f"{name}_nu{_tag(nu)}",
-                        "tag": {"of": name, "nu": nu, "kernel": grid.kernel},
-                    }
-                )
+            models += _node_models(grid, name, om, s8, grid.realizations, grid.seed_group)
+    if anchor is not None:
+        name = node_name(anchor.omega_m, anchor.sigma8, prefix=ANCHOR_PREFIX)
+        models += _node_models(
+            grid, name, anchor.omega_m, anchor.sigma8, anchor.realizations, anchor.seed_group
+        )
     return models
 
 
@@ -281,7 +350,7 @@ def held_out_models(held_out, background, kernel):
 
 def calibration_config(spec):
     """The calibration grid as a study (:class:`~bullseye.study.config.RunConfig`)."""
-    return _study(spec, calibration_models(spec.grid))
+    return _study(spec, calibration_models(spec.grid, spec.anchor))
 
 
 def held_out_config(spec):

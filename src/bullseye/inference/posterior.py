@@ -71,6 +71,10 @@ class CalibratedModel:
         Parameter name -> (low, high) covered by the nodes (the flat prior's default).
     background : str
         ``flat`` or ``open``: how f follows from Omega_m.
+    anchor_count : int
+        Boxes per level of the anchor (0: no anchor). The anchored means are uncertain
+        by the anchor's own mean, covariance ``covariance / anchor_count``, the same for
+        every estimate: :func:`posterior_summary` adds it to the data's.
     """
 
     names: tuple
@@ -79,9 +83,10 @@ class CalibratedModel:
     dof: int
     ranges: dict
     background: str
+    anchor_count: int = 0
 
     @classmethod
-    def from_nodes(cls, names, params, groups, background, emulator=None):
+    def from_nodes(cls, names, params, groups, background, emulator=None, anchors=None):
         """Fit the model to calibration nodes.
 
         Parameters
@@ -95,24 +100,30 @@ class CalibratedModel:
         background : str
         emulator : Emulator or None
             A stored fit to reuse (a calibration file's); fitted here when None.
+        anchors : (params, groups) or None
+            The anchor's levels (independent boxes at one node, the grid's tags): their
+            parameters (k, 3) and summary vectors. The emulator of the grid's
+            common-random-number means is then shifted to the anchor's level
+            (:class:`AnchoredEmulator`), and the anchor's boxes join the covariance.
         """
         params = np.asarray(params, dtype=np.float64)
         if len(groups) != len(params):
             raise BullseyeError("calibration: one group of summaries per node is needed")
-        means = np.array([np.nanmean(g, axis=0) for g in groups])
-        counts = np.array([np.sum(np.isfinite(g), axis=0) for g in groups])
-        spread = np.array([_nanstd(g) for g in groups])
-        errors = spread / np.sqrt(np.maximum(counts, 1))
+        means, errors, _ = _node_means(groups)
         if emulator is None:
             emulator = Emulator.fit(
                 params, means, errors, names=list(names), parameter_names=list(PARAMETERS)
             )
-        covariance, dof = pooled_covariance([np.asarray(g, dtype=np.float64) for g in groups])
+        all_groups = list(groups) + (list(anchors[1]) if anchors else [])
+        covariance, dof = pooled_covariance([np.asarray(g, dtype=np.float64) for g in all_groups])
         ranges = {
             name: (float(params[:, i].min()), float(params[:, i].max()))
             for i, name in enumerate(PARAMETERS)
         }
-        return cls(tuple(names), emulator, covariance, int(dof), ranges, background)
+        count = 0
+        if anchors:
+            emulator, count = AnchoredEmulator.fit(emulator, *anchors), _anchor_count(anchors[1])
+        return cls(tuple(names), emulator, covariance, int(dof), ranges, background, count)
 
     def component_indices(self, names):
         """Indices of the named components (a statistic set), each one present."""
@@ -135,6 +146,82 @@ class CalibratedModel:
                 )
             axes[name] = np.linspace(low, high, n)
         return axes
+
+
+def _node_means(groups):
+    """Per group: the mean summary vector, its standard error, and the finite counts."""
+    means = np.array([np.nanmean(g, axis=0) for g in groups])
+    counts = np.array([np.sum(np.isfinite(g), axis=0) for g in groups])
+    spread = np.array([_nanstd(g) for g in groups])
+    return means, spread / np.sqrt(np.maximum(counts, 1)), counts
+
+
+def _anchor_count(groups):
+    """Boxes of the anchor's least-measured level (what bounds its mean's error)."""
+    return int(min(np.sum(np.all(np.isfinite(g), axis=1)) for g in groups))
+
+
+@dataclass(frozen=True, eq=False)
+class AnchoredEmulator:
+    """The grid's emulator shifted to the level of independent boxes.
+
+    The grid's nodes share one set of seeds (common random numbers), so that node
+    differences are sharp; but every node mean then carries that set's fluctuation, the
+    same everywhere, which leave-one-out cannot see and which biases every estimate
+    alike. The anchor's boxes, each from its own seed at one node, measure it: per
+    component the offset ``a + c ln b`` is the weighted least-squares line through the
+    anchor levels' mean minus the emulator at their (Omega_m, sigma8, mean b) (one level:
+    a constant), and it is added to every prediction. What stays uncertain is the
+    anchor's own mean (covariance C / m for m boxes a level, bounding the line's error
+    inside its range), which :func:`posterior_summary` adds to the data's covariance; and
+    any change of the common fluctuation across the grid, which the held-out boxes test.
+    The differences between nodes come from the common seeds, the level from independent
+    ones; fixed-amplitude initial conditions (Angulo & Pontzen 2016, MNRAS 462, L1) would
+    shrink the level's scatter instead, at the price of a second grid.
+
+    Attributes
+    ----------
+    base : Emulator
+        The fit to the grid's node means.
+    offset : (d, 2) ndarray
+        ``a`` and ``c`` per component (component units; ``c`` per unit ln b).
+    """
+
+    base: Emulator
+    offset: np.ndarray
+
+    @classmethod
+    def fit(cls, base, params, groups):
+        """The offset of ``base`` from the anchor levels (``params`` (k, 3), ``groups``)."""
+        params = np.asarray(params, dtype=np.float64)
+        means, errors, _ = _node_means(groups)
+        predicted, _ = base.predict(params)
+        residual = means - predicted
+        log_b = np.log(params[:, PARAMETERS.index("b")])
+        offset = np.zeros((residual.shape[1], 2))
+        for k in range(residual.shape[1]):
+            ok = np.isfinite(residual[:, k]) & np.isfinite(errors[:, k]) & (errors[:, k] > 0)
+            if not ok.any():
+                continue
+            weight = 1.0 / errors[ok, k] ** 2
+            if np.unique(np.round(log_b[ok], 9)).size < 2:
+                offset[k, 0] = np.sum(weight * residual[ok, k]) / np.sum(weight)
+                continue
+            design = np.stack([np.ones(ok.sum()), log_b[ok]], axis=1) * np.sqrt(weight)[:, None]
+            offset[k] = np.linalg.lstsq(design, residual[ok, k] * np.sqrt(weight), rcond=None)[0]
+        return cls(base, offset)
+
+    @property
+    def names(self):
+        return self.base.names
+
+    def predict(self, params):
+        """The base emulator's mean plus the offset, and its stated error (see :meth:`
+        Emulator.predict`; the anchor's error enters the likelihood's covariance)."""
+        mean, sigma = self.base.predict(params)
+        params = np.atleast_2d(np.asarray(params, dtype=np.float64))
+        log_b = np.log(params[:, PARAMETERS.index("b")])
+        return mean + self.offset[:, 0] + log_b[:, None] * self.offset[:, 1], sigma
 
 
 def _nanstd(group):
@@ -192,6 +279,7 @@ def posterior_summary(
         The components used (a statistic alone, or jointly).
     volume_factor : float
         Analysed volume over one calibration box (m boxes of the calibration's size: m).
+        With an anchored model the covariance is C (1 / m + 1 / anchor_count).
     fixed : dict or None
         Parameters held at a value (e.g. ``{"b": 1.7}``: b known).
     priors : dict or None
@@ -214,6 +302,9 @@ def posterior_summary(
     data = np.asarray(data, dtype=np.float64)
     if not np.all(np.isfinite(data[components])):
         raise BullseyeError("data: a summary used by the estimate is not finite")
+    if model.anchor_count:
+        # C / V for the data, plus C / m for the anchored level: C / V_eff
+        volume_factor = 1.0 / (1.0 / volume_factor + 1.0 / model.anchor_count)
     axes = model.axes(priors, points)
     posterior = grid_posterior(
         data,
