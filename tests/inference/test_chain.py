@@ -20,6 +20,7 @@ from bullseye.cli import main
 from bullseye.inference.calibrate import model_of
 from bullseye.inference.calibration import file_hash, read_calibration
 from bullseye.inference.estimate import estimate
+from bullseye.inference.report import estimate_html
 
 pytestmark = pytest.mark.slow
 
@@ -43,6 +44,12 @@ def test_the_calibration_records_its_provenance_and_nodes(calibrated):
     model = model_of(calibration)
     assert model.ranges["omega_m"] == (0.3, 1.0)
     assert model.ranges["b"][0] == pytest.approx(1.0)
+    # what it can deliver, made by calibrate: every statistic set at both volumes
+    rows = calibration.precision["rows"]
+    assert {(r["statistics"], r["b_known"]) for r in rows} >= {("joint", False), ("kaiser", True)}
+    joint = [r for r in rows if (r["statistics"], r["b_known"]) == ("joint", False)]
+    assert len(joint) == 2 and joint[1]["sigma_f"] <= joint[0]["sigma_f"]  # larger volume
+    assert len(calibration.precision["answer"]) == 2
 
 
 def test_a_grid_node_estimated_from_its_own_boxes_is_bracketed(calibrated):
@@ -61,6 +68,11 @@ def test_a_grid_node_estimated_from_its_own_boxes_is_bracketed(calibrated):
     with open(result.output) as f:
         assert len(list(csv.DictReader(f))) == len(result.rows)
     assert any(str(p).endswith(".png") for p in result.figures)
+    # the report's section carries the estimate and the calibration's precision and answer
+    precision = read_calibration(path).precision
+    section = estimate_html(result, root / "grid", path, precision)
+    assert "What this calibration can deliver" in section
+    assert precision["answer"][0].split(":")[0] in section and section.count("<tr>") > 10
 
 
 def test_kaiser_with_b_known_uses_the_measured_bias(calibrated):

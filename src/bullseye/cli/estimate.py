@@ -67,10 +67,14 @@ def handle(args):
     if len(args.inputs) == 1:
         from pathlib import Path
 
+        from ..inference.calibrate import default_calibration_path
+        from ..inference.calibration import read_calibration
         from ..inference.report import estimate_html, insert_estimate_section
 
         run_dir = Path(args.inputs[0])
         if (run_dir / "report.html").exists():
-            section = estimate_html(result, run_dir, args.calibration or "the shipped calibration")
+            precision = read_calibration(args.calibration or default_calibration_path()).precision
+            label = args.calibration or "the shipped calibration"
+            section = estimate_html(result, run_dir, label, precision)
             insert_estimate_section(run_dir / "report.html", section)
     return 0

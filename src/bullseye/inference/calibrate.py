@@ -107,6 +107,7 @@ def calibrate(config_path=None, out_dir=None, output=None, executor=None, quiet=
         The calibration file.
     """
     from .calibration import Calibration, nodes_from_summaries, provenance_of, write_calibration
+    from .robustness import precision_answer, precision_rows
     from .summaries import study_summaries, summary_units
 
     spec = grid_module.load_spec(config_path)
@@ -120,14 +121,18 @@ def calibrate(config_path=None, out_dir=None, output=None, executor=None, quiet=
     nodes = nodes_from_summaries(config, summaries, spec.grid.background, anchor_group)
     _say("calibrate: fitting the emulator", quiet)
     model = fit_model(names, nodes, spec.grid.background)
+    setup = calibration_setup(config, summaries)
+    _say("calibrate: the precision table (noiseless data at two volumes)", quiet)
+    rows = precision_rows(model, setup.box_size)
     calibration = Calibration(
         provenance=provenance_of(spec, config),
-        setup=calibration_setup(config, summaries),
+        setup=setup,
         names=names,
         units=tuple(summary_units(names)),
         nodes=nodes,
         # the grid's own fit: reading the file anchors it again from the anchor's nodes
         emulator=getattr(model.emulator, "base", model.emulator).to_arrays(),
+        precision={"rows": rows, "answer": precision_answer(rows)},
     )
     output = Path(output or out_dir / "calibration.h5")
     write_calibration(output, calibration)

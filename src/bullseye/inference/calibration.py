@@ -114,6 +114,11 @@ class Calibration:
     nodes : tuple of Node
     emulator : dict or None
         Arrays and strings (nested dicts allowed), e.g. ``Emulator.to_arrays()``.
+    precision : dict or None
+        What the calibration can deliver: ``rows`` of
+        :data:`bullseye.inference.robustness.PRECISION_COLUMNS` and the ``answer`` lines
+        (:func:`bullseye.inference.robustness.precision_table`), made by ``bullseye
+        calibrate`` and shown in every estimate's report section.
     """
 
     provenance: dict
@@ -122,6 +127,7 @@ class Calibration:
     units: tuple
     nodes: tuple
     emulator: dict | None = field(default=None)
+    precision: dict | None = field(default=None)
 
     def node(self, model):
         """The node of ``model``."""
@@ -298,6 +304,10 @@ def write_calibration(path, calibration):
             _write_node(nodes.create_group(node.model), node, len(c.names))
         if c.emulator is not None:
             _write_dict(f.create_group("emulator"), c.emulator)
+        if c.precision is not None:
+            p = f.create_group("precision")
+            p.attrs["json"] = json.dumps(c.precision, sort_keys=True)
+            p.attrs["units"] = "sigma_*: half widths of 68% intervals, dimensionless"
 
 
 # --- reading -----------------------------------------------------------------------
@@ -381,4 +391,7 @@ def _read(f):
     order = _strings(f["nodes"].attrs["order"])
     nodes = tuple(_read_node(name, f["nodes"][name]) for name in order)
     emulator = _read_dict(f["emulator"]) if "emulator" in f else None
-    return Calibration(provenance, setup, names, units, nodes, emulator)
+    precision = None
+    if "precision" in f:
+        precision = json.loads(attribute_value(f["precision"].attrs["json"]))
+    return Calibration(provenance, setup, names, units, nodes, emulator, precision)

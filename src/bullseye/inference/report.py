@@ -31,8 +31,9 @@ def _interval(row, q):
     )
 
 
-def estimate_html(result, run_dir, calibration_path):
-    """The section of an :class:`~bullseye.inference.estimate.Estimate`."""
+def estimate_html(result, run_dir, calibration_path, precision=None):
+    """The section of an :class:`~bullseye.inference.estimate.Estimate` (with the
+    calibration's ``precision`` table when given)."""
     head = (
         "<p>Posterior medians with 68% and 95% intervals (equal-tailed), flat priors over the "
         f"calibration's range, from <code>{html.escape(str(calibration_path))}</code>; each "
@@ -59,7 +60,31 @@ def estimate_html(result, run_dir, calibration_path):
         for p in result.figures
         if str(p).endswith(".png")
     ]
-    return "\n".join([_TITLE, head, *rows, *figures])
+    return "\n".join([_TITLE, head, *rows, *figures, precision_html(precision)])
+
+
+def precision_html(precision):
+    """The calibration's precision table and its answer: what the Bull's Eye adds to P2/P0
+    (docs/estimate.md, "Precision"); empty for a calibration made without it."""
+    if not precision:
+        return ""
+    rows = [
+        "<h3>What this calibration can deliver</h3>",
+        "<p>Half widths of the 68% intervals from noiseless data at the fiducial point, the "
+        "covariance of one calibration box scaled to the volume, the emulator's error (and "
+        "an anchor's) kept: it does not shrink with volume.</p>",
+        "<table><tr><th>volume</th><th>statistics</th><th>sigma(f sigma8)</th>"
+        "<th>sigma(f)</th><th>sigma(Omega_m)</th></tr>",
+    ]
+    for r in precision["rows"]:
+        label = r["statistics"] + (" (b known)" if r["b_known"] else "")
+        cells = "".join(f"<td>{r[f'sigma_{q}']:.3g}</td>" for q in ("f_sigma8", "f", "omega_m"))
+        rows.append(
+            f"<tr><td>{html.escape(r['volume'])}</td><td>{html.escape(label)}</td>{cells}</tr>"
+        )
+    rows.append("</table>")
+    rows += [f"<p>{html.escape(line)}</p>" for line in precision["answer"]]
+    return "\n".join(rows)
 
 
 def refusal_html(message):
@@ -100,5 +125,9 @@ def estimate_into_report(run_dir, calibration=None, executor=None):
     except BullseyeError as exc:
         insert_estimate_section(run_dir / "report.html", refusal_html(str(exc)))
         return str(exc)
-    insert_estimate_section(run_dir / "report.html", estimate_html(result, run_dir, calibration))
+    from .calibration import read_calibration
+
+    precision = read_calibration(calibration).precision
+    section = estimate_html(result, run_dir, calibration, precision)
+    insert_estimate_section(run_dir / "report.html", section)
     return None
