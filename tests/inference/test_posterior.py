@@ -67,7 +67,8 @@ def test_the_anchor_removes_the_common_seed_offset(nodes):
     grid, anchor = nodes
     plain = fit_model(("s0", "s1", "s2"), grid, "flat")
     anchored = fit_model(("s0", "s1", "s2"), grid + anchor, "flat")
-    assert isinstance(anchored.emulator, AnchoredEmulator) and anchored.anchor_count == 400
+    # the level at the anchor: its 400 boxes and the grid's own 10 there
+    assert isinstance(anchored.emulator, AnchoredEmulator) and anchored.anchor_count == 410
     points = np.array([[0.35, 0.85, 1.3], [0.7, 1.0, 2.0], [0.25, 1.05, 1.1]])
     truth = np.array([_truth(*p) for p in points])
     offset = (plain.emulator.predict(points)[0] - truth) / (SIGMA / np.sqrt(SEEDS))
@@ -95,7 +96,7 @@ def test_the_anchors_error_bounds_the_estimate_at_any_volume(nodes):
         )
         return s["omega_m"]["hi68"] - s["omega_m"]["lo68"]
 
-    assert width(anchored, 4000) == pytest.approx(width(bare, 1 / (1 / 4000 + 1 / 400)), rel=1e-9)
+    assert width(anchored, 4000) == pytest.approx(width(bare, 1 / (1 / 4000 + 1 / 410)), rel=1e-9)
     # ten times the anchor's volume: wider than the data's error alone (by sqrt(11) but
     # for the emulator's own error, which both keep)
     assert width(anchored, 4000) > 1.2 * width(bare, 4000)

@@ -72,9 +72,10 @@ class CalibratedModel:
     background : str
         ``flat`` or ``open``: how f follows from Omega_m.
     anchor_count : int
-        Boxes per level of the anchor (0: no anchor). The anchored means are uncertain
-        by the anchor's own mean, covariance ``covariance / anchor_count``, the same for
-        every estimate: :func:`posterior_summary` adds it to the data's.
+        Independent boxes per level at the anchor's node, the grid's own included (0: no
+        anchor). The anchored means are uncertain by their level, covariance
+        ``covariance / anchor_count``, the same for every estimate:
+        :func:`posterior_summary` adds it to the data's.
     """
 
     names: tuple
@@ -122,7 +123,9 @@ class CalibratedModel:
         }
         count = 0
         if anchors:
-            emulator, count = AnchoredEmulator.fit(emulator, *anchors), _anchor_count(anchors[1])
+            grid_count = int(np.median([np.sum(np.all(np.isfinite(g), axis=1)) for g in groups]))
+            emulator = AnchoredEmulator.fit(emulator, *anchors, grid_count)
+            count = _anchor_count(anchors[1]) + grid_count
         return cls(tuple(names), emulator, covariance, int(dof), ranges, background, count)
 
     def component_indices(self, names):
@@ -168,13 +171,16 @@ class AnchoredEmulator:
     The grid's nodes share one set of seeds (common random numbers), so that node
     differences are sharp; but every node mean then carries that set's fluctuation, the
     same everywhere, which leave-one-out cannot see and which biases every estimate
-    alike. The anchor's boxes, each from its own seed at one node, measure it: per
-    component the offset ``a + c ln b`` is the weighted least-squares line through the
-    anchor levels' mean minus the emulator at their (Omega_m, sigma8, mean b) (one level:
-    a constant), and it is added to every prediction. What stays uncertain is the
-    anchor's own mean (covariance C / m for m boxes a level, bounding the line's error
-    inside its range), which :func:`posterior_summary` adds to the data's covariance; and
-    any change of the common fluctuation across the grid, which the held-out boxes test.
+    alike. The anchor's boxes, each from its own seed at one node, measure it. The level
+    at the anchor is the mean of all the independent boxes there: the anchor's m and the
+    grid's own g (its seeds are independent of the anchor's), so the offset of a level is
+    m / (m + g) times the anchor's mean minus the emulator at their (Omega_m, sigma8,
+    mean b). Per component the offset ``a + c ln b`` is the weighted least-squares line
+    through the levels' offsets (one level: a constant), added to every prediction. What
+    stays uncertain is the level itself (covariance C / (m + g) a level, bounding the
+    line's error inside its range), which :func:`posterior_summary` adds to the data's
+    covariance; and any change of the common fluctuation across the grid, which the
+    held-out boxes test.
     The differences between nodes come from the common seeds, the level from independent
     ones; fixed-amplitude initial conditions (Angulo & Pontzen 2016, MNRAS 462, L1) would
     shrink the level's scatter instead, at the price of a second grid.
@@ -191,12 +197,13 @@ class AnchoredEmulator:
     offset: np.ndarray
 
     @classmethod
-    def fit(cls, base, params, groups):
-        """The offset of ``base`` from the anchor levels (``params`` (k, 3), ``groups``)."""
+    def fit(cls, base, params, groups, grid_count):
+        """The offset of ``base`` from the anchor levels (``params`` (k, 3), ``groups``),
+        the grid's node there having ``grid_count`` boxes of its own."""
         params = np.asarray(params, dtype=np.float64)
-        means, errors, _ = _node_means(groups)
+        means, errors, counts = _node_means(groups)
         predicted, _ = base.predict(params)
-        residual = means - predicted
+        residual = (means - predicted) * counts / (counts + grid_count)
         log_b = np.log(params[:, PARAMETERS.index("b")])
         offset = np.zeros((residual.shape[1], 2))
         for k in range(residual.shape[1]):

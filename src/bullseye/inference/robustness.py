@@ -48,8 +48,9 @@ PRECISION_FIDUCIAL = {"omega_m": 0.3, "sigma8": 0.93, "b": 1.5}
 PRECISION_SETS = (*ESTIMATES, ("joint", True))
 #: How the larger volumes are made, stated in every row.
 SCALING_NOTE = (
-    "covariance of one calibration box divided by volume_factor; emulator error kept "
-    "(not scaled with volume)"
+    "covariance of one calibration box divided by volume_factor, plus that over the "
+    "anchor's box count for an anchored calibration; emulator error kept (neither "
+    "scales with volume)"
 )
 _SIGMAS = ("f_sigma8", "f", "omega_m")
 PRECISION_COLUMNS = (
