@@ -33,4 +33,6 @@ def tiny_grid(tmp_path_factory):
     root = tmp_path_factory.mktemp("tiny_grid")
     config = root / "calibration.toml"
     config.write_text(TINY_GRID)
-    return root, config, calibrate(config, root / "grid", quiet=True)
+    # without the precision table (a minute and more): tests/inference/test_chain.py makes
+    # a small one of its own
+    return root, config, calibrate(config, root / "grid", quiet=True, precision=False)

@@ -58,6 +58,7 @@ def calibration():
             "length_scales": rng.random(3),
             "fit": {"weights": rng.normal(size=(5, 10)), "labels": ["omega_m", "sigma8", "b"]},
         },
+        precision={"rows": [{"volume": "paper", "sigma_f": 0.03, "b_known": False}], "answer": []},
     )
 
 
@@ -83,6 +84,7 @@ def test_round_trip_is_bit_exact(calibration, tmp_path):
         == calibration.emulator["fit"]["weights"].tobytes()
     )
     assert back.node("om0p30_s0p93_nu1p00").nu == 1.0 and back.nodes[0].nu is None
+    assert back.precision == calibration.precision
     # written again from what was read: the same content
     write_calibration(tmp_path / "again.h5", back)
     assert read_calibration(tmp_path / "again.h5").provenance == back.provenance

@@ -9,6 +9,7 @@ and records the calibration's hash.
 """
 
 import csv
+import html
 import json
 
 import numpy as np
@@ -21,6 +22,7 @@ from bullseye.inference.calibrate import model_of
 from bullseye.inference.calibration import file_hash, read_calibration
 from bullseye.inference.estimate import estimate
 from bullseye.inference.report import estimate_html
+from bullseye.inference.robustness import precision_answer, precision_rows
 
 pytestmark = pytest.mark.slow
 
@@ -44,12 +46,7 @@ def test_the_calibration_records_its_provenance_and_nodes(calibrated):
     model = model_of(calibration)
     assert model.ranges["omega_m"] == (0.3, 1.0)
     assert model.ranges["b"][0] == pytest.approx(1.0)
-    # what it can deliver, made by calibrate: every statistic set at both volumes
-    rows = calibration.precision["rows"]
-    assert {(r["statistics"], r["b_known"]) for r in rows} >= {("joint", False), ("kaiser", True)}
-    joint = [r for r in rows if (r["statistics"], r["b_known"]) == ("joint", False)]
-    assert len(joint) == 2 and joint[1]["sigma_f"] <= joint[0]["sigma_f"]  # larger volume
-    assert len(calibration.precision["answer"]) == 2
+    assert calibration.precision is None  # made with precision=False (conftest.py)
 
 
 def test_a_grid_node_estimated_from_its_own_boxes_is_bracketed(calibrated):
@@ -69,10 +66,16 @@ def test_a_grid_node_estimated_from_its_own_boxes_is_bracketed(calibrated):
         assert len(list(csv.DictReader(f))) == len(result.rows)
     assert any(str(p).endswith(".png") for p in result.figures)
     # the report's section carries the estimate and the calibration's precision and answer
-    precision = read_calibration(path).precision
+    # (a small table: two statistic sets at two volumes)
+    sets, volumes = [("joint", False), ("kaiser", False)], {"small": 64.0**3, "large": 1e9}
+    rows = precision_rows(model_of(read_calibration(path)), 64.0, volumes=volumes, sets=sets)
+    joint = [r for r in rows if r["statistics"] == "joint"]
+    assert joint[1]["sigma_f"] < joint[0]["sigma_f"]  # the larger volume
+    precision = {"rows": rows, "answer": precision_answer(rows)}
     section = estimate_html(result, root / "grid", path, precision)
     assert "What this calibration can deliver" in section
-    assert precision["answer"][0].split(":")[0] in section and section.count("<tr>") > 10
+    assert html.escape(precision["answer"][1]) in section
+    assert section.count("<tr>") == 1 + len(result.rows) + 1 + len(rows)
 
 
 def test_kaiser_with_b_known_uses_the_measured_bias(calibrated):

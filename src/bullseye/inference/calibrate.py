@@ -87,7 +87,9 @@ def calibration_setup(config, summaries):
     return setups[0].with_tracer_density(densities)
 
 
-def calibrate(config_path=None, out_dir=None, output=None, executor=None, quiet=False):
+def calibrate(
+    config_path=None, out_dir=None, output=None, executor=None, quiet=False, precision=True
+):
     """Run (or resume) the calibration grid and write its calibration file.
 
     Parameters
@@ -100,6 +102,9 @@ def calibrate(config_path=None, out_dir=None, output=None, executor=None, quiet=
         Calibration file (default ``<out_dir>/calibration.h5``).
     executor : bullseye.study.executor.Executor or None
     quiet : bool
+    precision : bool
+        Also compute the precision table (:func:`~.robustness.precision_rows`, a minute
+        or two) that every estimate's report shows.
 
     Returns
     -------
@@ -122,8 +127,11 @@ def calibrate(config_path=None, out_dir=None, output=None, executor=None, quiet=
     _say("calibrate: fitting the emulator", quiet)
     model = fit_model(names, nodes, spec.grid.background)
     setup = calibration_setup(config, summaries)
-    _say("calibrate: the precision table (noiseless data at two volumes)", quiet)
-    rows = precision_rows(model, setup.box_size)
+    table = None
+    if precision:
+        _say("calibrate: the precision table (noiseless data at two volumes)", quiet)
+        rows = precision_rows(model, setup.box_size)
+        table = {"rows": rows, "answer": precision_answer(rows)}
     calibration = Calibration(
         provenance=provenance_of(spec, config),
         setup=setup,
@@ -132,7 +140,7 @@ def calibrate(config_path=None, out_dir=None, output=None, executor=None, quiet=
         nodes=nodes,
         # the grid's own fit: reading the file anchors it again from the anchor's nodes
         emulator=getattr(model.emulator, "base", model.emulator).to_arrays(),
-        precision={"rows": rows, "answer": precision_answer(rows)},
+        precision=table,
     )
     output = Path(output or out_dir / "calibration.h5")
     write_calibration(output, calibration)
