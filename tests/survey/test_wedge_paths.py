@@ -3,10 +3,16 @@
 import numpy as np
 import pytest
 
+from bullseye import BullseyeError
 from bullseye.fields.geometry import SampledLines
 from bullseye.survey.footprint import Footprint
 from bullseye.survey.slabs import survey_slabs, wedge_grid
-from bullseye.survey.wedge_paths import open_path_lengths, wedge_line_families, wedge_path_ratios
+from bullseye.survey.wedge_paths import (
+    open_path_lengths,
+    wedge_interior,
+    wedge_line_families,
+    wedge_path_ratios,
+)
 
 
 def brute_force(values, valid, threshold, kind):
@@ -97,3 +103,34 @@ def test_spokes_give_arc_paths_of_their_arc_length():
         # half a period of arc at the arc's radius, to the interpolation (under a cell)
         assert lengths.size > 0
         np.testing.assert_allclose(lengths, 0.5 * period * radius, atol=1.0)
+
+
+def test_interior_is_the_cells_beyond_the_margin_from_any_outside_cell():
+    strip = Footprint.from_bounds(150, 225, -5, 5)
+    grid = wedge_grid(survey_slabs(strip, 40.0, tilts=[0.0])[0], strip, 40.0, cell_size=1.0)
+    # brute force: distance from each cell centre to the nearest centre outside the mask (a
+    # k-d tree), the ring of cells round the grid counted as outside
+    from scipy.spatial import cKDTree
+
+    padded = np.pad(grid.mask, 1)
+    nearest, _ = cKDTree(np.argwhere(~padded)).query(np.argwhere(padded))
+    for margin in (0.0, 1.5, 3.0):
+        got = wedge_interior(grid, margin)
+        expected = np.zeros_like(padded)
+        expected[tuple(np.argwhere(padded).T)] = (nearest > margin) | (margin == 0)
+        np.testing.assert_array_equal(got, expected[1:-1, 1:-1])
+        assert not got[~grid.mask].any()
+
+
+def test_margin_censors_lines_at_the_interior_edge():
+    strip = Footprint.from_bounds(150, 225, -5, 5)
+    grid = wedge_grid(survey_slabs(strip, 200.0, tilts=[0.0])[0], strip, 200.0, cell_size=1.0)
+    wavelength = 12.0
+    image = _polar_image(grid, lambda r, phi: np.cos(2 * np.pi * r / wavelength) + 1e-3 * phi)
+    whole = wedge_path_ratios(image, grid, [0.5])
+    inner = wedge_path_ratios(image, grid, [0.5], margin=20.0)
+    # the rings' paths are the same length inside, fewer of them (20 cells off every edge)
+    assert inner["void_radial"][0] == pytest.approx(whole["void_radial"][0], abs=0.3)
+    assert 0 < inner["void_radial_count"][0] < whole["void_radial_count"][0]
+    with pytest.raises(BullseyeError, match="farther than"):
+        wedge_path_ratios(image, grid, [0.5], margin=1000.0)

@@ -4,6 +4,8 @@ transverse per slab, and the double ratio against a real-space null (docs/survey
 Choices set from the tracer density (documented in docs/survey.md):
 
 - slab thickness: the paper's 1.333 Mpc/h by default; the grid cell equals it;
+- edge margin: paths and thresholds only farther than 4 smoothing lengths from the wedge's
+  edge, where the smoothing no longer sees the edge;
 - smoothing: a Gaussian sigma of at least the shot-noise floor
   ``sqrt(galaxies / (4 pi n thickness))``, where 4 pi sigma^2 is the effective area of a 2-D
   Gaussian (1 / integral of its square) and ``galaxies`` (default 5) the galaxies it should
@@ -21,6 +23,11 @@ from .wedge_paths import wedge_path_ratios
 
 #: The filling factors reported by default (the paper's phi = 0.1 and a few around it).
 DEFAULT_FILLING_FACTORS = (0.05, 0.1, 0.15, 0.2, 0.3)
+
+#: Edge margin of the paths, in smoothing lengths: the reach of the mask-respecting Gaussian
+#: (scipy truncates it at 4 sigma), beyond which the smoothed field does not depend on the
+#: survey's edge (docs/survey.md, "Plane-parallel validation").
+EDGE_MARGIN = 4.0
 
 
 def shot_noise_smoothing(number_density, thickness=PAPER_THICKNESS, galaxies=5.0):
@@ -49,6 +56,24 @@ def _slab_smoothing(grid, slab, selection, smoothing_length):
     return shot_noise_smoothing(mean_n, slab.thickness)
 
 
+def _slab_image(slab, position, footprint, max_distance, selection, weight, options):
+    """(grid, smoothed density contrast, sigma in Mpc/h, galaxies) of one slab's wedge."""
+    inside = slab.contains(position)
+    n = int(np.count_nonzero(inside))
+    if n < options["min_galaxies"]:
+        raise BullseyeError(
+            f"too few galaxies for one slab: {n} in the slab at tilt {slab.tilt:.3g} deg "
+            f"(need {options['min_galaxies']})"
+        )
+    grid = wedge_grid(slab, footprint, max_distance, options["cell_size"], options["min_distance"])
+    sigma = _slab_smoothing(grid, slab, selection, options["smoothing_length"])
+    w = slab.weights(position[inside])
+    if weight is not None:
+        w = w * np.asarray(weight, dtype=np.float64)[inside]
+    image = wedge_density(grid, slab.project(position[inside]), selection, sigma, w)
+    return grid, image, sigma, n
+
+
 def slab_statistics(
     position,
     footprint,
@@ -62,6 +87,7 @@ def slab_statistics(
     stride=4.0,
     cell_size=None,
     min_distance=0.0,
+    edge_margin=EDGE_MARGIN,
 ):
     """Path ratios radial over transverse in every slab of a survey.
 
@@ -91,38 +117,40 @@ def slab_statistics(
         Grid cell, Mpc/h; default the slab thickness.
     min_distance : float
         Near edge of the survey, Mpc/h (cells nearer are outside the wedge).
+    edge_margin : float
+        In smoothing lengths: the cells nearer the wedge's edge are left out of thresholds
+        and paths (:func:`~bullseye.survey.wedge_paths.wedge_interior`); default
+        :data:`EDGE_MARGIN`, the reach of the Gaussian.
 
     Returns
     -------
     list of dict
         One row per slab and filling factor: ``slab``, ``tilt_deg``, ``n_galaxies``,
-        ``smoothing_mpch``, ``filling_factor`` and the entries of
+        ``smoothing_mpch``, ``edge_margin_mpch``, ``filling_factor`` and the entries of
         :func:`~bullseye.survey.wedge_paths.wedge_path_ratios` at it.
     """
     position = np.asarray(position, dtype=np.float64)
     slabs = survey_slabs(footprint, max_distance) if slabs is None else slabs
+    options = dict(
+        min_galaxies=min_galaxies,
+        cell_size=cell_size,
+        min_distance=min_distance,
+        smoothing_length=smoothing_length,
+    )
     rows = []
     for index, slab in enumerate(slabs):
-        inside = slab.contains(position)
-        n = int(np.count_nonzero(inside))
-        if n < min_galaxies:
-            raise BullseyeError(
-                f"too few galaxies for one slab: {n} in the slab at tilt {slab.tilt:.3g} deg "
-                f"(need {min_galaxies})"
-            )
-        grid = wedge_grid(slab, footprint, max_distance, cell_size, min_distance)
-        sigma = _slab_smoothing(grid, slab, selection, smoothing_length)
-        w = slab.weights(position[inside])
-        if weight is not None:
-            w = w * np.asarray(weight, dtype=np.float64)[inside]
-        image = wedge_density(grid, slab.project(position[inside]), selection, sigma, w)
-        ratios = wedge_path_ratios(image, grid, filling_factors, stride)
+        grid, image, sigma, n = _slab_image(
+            slab, position, footprint, max_distance, selection, weight, options
+        )
+        margin = edge_margin * sigma
+        ratios = wedge_path_ratios(image, grid, filling_factors, stride, margin / grid.cell_size)
         for k, phi in enumerate(filling_factors):
             row = {
                 "slab": index,
                 "tilt_deg": slab.tilt,
                 "n_galaxies": n,
                 "smoothing_mpch": sigma,
+                "edge_margin_mpch": margin,
                 "filling_factor": float(phi),
             }
             row.update({name: values[k].item() for name, values in ratios.items()})

@@ -15,9 +15,18 @@ along the direction the wedge is narrower in. The box's rule for a line without 
 (one path of 2N cells) has no survey counterpart and is not used. Dropping censored paths
 biases the mean of long paths low in both directions; the real-space mock in the same wedge
 (the null) carries the same bias, so the double ratio (redshift over real) takes it out.
+
+**The edge margin**: the mask-respecting smoothing is one-sided within the Gaussian's reach
+of the edge (:func:`bullseye.survey.slabs.masked_smooth`; scipy truncates it at 4 sigma), so
+a cell there is smoothed over a half kernel, anisotropically, and the paths through it are
+not the paths of the field. :func:`wedge_path_ratios` takes a ``margin``: the thresholds and
+the lines then use only the wedge's interior, the cells farther than ``margin`` cells from any
+cell outside the mask (:func:`wedge_interior`), and a line entering the margin is censored
+there like one reaching the edge. :func:`bullseye.survey.statistics.slab_statistics` sets it
+to the Gaussian's reach, where the smoothed field no longer depends on the edge.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numba
 import numpy as np
@@ -111,6 +120,22 @@ class Arcs(LineFamily):
         return SampledLines(np.ascontiguousarray(values), False, valid)
 
 
+def wedge_interior(grid, margin):
+    """The wedge's cells farther than ``margin`` cells from the nearest cell outside its mask.
+
+    Distances are Euclidean between cell centres (``scipy.ndimage.distance_transform_edt``),
+    the cells beyond the grid counted as outside. ``margin`` 0 is the mask itself.
+    """
+    from scipy.ndimage import distance_transform_edt
+
+    if not margin >= 0:
+        raise BullseyeError(f"edge margin must be >= 0 cells, got {margin}")
+    if margin == 0:
+        return grid.mask
+    outside_grid = np.pad(grid.mask, 1)  # a ring of outside cells round the grid
+    return distance_transform_edt(outside_grid)[1:-1, 1:-1] > margin
+
+
 def wedge_line_families(grid, stride=4.0):
     """``{"line_of_sight": RadialRays, "transverse": Arcs}`` of a wedge."""
     return {"line_of_sight": RadialRays(grid, stride), "transverse": Arcs(grid, stride)}
@@ -168,11 +193,12 @@ def open_path_lengths(sampled, threshold, kind):
     )
 
 
-def wedge_path_ratios(image, grid, filling_factors, stride=4.0):
+def wedge_path_ratios(image, grid, filling_factors, stride=4.0, margin=0.0):
     """Mean path lengths along rays and arcs of a wedge and their ratio, per filling factor.
 
     Thresholds are set from the cells inside the mask only (the filling factor is the
-    fraction of the wedge's cells above the threshold).
+    fraction of the wedge's cells above the threshold); with a ``margin``, from the cells of
+    the interior only, and the rays and arcs run across the interior (:func:`wedge_interior`).
 
     Parameters
     ----------
@@ -184,6 +210,9 @@ def wedge_path_ratios(image, grid, filling_factors, stride=4.0):
         Filling factors in (0, 1).
     stride : float
         Spacing of rays and arcs, cells.
+    margin : float
+        Edge margin in cells: cells nearer the edge are left out of the thresholds and the
+        lines (censored), default 0 (the whole mask).
 
     Returns
     -------
@@ -194,9 +223,13 @@ def wedge_path_ratios(image, grid, filling_factors, stride=4.0):
         filling factors.
     """
     phi = np.atleast_1d(np.asarray(filling_factors, dtype=np.float64))
+    grid = replace(grid, mask=wedge_interior(grid, margin))
     inside = np.asarray(image)[grid.mask]
     if inside.size < 2:
-        raise BullseyeError("the wedge has fewer than 2 cells inside the mask")
+        raise BullseyeError(
+            f"the wedge has fewer than 2 cells inside the mask farther than {margin:g} cells "
+            "from its edge"
+        )
     thresholds = np.atleast_1d(filling_factor_thresholds(inside, phi))
     families = wedge_line_families(grid, stride)
     lines = {name: family.sample(image) for name, family in families.items()}
