@@ -20,6 +20,7 @@ from .._errors import BullseyeError
 from .catalog import selection_function
 from .slabs import PAPER_THICKNESS, survey_slabs, wedge_density, wedge_grid
 from .wedge_paths import wedge_path_ratios
+from .wedge_percolation import wedge_percolation
 
 #: The filling factors reported by default (the paper's phi = 0.1 and a few around it).
 DEFAULT_FILLING_FACTORS = (0.05, 0.1, 0.15, 0.2, 0.3)
@@ -127,7 +128,8 @@ def slab_statistics(
     list of dict
         One row per slab and filling factor: ``slab``, ``tilt_deg``, ``n_galaxies``,
         ``smoothing_mpch``, ``edge_margin_mpch``, ``filling_factor`` and the entries of
-        :func:`~bullseye.survey.wedge_paths.wedge_path_ratios` at it.
+        :func:`~bullseye.survey.wedge_paths.wedge_path_ratios` and
+        :func:`~bullseye.survey.wedge_percolation.wedge_percolation` at it.
     """
     position = np.asarray(position, dtype=np.float64)
     slabs = survey_slabs(footprint, max_distance) if slabs is None else slabs
@@ -144,6 +146,7 @@ def slab_statistics(
         )
         margin = edge_margin * sigma
         ratios = wedge_path_ratios(image, grid, filling_factors, stride, margin / grid.cell_size)
+        ratios.update(wedge_percolation(image, grid, filling_factors, margin / grid.cell_size))
         for k, phi in enumerate(filling_factors):
             row = {
                 "slab": index,
