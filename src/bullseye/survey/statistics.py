@@ -145,18 +145,13 @@ def slab_statistics(
             slab, position, footprint, max_distance, selection, weight, options
         )
         margin = edge_margin * sigma
-        ratios = wedge_path_ratios(image, grid, filling_factors, stride, margin / grid.cell_size)
-        ratios.update(wedge_percolation(image, grid, filling_factors, margin / grid.cell_size))
+        values = wedge_path_ratios(image, grid, filling_factors, stride, margin / grid.cell_size)
+        values.update(wedge_percolation(image, grid, filling_factors, margin / grid.cell_size))
+        head = {"slab": index, "tilt_deg": slab.tilt, "n_galaxies": n, "smoothing_mpch": sigma}
+        head["edge_margin_mpch"] = margin
         for k, phi in enumerate(filling_factors):
-            row = {
-                "slab": index,
-                "tilt_deg": slab.tilt,
-                "n_galaxies": n,
-                "smoothing_mpch": sigma,
-                "edge_margin_mpch": margin,
-                "filling_factor": float(phi),
-            }
-            row.update({name: values[k].item() for name, values in ratios.items()})
+            row = dict(head, filling_factor=float(phi))
+            row.update({name: column[k].item() for name, column in values.items()})
             rows.append(row)
     return rows
 
