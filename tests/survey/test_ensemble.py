@@ -113,3 +113,19 @@ def test_bad_rows_are_one_line_errors():
         survey_ensemble([])
     with pytest.raises(BullseyeError, match="at least 2 slabs"):
         sky_regions([0.0, 0.0], 4)
+
+
+def test_missing_ratios_give_nan_not_errors():
+    # at phi = 0.2 only realization 0 has ratios, in one slab: no error can be had
+    rows = _rows(
+        lambda r, s, phi: 1.0 + 0.1 * s if phi == 0.1 or (r, s) == (0, 0) else np.nan, [0, 1], 4
+    )
+    out = {(row["kind"], row["filling_factor"]): row for row in survey_ensemble(rows, rows)}
+    sparse = out[("void", 0.2)]
+    assert sparse["n_realizations"] == 1 and sparse["n_slabs"] == 1
+    assert sparse["error_method"] == "none" and math.isnan(sparse["ratio_error"])
+    assert sparse["ratio_median"] == pytest.approx(1.0)
+    assert out[("void", 0.1)]["error_method"] == "student_t"
+    # all missing: NaN medians, no test
+    empty = survey_ensemble(_rows(lambda r, s, phi: np.nan, [0, 1], 3), None)
+    assert all(math.isnan(row["ratio_median"]) and row["n_slabs"] == 0 for row in empty)

@@ -124,10 +124,29 @@ def _column(rows, name):
 
 
 def _error(values, realizations, tilts, n_regions, n_resamples, seed):
-    """Median and error of slab values: over realizations, or the sky-region jackknife of one."""
-    if np.unique(realizations[~np.isnan(values)]).size >= 2:
+    """Median and error of slab values: over the realizations with a value, or the sky-region
+    jackknife of the one there is; NaN (method ``"none"``) where neither can be had (no value,
+    or one realization with values in fewer than 2 sky regions)."""
+    finite = ~np.isnan(values)
+    m = np.unique(realizations[finite]).size
+    if m >= 2:
         return realization_error(values, realizations, n_resamples, seed)
-    return sky_region_jackknife(values, sky_regions(tilts, n_regions))
+    median = float(np.median(values[finite])) if m else math.nan
+    none = {"method": "none", "median": median, "error": math.nan, "m": m}
+    none.update(lo68=math.nan, hi68=math.nan)
+    if m == 0 or np.unique(tilts[finite]).size < 2:
+        return none
+    regions = sky_regions(tilts[finite], n_regions)
+    if np.unique(regions).size < 2:
+        return none
+    return sky_region_jackknife(values[finite], regions)
+
+
+def _medians(values, realizations):
+    """(labels, medians) of the realizations with a value; empty when none has one."""
+    if np.all(np.isnan(values)):
+        return np.array([]), np.array([])
+    return realization_medians(values, realizations)
 
 
 def _paired_key(rows):
@@ -140,19 +159,19 @@ def _null_columns(ratio, null, realizations, tilts, options):
     """The null's columns at one kind and filling factor: double ratio, its error, and the paired
     tests of redshift against the null (realization medians; slab by slab, optimistic)."""
     error = _error(ratio / null, realizations, tilts, *options)
-    z_labels, z_medians = realization_medians(ratio, realizations)
-    null_labels, null_medians = realization_medians(null, realizations)
+    z_labels, z_medians = _medians(ratio, realizations)
+    null_labels, null_medians = _medians(null, realizations)
     # realizations with a median in both (a realization without paths in one is left out)
     common, in_z, in_null = np.intersect1d(z_labels, null_labels, return_indices=True)
-    if common.size == 0:
-        raise BullseyeError("no realization has ratios both in redshift space and in the null")
-    test = sign_flip_test(z_medians[in_z] - null_medians[in_null])
+    test = {"p_value": math.nan, "p_floor": math.nan, "p_t": math.nan}
+    if common.size:
+        test = sign_flip_test(z_medians[in_z] - null_medians[in_null])
     difference = ratio - null
     p_slabs = math.nan  # without a non-zero complete pair the signed-rank test has no P
     if np.any(difference[~np.isnan(difference)] != 0):
         p_slabs = signed_rank(ratio, null)
     return {
-        "null_ratio_median": float(np.nanmedian(null)),
+        "null_ratio_median": float(np.median(null[~np.isnan(null)])) if common.size else math.nan,
         "double_ratio_median": error["median"],
         "double_ratio_error": error["error"],
         "double_ratio_lo68": error["lo68"],
@@ -160,7 +179,7 @@ def _null_columns(ratio, null, realizations, tilts, options):
         "p_redshift_vs_null": test["p_value"],
         "p_floor": test["p_floor"],
         "p_t": test["p_t"],
-        "verdict": verdict(test["p_value"], test["p_floor"]),
+        "verdict": verdict(test["p_value"], test["p_floor"]) if common.size else "no values",
         "p_signed_rank_slabs": p_slabs,
     }
 
