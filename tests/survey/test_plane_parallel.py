@@ -31,6 +31,7 @@ from bullseye.survey.mock import mock_catalog
 from bullseye.survey.slabs import survey_slabs, wedge_density, wedge_grid
 from bullseye.survey.statistics import EDGE_MARGIN, constant_selection
 from bullseye.survey.wedge_paths import wedge_path_ratios
+from bullseye.survey.wedge_percolation import wedge_percolation
 
 N = 64
 BOX = N * 341.333 / 256  # the paper's 1.333 Mpc/h cell
@@ -38,6 +39,11 @@ CELL = BOX / N
 DISTANCE = 3750 * CELL  # Mpc/h, a whole number of cells: the wedge grid sits on the mesh
 REPLICAS = 2  # box lengths in distance and in width
 FILLING_FACTORS = np.array([0.1, 0.2, 0.3])
+PERCOLATION = [
+    f"{kind}_percolation_{direction}"
+    for kind in ("structure", "void")
+    for direction in ("radial", "transverse")
+]
 
 pytestmark = pytest.mark.slow
 
@@ -108,6 +114,10 @@ def models():
             for suffix, m in (("", margin), ("_no_margin", 0.0)):
                 ratios["wedge" + suffix].append(_void_ratio(image, grid, m))
                 ratios["twin" + suffix].append(_void_ratio(tiled, grid, m))
+            percolation = [wedge_percolation(x, grid, [0.1], margin) for x in (image, tiled)]
+            ratios.setdefault("percolation", []).append(
+                [[p[name][0] for name in PERCOLATION] for p in percolation]
+            )
             images.append((grid, image, tiled, slices.smoothing_length[k]))
         out[omega_m] = {key: np.array(value) for key, value in ratios.items()}
         out[omega_m]["box"] = path_length_ratios(box, "void")[1]
@@ -156,6 +166,17 @@ def test_paired_ratios_match_the_box_slices(models):
     for paired, relative in _paired_and_ensemble(models, "wedge", "twin").values():
         assert np.all(paired <= 0.02)
         assert np.all(np.abs(relative) < 0.1)
+
+
+def test_percolation_matches_the_box_slices(models):
+    # The spanning filling factors of wedge and twin, paired slice by slice: within 0.01 (a
+    # tenth of the slice-to-slice scatter of delta_phi = phi_radial - phi_transverse, 0.1 to
+    # 0.2 here), so the survey geometry moves the percolation by a small part of its signal.
+    for model in models.values():
+        wedge, twin = model["percolation"][:, 0], model["percolation"][:, 1]
+        paired = np.median(np.abs(wedge - twin), axis=0)
+        print("median |phi_wedge - phi_twin|", dict(zip(PERCOLATION, paired, strict=True)))
+        assert np.all(paired <= 0.01)
 
 
 def test_periodic_rule_alone_exceeds_the_criterion(models):
