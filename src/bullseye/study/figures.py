@@ -14,8 +14,6 @@ a histogram figure of its own, so a registered statistic is drawn without a
 change here.
 """
 
-from pathlib import Path
-
 import matplotlib
 
 matplotlib.use("Agg")
@@ -23,7 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .._io import atomic_path  # noqa: E402
+from .._outputs import save_figure as save  # noqa: E402
 from ..stats import registry  # noqa: E402
 from .paper import MEANINGFUL_FILLING_FACTOR, MODEL_NAMES, pretty_model  # noqa: E402
 
@@ -37,23 +35,6 @@ STYLES = {
 
 def _style(model, i=0):
     return STYLES.get(model, {"color": f"C{i + 3}", "linestyle": ":"})
-
-
-def save(fig, directory, name):
-    """Write ``name``.png (150 dpi) and ``name``.pdf atomically; return both paths.
-
-    The PDF carries no creation date, so the same figure gives the same bytes.
-    """
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for ext, extra in (("png", {"dpi": 150}), ("pdf", {"metadata": {"CreationDate": None}})):
-        path = directory / f"{name}.{ext}"
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format=ext, bbox_inches="tight", **extra)
-        paths.append(path)
-    plt.close(fig)
-    return paths
 
 
 def _los_vertical(slice2d, line_of_sight_array_axis):

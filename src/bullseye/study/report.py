@@ -9,64 +9,24 @@ paper), the realization-level tests and why they are weaker (the floors
 read it: docs/outputs.md.
 """
 
-import base64
 import html
 import json
 import math
 from pathlib import Path
 
 from .._io import atomic_path
+from .._outputs import CSS as _CSS
+from .._outputs import SCRIPT as _SCRIPT
+from .._outputs import cell_html as _fmt
+from .._outputs import figure_html as _figure_html
+from .._outputs import table_html as _table_html
 from ..stats import registry
 from . import paper
 from .paper import pretty_model
-from .table_formats import format_value
-
-_CSS = """
-body { font-family: sans-serif; max-width: 70em; margin: 2em auto; padding: 0 1em;
-       color: #222; line-height: 1.4; }
-table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }
-th, td { border: 1px solid #bbb; padding: 0.2em 0.5em; text-align: right; }
-th { background: #eee; } td.text { text-align: left; }
-.summary { font-size: 1.05em; }
-.agree { color: #0a6b0a; } .disagree { color: #a00; } .neutral { color: #555; }
-.undetermined { color: #8a5a00; } .noverdict { color: #555; font-style: italic; }
-figure { margin: 1.5em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
-figcaption { font-size: 0.9em; color: #444; }
-code { background: #f4f4f4; padding: 0 0.2em; }
-"""
-
-# Counts the figures that decoded, so a headless browser's DOM shows they rendered.
-_SCRIPT = """
-window.addEventListener("load", function () {
-  var imgs = document.querySelectorAll("img"), ok = 0;
-  for (var i = 0; i < imgs.length; i++) { if (imgs[i].naturalWidth > 0) ok++; }
-  document.body.setAttribute("data-figures-rendered", ok + "/" + imgs.length);
-});
-"""
-
-
-def _fmt(value, digits=3):
-    text = format_value(value, digits)
-    return text if text else "&ndash;"
 
 
 def _paper_text(row):
     return html.escape(paper.paper_value_text(row)) or "&ndash;"
-
-
-def _table_html(columns, rows, text_columns=()):
-    head = "".join(f"<th>{html.escape(c)}</th>" for c in columns)
-    body = []
-    for row in rows:
-        cells = []
-        for c in columns:
-            value = row[c]
-            if c in text_columns or isinstance(value, str):
-                cells.append(f'<td class="text">{html.escape(str(value))}</td>')
-            else:
-                cells.append(f"<td>{_fmt(value)}</td>")
-        body.append("<tr>" + "".join(cells) + "</tr>")
-    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
 
 
 def _css(verdict):
@@ -123,14 +83,6 @@ def _path_pivot_html(path_rows, phis):
                 if present:
                     body.append("<tr>" + "".join(row) + "</tr>")
     return f"<table><tr><th>space</th><th>paths</th><th>phi</th>{head}</tr>{''.join(body)}</table>"
-
-
-def _figure_html(png, caption):
-    data = base64.b64encode(Path(png).read_bytes()).decode()
-    return (
-        f'<figure><img alt="{html.escape(caption)}" src="data:image/png;base64,{data}">'
-        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
-    )
 
 
 def _head(config):

@@ -7,27 +7,9 @@ booleans ``true``/``false``.
 """
 
 import csv
-import math
-
-import numpy as np
 
 from .._io import atomic_path
-
-
-def format_value(value, digits=None):
-    """A cell as text: empty for None/NaN, true/false, shortest round-trip floats.
-
-    ``digits`` rounds floats to that many significant digits (Markdown, LaTeX, the report).
-    """
-    if value is None:
-        return ""
-    if isinstance(value, bool | np.bool_):
-        return "true" if value else "false"
-    if isinstance(value, float | np.floating):
-        if not math.isfinite(value):
-            return ""
-        return f"{value:.{digits}g}" if digits else repr(float(value))
-    return str(value)
+from .._outputs import format_value as format_value  # moved there, shared with survey
 
 
 def write_csv(path, columns, rows):
