@@ -2,6 +2,7 @@
 line and exit status 2 with nothing written."""
 
 import csv
+import json
 
 import numpy as np
 import pytest
@@ -80,6 +81,24 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
         rows = list(csv.DictReader(f))
     assert len(rows) > 0 and "void_double_ratio" in rows[0]
     assert {float(r["filling_factor"]) for r in rows} == {0.05, 0.1, 0.15, 0.2, 0.3}
+    written = sorted(p.name for p in out.iterdir())
+    assert written == [
+        "null_slab_statistics.csv",
+        "ratio_curves.pdf",
+        "ratio_curves.png",
+        "report.html",
+        "slab_statistics.csv",
+        "wedge.pdf",
+        "wedge.png",
+    ]
+    page = (out / "report.html").read_text()
+    assert page.count("data:image/png;base64,") == 2 and "Provenance" in page
+    assert "bullseye mock" in page  # the mock's own record of its command, shown
+    assert "Percolation" not in page  # no percolation columns in these statistics
+    from astropy.table import Table
+
+    provenance = json.loads(Table.read(cat).meta["PROVENANCE"])
+    assert provenance["command"] == "bullseye mock" and provenance["options"]["density"] == 0.025
     # with the randoms instead of the catalogue's own n(z)
     argv = [
         "survey",
@@ -88,6 +107,7 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
         str(tmp_path / "r.fits"),
         "--out",
         str(tmp_path / "stats_r"),
+        "--no-report",
         "--ra-range",
         "150",
         "225",
@@ -96,6 +116,37 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
         "5",
     ]
     assert main(argv) == 0
+    assert sorted(p.name for p in (tmp_path / "stats_r").iterdir()) == ["slab_statistics.csv"]
+    # a slab that does not exist: one line, nothing written
+    argv = ["survey", str(cat), "--ra-range", "150", "225", "--dec-range", "-5", "5"]
+    err = _one_line_error(
+        capsys, [*argv, "--wedge-slab", "99", "--out", str(tmp_path / "o")], tmp_path
+    )
+    assert "--wedge-slab 99 is not a slab" in err
+
+
+def test_mock_rings(tmp_path, snapshot_file, capsys):
+    # Uniform particles with random velocities: no rings to find, but every file written.
+    rings = tmp_path / "rings"
+    argv = ["mock", str(snapshot_file), "--density", "0.02", "--rings", str(rings)]
+    assert main(argv) == 0
+    assert "radial / tangential crossings" in capsys.readouterr().out
+    written = sorted(p.name for p in rings.iterdir())
+    assert written == ["rings.csv", "rings.json", "rings.pdf", "rings.png"]
+    assert json.loads((rings / "rings.json").read_text())["thickness"] == 16.0
+    with open(rings / "rings.csv") as f:
+        table = list(csv.DictReader(f))
+    assert {float(r["filling_factor"]) for r in table} == {0.3, 0.5}
+    bad = [
+        (["--rings", str(tmp_path / "r2"), "--ra-range", "0", "90"], "needs the whole sky"),
+        (["--rings", str(tmp_path / "r2"), "--ring-thickness", "-1"], "--ring-thickness must"),
+        (["--rings", str(tmp_path / "r2"), "--ring-smoothing", "0"], "--ring-smoothing must"),
+        (["--out", str(tmp_path / "m.fits"), "--ring-smoothing", "3"], "need --rings DIR"),
+        ([], "give --out"),
+    ]
+    for options, message in bad:
+        argv = ["mock", str(snapshot_file), "--density", "0.02", *options]
+        assert message in _one_line_error(capsys, argv, tmp_path)
 
 
 def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):

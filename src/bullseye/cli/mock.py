@@ -10,10 +10,15 @@ def register(subparsers):
         "distance (replication repeats structure: the catalogue says how many replicas it "
         "used), apply the radial redshift-space distortion and write RA, Dec (deg), redshift, "
         "comoving distance and observer-frame positions (Mpc/h) with provenance. "
-        "Format by suffix: .fits, .ecsv or .csv.",
+        "Format by suffix: .fits, .ecsv or .csv. The catalogue's PROVENANCE records the "
+        "command and its options. With --rings DIR (whole sky only), also the Bull's Eye "
+        "rings (Praton, Melott & McKee 1997): real- and redshift-space mocks of the same "
+        "galaxies cut by three slabs through the observer, DIR/rings.png and .pdf (maps and "
+        "the radial / tangential contour-crossing ratio against distance) and DIR/rings.csv "
+        "(the measure); --out may then be left out.",
     )
     parser.add_argument("snapshot", metavar="SNAP.h5", help="bullseye snapshot (HDF5)")
-    parser.add_argument("--out", required=True, metavar="CAT.fits", help="output catalogue")
+    parser.add_argument("--out", metavar="CAT.fits", help="output catalogue")
     parser.add_argument(
         "--observer",
         type=float,
@@ -57,7 +62,86 @@ def register(subparsers):
     parser.add_argument(
         "--randoms-factor", type=float, default=10.0, help="randoms per galaxy (default 10)"
     )
+    parser.add_argument("--rings", metavar="DIR", help="also write the rings figure here")
+    parser.add_argument(
+        "--ring-thickness",
+        type=float,
+        default=None,
+        metavar="MPC_H",
+        help="slab thickness of the rings, Mpc/h (default 16)",
+    )
+    parser.add_argument(
+        "--ring-smoothing",
+        type=float,
+        default=None,
+        metavar="MPC_H",
+        help="Gaussian sigma of the rings, Mpc/h (default 5, above the fingers of God)",
+    )
     parser.set_defaults(handler=run)
+
+
+def _check_rings(args):
+    """Refuse ring options that cannot work before anything is read or written."""
+    from pathlib import Path
+
+    from .._errors import BullseyeError
+    from .slices import check_output
+
+    if args.rings is None:
+        if args.ring_thickness is not None or args.ring_smoothing is not None:
+            raise BullseyeError("--ring-thickness and --ring-smoothing need --rings DIR")
+        if args.out is None:
+            raise BullseyeError("give --out CAT.fits (or --rings DIR)")
+        return
+    if tuple(args.ra_range) != (0.0, 360.0) or tuple(args.dec_range) != (-90.0, 90.0):
+        raise BullseyeError("--rings needs the whole sky: leave out --ra-range and --dec-range")
+    for name in ("ring_thickness", "ring_smoothing"):
+        value = getattr(args, name)
+        if value is not None and not value > 0:
+            option = "--" + name.replace("_", "-")
+            raise BullseyeError(f"{option} must be positive (Mpc/h), got {value:g}")
+    rings = Path(args.rings)
+    if rings.exists() and not rings.is_dir():
+        raise BullseyeError(f"{rings} exists and is not a directory")
+    check_output(rings)
+
+
+def _rings(args, snapshot):
+    """The rings' wedges, their measure (survey/figures.py) and the record of what was done."""
+    from ..survey import figures
+    from .survey import command_line
+
+    options = {
+        "thickness": args.ring_thickness or figures.RING_THICKNESS,
+        "smoothing_length": args.ring_smoothing or figures.RING_SMOOTHING,
+    }
+    views = figures.ring_views(
+        snapshot, args.observer, args.max_distance, args.density, seed=args.seed, **options
+    )
+    rows = figures.ring_table(views)
+    record = {**command_line("mock", args), "snapshot": str(args.snapshot), **options}
+    return views, rows, record
+
+
+def _write_rings(args, views, rows, record):
+    """rings.png, .pdf, .csv and .json into ``args.rings``."""
+    import json
+    from pathlib import Path
+
+    from .._io import atomic_path
+    from ..survey.figures import write_rings
+
+    directory = Path(args.rings)
+    directory.mkdir(exist_ok=True)
+    paths = write_rings(directory, views, rows)
+    with atomic_path(directory / "rings.json") as tmp:
+        tmp.write_text(json.dumps(record, indent=1, sort_keys=True))
+    best = max(rows, key=lambda r: r["double_ratio"])
+    print(
+        f"{paths[0]}: radial / tangential crossings, redshift over real, peak "
+        f"{best['double_ratio']:.3g} +- {best['double_ratio_error']:.2g} at "
+        f"{best['distance_mpch']:.3g} Mpc/h (phi = {best['filling_factor']:g})"
+    )
 
 
 def run(args):
@@ -67,11 +151,20 @@ def run(args):
     from ..survey.mock import mock_catalog, mock_randoms
     from .slices import check_output
 
-    for path in (args.out, args.randoms) if args.randoms else (args.out,):
+    _check_rings(args)
+    for path in [p for p in (args.out, args.randoms) if p is not None]:
         catalog_format(path)
         check_output(path)
+    if args.randoms and args.out is None:
+        from .._errors import BullseyeError
+
+        raise BullseyeError("--randoms needs --out CAT.fits")
     footprint = Footprint.from_bounds(*args.ra_range, *args.dec_range)
     snapshot = read_snapshot(args.snapshot, load_initial_conditions=False)
+    rings = _rings(args, snapshot) if args.rings is not None else None
+    if args.out is None:
+        _write_rings(args, *rings)
+        return 0
     catalog = mock_catalog(
         snapshot,
         observer=args.observer,
@@ -82,8 +175,11 @@ def run(args):
         space=args.space,
         source=args.snapshot,
     )
+    _record_command(catalog, args)
     randoms = mock_randoms(catalog, args.randoms_factor, args.seed + 1) if args.randoms else None
     write_catalog(args.out, catalog)
+    if rings is not None:
+        _write_rings(args, *rings)
     if randoms is not None:
         write_catalog(args.randoms, randoms)
     warning = f"; {catalog.meta['WARNING']}" if "WARNING" in catalog.meta else ""
@@ -92,3 +188,14 @@ def run(args):
         f"{catalog.meta['REPLICAS']} box replica(s){warning}"
     )
     return 0
+
+
+def _record_command(catalog, args):
+    """Add the command and its options to the catalogue's PROVENANCE (what the mock did)."""
+    import json
+
+    from .survey import command_line
+
+    provenance = json.loads(catalog.meta["PROVENANCE"])
+    provenance.update(command_line("mock", args))
+    catalog.meta["PROVENANCE"] = json.dumps(provenance)

@@ -11,7 +11,9 @@ def register(subparsers):
         "DIR/slab_statistics.csv: per slab and filling factor the mean void and structure "
         "path lengths along rays and arcs (cells) and their ratio, censored edge paths "
         "dropped; with --null (a real-space catalogue of the same footprint) the double "
-        "ratio too.",
+        "ratio too (and DIR/null_slab_statistics.csv). Also writes the figures (the wedge of "
+        "one slab with points, contours and mask, beside the null's; the median ratio curves) "
+        "and DIR/report.html unless --no-report.",
     )
     parser.add_argument("catalog", metavar="CATALOG", help="FITS, ECSV or CSV catalogue")
     parser.add_argument("--randoms", metavar="R", help="randoms catalogue (same columns)")
@@ -51,6 +53,16 @@ def register(subparsers):
         help="Gaussian sigma, Mpc/h (default the shot-noise floor)",
     )
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    parser.add_argument(
+        "--no-report", action="store_true", help="write the statistics only, no figures or report"
+    )
+    parser.add_argument(
+        "--wedge-slab",
+        type=int,
+        default=None,
+        metavar="K",
+        help="the slab the wedge figure draws (default the middle one)",
+    )
     parser.set_defaults(handler=run)
 
 
@@ -68,15 +80,48 @@ def _read(path, args):
     )
 
 
-def _write_rows(path, rows):
-    import csv
+def command_line(name, args):
+    """The options a command ran with, as a dict for its provenance."""
+    options = {k: v for k, v in vars(args).items() if k not in ("handler", "command")}
+    return {"command": f"bullseye {name}", "options": options}
 
-    from .._io import atomic_path
 
-    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+def _provenance(args, footprint):
+    """What the report shows first: the command, the footprint and a mock's own provenance."""
+    from .._errors import BullseyeError
+    from ..survey.catalog import catalog_provenance, read_table
+
+    out = {**command_line("survey", args), "footprint": footprint.attributes()}
+    try:
+        out["catalogue provenance"] = catalog_provenance(read_table(args.catalog))
+    except BullseyeError:
+        out["catalogue provenance"] = "none (not a bullseye mock)"
+    return out
+
+
+def _write_outputs(out, args, rows, real_rows, catalog, null, footprint, randoms):
+    """The statistics, then (unless --no-report) the figures and report.html."""
+    from ..survey.figures import write_csv
+    from ..survey.report import make_survey_figures, write_survey_report
+
+    out.mkdir(exist_ok=True)
+    write_csv(out / "slab_statistics.csv", rows)
+    if real_rows is not None:
+        write_csv(out / "null_slab_statistics.csv", real_rows)
+    if args.no_report:
+        return
+    figures = make_survey_figures(
+        out,
+        catalog,
+        footprint,
+        rows,
+        null,
+        real_rows,
+        randoms,
+        args.max_distance,
+        args.wedge_slab,
+    )
+    write_survey_report(out / "report.html", _provenance(args, footprint), figures, rows, real_rows)
 
 
 def run(args):
@@ -100,16 +145,20 @@ def run(args):
     randoms = _read(args.randoms, args).position if args.randoms else None
     options = dict(max_distance=args.max_distance, smoothing_length=args.smoothing)
     rows = survey_statistics(catalog, footprint, randoms, **options)
+    null = real = None
     if args.null:
-        real = survey_statistics(_read(args.null, args), footprint, randoms, **options)
+        null = _read(args.null, args)
+        real = survey_statistics(null, footprint, randoms, **options)
         for kind in ("void", "structure"):
             for row, value in zip(rows, double_ratio(rows, real, kind), strict=True):
                 row[f"{kind}_double_ratio"] = float(value)
-    out.mkdir(exist_ok=True)
-    _write_rows(out / "slab_statistics.csv", rows)
+    slabs = len({r["slab"] for r in rows})
+    if args.wedge_slab is not None and not 0 <= args.wedge_slab < slabs:
+        raise BullseyeError(f"--wedge-slab {args.wedge_slab} is not a slab (0 to {slabs - 1})")
+    _write_outputs(out, args, rows, real, catalog, null, footprint, randoms)
     at_01 = [r["void_ratio"] for r in rows if r["filling_factor"] == 0.1]
     print(
-        f"{out / 'slab_statistics.csv'}: {len({r['slab'] for r in rows})} slabs, "
+        f"{out / 'slab_statistics.csv'}: {slabs} slabs, "
         f"{catalog.n_galaxies} galaxies; median void ratio at phi = 0.1: "
         f"{np.nanmedian(at_01):.4g}"
     )

@@ -137,7 +137,8 @@ def _draw_wedge(ax, view, filling_factor, rng, colour="k"):
     points = view.points
     if len(points) > MAX_POINTS:
         points = points[rng.choice(len(points), MAX_POINTS, replace=False)]
-    ax.scatter(points[:, 1], points[:, 0], s=0.6, color=colour, linewidths=0)
+    size = float(np.clip(2e4 / max(len(points), 1), 0.6, 6.0))  # sparse wedges stay visible
+    ax.scatter(points[:, 1], points[:, 0], s=size, color=colour, linewidths=0)
     ax.plot([0], [0], marker="*", color="tab:orange", markersize=9)  # the observer
     ax.set_aspect("equal")
     ax.set_xlabel("v, across the wedge [Mpc/h]")
@@ -518,7 +519,8 @@ def rings_figure(views, rows, filling_factor=RING_FILLING_FACTORS[0], seed=0):
         ax = fig.add_subplot(grid[0, col])
         view = views[space][0]
         drawn, _ = _draw_wedge(ax, view, filling_factor, rng, SPACE_COLOURS[space])
-        ax.set_title(f"{space} space: {len(view.points)} galaxies ({drawn} drawn)")
+        subset = f" ({drawn} drawn)" if drawn < len(view.points) else ""
+        ax.set_title(f"{space} space: {len(view.points)} galaxies{subset}")
         ax.set_xlabel("v [Mpc/h]")
         ax.set_ylabel("u [Mpc/h]")
     _ring_curves(fig.add_subplot(grid[1, :]), rows, filling_factor)
@@ -554,3 +556,100 @@ def write_rings(directory, views, rows, filling_factor=RING_FILLING_FACTORS[0]):
     figure = rings_figure(views, rows, filling_factor)
     png, pdf = save_figure(figure, directory, "rings")
     return png, pdf, write_csv(directory / "rings.csv", rows)
+
+
+# --- ratio curves ---------------------------------------------------------------------------
+
+
+def ratio_medians(rows, space="redshift", median_error=None):
+    """Median over slabs of the radial/transverse path ratios, per kind and filling factor.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Rows of :func:`bullseye.survey.statistics.slab_statistics` (``slab_statistics.csv``).
+    space : str
+        A label for the rows ("redshift", "real" for the null, "double" for the double
+        ratio columns ``{kind}_double_ratio``).
+    median_error : callable, optional
+        values -> half-width of the 68% interval of their median (the survey's errors);
+        without it the error column is NaN.
+
+    Returns
+    -------
+    list of dict
+        ``space``, ``kind``, ``filling_factor``, ``median``, ``lo68``, ``hi68`` (16th and 84th
+        percentiles of single slabs), ``error`` and ``n_slabs`` (slabs with a finite ratio).
+    """
+    suffix = "double_ratio" if space == "double" else "ratio"
+    out = []
+    for kind in ("void", "structure"):
+        column = f"{kind}_{suffix}"
+        if not rows or column not in rows[0]:
+            continue
+        for phi in sorted({float(r["filling_factor"]) for r in rows}):
+            values = np.array(
+                [float(r[column]) for r in rows if float(r["filling_factor"]) == phi], float
+            )
+            values = values[np.isfinite(values)]
+            if not len(values):
+                continue
+            lo, median, hi = np.percentile(values, [16, 50, 84])
+            error = float(median_error(values)) if median_error is not None else np.nan
+            out.append(
+                {
+                    "space": space,
+                    "kind": kind,
+                    "filling_factor": phi,
+                    "median": float(median),
+                    "lo68": float(lo),
+                    "hi68": float(hi),
+                    "error": error,
+                    "n_slabs": len(values),
+                }
+            )
+    return out
+
+
+def ratio_curve_figure(medians):
+    """Median path ratio (radial / transverse) against filling factor, void and structure
+    paths, redshift space and its null: the survey's Fig. 5.
+
+    Parameters
+    ----------
+    medians : list of dict
+        Rows of :func:`ratio_medians` (any spaces).
+    """
+    kinds = [k for k in ("void", "structure") if any(m["kind"] == k for m in medians)]
+    if not kinds:
+        raise BullseyeError("no path ratios to draw")
+    fig, axes = plt.subplots(1, len(kinds), figsize=(5.5 * len(kinds), 4.2), squeeze=False)
+    styles = {"redshift": SPACE_COLOURS["redshift"], "real": SPACE_COLOURS["real"]}
+    for ax, kind in zip(axes[0], kinds, strict=True):
+        for n, space in enumerate(dict.fromkeys(m["space"] for m in medians)):
+            sel = [m for m in medians if (m["kind"], m["space"]) == (kind, space)]
+            if not sel:
+                continue
+            phi = np.array([m["filling_factor"] for m in sel])
+            median = np.array([m["median"] for m in sel])
+            colour = styles.get(space, f"C{n}")
+            label = {"real": "real-space null", "double": "redshift / null"}.get(space, space)
+            ax.fill_between(
+                phi, [m["lo68"] for m in sel], [m["hi68"] for m in sel], color=colour, alpha=0.12
+            )
+            error = np.array([m["error"] for m in sel])
+            ax.errorbar(
+                phi, median, yerr=np.nan_to_num(error), color=colour, capsize=2, label=label
+            )
+        ax.axhline(1, color="0.5", lw=0.6)
+        ax.set_xlabel("filling factor phi (fraction of the wedge's cells above)")
+        ax.set_ylabel(f"median {kind} path ratio, radial / transverse")
+        ax.set_title(f"{kind} paths")
+        ax.legend(fontsize=8)
+    errors = any(np.isfinite(m["error"]) for m in medians)
+    fig.suptitle(
+        "Median over slabs; bands: 68% of single slabs"
+        + ("; bars: the error of the median" if errors else "")
+    )
+    fig.tight_layout()
+    return fig
