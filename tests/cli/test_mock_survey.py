@@ -129,7 +129,7 @@ def test_mock_rings(tmp_path, snapshot_file, capsys):
     # Uniform particles with random velocities: no rings to find, but every file written.
     rings = tmp_path / "rings"
     argv = ["mock", str(snapshot_file), "--density", "0.02", "--rings", str(rings)]
-    assert main(argv) == 0
+    assert main([*argv, "--ring-observers", "2"]) == 0
     assert "radial / tangential crossings" in capsys.readouterr().out
     written = sorted(p.name for p in rings.iterdir())
     assert written == ["rings.csv", "rings.json", "rings.pdf", "rings.png"]
@@ -137,11 +137,13 @@ def test_mock_rings(tmp_path, snapshot_file, capsys):
     with open(rings / "rings.csv") as f:
         table = list(csv.DictReader(f))
     assert {float(r["filling_factor"]) for r in table} == {0.3, 0.5}
+    assert {int(r["n_wedges"]) for r in table} == {6}  # 2 observers x 3 planes
     bad = [
         (["--rings", str(tmp_path / "r2"), "--ra-range", "0", "90"], "needs the whole sky"),
         (["--rings", str(tmp_path / "r2"), "--ring-thickness", "-1"], "--ring-thickness must"),
         (["--rings", str(tmp_path / "r2"), "--ring-smoothing", "0"], "--ring-smoothing must"),
         (["--out", str(tmp_path / "m.fits"), "--ring-smoothing", "3"], "need --rings DIR"),
+        (["--rings", str(tmp_path / "r2"), "--ring-observers", "0"], "--ring-observers must"),
         ([], "give --out"),
     ]
     for options, message in bad:

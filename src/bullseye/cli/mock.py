@@ -77,6 +77,14 @@ def register(subparsers):
         metavar="MPC_H",
         help="Gaussian sigma of the rings, Mpc/h (default 5, above the fingers of God)",
     )
+    parser.add_argument(
+        "--ring-observers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="observers the ring measure averages over: --observer (or the centre) and N - 1 "
+        "drawn uniformly in the box (default 1)",
+    )
     parser.set_defaults(handler=run)
 
 
@@ -88,8 +96,12 @@ def _check_rings(args):
     from .slices import check_output
 
     if args.rings is None:
-        if args.ring_thickness is not None or args.ring_smoothing is not None:
-            raise BullseyeError("--ring-thickness and --ring-smoothing need --rings DIR")
+        if any(
+            v is not None for v in (args.ring_thickness, args.ring_smoothing, args.ring_observers)
+        ):
+            raise BullseyeError(
+                "--ring-thickness, --ring-smoothing and --ring-observers need --rings DIR"
+            )
         if args.out is None:
             raise BullseyeError("give --out CAT.fits (or --rings DIR)")
         return
@@ -100,6 +112,8 @@ def _check_rings(args):
         if value is not None and not value > 0:
             option = "--" + name.replace("_", "-")
             raise BullseyeError(f"{option} must be positive (Mpc/h), got {value:g}")
+    if args.ring_observers is not None and args.ring_observers < 1:
+        raise BullseyeError(f"--ring-observers must be at least 1, got {args.ring_observers}")
     rings = Path(args.rings)
     if rings.exists() and not rings.is_dir():
         raise BullseyeError(f"{rings} exists and is not a directory")
@@ -115,11 +129,26 @@ def _rings(args, snapshot):
         "thickness": args.ring_thickness or figures.RING_THICKNESS,
         "smoothing_length": args.ring_smoothing or figures.RING_SMOOTHING,
     }
-    views = figures.ring_views(
-        snapshot, args.observer, args.max_distance, args.density, seed=args.seed, **options
-    )
+    import numpy as np
+
+    rng = np.random.default_rng(args.seed)
+    observers = [args.observer] + [
+        (rng.random(3) * snapshot.box_size).tolist() for _ in range((args.ring_observers or 1) - 1)
+    ]
+    views = {"real": [], "redshift": []}
+    for observer in observers:
+        made = figures.ring_views(
+            snapshot, observer, args.max_distance, args.density, seed=args.seed, **options
+        )
+        for space in views:
+            views[space] += made[space]
     rows = figures.ring_table(views)
-    record = {**command_line("mock", args), "snapshot": str(args.snapshot), **options}
+    record = {
+        **command_line("mock", args),
+        "snapshot": str(args.snapshot),
+        "observers_mpch": [None if o is None else list(o) for o in observers],
+        **options,
+    }
     return views, rows, record
 
 
