@@ -278,7 +278,7 @@ def ring_crossings(view, distance_edges, filling_factors=RING_FILLING_FACTORS, s
 
 def crossing_ratio(measure):
     """Radial over tangential crossing rate (per Mpc/h) of :func:`ring_crossings`, per bin and
-    filling factor; NaN where a direction has no sampled length or no crossing."""
+    filling factor; NaN where a direction has no sampled length or the circles no crossing."""
     with np.errstate(invalid="ignore", divide="ignore"):
         radial = measure["radial_crossings"] / measure["radial_length"][:, None]
         tangential = measure["tangential_crossings"] / measure["tangential_length"][:, None]
@@ -366,7 +366,7 @@ def ring_views(
             snapshot, observer, max_distance, density, footprint, seed=seed, space=space
         )
         position = np.stack([catalog[c] for c in ("X_MPCH", "Y_MPCH", "Z_MPCH")], axis=1)
-        depth = float(catalog_depth(catalog))
+        depth = float(_catalog_depth(catalog))
         out[space] = [
             wedge_view(
                 position,
@@ -382,7 +382,7 @@ def ring_views(
     return out
 
 
-def catalog_depth(catalog):
+def _catalog_depth(catalog):
     """The ``max_distance_mpch`` a mock catalogue records in its provenance, Mpc/h."""
     from .catalog import catalog_provenance
 
