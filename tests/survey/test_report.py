@@ -45,6 +45,8 @@ def test_report_is_self_contained_with_the_tables_it_has(tmp_path, percolation):
     figures = {"ratio_curves": (png, pdf, "the curves")}
     ensemble = [{"comparison": "redshift vs null", "P": 0.01}] if percolation else None
     provenance = {"command": "bullseye survey", "footprint": {"ra_min": 150.0}}
+    if percolation:  # a replicated mock's warning is shown above the table
+        provenance["catalogue provenance"] = {"replication_warning": "structure repeats"}
     path = write_survey_report(
         tmp_path / "report.html", provenance, figures, rows, null_rows, ensemble
     )
@@ -53,6 +55,7 @@ def test_report_is_self_contained_with_the_tables_it_has(tmp_path, percolation):
     assert "bullseye survey" in page and "&quot;ra_min&quot;: 150.0" in page
     assert ("Percolation across the wedge (real-space null)" in page) == percolation
     assert ("Tests between ensembles" in page) == percolation
+    assert ("Warning: structure repeats." in page) == percolation
     assert page.count('<td class="text">double</td>') == 2  # void paths, two phis
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         "ratio_curves.pdf",

@@ -146,8 +146,14 @@ def _provenance_section(provenance):
     for key, value in provenance.items():
         text = value if isinstance(value, str) else json.dumps(value, sort_keys=True)
         rows.append({"parameter": key, "value": text})
+    warnings = [
+        value["replication_warning"]
+        for value in provenance.values()
+        if isinstance(value, dict) and value.get("replication_warning")
+    ]
     return [
         "<h2>Provenance</h2>",
+        *(f"<p class='disagree'>Warning: {html.escape(w)}.</p>" for w in warnings),
         table_html(("parameter", "value"), rows, text_columns=("parameter", "value")),
     ]
 
