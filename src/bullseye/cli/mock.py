@@ -62,6 +62,12 @@ def register(subparsers):
     parser.add_argument(
         "--randoms-factor", type=float, default=10.0, help="randoms per galaxy (default 10)"
     )
+    _add_ring_options(parser)
+    parser.set_defaults(handler=run)
+
+
+def _add_ring_options(parser):
+    """The options of the Bull's Eye rings figure."""
     parser.add_argument("--rings", metavar="DIR", help="also write the rings figure here")
     parser.add_argument(
         "--ring-thickness",
@@ -85,7 +91,6 @@ def register(subparsers):
         help="observers the ring measure averages over: --observer (or the centre) and N - 1 "
         "drawn uniformly in the box (default 1)",
     )
-    parser.set_defaults(handler=run)
 
 
 def _check_rings(args):
