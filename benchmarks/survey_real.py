@@ -33,12 +33,26 @@ from bullseye.survey.statistics import double_ratio, survey_statistics
 OMEGA_M = 0.3
 
 
-def randoms_catalog(position, like, n, seed):
-    """``n`` of the randoms (observer-frame Mpc/h) as a catalogue in ``like``'s background."""
-    pick = np.random.default_rng(seed).permutation(len(position))[:n]
-    position = np.asarray(position)[pick]
-    ra, dec, r = radec_from_cartesian(position)
-    return SurveyCatalog(ra, dec, np.zeros(n), r, position, np.ones(n), like.omega_m, "randoms")
+def randoms_catalog(position, like, footprint, distance_range, seed):
+    """As many randoms (observer-frame Mpc/h) inside the footprint and distance range as
+    ``like`` has galaxies there, as a catalogue in its background: the same number, so that
+    the null's shot-noise smoothing is the galaxies'."""
+    ra, dec, r = radec_from_cartesian(np.asarray(position))
+    inside = footprint.contains(ra, dec) & (r >= distance_range[0]) & (r <= distance_range[1])
+    n = like.n_galaxies
+    if np.count_nonzero(inside) < n:
+        raise ValueError("fewer randoms than galaxies in the footprint")
+    pick = np.random.default_rng(seed).permutation(np.flatnonzero(inside))[:n]
+    return SurveyCatalog(
+        ra[pick],
+        dec[pick],
+        np.zeros(n),
+        r[pick],
+        np.asarray(position)[pick],
+        np.ones(n),
+        like.omega_m,
+        "randoms",
+    )
 
 
 def medians(rows, key):
@@ -59,7 +73,9 @@ def chain(name, catalog, footprint, randoms_position, min_distance, max_distance
     start = time.perf_counter()
     rows = survey_statistics(catalog, footprint, randoms_position, **options)
     seconds = time.perf_counter() - start
-    null = randoms_catalog(randoms_position, catalog, catalog.n_galaxies, seed=11)
+    null = randoms_catalog(
+        randoms_position, catalog, footprint, (min_distance, max_distance), seed=11
+    )
     null_rows = survey_statistics(null, footprint, randoms_position, **options)
     slabs = sorted({r["slab"] for r in rows})
     n_slab = [r["n_galaxies"] for r in rows if r["filling_factor"] == rows[0]["filling_factor"]]
@@ -87,7 +103,31 @@ def chain(name, catalog, footprint, randoms_position, min_distance, max_distance
         cells += [null_table["void_ratio"][phi], null_table["structure_ratio"][phi]]
         cells += [table["void_double_ratio"][phi], table["structure_double_ratio"][phi]]
         print(f"| {phi:g} | " + " | ".join(f"{m:.3f} ({k})" for m, k in cells) + " |")
+    spread = null_spread(catalog, footprint, randoms_position, options, seeds=range(12, 21))
+    print("\nMedian ratio of the randoms null over 10 draws (mean +- std):\n")
+    print("| phi | void | structure |\n| --- | --- | --- |")
+    first = {k: null_table[k] for k in ("void_ratio", "structure_ratio")}
+    for phi in table["void_ratio"]:
+        void = [first["void_ratio"][phi][0]] + spread["void_ratio"][phi]
+        structure = [first["structure_ratio"][phi][0]] + spread["structure_ratio"][phi]
+        print(
+            f"| {phi:g} | {np.mean(void):.3f} +- {np.std(void, ddof=1):.3f} "
+            f"| {np.mean(structure):.3f} +- {np.std(structure, ddof=1):.3f} |"
+        )
     return rows
+
+
+def null_spread(catalog, footprint, randoms_position, options, seeds):
+    """Median ratios per filling factor of further randoms nulls, one per seed."""
+    out = {"void_ratio": {}, "structure_ratio": {}}
+    distance_range = (options["min_distance"], options["max_distance"])
+    for seed in seeds:
+        null = randoms_catalog(randoms_position, catalog, footprint, distance_range, seed)
+        rows = survey_statistics(null, footprint, randoms_position, **options)
+        for key, values in out.items():
+            for phi, (median, _) in medians(rows, key).items():
+                values.setdefault(phi, []).append(median)
+    return out
 
 
 def cli_run(catalog_path, out, extra):
