@@ -88,13 +88,19 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
         "ratio_curves.png",
         "report.html",
         "slab_statistics.csv",
+        "survey_ensemble.csv",
         "wedge.pdf",
         "wedge.png",
     ]
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") == 2 and "Provenance" in page
     assert "bullseye mock" in page  # the mock's own record of its command, shown
-    assert "Percolation" not in page  # no percolation columns in these statistics
+    assert "Percolation" in page  # the wedge's spanning, radially and transversely
+    with open(out / "survey_ensemble.csv") as f:
+        ensemble = list(csv.DictReader(f))
+    # one catalogue: errors from the sky-region jackknife, the double ratio against the null
+    assert {r["error_method"] for r in ensemble} <= {"jackknife_sky_regions", "none"}
+    assert len(ensemble) == 2 * 5 and "double_ratio_median" in ensemble[0]
     from astropy.table import Table
 
     provenance = json.loads(Table.read(cat).meta["PROVENANCE"])
@@ -116,7 +122,10 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
         "5",
     ]
     assert main(argv) == 0
-    assert sorted(p.name for p in (tmp_path / "stats_r").iterdir()) == ["slab_statistics.csv"]
+    assert sorted(p.name for p in (tmp_path / "stats_r").iterdir()) == [
+        "slab_statistics.csv",
+        "survey_ensemble.csv",
+    ]
     # a slab that does not exist: one line, nothing written
     argv = ["survey", str(cat), "--ra-range", "150", "225", "--dec-range", "-5", "5"]
     err = _one_line_error(

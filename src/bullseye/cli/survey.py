@@ -100,7 +100,9 @@ def _provenance(args, footprint):
 
 
 def _write_outputs(out, args, rows, real_rows, catalog, null, footprint, randoms):
-    """The statistics, then (unless --no-report) the figures and report.html."""
+    """The statistics and their summary over slabs (one catalogue: errors from a jackknife
+    over sky regions), then (unless --no-report) the figures and report.html."""
+    from ..survey.ensemble import survey_ensemble
     from ..survey.figures import write_csv
     from ..survey.report import make_survey_figures, write_survey_report
 
@@ -108,6 +110,10 @@ def _write_outputs(out, args, rows, real_rows, catalog, null, footprint, randoms
     write_csv(out / "slab_statistics.csv", rows)
     if real_rows is not None:
         write_csv(out / "null_slab_statistics.csv", real_rows)
+    label = [{**r, "realization": 0} for r in rows]
+    null_label = None if real_rows is None else [{**r, "realization": 0} for r in real_rows]
+    ensemble = survey_ensemble(label, null_label)
+    write_csv(out / "survey_ensemble.csv", ensemble)
     if args.no_report:
         return
     figures = make_survey_figures(
@@ -121,7 +127,14 @@ def _write_outputs(out, args, rows, real_rows, catalog, null, footprint, randoms
         args.max_distance,
         args.wedge_slab,
     )
-    write_survey_report(out / "report.html", _provenance(args, footprint), figures, rows, real_rows)
+    write_survey_report(
+        out / "report.html",
+        _provenance(args, footprint),
+        figures,
+        rows,
+        real_rows,
+        ensemble_rows=ensemble,
+    )
 
 
 def run(args):
