@@ -1,5 +1,5 @@
 """The survey chain on real catalogues: Corrfunc's Mr19 northern-sky mock and an observed
-SDSS DR7 strip (docs/survey_real.md says where each comes from).
+SDSS DR7 strip (docs/survey.md, "Real catalogues" says where each comes from).
 
 Usage::
 

@@ -9,7 +9,8 @@ The snapshot is synthetic (positions uniform in the paper's 341.333 Mpc/h box, v
 Gaussian of 300 km/s per axis, 256^3 particles, Omega_m = 0.3 flat), written to a temporary
 HDF5 file so that the read is timed too. Mocks at the L* density 0.037 (h/Mpc)^3: a full sky
 to half the box, and a 75 x 10 deg strip to 300 Mpc/h. The strip: the catalogue given
-(``--catalog``, e.g. the SDSS DR7 strip of docs/survey_real.md), otherwise a 75 x 10 deg mock
+(``--catalog``, e.g. the SDSS DR7 strip of docs/survey.md, "Real catalogues"), otherwise a
+75 x 10 deg mock
 strip thinned to 25,000 galaxies and written as ECSV; timed from the file read
 (:func:`bullseye.survey.catalog.read_catalog`) to the per-slab statistics
 (:func:`bullseye.survey.statistics.survey_statistics`, selection from the catalogue's own
