@@ -135,3 +135,16 @@ def test_validation_uses_only_the_declared_held_out_boxes(calibrated, tmp_path):
         validate(path, changed, tmp_path / "held2", quiet=True)
     json.loads((root / "held" / "validation" / "validation.json").read_text())
     assert np.isfinite(result["joint"][0]["mean_z"])
+
+
+def test_a_grid_with_one_sigma8_is_calibrated_without_a_precision_table(calibrated, capsys):
+    """The precision table needs a posterior over sigma8; with one level the calibration is
+    still written (from the same run directory: nothing reruns), and says why not."""
+    from bullseye.inference.calibrate import calibrate
+
+    root, _, _ = calibrated
+    config = root / "one_sigma8.toml"
+    config.write_text(CONFIG.replace("sigma8 = [0.8, 1.0]", "sigma8 = [0.8]"))
+    path = calibrate(config, root / "grid", root / "one.h5", precision=True)
+    assert read_calibration(path).precision is None
+    assert "no precision table (prior on sigma8" in capsys.readouterr().err

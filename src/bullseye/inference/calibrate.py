@@ -130,8 +130,11 @@ def calibrate(
     table = None
     if precision:
         _say("calibrate: the precision table (noiseless data at two volumes)", quiet)
-        rows = precision_rows(model, setup.box_size)
-        table = {"rows": rows, "answer": precision_answer(rows)}
+        try:
+            rows = precision_rows(model, setup.box_size)
+            table = {"rows": rows, "answer": precision_answer(rows)}
+        except BullseyeError as exc:  # e.g. a grid with one sigma8: no posterior over it
+            _say(f"calibrate: no precision table ({exc})", quiet)
     calibration = Calibration(
         provenance=provenance_of(spec, config),
         setup=setup,
