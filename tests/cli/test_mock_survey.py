@@ -126,6 +126,21 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
         "slab_statistics.csv",
         "survey_ensemble.csv",
     ]
+    # the summary counts the galaxies inside the footprint and distance range only; with a
+    # near edge the slabs hold only the galaxies beyond it
+    capsys.readouterr()
+    near = ["survey", str(cat), "--no-report", "--min-distance", "40"]
+    near += ["--ra-range", "150", "225", "--dec-range", "-5", "5"]
+    assert main([*near, "--out", str(tmp_path / "stats_near")]) == 0
+    table = Table.read(cat)
+    used = (table["DIST_MPCH"] >= 40) & (table["RA"] >= 150) & (table["RA"] <= 225)
+    used &= np.abs(table["DEC"]) <= 5
+    assert f"{int(used.sum())} galaxies in the footprint" in capsys.readouterr().out
+    with open(tmp_path / "stats_r" / "slab_statistics.csv") as f:
+        whole = {r["slab"]: int(r["n_galaxies"]) for r in csv.DictReader(f)}
+    with open(tmp_path / "stats_near" / "slab_statistics.csv") as f:
+        beyond = {r["slab"]: int(r["n_galaxies"]) for r in csv.DictReader(f)}
+    assert beyond.keys() == whole.keys() and all(beyond[k] < whole[k] for k in whole)
     # a slab that does not exist: one line, nothing written
     argv = ["survey", str(cat), "--ra-range", "150", "225", "--dec-range", "-5", "5"]
     err = _one_line_error(
@@ -192,6 +207,9 @@ def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):
         ],
         tmp_path,
     )
+    for bad, message in (("-1", "must be >= 0"), ("150", "must be less than --max-distance")):
+        argv = ["survey", str(table), "--min-distance", bad, "--max-distance", "150"]
+        assert message in _one_line_error(capsys, [*argv, "--out", str(tmp_path / "o")], tmp_path)
     assert "empty footprint" in _one_line_error(
         capsys,
         ["mock", str(snapshot_file), "--dec-range", "5", "5", "--out", str(tmp_path / "m.fits")],

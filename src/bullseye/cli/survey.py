@@ -46,6 +46,14 @@ def register(subparsers):
         help="depth, comoving Mpc/h (default the farthest galaxy)",
     )
     parser.add_argument(
+        "--min-distance",
+        type=float,
+        default=0.0,
+        metavar="MPC_H",
+        help="near edge, comoving Mpc/h: nearer galaxies are left out and the wedges start "
+        "there (default 0; cz 6000 km/s is 60 Mpc/h)",
+    )
+    parser.add_argument(
         "--smoothing",
         type=float,
         default=None,
@@ -126,6 +134,7 @@ def _write_outputs(out, args, rows, real_rows, catalog, null, footprint, randoms
         randoms,
         args.max_distance,
         args.wedge_slab,
+        min_distance=args.min_distance,
     )
     write_survey_report(
         out / "report.html",
@@ -137,6 +146,19 @@ def _write_outputs(out, args, rows, real_rows, catalog, null, footprint, randoms
     )
 
 
+def _check_distances(args):
+    """Refuse a near edge that is negative or not nearer than the depth, before any reading."""
+    from .._errors import BullseyeError
+
+    if not args.min_distance >= 0:
+        raise BullseyeError(f"--min-distance must be >= 0 Mpc/h, got {args.min_distance:g}")
+    if args.max_distance is not None and not args.min_distance < args.max_distance:
+        raise BullseyeError(
+            f"--min-distance {args.min_distance:g} must be less than --max-distance "
+            f"{args.max_distance:g} Mpc/h"
+        )
+
+
 def run(args):
     from pathlib import Path
 
@@ -144,9 +166,10 @@ def run(args):
 
     from .._errors import BullseyeError
     from ..survey.footprint import Footprint
-    from ..survey.statistics import double_ratio, survey_statistics
+    from ..survey.statistics import double_ratio, survey_cut, survey_statistics
     from .slices import check_output
 
+    _check_distances(args)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise BullseyeError(f"{out} exists and is not a directory")
@@ -156,7 +179,11 @@ def run(args):
     dec = args.dec_range or (float(catalog.dec.min()), float(catalog.dec.max()))
     footprint = Footprint.from_bounds(*ra, *dec)
     randoms = _read(args.randoms, args).position if args.randoms else None
-    options = dict(max_distance=args.max_distance, smoothing_length=args.smoothing)
+    options = dict(
+        max_distance=args.max_distance,
+        min_distance=args.min_distance,
+        smoothing_length=args.smoothing,
+    )
     rows = survey_statistics(catalog, footprint, randoms, **options)
     null = real = None
     if args.null:
@@ -169,10 +196,12 @@ def run(args):
     if args.wedge_slab is not None and not 0 <= args.wedge_slab < slabs:
         raise BullseyeError(f"--wedge-slab {args.wedge_slab} is not a slab (0 to {slabs - 1})")
     _write_outputs(out, args, rows, real, catalog, null, footprint, randoms)
+    used, _ = survey_cut(catalog, footprint, args.max_distance, args.min_distance)
     at_01 = [r["void_ratio"] for r in rows if r["filling_factor"] == 0.1]
     print(
         f"{out / 'slab_statistics.csv'}: {slabs} slabs, "
-        f"{catalog.n_galaxies} galaxies; median void ratio at phi = 0.1: "
+        f"{used.n_galaxies} galaxies in the footprint and distance range; "
+        "median void ratio at phi = 0.1: "
         f"{np.nanmedian(at_01):.4g}"
     )
     return 0

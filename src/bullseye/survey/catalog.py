@@ -202,7 +202,13 @@ def read_catalog(path, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, o
 
 
 def selection_function(
-    distance, solid_angle, weight=None, bin_width=5.0, smoothing=25.0, max_distance=None
+    distance,
+    solid_angle,
+    weight=None,
+    bin_width=5.0,
+    smoothing=25.0,
+    max_distance=None,
+    min_distance=0.0,
 ):
     """The radial selection n(r) of a catalogue from its own distances, smoothed.
 
@@ -226,6 +232,9 @@ def selection_function(
         Histogram bin and Gaussian sigma, Mpc/h.
     max_distance : float, optional
         Far edge, Mpc/h; default the farthest galaxy.
+    min_distance : float
+        Near edge, Mpc/h: the bins start there, so the smoothing reflects at the sample's
+        near edge and does not average in the empty shells nearer than it.
 
     Returns
     -------
@@ -240,8 +249,11 @@ def selection_function(
     if len(distance) == 0:
         raise BullseyeError("no galaxies to estimate a selection function from")
     far = float(distance.max()) if max_distance is None else float(max_distance)
-    n_bins = max(int(np.ceil(far / bin_width)), 1)
-    edges = np.linspace(0.0, n_bins * bin_width, n_bins + 1)
+    near = float(min_distance)
+    if not far > near >= 0:
+        raise BullseyeError(f"need 0 <= min_distance < max_distance, got {near} and {far} Mpc/h")
+    n_bins = max(int(np.ceil((far - near) / bin_width)), 1)
+    edges = near + np.linspace(0.0, n_bins * bin_width, n_bins + 1)
     counts, _ = np.histogram(distance, edges, weights=weight)
     smoothed = gaussian_filter1d(counts.astype(np.float64), smoothing / bin_width, mode="reflect")
     shells = solid_angle * (edges[1:] ** 3 - edges[:-1] ** 3) / 3.0

@@ -31,22 +31,22 @@ PERCOLATION_COLUMNS = tuple(
 )
 
 
-def _survey_inputs(catalog, footprint, randoms, max_distance):
+def _survey_inputs(catalog, footprint, randoms, max_distance, min_distance=0.0):
     """The catalogue cut as :func:`bullseye.survey.statistics.survey_statistics` cuts it, its
     depth (Mpc/h) and selection n(r)."""
-    from .statistics import catalog_selection
+    from .statistics import catalog_selection, survey_cut
 
-    catalog = catalog.select(footprint.contains(catalog.ra, catalog.dec))
-    far = float(catalog.distance.max()) if max_distance is None else float(max_distance)
-    catalog = catalog.select(catalog.distance <= far)
-    return catalog, far, catalog_selection(catalog, footprint, randoms, far)
+    catalog, far = survey_cut(catalog, footprint, max_distance, min_distance)
+    return catalog, far, catalog_selection(catalog, footprint, randoms, far, min_distance)
 
 
-def _slab_view(catalog, rows, slab, index, footprint, randoms, max_distance):
+def _slab_view(catalog, rows, slab, index, footprint, randoms, max_distance, min_distance):
     """The wedge of slab ``index`` with the smoothing its statistics rows used."""
-    cut, far, selection = _survey_inputs(catalog, footprint, randoms, max_distance)
+    cut, far, selection = _survey_inputs(catalog, footprint, randoms, max_distance, min_distance)
     sigma = next(r["smoothing_mpch"] for r in rows if int(r["slab"]) == index)
-    return wedge_view(cut.position, slab, footprint, far, selection, sigma, cut.weight)
+    return wedge_view(
+        cut.position, slab, footprint, far, selection, sigma, cut.weight, min_distance=min_distance
+    )
 
 
 def _all_medians(rows, null_rows, median_error):
@@ -69,6 +69,7 @@ def make_survey_figures(
     max_distance=None,
     slab_index=None,
     median_error=None,
+    min_distance=0.0,
 ):
     """Write the survey's figures into ``directory``: the wedge of one slab (redshift space,
     beside its real-space null when given) and the median ratio curves.
@@ -92,6 +93,8 @@ def make_survey_figures(
         The slab drawn; default the middle one.
     median_error : callable, optional
         values -> error of their median (:func:`~bullseye.survey.figures.ratio_medians`).
+    min_distance : float
+        Near edge of the sample, Mpc/h (as the statistics used).
 
     Returns
     -------
@@ -102,16 +105,13 @@ def make_survey_figures(
     from .slabs import survey_slabs
 
     made = {}
-    cut, far, _ = _survey_inputs(catalog, footprint, randoms, max_distance)
+    cut, far, _ = _survey_inputs(catalog, footprint, randoms, max_distance, min_distance)
     slabs = survey_slabs(footprint, far)
     index = len(slabs) // 2 if slab_index is None else int(slab_index)
-    views = {
-        "redshift": _slab_view(catalog, rows, slabs[index], index, footprint, randoms, max_distance)
-    }
+    depth = (max_distance, min_distance)
+    views = {"redshift": _slab_view(catalog, rows, slabs[index], index, footprint, randoms, *depth)}
     if null is not None:
-        views["real"] = _slab_view(
-            null, null_rows, slabs[index], index, footprint, randoms, max_distance
-        )
+        views["real"] = _slab_view(null, null_rows, slabs[index], index, footprint, randoms, *depth)
     title = f"slab {index} of {len(slabs)}, tilt {slabs[index].tilt:.3g} deg"
     caption = (
         f"The wedge of {title}: galaxies within {slabs[index].thickness:.4g} Mpc/h of the plane "

@@ -156,19 +156,24 @@ def slab_statistics(
     return rows
 
 
-def catalog_selection(catalog, footprint, randoms=None, max_distance=None, **options):
+def catalog_selection(
+    catalog, footprint, randoms=None, max_distance=None, min_distance=0.0, **options
+):
     """n(r) of a catalogue: from randoms scaled to the galaxies' total weight, or without
     them from the catalogue's own smoothed n(z)
-    (:func:`bullseye.survey.catalog.selection_function`)."""
+    (:func:`bullseye.survey.catalog.selection_function`), between ``min_distance`` and
+    ``max_distance`` (Mpc/h)."""
     far = float(catalog.distance.max()) if max_distance is None else float(max_distance)
     solid_angle = footprint.solid_angle()
+    edges = dict(max_distance=far, min_distance=float(min_distance))
     if randoms is None:
         radius, density = selection_function(
-            catalog.distance, solid_angle, catalog.weight, max_distance=far, **options
+            catalog.distance, solid_angle, catalog.weight, **edges, **options
         )
     else:
         r = np.linalg.norm(np.asarray(randoms, dtype=np.float64), axis=1)
-        radius, density = selection_function(r, solid_angle, max_distance=far, **options)
+        r = r[(r >= edges["min_distance"]) & (r <= far)]
+        radius, density = selection_function(r, solid_angle, **edges, **options)
         density = density * catalog.weight.sum() / len(r)
     return tabulated_selection(radius, density)
 
@@ -186,7 +191,33 @@ def double_ratio(redshift_rows, real_rows, kind="void"):
     return np.array(out)
 
 
-def survey_statistics(catalog, footprint, randoms=None, max_distance=None, **options):
+def survey_cut(catalog, footprint, max_distance=None, min_distance=0.0):
+    """The galaxies a survey's statistics use: inside the footprint and between
+    ``min_distance`` and ``max_distance`` (Mpc/h; default the farthest galaxy), and that
+    depth.
+
+    Returns
+    -------
+    (SurveyCatalog, float)
+        The cut catalogue and its depth, Mpc/h.
+    """
+    inside = footprint.contains(catalog.ra, catalog.dec)
+    if not inside.any():
+        raise BullseyeError("empty footprint: no galaxy of the catalogue lies inside it")
+    catalog = catalog.select(inside)
+    far = float(catalog.distance.max()) if max_distance is None else float(max_distance)
+    near = float(min_distance)
+    if not far > near >= 0:
+        raise BullseyeError(f"need 0 <= min_distance < max_distance, got {near} and {far} Mpc/h")
+    catalog = catalog.select((catalog.distance <= far) & (catalog.distance >= near))
+    if catalog.n_galaxies == 0:
+        raise BullseyeError(f"no galaxy between {near:g} and {far:g} Mpc/h in the footprint")
+    return catalog, far
+
+
+def survey_statistics(
+    catalog, footprint, randoms=None, max_distance=None, min_distance=0.0, **options
+):
     """Per-slab path ratios of a catalogue in its footprint, from catalogue to statistics.
 
     Parameters
@@ -200,6 +231,9 @@ def survey_statistics(catalog, footprint, randoms=None, max_distance=None, **opt
         smoothed n(z).
     max_distance : float, optional
         Depth, Mpc/h; default the farthest galaxy.
+    min_distance : float
+        Near edge of the sample, Mpc/h: nearer galaxies are left out, the wedges and the
+        selection start there.
     **options
         Passed to :func:`slab_statistics` (``slabs``, ``filling_factors``,
         ``smoothing_length``, ``min_galaxies``, ``stride``, ``cell_size``).
@@ -209,13 +243,14 @@ def survey_statistics(catalog, footprint, randoms=None, max_distance=None, **opt
     list of dict
         The rows of :func:`slab_statistics`.
     """
-    inside = footprint.contains(catalog.ra, catalog.dec)
-    if not inside.any():
-        raise BullseyeError("empty footprint: no galaxy of the catalogue lies inside it")
-    catalog = catalog.select(inside)
-    far = float(catalog.distance.max()) if max_distance is None else float(max_distance)
-    catalog = catalog.select(catalog.distance <= far)
-    selection = catalog_selection(catalog, footprint, randoms, far)
+    catalog, far = survey_cut(catalog, footprint, max_distance, min_distance)
+    selection = catalog_selection(catalog, footprint, randoms, far, min_distance)
     return slab_statistics(
-        catalog.position, footprint, far, selection, weight=catalog.weight, **options
+        catalog.position,
+        footprint,
+        far,
+        selection,
+        weight=catalog.weight,
+        min_distance=float(min_distance),
+        **options,
     )
