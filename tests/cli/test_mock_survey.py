@@ -218,3 +218,18 @@ def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):
     assert "unknown catalogue format" in _one_line_error(
         capsys, ["mock", str(snapshot_file), "--out", str(tmp_path / "m.txt")], tmp_path
     )
+
+
+def test_mock_magnitude_limited(tmp_path, snapshot_file, capsys):
+    from astropy.table import Table
+
+    cat = tmp_path / "cat.ecsv"
+    argv = ["mock", str(snapshot_file), "--max-distance", "60", "--density", "0.02"]
+    assert main([*argv, "--mag-limit", "14", "--out", str(cat)]) == 0
+    assert "magnitude-limited at 14" in capsys.readouterr().out
+    stored = json.loads(Table.read(cat).meta["PROVENANCE"])["schechter"]
+    # the 2dFGRS defaults of Norberg et al. (2002) with the given limit
+    assert (stored["m_star"], stored["alpha"], stored["mag_limit"]) == (-19.66, -1.21, 14.0)
+    bad = [*argv, "--schechter", "-20", "-1", "--abs-mag-range", "-16", "-22"]
+    err = _one_line_error(capsys, [*bad, "--out", str(tmp_path / "m.fits")], tmp_path)
+    assert "bright < faint" in err

@@ -14,12 +14,12 @@ from bullseye.survey.figures import (
     crossing_ratio,
     ring_crossings,
     ring_table,
-    ring_views,
     wedge_figure,
     wedge_view,
     write_rings,
 )
 from bullseye.survey.footprint import Footprint
+from bullseye.survey.rings import ring_views
 from bullseye.survey.slabs import Slab, survey_slabs, wedge_grid
 from bullseye.survey.statistics import constant_selection
 

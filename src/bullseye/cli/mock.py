@@ -62,8 +62,58 @@ def register(subparsers):
     parser.add_argument(
         "--randoms-factor", type=float, default=10.0, help="randoms per galaxy (default 10)"
     )
+    _add_selection_options(parser)
     _add_ring_options(parser)
     parser.set_defaults(handler=run)
+
+
+def _add_selection_options(parser):
+    """The magnitude limit (survey/selection.py): a Schechter function and an apparent limit."""
+    parser.add_argument(
+        "--schechter",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("MSTAR", "ALPHA"),
+        help="magnitude-limited: Schechter M* - 5 log10 h and alpha (default with --mag-limit "
+        "the 2dFGRS b_J -19.66 -1.21 of Norberg et al. 2002); --density is then that of the "
+        "volume-limited parent in --abs-mag-range, each galaxy kept with the fraction "
+        "brighter than the limit at its distance (K-corrections ignored)",
+    )
+    parser.add_argument(
+        "--mag-limit",
+        type=float,
+        default=None,
+        metavar="M",
+        help="apparent magnitude limit (default with --schechter 19.45, the 2dFGRS b_J)",
+    )
+    parser.add_argument(
+        "--abs-mag-range",
+        type=float,
+        nargs=2,
+        default=None,
+        metavar=("BRIGHT", "FAINT"),
+        help="absolute magnitudes M - 5 log10 h of the parent sample (default -23 -16)",
+    )
+
+
+def _schechter(args):
+    """The Schechter selection the options ask for, or None (volume-limited)."""
+    from .._errors import BullseyeError
+    from ..survey.selection import Schechter
+
+    if args.schechter is None and args.mag_limit is None:
+        if args.abs_mag_range is not None:
+            raise BullseyeError("--abs-mag-range needs --schechter or --mag-limit")
+        return None
+    values = {}
+    if args.schechter is not None:
+        values.update(m_star=args.schechter[0], alpha=args.schechter[1])
+    if args.mag_limit is not None:
+        values["mag_limit"] = args.mag_limit
+    if args.abs_mag_range is not None:
+        values.update(bright=args.abs_mag_range[0], faint=args.abs_mag_range[1])
+    return Schechter(**values)
 
 
 def _add_ring_options(parser):
@@ -125,14 +175,14 @@ def _check_rings(args):
     check_output(rings)
 
 
-def _rings(args, snapshot):
+def _rings(args, snapshot, schechter=None):
     """The rings' wedges, their measure (survey/figures.py) and the record of what was done."""
-    from ..survey import figures
+    from ..survey import figures, rings
     from .survey import command_line
 
     options = {
-        "thickness": args.ring_thickness or figures.RING_THICKNESS,
-        "smoothing_length": args.ring_smoothing or figures.RING_SMOOTHING,
+        "thickness": args.ring_thickness or rings.RING_THICKNESS,
+        "smoothing_length": args.ring_smoothing or rings.RING_SMOOTHING,
     }
     import numpy as np
 
@@ -142,16 +192,25 @@ def _rings(args, snapshot):
     ]
     views = {"real": [], "redshift": []}
     for observer in observers:
-        made = figures.ring_views(
-            snapshot, observer, args.max_distance, args.density, seed=args.seed, **options
+        made = rings.ring_views(
+            snapshot,
+            observer,
+            args.max_distance,
+            args.density,
+            seed=args.seed,
+            schechter=schechter,
+            **options,
         )
         for space in views:
             views[space] += made[space]
     rows = figures.ring_table(views)
+    peaks = rings.ring_peaks(rows, views) if schechter is not None else None
     record = {
         **command_line("mock", args),
         "snapshot": str(args.snapshot),
         "observers_mpch": [None if o is None else list(o) for o in observers],
+        "schechter": None if schechter is None else schechter.attributes(),
+        "peaks": peaks,
         **options,
     }
     return views, rows, record
@@ -176,6 +235,12 @@ def _write_rings(args, views, rows, record):
         f"{best['double_ratio']:.3g} +- {best['double_ratio_error']:.2g} at "
         f"{best['distance_mpch']:.3g} Mpc/h (phi = {best['filling_factor']:g})"
     )
+    for peak in record["peaks"] or []:
+        print(
+            f"phi = {peak['filling_factor']:g}: ring measure peaks at "
+            f"{peak['ring_peak_mpch']:.3g} Mpc/h, the selection r^2 n(r) at "
+            f"{peak['selection_peak_mpch']:.3g} Mpc/h"
+        )
 
 
 def run(args):
@@ -186,6 +251,7 @@ def run(args):
     from .slices import check_output
 
     _check_rings(args)
+    schechter = _schechter(args)
     for path in [p for p in (args.out, args.randoms) if p is not None]:
         catalog_format(path)
         check_output(path)
@@ -195,7 +261,7 @@ def run(args):
         raise BullseyeError("--randoms needs --out CAT.fits")
     footprint = Footprint.from_bounds(*args.ra_range, *args.dec_range)
     snapshot = read_snapshot(args.snapshot, load_initial_conditions=False)
-    rings = _rings(args, snapshot) if args.rings is not None else None
+    rings = _rings(args, snapshot, schechter) if args.rings is not None else None
     if args.out is None:
         _write_rings(args, *rings)
         return 0
@@ -208,6 +274,7 @@ def run(args):
         seed=args.seed,
         space=args.space,
         source=args.snapshot,
+        schechter=schechter,
     )
     _record_command(catalog, args)
     randoms = mock_randoms(catalog, args.randoms_factor, args.seed + 1) if args.randoms else None
@@ -217,8 +284,9 @@ def run(args):
     if randoms is not None:
         write_catalog(args.randoms, randoms)
     warning = f"; {catalog.meta['WARNING']}" if "WARNING" in catalog.meta else ""
+    limit = "" if schechter is None else f", magnitude-limited at {schechter.mag_limit:g}"
     print(
-        f"{args.out}: {len(catalog)} galaxies, {args.space} space, "
+        f"{args.out}: {len(catalog)} galaxies{limit}, {args.space} space, "
         f"{catalog.meta['REPLICAS']} box replica(s){warning}"
     )
     return 0

@@ -61,12 +61,15 @@ class WedgeView:
         Plane coordinates (u, v) of the slab's galaxies, Mpc/h.
     smoothing_length : float
         Gaussian sigma of ``image``, Mpc/h.
+    selection : callable, optional
+        The n(r) ((h/Mpc)^3 at Mpc/h) the density contrast was taken against.
     """
 
     grid: object
     image: np.ndarray
     points: np.ndarray
     smoothing_length: float
+    selection: object = None
 
 
 def wedge_view(
@@ -116,7 +119,7 @@ def wedge_view(
         w = w * np.asarray(weight, dtype=np.float64)[inside]
     uv = slab.project(position[inside])
     image = wedge_density(grid, uv, selection, float(smoothing_length), w)
-    return WedgeView(grid, image, uv, float(smoothing_length))
+    return WedgeView(grid, image, uv, float(smoothing_length), selection)
 
 
 def _cell_centres(grid):
@@ -286,109 +289,6 @@ def crossing_ratio(measure):
     return np.where(np.isfinite(ratio), ratio, np.nan)
 
 
-#: Slab normals of :func:`ring_views`: the three planes through the observer parallel to the
-#: box's faces (observer frame), each with an in-plane u axis.
-RING_PLANES = (
-    ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0)),
-    ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
-    ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
-)
-
-#: Default slab thickness of the rings, Mpc/h: thick enough that a slab at the L* density
-#: shows its walls as points (0.6 galaxies per (Mpc/h)^2) and that a wall crosses it whole.
-RING_THICKNESS = 16.0
-
-#: Default Gaussian sigma of the rings, Mpc/h: above the fingers of God (a virial 500 km/s is
-#: 5 Mpc/h), which stretch clusters radially and would hide the infall's rings.
-RING_SMOOTHING = 5.0
-
-
-def ring_views(
-    snapshot,
-    observer=None,
-    max_distance=None,
-    number_density=None,
-    thickness=RING_THICKNESS,
-    smoothing_length=RING_SMOOTHING,
-    seed=0,
-    cell_size=None,
-    planes=RING_PLANES,
-):
-    """Full-circle wedges through an observer inside a box, in real and redshift space.
-
-    One volume-limited mock of the whole sky per space
-    (:func:`bullseye.survey.mock.mock_catalog`, the same seed, so the same galaxies), cut by
-    slabs through the observer; the real-space slabs are the redshift-space ones' null.
-
-    Parameters
-    ----------
-    snapshot : Snapshot
-        The box (positions Mpc/h, peculiar velocities km/s).
-    observer : (3,) array_like, optional
-        Observer position in the box, Mpc/h; default the centre.
-    max_distance : float, optional
-        Radius of the circle, Mpc/h; default half the box (nothing repeats).
-    number_density : float, optional
-        Galaxies per (Mpc/h)^3; default the L* density 0.037.
-    thickness : float
-        Slab thickness, Mpc/h.
-    smoothing_length : float
-        Gaussian sigma, Mpc/h, raised to the shot-noise floor of the slab where that is larger.
-    seed : int
-        Seed of the galaxies' subsample.
-    cell_size : float, optional
-        Grid cell, Mpc/h; default half the smoothing length.
-    planes : sequence of (normal, u axis)
-        The slabs, observer frame.
-
-    Returns
-    -------
-    dict
-        ``"real"`` and ``"redshift"`` -> list of :class:`WedgeView`, one per plane.
-    """
-    from ..fields.points import LSTAR_DENSITY
-    from .footprint import Footprint
-    from .mock import mock_catalog
-    from .slabs import Slab
-    from .statistics import constant_selection, shot_noise_smoothing
-
-    density = LSTAR_DENSITY if number_density is None else float(number_density)
-    if not thickness > 0:
-        raise BullseyeError(f"ring slab thickness must be positive, got {thickness} Mpc/h")
-    if not smoothing_length > 0:
-        raise BullseyeError(f"ring smoothing must be positive, got {smoothing_length} Mpc/h")
-    sigma = max(float(smoothing_length), shot_noise_smoothing(density, thickness))
-    cell = 0.5 * sigma if cell_size is None else float(cell_size)
-    footprint = Footprint()
-    out = {}
-    for space in ("real", "redshift"):
-        catalog = mock_catalog(
-            snapshot, observer, max_distance, density, footprint, seed=seed, space=space
-        )
-        position = np.stack([catalog[c] for c in ("X_MPCH", "Y_MPCH", "Z_MPCH")], axis=1)
-        depth = float(_catalog_depth(catalog))
-        out[space] = [
-            wedge_view(
-                position,
-                Slab(normal, axis_u, thickness),
-                footprint,
-                depth,
-                constant_selection(density),
-                sigma,
-                cell_size=cell,
-            )
-            for normal, axis_u in planes
-        ]
-    return out
-
-
-def _catalog_depth(catalog):
-    """The ``max_distance_mpch`` a mock catalogue records in its provenance, Mpc/h."""
-    from .catalog import catalog_provenance
-
-    return catalog_provenance(catalog)["max_distance_mpch"]
-
-
 def default_ring_bins(view, bins=5):
     """Distance edges (Mpc/h) from 2 smoothing lengths (the observer's neighbourhood, where a
     circle is a few cells round) to 2 short of the edge (where the masked smoothing is one
@@ -468,12 +368,31 @@ def ring_table(views, bins=5, filling_factors=RING_FILLING_FACTORS, distance_edg
                     "double_ratio": float(ratio["redshift"][b, k] / ratio["real"][b, k]),
                     "double_ratio_error": float(_spread(double)[b, k]),
                     "n_wedges": len(views["real"]),
+                    "r2_n_per_mpch_sr": _r2_n(views["real"][0], 0.5 * (edges[b] + edges[b + 1])),
                 }
             )
     return rows
 
 
-def _ring_curves(ax, rows, filling_factor):
+def _r2_n(view, r):
+    """Galaxies per unit distance and solid angle, r^2 n(r) (per Mpc/h per sr), at r (Mpc/h)
+    of the view's selection; NaN without one."""
+    return float("nan") if view.selection is None else float(r**2 * view.selection(r))
+
+
+def _selection_curve(ax, view):
+    """r^2 n(r) of the rings' selection on a second axis, its peak marked."""
+    far = float(view.grid.distance[view.grid.mask].max())
+    r = np.linspace(far / 400, far, 400)
+    curve = r**2 * view.selection(r)
+    twin = ax.twinx()
+    twin.plot(r, curve, color="tab:blue", lw=1.2, label="selection r^2 n(r)")
+    twin.axvline(r[np.argmax(curve)], color="tab:blue", lw=0.8, ls=":")
+    twin.set_ylabel("r^2 n(r) [galaxies per Mpc/h per sr]", color="tab:blue")
+    twin.legend(fontsize=8, loc="lower right")
+
+
+def _ring_curves(ax, rows, filling_factor, view=None):
     """The ratio curves under the maps: redshift, real and redshift over real."""
     sel = [r for r in rows if abs(r["filling_factor"] - filling_factor) < 1e-12]
     distance = np.array([r["distance_mpch"] for r in sel])
@@ -489,6 +408,8 @@ def _ring_curves(ax, rows, filling_factor):
     ax.set_xlabel("distance from the observer [Mpc/h]")
     ax.set_ylabel("crossings per Mpc/h, radial / tangential")
     ax.legend(fontsize=8)
+    if view is not None and view.selection is not None:
+        _selection_curve(ax, view)
 
 
 def rings_figure(views, rows, filling_factor=RING_FILLING_FACTORS[0], seed=0):
@@ -523,7 +444,7 @@ def rings_figure(views, rows, filling_factor=RING_FILLING_FACTORS[0], seed=0):
         ax.set_title(f"{space} space: {len(view.points)} galaxies{subset}")
         ax.set_xlabel("v [Mpc/h]")
         ax.set_ylabel("u [Mpc/h]")
-    _ring_curves(fig.add_subplot(grid[1, :]), rows, filling_factor)
+    _ring_curves(fig.add_subplot(grid[1, :]), rows, filling_factor, views["real"][0])
     first = views["real"][0]
     fig.suptitle(
         f"Bull's Eye rings (Praton, Melott & McKee 1997): a {first.grid.slab.thickness:.3g} "

@@ -22,7 +22,9 @@ observed.
 Selection is volume-limited by default: a random subsample of the particles (or of a tagged
 subset) at a constant number density out to ``max_distance`` (a magnitude-limited sample
 weighted by 1/selection is dominated by its noisy far parts). A tabulated n(z) instead keeps a
-galaxy at redshift Z with probability n(Z) / max n.
+galaxy at redshift Z with probability n(Z) / max n; a Schechter magnitude limit
+(:mod:`bullseye.survey.selection`) keeps it with the fraction phi(r) of the volume-limited
+sample that is brighter than the limit at its real-space distance r.
 """
 
 import json
@@ -37,6 +39,7 @@ from ..fields.points import LSTAR_DENSITY
 from ..fields.rsd import velocity_to_distance
 from .catalog import CATALOG_COLUMNS, catalog_provenance
 from .footprint import Footprint
+from .selection import schechter_fraction
 from .sky import DistanceRedshift, radec_from_cartesian, unit_vectors
 
 #: The warning a replicated mock carries (meta ``WARNING`` and docs/survey.md).
@@ -90,6 +93,13 @@ def _selection_table(n_of_z):
     if np.any(~np.isfinite(n)) or np.any(n < 0) or not n.max() > 0:
         raise BullseyeError("n(z) densities must be finite, non-negative and not all zero")
     return z, n
+
+
+def _selection_choice(n_of_z, schechter):
+    """The checked n(z) table (or None); a table and a magnitude limit together raise."""
+    if schechter is not None and n_of_z is not None:
+        raise BullseyeError("give a tabulated n(z) or a Schechter magnitude limit, not both")
+    return None if n_of_z is None else _selection_table(n_of_z)
 
 
 def footprint_cap(footprint, samples=512):
@@ -200,8 +210,8 @@ def _check_survey(snapshot, observer, max_distance, min_distance):
 
 def _replicated_view(snapshot, chosen, observer, max_distance, min_distance, footprint, space):
     """The chosen particles as the observer sees them in the replicated box: (RA, Dec,
-    distance, real-space distance, observer-frame position, id) arrays, and the number of
-    replicas used."""
+    distance, real-space distance, observer-frame position, particle index) arrays, and the
+    number of replicas used."""
     box = float(snapshot.box_size)
     separation = snapshot.position[chosen].astype(np.float64) - observer
     velocity = snapshot.velocity[chosen].astype(np.float64)
@@ -230,7 +240,7 @@ def _replicated_view(snapshot, chosen, observer, max_distance, min_distance, foo
                     distance[keep],
                     real_distance[keep],
                     seen[keep],
-                    snapshot.id[chosen[near[keep]]],
+                    chosen[near[keep]],
                 )
             )
     if not parts:
@@ -250,6 +260,7 @@ def mock_catalog(
     n_of_z=None,
     min_distance=0.0,
     source="",
+    schechter=None,
 ):
     """A mock galaxy catalogue as an observer in (a replication of) the box sees it.
 
@@ -278,6 +289,9 @@ def mock_catalog(
         Galaxies nearer than this (Mpc/h) are not observed.
     source : str
         The snapshot's path, for the provenance.
+    schechter : Schechter, optional
+        A magnitude limit (:mod:`bullseye.survey.selection`, not with ``n_of_z``): each galaxy
+        kept with the fraction phi at its real-space distance (:func:`_flux_limited`).
 
     Returns
     -------
@@ -288,21 +302,17 @@ def mock_catalog(
     check_space(space)
     footprint = footprint or Footprint()
     observer, max_distance = _check_survey(snapshot, observer, max_distance, min_distance)
-    table = None if n_of_z is None else _selection_table(n_of_z)
+    table = _selection_choice(n_of_z, schechter)
     density_max = float(number_density) if table is None else float(table[1].max())
     rng = np.random.default_rng(seed)
     candidates = _tracer_indices(snapshot, tracers)
     chosen = _subsample(candidates, float(snapshot.box_size), density_max, rng)
-    (ra, dec, distance, real_distance, seen, ids), used = _replicated_view(
+    view, used = _replicated_view(
         snapshot, chosen, observer, max_distance, float(min_distance), footprint, space
     )
     relation = DistanceRedshift(snapshot.omega_m, snapshot.omega_lambda)
-    redshift = relation.redshift(distance)
-    if table is not None:  # keep each with probability n(z) / max n
-        keep = rng.random(len(redshift)) < np.interp(redshift, *table, 0, 0) / density_max
-        ra, dec, distance, real_distance, seen, ids, redshift = _rows(
-            keep, ra, dec, distance, real_distance, seen, ids, redshift
-        )
+    kept = _selected(snapshot, view, (table, density_max, schechter, seed, rng))
+    ra, dec, distance, real_distance, seen, ids, redshift = kept
     settings = {
         "space": space,
         "observer_mpch": observer.tolist(),
@@ -310,6 +320,7 @@ def mock_catalog(
         "min_distance_mpch": float(min_distance),
         "number_density_h3_mpc3": None if table is not None else float(number_density),
         "n_of_z": None if table is None else [t.tolist() for t in table],
+        "schechter": None if schechter is None else schechter.attributes(),
         "footprint": footprint.attributes(),
         "seed": seed,
         "tracers": "all particles" if tracers is None else f"{len(candidates)} tagged particles",
@@ -321,6 +332,37 @@ def mock_catalog(
 
 def _rows(keep, *arrays):
     return [a[keep] for a in arrays]
+
+
+def _selected(snapshot, view, selection):
+    """The galaxies of a replicated view (arrays of :func:`_replicated_view`) that the
+    selection keeps, with their ids and observed redshifts: all (volume-limited), by the
+    magnitude limit at their real-space distance, or with probability n(z) / max n."""
+    table, density_max, schechter, seed, rng = selection
+    ra, dec, distance, real_distance, seen, index = view
+    if schechter is not None:
+        keep = _flux_limited(snapshot, index, real_distance, schechter, seed)
+        ra, dec, distance, real_distance, seen, index = _rows(
+            keep, ra, dec, distance, real_distance, seen, index
+        )
+    ids = snapshot.id[index]
+    redshift = DistanceRedshift(snapshot.omega_m, snapshot.omega_lambda).redshift(distance)
+    if table is not None:  # keep each with probability n(z) / max n
+        keep = rng.random(len(redshift)) < np.interp(redshift, *table, 0, 0) / density_max
+        return _rows(keep, ra, dec, distance, real_distance, seen, ids, redshift)
+    return ra, dec, distance, real_distance, seen, ids, redshift
+
+
+def _flux_limited(snapshot, index, real_distance, schechter, seed):
+    """True for the galaxies (particle ``index``, real-space distance in Mpc/h) that the
+    magnitude limit keeps: a uniform draw per particle, from its own stream, below phi(r).
+    Flux is set by the true distance, and the same draw in both spaces makes a real-space
+    null keep the same galaxies."""
+    uniform = np.random.default_rng([int(seed), 1]).random(snapshot.n_particles)
+    fraction = schechter_fraction(
+        np.maximum(real_distance, 1e-6), schechter, snapshot.omega_m, snapshot.omega_lambda
+    )
+    return uniform[index] < fraction
 
 
 def _mock_provenance(snapshot, source, settings, used):
@@ -390,9 +432,18 @@ def _catalog_table(ra, dec, redshift, redshift_cos, distance, position, ids, pro
     return out
 
 
+def _stored_schechter(provenance):
+    """The Schechter selection a mock's provenance records, or None."""
+    from .selection import Schechter
+
+    stored = provenance.get("schechter")
+    return None if stored is None else Schechter(**stored)
+
+
 def mock_randoms(catalog, factor=10, seed=1, footprint=None):
     """Randoms with a mock catalogue's selection and footprint: uniform in volume inside the
-    footprint and distance range, thinned by its n(z) if it has one.
+    footprint and distance range, thinned by its n(z) or its Schechter magnitude limit if it
+    has one.
 
     Parameters
     ----------
@@ -425,6 +476,7 @@ def mock_randoms(catalog, factor=10, seed=1, footprint=None):
     wanted = int(np.ceil(factor * len(catalog)))
     rng = np.random.default_rng(seed)
     table = None if provenance["n_of_z"] is None else _selection_table(provenance["n_of_z"])
+    schechter = _stored_schechter(provenance)
     parts, have = [], 0
     while have < wanted:
         p = footprint.random_positions(
@@ -436,6 +488,11 @@ def mock_randoms(catalog, factor=10, seed=1, footprint=None):
         if table is not None:
             z = relation.redshift(np.linalg.norm(p, axis=1))
             p = p[rng.random(len(p)) < np.interp(z, *table, 0, 0) / table[1].max()]
+        if schechter is not None:
+            fraction = schechter_fraction(
+                np.linalg.norm(p, axis=1), schechter, relation.omega_m, relation.omega_lambda
+            )
+            p = p[rng.random(len(p)) < fraction]
         parts.append(p)
         have += len(p)
     position = np.concatenate(parts)[:wanted]
