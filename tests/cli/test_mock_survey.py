@@ -162,6 +162,16 @@ def test_mock_rings(tmp_path, snapshot_file, capsys):
         table = list(csv.DictReader(f))
     assert {float(r["filling_factor"]) for r in table} == {0.3, 0.5}
     assert {int(r["n_wedges"]) for r in table} == {6}  # 2 observers x 3 planes
+    # magnitude-limited: the selection's r^2 n(r) per bin and the two peaks recorded
+    limited = tmp_path / "limited"
+    argv = ["mock", str(snapshot_file), "--density", "0.02", "--rings", str(limited)]
+    assert main([*argv, "--mag-limit", "14"]) == 0
+    assert "the selection r^2 n(r) at" in capsys.readouterr().out
+    peaks = json.loads((limited / "rings.json").read_text())["peaks"]
+    assert [p["filling_factor"] for p in peaks] == [0.3, 0.5]
+    with open(limited / "rings.csv") as f:
+        r2n = [float(r["r2_n_per_mpch_sr"]) for r in csv.DictReader(f)]
+    assert all(v > 0 for v in r2n) and 0 < peaks[0]["selection_peak_mpch"] < 75
     bad = [
         (["--rings", str(tmp_path / "r2"), "--ra-range", "0", "90"], "needs the whole sky"),
         (["--rings", str(tmp_path / "r2"), "--ring-thickness", "-1"], "--ring-thickness must"),

@@ -15,6 +15,7 @@ from bullseye.survey.selection import (
     Schechter,
     distance_modulus,
     schechter_fraction,
+    selection_peak,
     upper_gamma,
 )
 
@@ -102,3 +103,8 @@ def test_mock_n_of_r_follows_the_schechter_fraction():
     counts_r, _ = np.histogram(randoms["DIST_MPCH"], edges)
     share = expected / expected.sum()
     assert np.all(np.abs(counts_r / counts_r.sum() - share) < 5 * np.sqrt(share / len(randoms)))
+
+
+def test_selection_peak_of_an_exponential():
+    # r^2 exp(-r / 20) peaks at r = 40 Mpc/h; the grid of 2000 points over 100 Mpc/h is 0.05
+    assert selection_peak(lambda r: np.exp(-r / 20.0), 100.0) == pytest.approx(40.0, abs=0.05)

@@ -25,6 +25,7 @@ finite at the faint end).
 """
 
 from dataclasses import asdict, dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -115,15 +116,23 @@ class Schechter:
         return {k: float(v) for k, v in asdict(self).items()}
 
 
+@lru_cache(maxsize=8)
+def _background(omega_m, omega_lambda):
+    """(DistanceRedshift, astropy cosmology) of a background, built once: an astropy
+    cosmology takes 0.1 s to make, and the rings evaluate the selection per wedge."""
+    relation = DistanceRedshift(omega_m, omega_lambda)
+    return relation, relation.astropy()
+
+
 def distance_modulus(distance, omega_m, omega_lambda=None):
     """mu - 5 log10 h = 5 log10(D_L / (Mpc/h)) + 25 (mag) at comoving distances (Mpc/h) in the
     model's background (astropy.cosmology, H0 = 100 km/s/Mpc)."""
     distance = np.asarray(distance, dtype=np.float64)
     if np.any(distance <= 0):
         raise BullseyeError("a distance modulus needs positive distances")
-    relation = DistanceRedshift(omega_m, omega_lambda)
+    relation, cosmology = _background(float(omega_m), omega_lambda)
     z = relation.redshift(distance.ravel())
-    luminosity = relation.astropy().luminosity_distance(z).value.reshape(distance.shape)
+    luminosity = cosmology.luminosity_distance(z).value.reshape(distance.shape)
     return 5.0 * np.log10(luminosity) + 25.0
 
 
