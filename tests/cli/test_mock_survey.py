@@ -126,6 +126,21 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
         "slab_statistics.csv",
         "survey_ensemble.csv",
     ]
+    # the summary counts the galaxies inside the footprint and distance range only; with a
+    # near edge the slabs hold only the galaxies beyond it
+    capsys.readouterr()
+    near = ["survey", str(cat), "--no-report", "--min-distance", "40"]
+    near += ["--ra-range", "150", "225", "--dec-range", "-5", "5"]
+    assert main([*near, "--out", str(tmp_path / "stats_near")]) == 0
+    table = Table.read(cat)
+    used = (table["DIST_MPCH"] >= 40) & (table["RA"] >= 150) & (table["RA"] <= 225)
+    used &= np.abs(table["DEC"]) <= 5
+    assert f"{int(used.sum())} galaxies in the footprint" in capsys.readouterr().out
+    with open(tmp_path / "stats_r" / "slab_statistics.csv") as f:
+        whole = {r["slab"]: int(r["n_galaxies"]) for r in csv.DictReader(f)}
+    with open(tmp_path / "stats_near" / "slab_statistics.csv") as f:
+        beyond = {r["slab"]: int(r["n_galaxies"]) for r in csv.DictReader(f)}
+    assert beyond.keys() == whole.keys() and all(beyond[k] < whole[k] for k in whole)
     # a slab that does not exist: one line, nothing written
     argv = ["survey", str(cat), "--ra-range", "150", "225", "--dec-range", "-5", "5"]
     err = _one_line_error(
@@ -147,6 +162,16 @@ def test_mock_rings(tmp_path, snapshot_file, capsys):
         table = list(csv.DictReader(f))
     assert {float(r["filling_factor"]) for r in table} == {0.3, 0.5}
     assert {int(r["n_wedges"]) for r in table} == {6}  # 2 observers x 3 planes
+    # magnitude-limited: the selection's r^2 n(r) per bin and the two peaks recorded
+    limited = tmp_path / "limited"
+    argv = ["mock", str(snapshot_file), "--density", "0.02", "--rings", str(limited)]
+    assert main([*argv, "--mag-limit", "14"]) == 0
+    assert "the selection r^2 n(r) at" in capsys.readouterr().out
+    peaks = json.loads((limited / "rings.json").read_text())["peaks"]
+    assert [p["filling_factor"] for p in peaks] == [0.3, 0.5]
+    with open(limited / "rings.csv") as f:
+        r2n = [float(r["r2_n_per_mpch_sr"]) for r in csv.DictReader(f)]
+    assert all(v > 0 for v in r2n) and 0 < peaks[0]["selection_peak_mpch"] < 75
     bad = [
         (["--rings", str(tmp_path / "r2"), "--ra-range", "0", "90"], "needs the whole sky"),
         (["--rings", str(tmp_path / "r2"), "--ring-thickness", "-1"], "--ring-thickness must"),
@@ -192,6 +217,9 @@ def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):
         ],
         tmp_path,
     )
+    for bad, message in (("-1", "must be >= 0"), ("150", "must be less than --max-distance")):
+        argv = ["survey", str(table), "--min-distance", bad, "--max-distance", "150"]
+        assert message in _one_line_error(capsys, [*argv, "--out", str(tmp_path / "o")], tmp_path)
     assert "empty footprint" in _one_line_error(
         capsys,
         ["mock", str(snapshot_file), "--dec-range", "5", "5", "--out", str(tmp_path / "m.fits")],
@@ -200,3 +228,18 @@ def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):
     assert "unknown catalogue format" in _one_line_error(
         capsys, ["mock", str(snapshot_file), "--out", str(tmp_path / "m.txt")], tmp_path
     )
+
+
+def test_mock_magnitude_limited(tmp_path, snapshot_file, capsys):
+    from astropy.table import Table
+
+    cat = tmp_path / "cat.ecsv"
+    argv = ["mock", str(snapshot_file), "--max-distance", "60", "--density", "0.02"]
+    assert main([*argv, "--mag-limit", "14", "--out", str(cat)]) == 0
+    assert "magnitude-limited at 14" in capsys.readouterr().out
+    stored = json.loads(Table.read(cat).meta["PROVENANCE"])["schechter"]
+    # the 2dFGRS defaults of Norberg et al. (2002) with the given limit
+    assert (stored["m_star"], stored["alpha"], stored["mag_limit"]) == (-19.66, -1.21, 14.0)
+    bad = [*argv, "--schechter", "-20", "-1", "--abs-mag-range", "-16", "-22"]
+    err = _one_line_error(capsys, [*bad, "--out", str(tmp_path / "m.fits")], tmp_path)
+    assert "bright < faint" in err
