@@ -17,7 +17,7 @@ import numpy as np
 from .._errors import BullseyeError
 from ..study.pipeline import run
 from . import grid as grid_module
-from .posterior import PARAMETERS, CalibratedModel
+from .posterior import PARAMETERS, CalibratedModel, node_means
 
 #: The calibration shipped with the package (made by ``bullseye calibrate``).
 DEFAULT_CALIBRATION = "calibration_default.h5"
@@ -50,14 +50,8 @@ def node_parameters(nodes):
 
 def node_arrays(nodes):
     """Node parameters (n, 3), mean summaries (n, d) and their standard errors (n, d)."""
-    means, errors = [], []
-    for n in nodes:
-        values = np.asarray(n.values, dtype=np.float64)
-        count = np.sum(np.isfinite(values), axis=0)
-        means.append(np.nanmean(values, axis=0))
-        spread = np.nanstd(values, axis=0, ddof=1) if len(values) > 1 else np.nan * count
-        errors.append(spread / np.sqrt(np.maximum(count, 1)))
-    return node_parameters(nodes), np.array(means), np.array(errors)
+    means, errors, _ = node_means([n.values for n in nodes])
+    return node_parameters(nodes), means, errors
 
 
 def fit_model(names, nodes, background, emulator=None):

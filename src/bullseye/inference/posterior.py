@@ -110,7 +110,7 @@ class CalibratedModel:
         params = np.asarray(params, dtype=np.float64)
         if len(groups) != len(params):
             raise BullseyeError("calibration: one group of summaries per node is needed")
-        means, errors, _ = _node_means(groups)
+        means, errors, _ = node_means(groups)
         if emulator is None:
             emulator = Emulator.fit(
                 params, means, errors, names=list(names), parameter_names=list(PARAMETERS)
@@ -151,7 +151,7 @@ class CalibratedModel:
         return axes
 
 
-def _node_means(groups):
+def node_means(groups):
     """Per group: the mean summary vector, its standard error, and the finite counts."""
     means = np.array([np.nanmean(g, axis=0) for g in groups])
     counts = np.array([np.sum(np.isfinite(g), axis=0) for g in groups])
@@ -201,7 +201,7 @@ class AnchoredEmulator:
         """The offset of ``base`` from the anchor levels (``params`` (k, 3), ``groups``),
         the grid's node there having ``grid_count`` boxes of its own."""
         params = np.asarray(params, dtype=np.float64)
-        means, errors, counts = _node_means(groups)
+        means, errors, counts = node_means(groups)
         predicted, _ = base.predict(params)
         residual = (means - predicted) * counts / (counts + grid_count)
         log_b = np.log(params[:, PARAMETERS.index("b")])
