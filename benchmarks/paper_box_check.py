@@ -34,7 +34,7 @@ def paper_box_config(spec, realizations):
     """The anchor node's model and tags at 256^3 in 341.333 Mpc/h."""
     a = spec.anchor
     name = grid_module.node_name(a.omega_m, a.sigma8, prefix=PREFIX)
-    models = grid_module._node_models(
+    models = grid_module.grid_node_models(
         spec.grid, name, a.omega_m, a.sigma8, realizations, "paper_box_check"
     )
     data = {k: v for k, v in spec.base.items() if k != "_base_dir"}

@@ -275,23 +275,30 @@ def _study(spec, models):
     return config_module.from_dict(data, base_dir=spec.base.get("_base_dir", "."))
 
 
-def _node_models(grid, name, omega_m, sigma8, realizations, seed_group):
-    """A node's simulated model and its tagged subsets at the grid's nu."""
+def _node_models(name, omega_m, sigma8, realizations, seed_group, background, nu, kernel):
+    """A node's simulated model and its tagged subsets at each ``nu``."""
     models = [
         {
             "name": name,
             "omega_m": omega_m,
-            "omega_lambda": _omega_lambda(omega_m, grid.background),
+            "omega_lambda": _omega_lambda(omega_m, background),
             "sigma8": sigma8,
             "realizations": realizations,
             "seed_group": seed_group,
         }
     ]
-    for nu in grid.nu:
+    for level in nu:
         models.append(
-            {"name": f"{name}_nu{_tag(nu)}", "tag": {"of": name, "nu": nu, "kernel": grid.kernel}}
+            {"name": f"{name}_nu{_tag(level)}", "tag": {"of": name, "nu": level, "kernel": kernel}}
         )
     return models
+
+
+def grid_node_models(grid, name, omega_m, sigma8, realizations, seed_group):
+    """:func:`_node_models` with the grid's background, nu and kernel."""
+    return _node_models(
+        name, omega_m, sigma8, realizations, seed_group, grid.background, grid.nu, grid.kernel
+    )
 
 
 #: Prefix of the anchor's model names (``an0p40_s0p93``, ``an0p40_s0p93_nu0p50``, ...).
@@ -305,10 +312,10 @@ def calibration_models(grid, anchor=None):
     for om in grid.omega_m:
         for s8 in grid.sigma8:
             name = node_name(om, s8)
-            models += _node_models(grid, name, om, s8, grid.realizations, grid.seed_group)
+            models += grid_node_models(grid, name, om, s8, grid.realizations, grid.seed_group)
     if anchor is not None:
         name = node_name(anchor.omega_m, anchor.sigma8, prefix=ANCHOR_PREFIX)
-        models += _node_models(
+        models += grid_node_models(
             grid, name, anchor.omega_m, anchor.sigma8, anchor.realizations, anchor.seed_group
         )
     return models
@@ -320,24 +327,11 @@ def held_out_models(held_out, background, kernel):
     for om in held_out.omega_m:
         for s8 in held_out.sigma8:
             name = node_name(om, s8, prefix="ho")
-            models.append(
-                {
-                    "name": name,
-                    "omega_m": om,
-                    "omega_lambda": _omega_lambda(om, background),
-                    "sigma8": s8,
-                    "realizations": held_out.realizations,
-                    # A group per node: held-out boxes are independent of each other too.
-                    "seed_group": f"{held_out.seed_group}_{name}",
-                }
+            # A group per node: held-out boxes are independent of each other too.
+            group = f"{held_out.seed_group}_{name}"
+            models += _node_models(
+                name, om, s8, held_out.realizations, group, background, held_out.nu, kernel
             )
-            for nu in held_out.nu:
-                models.append(
-                    {
-                        "name": f"{name}_nu{_tag(nu)}",
-                        "tag": {"of": name, "nu": nu, "kernel": kernel},
-                    }
-                )
             for b in () if held_out.nu else held_out.b:
                 models.append(
                     {
