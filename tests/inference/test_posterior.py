@@ -100,3 +100,26 @@ def test_the_anchors_error_bounds_the_estimate_at_any_volume(nodes):
     # ten times the anchor's volume: wider than the data's error alone (by sqrt(11) but
     # for the emulator's own error, which both keep)
     assert width(anchored, 4000) > 1.2 * width(bare, 4000)
+
+
+def test_the_prediction_cache_never_hands_one_emulator_anothers_predictions():
+    """Emulators made and dropped in a loop (CPython reuses a freed object's id at once):
+    each posterior grid is evaluated with its own emulator's predictions."""
+    import gc
+
+    from bullseye.inference.posterior import _PREDICTIONS, _cached_predict
+
+    class Constant:
+        def __init__(self, value):
+            self.value = value
+
+        def predict(self, params):
+            params = np.atleast_2d(params)
+            return np.full((len(params), 2), self.value), np.zeros((len(params), 2))
+
+    points = np.array([[0.3, 0.9, 1.5], [0.5, 1.0, 2.0]])
+    for value in range(50):
+        mean, _ = _cached_predict(Constant(float(value)))(points)
+        assert np.all(mean == value)
+        gc.collect()
+    assert not any(isinstance(e, Constant) for e in _PREDICTIONS.keys())

@@ -17,6 +17,7 @@ The growth rate is the linear f = dlnD/dlna at a = 1 of the calibration's backgr
 
 import functools
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -241,22 +242,24 @@ def _nanstd(group):
     return out
 
 
-#: Emulator predictions by (emulator, parameter chunk): every data set of a calibration is
-#: evaluated on the same grid, so its emulator is evaluated once per grid.
-_PREDICTIONS = {}
+#: Emulator predictions by emulator and parameter chunk: every data set of a calibration is
+#: evaluated on the same grid, so its emulator is evaluated once per grid. Keyed by the
+#: emulator object itself (weakly): a key by ``id()`` would hand a new emulator that reuses
+#: a collected one's id the old one's predictions.
+_PREDICTIONS = weakref.WeakKeyDictionary()
 
 
 def _cached_predict(emulator):
     import hashlib
 
-    cache = _PREDICTIONS.setdefault(id(emulator), {})
-    if len(_PREDICTIONS) > 8:  # a few calibrations at most; forget the oldest
-        _PREDICTIONS.pop(next(iter(_PREDICTIONS)))
+    cache = _PREDICTIONS.setdefault(emulator, {})
 
     def predict(params):
         params = np.ascontiguousarray(params, dtype=np.float64)
         key = (params.shape, hashlib.sha1(params.tobytes()).hexdigest())
         if key not in cache:
+            if len(cache) > 64:  # a few grids (priors, fixed b) at most; forget the oldest
+                cache.pop(next(iter(cache)))
             cache[key] = emulator.predict(params)
         return cache[key]
 
