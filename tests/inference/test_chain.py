@@ -148,3 +148,45 @@ def test_a_grid_with_one_sigma8_is_calibrated_without_a_precision_table(calibrat
     path = calibrate(config, root / "grid", root / "one.h5", precision=True)
     assert read_calibration(path).precision is None
     assert "no precision table (prior on sigma8" in capsys.readouterr().err
+
+
+def test_an_anchor_set_joins_the_calibration_and_its_removed_slices_stay_removed(calibrated):
+    """[[anchor_sets]]: a study of its own under anchor_sets/<group>, its tagged subsets
+    the anchor's levels; deleting its snapshots and slices remakes nothing, and the
+    calibration made again has the same nodes."""
+    import shutil
+
+    from bullseye.inference.calibrate import calibrate
+    from bullseye.inference.posterior import AnchoredEmulator
+
+    root, _, _ = calibrated
+    config = root / "anchored.toml"
+    config.write_text(
+        CONFIG
+        + '\n[[anchor_sets]]\nomega_m = [0.45]\nsigma8 = [0.9]\nnu = [0.5, 1.0]\n'
+        + 'realizations = 2\nseed_group = "retired"\n'
+    )
+    path = calibrate(config, root / "grid", root / "anchored.h5", quiet=True, precision=False)
+    calibration = read_calibration(path)
+    anchors = [n for n in calibration.nodes if n.role == "anchor"]
+    assert [n.model for n in anchors] == [
+        "retired.ho0p45_s0p90_nu0p50",
+        "retired.ho0p45_s0p90_nu1p00",
+    ]
+    for node in anchors:
+        assert node.values.shape == (2, len(calibration.names))
+        assert np.all(np.isfinite(node.values)) and np.all(node.b > 1)
+    grid_seeds = {int(s) for n in calibration.nodes if n.role == "grid" for s in n.seeds}
+    assert not grid_seeds & {int(s) for n in anchors for s in n.seeds}
+    model = model_of(calibration)
+    assert isinstance(model.emulator, AnchoredEmulator) and model.anchor_count == 2
+    directory = root / "grid" / "anchor_sets" / "retired"
+    for folder in ("snapshots", "slices"):
+        shutil.rmtree(directory / folder)
+    again = read_calibration(
+        calibrate(config, root / "grid", root / "again.h5", quiet=True, precision=False)
+    )
+    assert not (directory / "snapshots").exists() and not (directory / "slices").exists()
+    for a, b in zip(again.nodes, calibration.nodes, strict=True):
+        assert a.model == b.model
+        np.testing.assert_array_equal(a.values, b.values)

@@ -64,6 +64,36 @@ def test_held_out_seeds_never_appear_in_the_calibration():
     }
     assert len(anchor) == 1 and len(anchor_seeds) == spec.anchor.realizations
     assert not anchor_seeds & set(per_node[next(iter(per_node))]) and not anchor_seeds & held
+    # the anchor sets (retired held-out sets): independent of all of these and of each other
+    taken = seeds | held
+    for anchor_set in spec.anchor_sets:
+        study = grid.anchor_set_config(spec, anchor_set)
+        own = {
+            study.seed_for(m.name, r)
+            for m in study.models
+            if m.tag is None
+            for r in range(study.realizations_of(m.name))
+        }
+        assert len(own) == len(study.model_names) // (1 + len(anchor_set.nu)) * 17
+        assert not own & taken
+        taken |= own
+
+
+def test_an_anchor_set_is_the_held_out_study_it_was():
+    """A retired held-out set's run directory is its anchor set's: same config hash."""
+    import dataclasses
+
+    spec = grid.load_spec()
+    assert [s.seed_group for s in spec.anchor_sets] == ["held_out", "held_out_2"]
+    for anchor_set in spec.anchor_sets:
+        as_held_out = dataclasses.replace(spec, held_out=anchor_set)
+        assert (
+            grid.anchor_set_config(spec, anchor_set).hash()
+            == grid.held_out_config(as_held_out).hash()
+        )
+    assert grid.anchor_set_dir("cal", spec.anchor_sets[1]).as_posix() == (
+        "cal/anchor_sets/held_out_2"
+    )
 
 
 def test_held_out_parameters_are_off_the_grid():
@@ -104,6 +134,14 @@ def test_an_open_grid_has_no_lambda(tmp_path):
             "[anchor]\nomega_m = 0.4\nsigma8 = 0.93\nseed_group = 'calibration'\n",
             "anchor.seed_group: must differ",
         ),
+        ("[[anchor_sets]]\nomega_m = [0.35]\n", "anchor_sets[0].seed_group: missing"),
+        (
+            "[[anchor_sets]]\nseed_group = 'a'\n[[anchor_sets]]\nseed_group = 'a'\n",
+            "anchor_sets[1].seed_group: 'a' is taken",
+        ),
+        ("[[anchor_sets]]\nseed_group = 'held_out'\n", "anchor_sets[0].seed_group: 'held_out'"),
+        ("[[anchor_sets]]\nseed_group = 'x'\nsize = 2\n", "anchor_sets[0].size: unknown key"),
+        ("anchor_sets = 3\n", "anchor_sets: expected"),
     ],
 )
 def test_bad_calibration_configs_are_one_line(tmp_path, text, message):

@@ -82,12 +82,27 @@ def test_the_anchor_removes_the_common_seed_offset(nodes):
     np.testing.assert_allclose(np.sqrt(np.diag(anchored.covariance)), SIGMA, rtol=0.05)
 
 
+class _NoLevel:
+    """An anchored emulator's means and stated errors, without its level error."""
+
+    def __init__(self, emulator):
+        self.names = emulator.names
+        self._emulator = emulator
+
+    def predict(self, params):
+        return self._emulator.predict(params)
+
+
 def test_the_anchors_error_bounds_the_estimate_at_any_volume(nodes):
-    """C / V + C / m: at a volume far beyond the anchor's, the width is the anchor's."""
+    """C / V + C h: h is 1 / (m + g) at the anchor (one set of 400 boxes and the grid's
+    10), and at a volume far beyond the anchor's the width is the anchor's."""
     grid, anchor = nodes
     anchored = fit_model(("s0", "s1", "s2"), grid + anchor, "flat")
-    bare = dataclasses.replace(anchored, anchor_count=0)
-    data = anchored.emulator.predict(np.array([[0.5, 0.93, 1.5]]))[0][0]
+    point = np.array([[0.5, 0.93, 1.5]])
+    h = float(anchored.emulator.level_variance(point)[0])
+    assert h == pytest.approx(1 / 410, rel=0.15)
+    bare = dataclasses.replace(anchored, emulator=_NoLevel(anchored.emulator))
+    data = anchored.emulator.predict(point)[0][0]
     fixed, priors = {"b": 1.5}, {"omega_m": (0.4, 0.6), "sigma8": (0.85, 1.0)}
 
     def width(model, volume):
@@ -96,10 +111,58 @@ def test_the_anchors_error_bounds_the_estimate_at_any_volume(nodes):
         )
         return s["omega_m"]["hi68"] - s["omega_m"]["lo68"]
 
-    assert width(anchored, 4000) == pytest.approx(width(bare, 1 / (1 / 4000 + 1 / 410)), rel=1e-9)
+    # h varies over the grid by little here (one anchor node: the offset is constant in
+    # Omega_m and sigma8), so the level is the data's error at 1 / (1/V + h)
+    assert width(anchored, 4000) == pytest.approx(width(bare, 1 / (1 / 4000 + h)), rel=0.02)
     # ten times the anchor's volume: wider than the data's error alone (by sqrt(11) but
     # for the emulator's own error, which both keep)
     assert width(anchored, 4000) > 1.2 * width(bare, 4000)
+
+
+def test_anchor_sets_off_the_grid_remove_an_offset_that_varies_across_it():
+    """A common fluctuation whose size changes with Omega_m: one anchor node fixes the
+    level there only; independent sets at two more (off-grid) nodes fix it everywhere
+    between, and their levels' error shrinks the stated h accordingly."""
+    rng = np.random.default_rng(5)
+    common = rng.normal(size=(SEEDS, 3))
+    common = (common - common.mean(0)) / common.std(0, ddof=1) + 1.5 / np.sqrt(SEEDS)
+    slope = rng.normal(size=(SEEDS, 3))
+    slope = (slope - slope.mean(0)) / slope.std(0, ddof=1) - 3.0 / np.sqrt(SEEDS)
+    grid = []
+    for om in OMEGA_M:
+        for s8 in SIGMA8:
+            for b in B:
+                values = _truth(om, s8, b) + SIGMA * (common + slope * np.log(om / 0.5))
+                grid.append(_node(f"g{om}_{s8}_{b}", om, s8, b, values, "grid", range(SEEDS)))
+
+    def anchor_set(om, s8, m, first_seed):
+        seeds = range(first_seed, first_seed + m)
+        return [
+            _node(f"a{om}_{s8}_{b}", om, s8, b, _truth(om, s8, b) + SIGMA * rng.normal(size=(m, 3)),
+                  "anchor", seeds)
+            for b in B
+        ]  # fmt: skip
+
+    central = anchor_set(0.5, 0.93, 400, 100)
+    # a triangle about the central node: the offset's Omega_m and sigma8 slopes apart
+    sets = [
+        *anchor_set(0.3, 0.85, 400, 1000),
+        *anchor_set(0.75, 0.85, 400, 2000),
+        *anchor_set(0.5, 1.05, 400, 3000),
+    ]
+    one = fit_model(("s0", "s1", "s2"), grid + central, "flat")
+    several = fit_model(("s0", "s1", "s2"), grid + central + sets, "flat")
+    assert one.anchor_count == 410 and several.anchor_count == 1610
+    points = np.array([[0.3, 0.85, 1.3], [0.7, 1.0, 2.0], [0.4, 0.93, 1.1]])
+    truth = np.array([_truth(*p) for p in points])
+    unit = SIGMA / np.sqrt(400)
+    # one node: the offset's change with Omega_m (3 standard errors of the grid per unit
+    # ln Omega_m, 10 anchor errors a unit) is left at the other points
+    assert np.max(np.abs((one.emulator.predict(points)[0] - truth) / unit)) > 8
+    residual = (several.emulator.predict(points)[0] - truth) / unit
+    assert np.all(np.abs(residual) < 4), residual
+    h = several.emulator.level_variance(points)
+    assert np.all(h < 2 / 400) and np.all(h > 1 / 1610)
 
 
 def test_the_prediction_cache_never_hands_one_emulator_anothers_predictions():

@@ -140,6 +140,37 @@ def test_rerun_skips_finished_tasks_and_redoes_changed_ones(tmp_path):
     assert (out / "config.toml").exists() and cfg.load(out / "config.toml") == TINY
 
 
+def test_removed_intermediates_stay_removed_unless_a_needed_task_reads_them(tmp_path):
+    """remake_intermediates=False: snapshots and slices deleted after the statistics are
+    not remade; a lost statistics file remakes exactly the chain that feeds it."""
+    out = tmp_path / "run"
+    run_fake(out)
+    statistics = {p: p.read_bytes() for p in (out / "statistics").glob("*.npz")}
+    for folder in ("snapshots", "slices"):
+        for path in (out / folder).iterdir():
+            path.unlink()
+
+    def lean():
+        return pipeline.run(
+            TINY, out, quiet=True, functions=FAKE, collect=False, remake_intermediates=False
+        )
+
+    first = lean()
+    assert all(v["ran"] == 0 for v in first["stages"].values())
+    assert not any((out / "snapshots").iterdir()) and not any((out / "slices").iterdir())
+    assert "simulate: 2 removed intermediates not remade" in (out / "run.log").read_text()
+    (out / "statistics/low_real_x_r0.npz").unlink()
+    second = lean()
+    ran = {stage: v["ran"] for stage, v in second["stages"].items()}
+    assert ran == {"simulate": 1, "bias": 0, "points": 0, "slices": 1, "statistics": 1}
+    assert sorted(p.name for p in (out / "snapshots").glob("*.h5")) == ["low_r0.h5"]
+    assert {p: p.read_bytes() for p in (out / "statistics").glob("*.npz")} == statistics
+    # the default remakes them all; a collecting run must
+    assert run_fake(out)["stages"]["simulate"]["ran"] == 1
+    with pytest.raises(BullseyeError, match="collect remakes them"):
+        pipeline.run(TINY, out, quiet=True, functions=FAKE, remake_intermediates=False)
+
+
 def _fake_interrupted_after_two_files(task, inputs, out):
     _fake(task, inputs, dict(list(out.items())[:2]))
     raise _Interrupted

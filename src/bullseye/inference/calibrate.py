@@ -58,7 +58,10 @@ def fit_model(names, nodes, background, emulator=None):
     """The :class:`~bullseye.inference.posterior.CalibratedModel` of calibration nodes
     (the grid's; anchored to the anchor's when there are any)."""
     grid, anchor = grid_and_anchor(nodes)
-    anchors = (node_parameters(anchor), [n.values for n in anchor]) if anchor else None
+    anchors = None
+    if anchor:
+        boxes = [tuple(sorted(np.asarray(n.seeds).tolist())) for n in anchor]
+        anchors = (node_parameters(anchor), [n.values for n in anchor], boxes)
     return CalibratedModel.from_nodes(
         names,
         node_parameters(grid),
@@ -118,9 +121,11 @@ def calibrate(
     names = tuple(next(iter(summaries.values())).names)
     anchor_group = spec.anchor.seed_group if spec.anchor else None
     nodes = nodes_from_summaries(config, summaries, spec.grid.background, anchor_group)
+    setup = calibration_setup(config, summaries)
+    for anchor_set in spec.anchor_sets:
+        nodes += anchor_set_nodes(spec, anchor_set, out_dir, setup, executor, quiet)
     _say("calibrate: fitting the emulator", quiet)
     model = fit_model(names, nodes, spec.grid.background)
-    setup = calibration_setup(config, summaries)
     table = None
     if precision:
         _say("calibrate: the precision table (noiseless data at two volumes)", quiet)
@@ -145,6 +150,55 @@ def calibrate(
     return output
 
 
+def anchor_set_nodes(spec, anchor_set, out_dir, setup, executor=None, quiet=False):
+    """Run (or resume) one ``[[anchor_sets]]`` study and return its tagged subsets as
+    anchor nodes (role ``anchor``, named ``<seed_group>.<model>``).
+
+    Its snapshots and slices may have been deleted once measured (a retired held-out
+    run directory): they are not remade (``remake_intermediates=False``). Its setup must
+    be the grid's (``setup``), tracer density aside.
+    """
+    import dataclasses
+
+    from .calibration import nodes_from_summaries
+    from .setup import compare, setup_of
+    from .summaries import study_summaries
+
+    config = grid_module.anchor_set_config(spec, anchor_set)
+    directory = grid_module.anchor_set_dir(out_dir, anchor_set)
+    _say(f"calibrate: anchor set {anchor_set.seed_group} in {directory}", quiet)
+    run(
+        config,
+        directory,
+        executor=executor,
+        quiet=quiet,
+        collect=False,
+        remake_intermediates=False,
+    )
+    tagged = [m.name for m in config.models if m.tag is not None]
+    summaries = study_summaries(directory, config, models=tagged, executor=executor)
+    for name in tagged:
+        differences = compare(setup, setup_of(config, name), unknown="skip")
+        differences = [d for d in differences if not d.startswith("tracer density")]
+        if differences:
+            raise BullseyeError(
+                f"anchor set {anchor_set.seed_group}: its setup differs from the grid's: "
+                f"{differences[0]}"
+            )
+    groups = {m.group for m in config.models if m.tag is None}
+    nodes = []
+    for group in groups:
+        nodes += nodes_from_summaries(
+            config,
+            {n: s for n, s in summaries.items() if config.model(n).group == group},
+            spec.grid.background,
+            anchor_group=group,
+        )
+    order = {name: i for i, name in enumerate(tagged)}
+    nodes.sort(key=lambda n: order[n.model])
+    return tuple(dataclasses.replace(n, model=f"{anchor_set.seed_group}.{n.model}") for n in nodes)
+
+
 def model_of(calibration):
     """The fitted model of a calibration (its stored emulator; refitted when absent)."""
     from ..stats.emulator import Emulator
@@ -161,13 +215,14 @@ def study_data(calibration):
     import tomllib
 
     data = tomllib.loads(calibration.provenance["config_toml"])
-    for table in ("grid", "anchor", "held_out"):
+    for table in ("grid", "anchor", "anchor_sets", "held_out"):
         data.pop(table, None)
     return data
 
 
 __all__ = [
     "PARAMETERS",
+    "anchor_set_nodes",
     "calibrate",
     "default_calibration_path",
     "fit_model",

@@ -16,6 +16,14 @@ config (docs/config.md) without ``[[models]]`` plus two tables:
     :class:`~bullseye.inference.posterior.CalibratedModel`). The grid's nodes share one
     set of seeds, so their means are off by that set's fluctuation, the same at every node;
     leave-one-out cannot see it, and it biases every estimate alike.
+``[[anchor_sets]]`` (optional, any number)
+    Independent boxes off the grid, each table written like ``[held_out]`` (``omega_m``,
+    ``sigma8``, ``nu``, ``realizations``, ``seed_group``, each node its own group): a
+    held-out set once it has been estimated, retired into the calibration. Each set is a
+    study of its own, run in ``<run dir>/anchor_sets/<seed_group>``; its tagged subsets
+    join the anchor's levels, so the grid's common-seed offset is measured at several
+    nodes (:class:`~bullseye.inference.posterior.AnchoredEmulator`). Their seed groups
+    must differ from the grid's, the anchor's, the held-out set's and each other's.
 ``[held_out]``
     ``omega_m``, ``sigma8``: off-grid nodes; ``b``: the biases each box is tagged at (the
     nu giving that b = sigma8(tagged) / sigma8(all) in that box); ``realizations`` per
@@ -134,12 +142,16 @@ class CalibrationSpec:
     Attributes
     ----------
     base : dict
-        The study part of the file (everything but ``[grid]`` and ``[held_out]``).
+        The study part of the file (everything but ``[grid]``, ``[anchor]``,
+        ``[[anchor_sets]]`` and ``[held_out]``).
     grid : Grid
     held_out : HeldOut
     source : str
-    anchor : Anchor or None
+    source : str
         Where it came from (a path, or ``bullseye/data/calibration.toml``).
+    anchor : Anchor or None
+    anchor_sets : tuple of HeldOut
+        The ``[[anchor_sets]]``, in the file's order.
     """
 
     base: dict
@@ -147,6 +159,7 @@ class CalibrationSpec:
     held_out: HeldOut
     source: str
     anchor: Anchor | None = None
+    anchor_sets: tuple = ()
 
 
 def _floats(key, values, low, high):
@@ -184,25 +197,37 @@ def _read_grid(table):
     return dataclasses.replace(Grid(), **changes)
 
 
-def _read_held_out(table):
-    _schema.check_table("held_out", table, _HELD_OUT_KEYS)
+def _read_held_out(table, where="held_out"):
+    _schema.check_table(where, table, _HELD_OUT_KEYS)
     changes = {}
     if "omega_m" in table:
-        changes["omega_m"] = _floats("held_out.omega_m", table["omega_m"], 0.0, 1.0)
+        changes["omega_m"] = _floats(f"{where}.omega_m", table["omega_m"], 0.0, 1.0)
     if "sigma8" in table:
-        changes["sigma8"] = _floats("held_out.sigma8", table["sigma8"], 0.0, 3.0)
+        changes["sigma8"] = _floats(f"{where}.sigma8", table["sigma8"], 0.0, 3.0)
     if "b" in table:
-        changes["b"] = _floats("held_out.b", table["b"], 0.0, 10.0)
+        changes["b"] = _floats(f"{where}.b", table["b"], 0.0, 10.0)
     if "nu" in table:
-        changes["nu"] = _floats("held_out.nu", table["nu"], -3.0, 4.0)
+        changes["nu"] = _floats(f"{where}.nu", table["nu"], -3.0, 4.0)
     if "realizations" in table:
-        n = _schema.coerce("held_out.realizations", table["realizations"], int)
+        n = _schema.coerce(f"{where}.realizations", table["realizations"], int)
         if n < 1:
-            raise BullseyeError("held_out.realizations: at least 1 per node")
+            raise BullseyeError(f"{where}.realizations: at least 1 per node")
         changes["realizations"] = n
     if "seed_group" in table:
-        changes["seed_group"] = _schema.check_label("held_out.seed_group", table["seed_group"])
+        changes["seed_group"] = _schema.check_label(f"{where}.seed_group", table["seed_group"])
     return dataclasses.replace(HeldOut(), **changes)
+
+
+def _read_anchor_sets(tables):
+    if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+        raise BullseyeError("anchor_sets: expected [[anchor_sets]] tables")
+    sets = []
+    for i, table in enumerate(tables):
+        where = f"anchor_sets[{i}]"
+        if "seed_group" not in table:
+            raise BullseyeError(f"{where}.seed_group: missing (each set names its own)")
+        sets.append(_read_held_out(table, where))
+    return tuple(sets)
 
 
 def _read_anchor(table, grid):
@@ -251,6 +276,7 @@ def load_spec(path=None):
     grid = _read_grid(data.pop("grid", {}))
     held_out = _read_held_out(data.pop("held_out", {}))
     anchor = _read_anchor(data.pop("anchor"), grid) if "anchor" in data else None
+    anchor_sets = _read_anchor_sets(data.pop("anchor_sets", []))
     if held_out.seed_group == grid.seed_group:
         raise BullseyeError(
             "held_out.seed_group: must differ from grid.seed_group (held-out seeds are never "
@@ -261,8 +287,24 @@ def load_spec(path=None):
             "anchor.seed_group: must differ from grid.seed_group and held_out.seed_group "
             "(its boxes are independent of both)"
         )
+    taken = {grid.seed_group, held_out.seed_group} | ({anchor.seed_group} if anchor else set())
+    for i, s in enumerate(anchor_sets):
+        if s.seed_group in taken:
+            raise BullseyeError(
+                f"anchor_sets[{i}].seed_group: {s.seed_group!r} is taken (by the grid, the "
+                "anchor, the held-out set or another anchor set): each set's boxes are "
+                "independent of all the others"
+            )
+        taken.add(s.seed_group)
     data["_base_dir"] = base_dir
-    return CalibrationSpec(base=data, grid=grid, held_out=held_out, source=source, anchor=anchor)
+    return CalibrationSpec(
+        base=data,
+        grid=grid,
+        held_out=held_out,
+        source=source,
+        anchor=anchor,
+        anchor_sets=anchor_sets,
+    )
 
 
 def _omega_lambda(omega_m, background):
@@ -340,6 +382,17 @@ def held_out_models(held_out, background, kernel):
                     }
                 )
     return models
+
+
+def anchor_set_config(spec, anchor_set):
+    """One ``[[anchor_sets]]`` table as a study: the held-out study it was (its own
+    models, names and seeds), so that a retired held-out run directory is its run."""
+    return _study(spec, held_out_models(anchor_set, spec.grid.background, spec.grid.kernel))
+
+
+def anchor_set_dir(out_dir, anchor_set):
+    """Run directory of an anchor set inside the calibration's: ``anchor_sets/<group>``."""
+    return Path(out_dir) / "anchor_sets" / anchor_set.seed_group
 
 
 def calibration_config(spec):

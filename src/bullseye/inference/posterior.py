@@ -73,10 +73,12 @@ class CalibratedModel:
     background : str
         ``flat`` or ``open``: how f follows from Omega_m.
     anchor_count : int
-        Independent boxes per level at the anchor's node, the grid's own included (0: no
-        anchor). The anchored means are uncertain by their level, covariance
-        ``covariance / anchor_count``, the same for every estimate:
-        :func:`posterior_summary` adds it to the data's.
+        Independent boxes behind the anchored level (the anchor's and the anchor sets'
+        boxes, and the grid's own at the nodes they share; 0: no anchor). The anchored
+        means are uncertain by their level, covariance ``covariance * h(params)``
+        (:meth:`AnchoredEmulator.level_variance`, about 1 / anchor_count near the
+        anchors), the same for every estimate: :func:`posterior_summary` adds it to the
+        data's.
     """
 
     names: tuple
@@ -102,11 +104,14 @@ class CalibratedModel:
         background : str
         emulator : Emulator or None
             A stored fit to reuse (a calibration file's); fitted here when None.
-        anchors : (params, groups) or None
-            The anchor's levels (independent boxes at one node, the grid's tags): their
-            parameters (k, 3) and summary vectors. The emulator of the grid's
-            common-random-number means is then shifted to the anchor's level
-            (:class:`AnchoredEmulator`), and the anchor's boxes join the covariance.
+        anchors : (params, groups) or (params, groups, boxes) or None
+            The levels of independent boxes (the anchor's at a grid node, the anchor
+            sets' anywhere): their parameters (k, 3), summary vectors and, per level, a
+            hashable name of the boxes it was measured on (levels of the same boxes,
+            tagged at several nu, are not independent; default: one set of boxes per
+            (Omega_m, sigma8)). The emulator of the grid's common-random-number means is
+            then shifted to their level (:class:`AnchoredEmulator`), and their boxes join
+            the covariance.
         """
         params = np.asarray(params, dtype=np.float64)
         if len(groups) != len(params):
@@ -124,9 +129,21 @@ class CalibratedModel:
         }
         count = 0
         if anchors:
+            anchor_params, anchor_groups = np.asarray(anchors[0], dtype=np.float64), anchors[1]
+            boxes = anchors[2] if len(anchors) > 2 else [tuple(p[:2]) for p in anchor_params]
             grid_count = int(np.median([np.sum(np.all(np.isfinite(g), axis=1)) for g in groups]))
-            emulator = AnchoredEmulator.fit(emulator, *anchors, grid_count)
-            count = _anchor_count(anchors[1]) + grid_count
+            at_grid = _at_grid_nodes(anchor_params, params)
+            emulator = AnchoredEmulator.fit(
+                emulator,
+                anchor_params,
+                anchor_groups,
+                np.where(at_grid, grid_count, 0),
+                boxes,
+                np.diag(covariance),
+            )
+            count = _anchor_count(anchor_groups, boxes) + grid_count * len(
+                {b for b, g in zip(boxes, at_grid, strict=True) if g}
+            )
         return cls(tuple(names), emulator, covariance, int(dof), ranges, background, count)
 
     def component_indices(self, names):
@@ -160,9 +177,19 @@ def node_means(groups):
     return means, spread / np.sqrt(np.maximum(counts, 1)), counts
 
 
-def _anchor_count(groups):
-    """Boxes of the anchor's least-measured level (what bounds its mean's error)."""
-    return int(min(np.sum(np.all(np.isfinite(g), axis=1)) for g in groups))
+def _anchor_count(groups, boxes):
+    """Independent boxes of the anchor levels: per set of boxes, its least-measured level."""
+    fewest = {}
+    for g, b in zip(groups, boxes, strict=True):
+        n = int(np.sum(np.all(np.isfinite(g), axis=1)))
+        fewest[b] = min(fewest.get(b, n), n)
+    return int(sum(fewest.values()))
+
+
+def _at_grid_nodes(params, grid_params):
+    """Per level: whether its (Omega_m, sigma8) is a node of the grid (rounded to 1e-9)."""
+    nodes = {tuple(np.round(p[:2], 9)) for p in np.asarray(grid_params)}
+    return np.array([tuple(np.round(p[:2], 9)) in nodes for p in np.asarray(params)], dtype=bool)
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,66 +197,108 @@ class AnchoredEmulator:
     """The grid's emulator shifted to the level of independent boxes.
 
     The grid's nodes share one set of seeds (common random numbers), so that node
-    differences are sharp; but every node mean then carries that set's fluctuation, the
-    same everywhere, which leave-one-out cannot see and which biases every estimate
-    alike. The anchor's boxes, each from its own seed at one node, measure it. The level
-    at the anchor is the mean of all the independent boxes there: the anchor's m and the
-    grid's own g (its seeds are independent of the anchor's), so the offset of a level is
-    m / (m + g) times the anchor's mean minus the emulator at their (Omega_m, sigma8,
-    mean b). Per component the offset ``a + c ln b`` is the weighted least-squares line
-    through the levels' offsets (one level: a constant), added to every prediction. What
-    stays uncertain is the level itself (covariance C / (m + g) a level, bounding the
-    line's error inside its range), which :func:`posterior_summary` adds to the data's
-    covariance; and any change of the common fluctuation across the grid, which the
-    held-out boxes test.
-    The differences between nodes come from the common seeds, the level from independent
-    ones; fixed-amplitude initial conditions (Angulo & Pontzen 2016, MNRAS 462, L1) would
+    differences are sharp; but every node mean then carries that set's fluctuation,
+    which leave-one-out cannot see and which biases every estimate alike. Independent
+    boxes measure it: the anchor's, each from its own seed at one grid node, and the
+    anchor sets' (retired held-out sets) at off-grid nodes.
+
+    Per level (a set of boxes, tagged or not), the target is the difference between the
+    level of all the independent boxes there and the grid's emulator. At a grid node the
+    grid's own g boxes are independent of the anchor's m, so the level is their pooled
+    mean, and the difference is m / (m + g) times the anchor's mean minus the emulator,
+    uncertain by sigma / sqrt(m + g); off the grid it is the set's mean minus the
+    emulator, uncertain by sigma / sqrt(m). Levels of the same boxes (several nu) are
+    strongly correlated, so each level's error is counted sqrt(L) times larger, L the
+    levels of its boxes (as if fully correlated: one set of boxes counts once).
+
+    The offset is itself emulated: an :class:`~bullseye.stats.emulator.Emulator` fitted to
+    these differences over (Omega_m, sigma8, b), its degree and its inadequacy tau chosen
+    per component by leave-one-out, as the grid's (one anchor node: a constant or a line
+    in ln b; several: lines in ln Omega_m and ln sigma8 too, and higher degrees where
+    leave-one-out asks for them). The prediction is the base emulator's plus the offset;
+    the offset's inadequacy joins the stated error in quadrature, and its statistical
+    error, the level's, is :meth:`level_variance`: in units of one box's covariance, the
+    same for every estimate (:func:`posterior_summary` adds it to the data's). Outside
+    the anchors' hull the offset extrapolates and that error grows with the design.
+
+    Fixed-amplitude initial conditions (Angulo & Pontzen 2016, MNRAS 462, L1) would
     shrink the level's scatter instead, at the price of a second grid.
 
     Attributes
     ----------
     base : Emulator
         The fit to the grid's node means.
-    offset : (d, 2) ndarray
-        ``a`` and ``c`` per component (component units; ``c`` per unit ln b).
+    offset : Emulator
+        The fit to the levels' differences (component units).
+    box_variance : (d,) ndarray
+        One box's variance per component (the pooled covariance's diagonal): the unit of
+        :meth:`level_variance`.
     """
 
     base: Emulator
-    offset: np.ndarray
+    offset: Emulator
+    box_variance: np.ndarray
 
     @classmethod
-    def fit(cls, base, params, groups, grid_count):
-        """The offset of ``base`` from the anchor levels (``params`` (k, 3), ``groups``),
-        the grid's node there having ``grid_count`` boxes of its own."""
+    def fit(cls, base, params, groups, grid_counts, boxes, box_variance):
+        """The offset of ``base`` from independent levels.
+
+        Parameters
+        ----------
+        base : Emulator
+        params : (k, 3) array
+            Omega_m, sigma8 and mean measured b of each level.
+        groups : list of (m_i, d) arrays
+            Each level's summary vectors.
+        grid_counts : (k,) int
+            The grid's own boxes at each level's node (0 off the grid).
+        boxes : sequence of hashable
+            Per level, the name of the boxes it was measured on.
+        box_variance : (d,) array
+        """
         params = np.asarray(params, dtype=np.float64)
         means, errors, counts = node_means(groups)
+        grid_counts = np.asarray(grid_counts, dtype=np.float64)[:, None]
         predicted, _ = base.predict(params)
-        residual = (means - predicted) * counts / (counts + grid_count)
-        log_b = np.log(params[:, PARAMETERS.index("b")])
-        offset = np.zeros((residual.shape[1], 2))
-        for k in range(residual.shape[1]):
-            ok = np.isfinite(residual[:, k]) & np.isfinite(errors[:, k]) & (errors[:, k] > 0)
-            if not ok.any():
-                continue
-            weight = 1.0 / errors[ok, k] ** 2
-            if np.unique(np.round(log_b[ok], 9)).size < 2:
-                offset[k, 0] = np.sum(weight * residual[ok, k]) / np.sum(weight)
-                continue
-            design = np.stack([np.ones(ok.sum()), log_b[ok]], axis=1) * np.sqrt(weight)[:, None]
-            offset[k] = np.linalg.lstsq(design, residual[ok, k] * np.sqrt(weight), rcond=None)[0]
-        return cls(base, offset)
+        shrink = counts / (counts + grid_counts)
+        residual = (means - predicted) * shrink
+        # spread / sqrt(m + g): the pooled level's error (errors are spread / sqrt(m))
+        levels = np.array([sum(b == other for other in boxes) for b in boxes], dtype=np.float64)
+        error = errors * np.sqrt(counts / (counts + grid_counts)) * np.sqrt(levels)[:, None]
+        residual = np.where(np.isfinite(error) & (error > 0), residual, np.nan)
+        offset = Emulator.fit(
+            params,
+            residual,
+            np.where(np.isfinite(residual), error, np.nan),
+            names=list(base.names),
+            parameter_names=list(base.parameter_names),
+        )
+        return cls(base, offset, np.asarray(box_variance, dtype=np.float64))
 
     @property
     def names(self):
         return self.base.names
 
+    @property
+    def parameter_names(self):
+        return self.base.parameter_names
+
     def predict(self, params):
-        """The base emulator's mean plus the offset, and its stated error (see :meth:`
-        Emulator.predict`; the anchor's error enters the likelihood's covariance)."""
+        """The base emulator's mean plus the offset, and the stated error: the base's and
+        the offset's inadequacy in quadrature (the offset's statistical error is
+        :meth:`level_variance`, which enters the likelihood's covariance)."""
         mean, sigma = self.base.predict(params)
-        params = np.atleast_2d(np.asarray(params, dtype=np.float64))
-        log_b = np.log(params[:, PARAMETERS.index("b")])
-        return mean + self.offset[:, 0] + log_b[:, None] * self.offset[:, 1], sigma
+        shift, _ = self.offset.predict(params)
+        tau = self.offset.inadequacy
+        return mean + shift, np.sqrt(sigma**2 + tau**2)
+
+    def level_variance(self, params):
+        """h at each parameter point (m,): the offset's statistical variance over one
+        box's, averaged over components; the level's covariance is h times one box's
+        (1 / (m + g) at an anchor node of one set of boxes)."""
+        _, sigma = self.offset.predict(params)
+        statistical = np.maximum(sigma**2 - self.offset.inadequacy**2, 0.0)
+        return np.mean(statistical / self.box_variance, axis=1)
 
 
 def _nanstd(group):
@@ -266,6 +335,27 @@ def _cached_predict(emulator):
     return predict
 
 
+def _cached_level(emulator):
+    """:meth:`AnchoredEmulator.level_variance`, cached like the predictions."""
+    import hashlib
+
+    cache = _LEVELS.setdefault(emulator, {})
+
+    def level(params):
+        params = np.ascontiguousarray(params, dtype=np.float64)
+        key = (params.shape, hashlib.sha1(params.tobytes()).hexdigest())
+        if key not in cache:
+            if len(cache) > 64:
+                cache.pop(next(iter(cache)))
+            cache[key] = emulator.level_variance(params)
+        return cache[key]
+
+    return level
+
+
+_LEVELS = weakref.WeakKeyDictionary()
+
+
 def posterior_summary(
     model,
     data,
@@ -289,7 +379,8 @@ def posterior_summary(
         The components used (a statistic alone, or jointly).
     volume_factor : float
         Analysed volume over one calibration box (m boxes of the calibration's size: m).
-        With an anchored model the covariance is C (1 / m + 1 / anchor_count).
+        With an anchored model the covariance is C (1 / m + h), h the level's
+        (:meth:`AnchoredEmulator.level_variance` at each grid point).
     fixed : dict or None
         Parameters held at a value (e.g. ``{"b": 1.7}``: b known).
     priors : dict or None
@@ -312,10 +403,8 @@ def posterior_summary(
     data = np.asarray(data, dtype=np.float64)
     if not np.all(np.isfinite(data[components])):
         raise BullseyeError("data: a summary used by the estimate is not finite")
-    if model.anchor_count:
-        # C / V for the data, plus C / m for the anchored level: C / V_eff
-        volume_factor = 1.0 / (1.0 / volume_factor + 1.0 / model.anchor_count)
     axes = model.axes(priors, points)
+    level = getattr(model.emulator, "level_variance", None)
     posterior = grid_posterior(
         data,
         _cached_predict(model.emulator),
@@ -326,6 +415,7 @@ def posterior_summary(
         components=components,
         volume_factor=volume_factor,
         method=method,
+        level=None if level is None else _cached_level(model.emulator),
     )
     grid = {name: posterior.mesh(name) for name in PARAMETERS}
     f = growth_rate(grid["omega_m"], model.background)

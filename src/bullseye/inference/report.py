@@ -72,7 +72,7 @@ def precision_html(precision):
         "<h3>What this calibration can deliver</h3>",
         "<p>Half widths of the 68% intervals from noiseless data at the fiducial point, the "
         "covariance of one calibration box scaled to the volume, the emulator's error (and "
-        "an anchor's) kept: it does not shrink with volume.</p>",
+        "the anchored level's) kept: it does not shrink with volume.</p>",
         "<table><tr><th>volume</th><th>statistics</th><th>sigma(f sigma8)</th>"
         "<th>sigma(f)</th><th>sigma(Omega_m)</th></tr>",
     ]

@@ -48,9 +48,9 @@ PRECISION_FIDUCIAL = {"omega_m": 0.3, "sigma8": 0.93, "b": 1.5}
 PRECISION_SETS = (*ESTIMATES, ("joint", True))
 #: How the larger volumes are made, stated in every row.
 SCALING_NOTE = (
-    "covariance of one calibration box divided by volume_factor, plus that over the "
-    "anchor's box count for an anchored calibration; emulator error kept (neither "
-    "scales with volume)"
+    "covariance of one calibration box divided by volume_factor, plus h times it for the "
+    "anchored level (h about 1 / the independent boxes near the anchors); emulator error "
+    "kept (neither scales with volume)"
 )
 _SIGMAS = ("f_sigma8", "f", "omega_m")
 PRECISION_COLUMNS = (

@@ -100,12 +100,17 @@ def hartlap_factor(dof, d):
 def _chi2_and_log_det(covariance, emulator_variance, residual):
     """chi2 = r^T C^-1 r and ln|C| for C = covariance + diag(emulator_variance) per point.
 
+    ``covariance`` is (d, d), the same at every point, or (d, d, m), one per point.
+
     A Cholesky factorisation and forward substitution written over the column index
     with the m points as the vectorised (last) axis: for d ~ 10 this is many times
     faster than numpy's batched LAPACK calls on (m, d, d) stacks.
     """
     d, m = residual.shape[1], residual.shape[0]
-    total = np.repeat(covariance[:, :, None], m, axis=2)
+    if covariance.ndim == 3:  # one (d, d) matrix per point, points last
+        total = np.array(covariance, dtype=float)
+    else:
+        total = np.repeat(covariance[:, :, None], m, axis=2)
     if emulator_variance is not None:
         total[np.arange(d), np.arange(d), :] += emulator_variance.T
     factor = np.zeros_like(total)
@@ -132,12 +137,14 @@ def log_likelihood(
     emulator_sigma=None,
     volume_factor=1.0,
     method="sellentin-heavens",
+    level_variance=None,
 ):
     """ln p(data | model) for a measured summary vector, at many model points.
 
-    The data covariance is C = S / volume_factor + diag(emulator_sigma^2), S the
-    one-box estimate (``covariance``, with ``dof`` degrees of freedom). With
-    ``method``:
+    The data covariance is C = S (1 / volume_factor + h) + diag(emulator_sigma^2), S the
+    one-box estimate (``covariance``, with ``dof`` degrees of freedom) and h the
+    emulator's level error in units of S (``level_variance``, per point; default 0).
+    With ``method``:
 
     - ``"gaussian"``: ln N(data; mean, C), S taken as exact;
     - ``"hartlap"``: the same with S replaced by S / h, h = :func:`hartlap_factor`
@@ -167,6 +174,11 @@ def log_likelihood(
     volume_factor : float
         Analysed volume over one calibration box (k boxes analysed together: k).
     method : {"gaussian", "hartlap", "sellentin-heavens"}
+    level_variance : array_like, optional
+        h per model point (shape ``model_mean.shape[:-1]``), dimensionless: an error of
+        the emulated means correlated like one box's (an anchored level,
+        :class:`bullseye.inference.posterior.AnchoredEmulator`). Like the volume
+        scaling it multiplies S, so the Sellentin-Heavens t stays exact for it.
 
     Returns
     -------
@@ -190,11 +202,20 @@ def log_likelihood(
     if emulator_sigma is not None:
         sigma = np.broadcast_to(np.asarray(emulator_sigma, dtype=float), mean.shape)
         sigma = sigma.reshape(-1, d)
+    level = None
+    if level_variance is not None:
+        level = np.broadcast_to(np.asarray(level_variance, dtype=float), shape).reshape(-1)
+        if not np.all(np.isfinite(level) & (level >= 0)):
+            raise BullseyeError("level_variance must be finite and non-negative")
+        unit = covariance / (hartlap_factor(dof, d) if method == "hartlap" else 1.0)
     out = np.empty(residual.shape[0])
     for start in range(0, residual.shape[0], CHUNK):
         part = slice(start, start + CHUNK)
         variance = None if sigma is None else sigma[part] ** 2
-        chi2, log_det = _chi2_and_log_det(scaled, variance, residual[part])
+        total = scaled
+        if level is not None:
+            total = scaled[:, :, None] + unit[:, :, None] * level[part][None, None, :]
+        chi2, log_det = _chi2_and_log_det(total, variance, residual[part])
         out[part] = _log_density(chi2, log_det, d, dof, method)
     return out.reshape(shape)
 
@@ -399,6 +420,7 @@ def grid_posterior(
     components=None,
     volume_factor=1.0,
     method="sellentin-heavens",
+    level=None,
 ):
     """The posterior over the emulator's parameters on a grid, with flat priors.
 
@@ -426,6 +448,9 @@ def grid_posterior(
         Analysed volume over one calibration box.
     method : {"gaussian", "hartlap", "sellentin-heavens"}
         See :func:`log_likelihood`.
+    level : callable, optional
+        params (m, p) -> h (m,): the emulator's level error in units of one box's
+        covariance (``level_variance`` of :func:`log_likelihood`).
 
     Returns
     -------
@@ -463,5 +488,6 @@ def grid_posterior(
             emulator_sigma=sigma[:, use] if np.any(sigma[:, use]) else None,
             volume_factor=volume_factor,
             method=method,
+            level_variance=None if level is None else level(points[part]),
         )
     return GridPosterior(grid_axes, log_like.reshape(log_prior.shape) + log_prior)

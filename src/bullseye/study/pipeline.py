@@ -11,6 +11,13 @@ from :mod:`bullseye.study.stages`; records, resuming and the manifest are
 Stages run in order (simulate, bias, points, slices, statistics), each stage's tasks
 in parallel through an :mod:`bullseye.study.executor`; the tables, figures and
 report are then rebuilt from the task outputs in this process (they take seconds).
+
+With ``remake_intermediates=False`` a task that is not done is skipped when every task
+that reads it is done: snapshots, tags and slices deleted (to save disk) once the
+statistics are measured stay deleted, and the run resumes without remaking them. Task
+keys chain through their inputs' keys, not their files, so a statistics record stays
+valid without its slices. The tables and figures read slices, so a run that collects
+them remakes every intermediate.
 """
 
 import json
@@ -25,7 +32,7 @@ from . import config as config_module
 from . import rundir
 from .collect import collect_outputs
 from .rundir import check_out_dir
-from .tasks import STAGES, plan
+from .tasks import STAGES, plan, producer
 
 __all__ = ["STAGES", "check_out_dir", "collect_outputs", "plan", "run"]
 
@@ -38,15 +45,54 @@ def _say(message, quiet):
         print(message, file=sys.stderr, flush=True)
 
 
-def _run_stages(out_dir, tasks, executor, functions, quiet):
-    """Run every unfinished task, stage by stage; returns (per-stage timings, records)."""
+def needed_tasks(out_dir, tasks):
+    """Names of the unfinished tasks that must run for every final output to exist.
+
+    A task is needed when it is not done and either nothing reads it (a final output:
+    statistics, point maps) or a task that is needed reads it. Walked in reverse stage
+    order, so a consumer is decided before its inputs.
+    """
+    done = {name: rundir.is_done(out_dir, t) for name, t in tasks.items()}
+    readers = {name: [] for name in tasks}
+    for name, t in tasks.items():
+        for reference in t.inputs:
+            readers[producer(reference)[0]].append(name)
+    needed = set()
+    for stage in reversed(STAGES):
+        for name, t in tasks.items():
+            if t.kind != stage or done[name]:
+                continue
+            if not readers[name] or any(r in needed for r in readers[name]):
+                needed.add(name)
+    return needed
+
+
+def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates=True):
+    """Run every unfinished task, stage by stage; returns (per-stage timings, records).
+
+    Without ``remake_intermediates``, only the :func:`needed_tasks`."""
     timings, records = {}, {}
+    needed = None if remake_intermediates else needed_tasks(out_dir, tasks)
     for stage in STAGES:
-        todo = [t for t in tasks.values() if t.kind == stage and not rundir.is_done(out_dir, t)]
+        todo = [
+            t
+            for t in tasks.values()
+            if t.kind == stage
+            and not rundir.is_done(out_dir, t)
+            and (needed is None or t.name in needed)
+        ]
+        if needed is not None:
+            skipped = sum(
+                t.kind == stage and t.name not in needed and not rundir.is_done(out_dir, t)
+                for t in tasks.values()
+            )
+            if skipped:
+                _say(f"{stage}: {skipped} removed intermediates not remade (all read)", quiet)
         total = sum(t.kind == stage for t in tasks.values())
         for t in tasks.values():
             if t.kind == stage and t not in todo:
                 records[t.name] = rundir.read_record(rundir.record_path(out_dir / t.output))
+                # a removed intermediate has no record: the manifest lists it without one
         if not total:
             continue
         t0 = time.perf_counter()
@@ -70,7 +116,15 @@ def _run_stages(out_dir, tasks, executor, functions, quiet):
     return timings, records
 
 
-def run(config, out_dir, executor=None, quiet=False, functions=None, collect=True):
+def run(
+    config,
+    out_dir,
+    executor=None,
+    quiet=False,
+    functions=None,
+    collect=True,
+    remake_intermediates=True,
+):
     """Run (or resume) a study into ``out_dir``.
 
     Parameters
@@ -87,6 +141,9 @@ def run(config, out_dir, executor=None, quiet=False, functions=None, collect=Tru
         Replacement task functions by kind (tests of the machinery).
     collect : bool
         Build the per-slice table, tables, figures and report at the end.
+    remake_intermediates : bool
+        Remake deleted snapshots, tags and slices even when everything that reads them
+        is done (see the module docstring). Only ``False`` without ``collect``.
 
     Returns
     -------
@@ -95,6 +152,8 @@ def run(config, out_dir, executor=None, quiet=False, functions=None, collect=Tru
     """
     from .executor import InlineExecutor
 
+    if collect and not remake_intermediates:
+        raise BullseyeError("run: the tables and figures read slices; collect remakes them")
     executor = executor or InlineExecutor()
     out_dir = Path(out_dir)
     check_out_dir(out_dir)
@@ -111,7 +170,9 @@ def run(config, out_dir, executor=None, quiet=False, functions=None, collect=Tru
             f"on {executor.description}",
             quiet,
         )
-        timings, records = _run_stages(out_dir, tasks, executor, functions, quiet)
+        timings, records = _run_stages(
+            out_dir, tasks, executor, functions, quiet, remake_intermediates
+        )
         rundir.remove_stale_temporaries(out_dir)  # of workers killed mid-write and replaced
         manifest = rundir.manifest(config, tasks, records, executor, started, timings)
         collected = None
