@@ -149,6 +149,31 @@ def test_inadequacy_term_grows_when_the_model_cannot_follow():
     assert 0.7 <= np.sqrt(np.mean(loo["z"] ** 2)) <= 1.4
 
 
+def test_node_error_variance_is_the_weighted_least_squares_variance_without_tau():
+    """A constant: 1 / sum(1 / e_i^2); a line in ln p: x^T (X^T W X)^-1 x, by hand; and
+    with a misfit (tau > 0) it stays that, below the statistical part of predict."""
+    rng = np.random.default_rng(11)
+    p = np.exp(np.linspace(-1.0, 1.0, 9))[:, None]
+    errors = rng.uniform(0.5, 2.0, size=(9, 1))
+    flat = Emulator.fit(p, rng.normal(size=(9, 1)) * errors, errors, degree=0)
+    assert flat.node_error_variance(np.array([[1.3]]))[0, 0] == pytest.approx(
+        1 / np.sum(1 / errors**2), rel=1e-12
+    )
+    wiggly = np.sin(4 * np.log(p)) * 5  # far from a line: tau > 0
+    line = Emulator.fit(p, wiggly, errors, degree=1)
+    assert line.inadequacy[0] > 1
+    x = np.log(p[:, 0])
+    z = (x - 0.5 * (x.min() + x.max())) / (0.5 * (x.max() - x.min()))
+    design = np.stack([np.ones(9), z], axis=1)
+    inverse = np.linalg.inv(design.T @ (design / errors**2))
+    at = np.array([[1.0, 0.3], [1.0, -1.4]])  # z = 0.3 and an extrapolation
+    expected = np.einsum("it,ts,is->i", at, inverse, at)
+    query = np.exp(0.5 * (x.min() + x.max()) + at[:, 1] * 0.5 * (x.max() - x.min()))[:, None]
+    np.testing.assert_allclose(line.node_error_variance(query)[:, 0], expected, rtol=1e-10)
+    _, sigma = line.predict(query)
+    assert np.all(sigma[:, 0] ** 2 - line.inadequacy[0] ** 2 > expected)
+
+
 def test_nan_nodes_are_skipped_per_component():
     params = _nodes()
     means = _polynomial(params)

@@ -285,20 +285,21 @@ class AnchoredEmulator:
 
     def predict(self, params):
         """The base emulator's mean plus the offset, and the stated error: the base's and
-        the offset's inadequacy in quadrature (the offset's statistical error is
+        the offset's in quadrature, less the part from the levels' own noise (that is
         :meth:`level_variance`, which enters the likelihood's covariance)."""
         mean, sigma = self.base.predict(params)
-        shift, _ = self.offset.predict(params)
-        tau = self.offset.inadequacy
-        return mean + shift, np.sqrt(sigma**2 + tau**2)
+        shift, offset_sigma = self.offset.predict(params)
+        noise = self.offset.node_error_variance(params)
+        return mean + shift, np.sqrt(sigma**2 + np.maximum(offset_sigma**2 - noise, 0.0))
 
     def level_variance(self, params):
-        """h at each parameter point (m,): the offset's statistical variance over one
-        box's, averaged over components; the level's covariance is h times one box's
-        (1 / (m + g) at an anchor node of one set of boxes)."""
-        _, sigma = self.offset.predict(params)
-        statistical = np.maximum(sigma**2 - self.offset.inadequacy**2, 0.0)
-        return np.mean(statistical / self.box_variance, axis=1)
+        """h at each parameter point (m,): the offset's variance from the levels' own noise
+        (:meth:`~bullseye.stats.emulator.Emulator.node_error_variance`) over one box's,
+        averaged over components; the level's covariance is h times one box's (1 / (m + g)
+        at an anchor node of one set of boxes). What the offset's misfit adds is in the
+        stated error instead (:meth:`predict`)."""
+        noise = self.offset.node_error_variance(params)
+        return np.mean(noise / self.box_variance, axis=1)
 
 
 def _nanstd(group):

@@ -336,6 +336,34 @@ class Emulator:
             sigma[:, group] = np.sqrt(statistical + self.inadequacy[group] ** 2)
         return mean, sigma
 
+    def node_error_variance(self, params):
+        """The prediction's variance from the nodes' own errors alone (tau = 0).
+
+        The statistical part of :meth:`predict`'s error would weight the nodes by
+        1 / (e_i^2 + tau^2); this is x^T (X^T diag(1 / e^2) X)^-1 x at the chosen degrees:
+        what averaging the nodes' noise leaves, with the misfit tau taken out.
+
+        Parameters
+        ----------
+        params : (m, p) or (p,) array_like
+
+        Returns
+        -------
+        (m, d) numpy.ndarray
+            In each component's units squared.
+        """
+        z = self._standardised(params)
+        nodes = (np.log(self.params) - self.center) / self.scale
+        out = np.empty((z.shape[0], len(self.names)))
+        for k in range(len(self.names)):
+            use = np.isfinite(self.means[:, k])
+            terms = _terms(int(self.degrees[k]), self.caps)
+            weighted = _design(nodes[use], terms) / self.errors[use, k][:, None]
+            r = np.linalg.qr(weighted, mode="r")
+            projected = np.linalg.solve(r.T, _design(z, terms).T)
+            out[:, k] = np.sum(projected**2, axis=0)
+        return out
+
     def leave_one_out(self, groups=None):
         """Predict each node from a fit without it (degree and tau chosen again).
 
