@@ -368,3 +368,33 @@ def test_bad_input_raises_one_line(call):
     with pytest.raises(BullseyeError) as excinfo:
         call()
     _one_line(excinfo)
+
+
+@pytest.mark.parametrize("method", ["gaussian", "hartlap", "sellentin-heavens"])
+def test_level_variance_adds_h_times_the_box_covariance_at_each_point(method):
+    """S (1/V + h): per point the same as the volume factor 1 / (1/V + h), with and
+    without an emulator term."""
+    from bullseye.stats.likelihood import log_likelihood
+
+    rng = np.random.default_rng(4)
+    d = 4
+    a = rng.normal(size=(d, 30))
+    covariance = a @ a.T / 30
+    data = rng.normal(size=d)
+    means = rng.normal(size=(5, d))
+    sigma = np.abs(rng.normal(size=(5, d))) * 0.3
+    h = np.array([0.0, 0.01, 0.1, 0.5, 2.0])
+    for emulator_sigma in (None, sigma):
+        got = log_likelihood(
+            data, means, covariance, 40, emulator_sigma, volume_factor=4.0,
+            method=method, level_variance=h,
+        )  # fmt: skip
+        for i in range(5):
+            one = log_likelihood(
+                data, means[i], covariance, 40,
+                None if emulator_sigma is None else emulator_sigma[i],
+                volume_factor=1 / (1 / 4.0 + h[i]), method=method,
+            )  # fmt: skip
+            assert got[i] == pytest.approx(float(one), rel=1e-10, abs=1e-10)
+    with pytest.raises(BullseyeError, match="level_variance must be finite"):
+        log_likelihood(data, means, covariance, 40, level_variance=-h)
