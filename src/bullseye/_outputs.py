@@ -33,10 +33,13 @@ def format_value(value, digits=None):
     return str(value)
 
 
-def save_figure(fig, directory, name):
+def save_figure(fig, directory, name, tight=True):
     """Write ``name``.png (150 dpi) and ``name``.pdf atomically; return both paths.
 
     The PDF carries no creation date, so the same figure gives the same bytes.
+    ``tight=False`` keeps the figure's own size instead of cropping it to its artists
+    (a figure already laid out with ``tight_layout`` loses little, and each save then
+    draws once instead of twice).
     """
     import matplotlib.pyplot as plt
 
@@ -46,7 +49,7 @@ def save_figure(fig, directory, name):
     for ext, extra in (("png", {"dpi": 150}), ("pdf", {"metadata": {"CreationDate": None}})):
         path = directory / f"{name}.{ext}"
         with atomic_path(path) as tmp:
-            fig.savefig(tmp, format=ext, bbox_inches="tight", **extra)
+            fig.savefig(tmp, format=ext, bbox_inches="tight" if tight else None, **extra)
         paths.append(path)
     plt.close(fig)
     return paths

@@ -78,6 +78,17 @@ def test_a_grid_node_estimated_from_its_own_boxes_is_bracketed(calibrated):
     assert section.count("<tr>") == 1 + len(result.rows) + 1 + len(rows)
 
 
+def test_estimate_without_figures_writes_the_same_rows_and_no_figure(calibrated, tmp_path):
+    root, _, path = calibrated
+    with_figures = tmp_path / "a" / "estimate.csv"
+    without = tmp_path / "b" / "estimate.csv"
+    for out, extra in ((with_figures, []), (without, ["--no-figures"])):
+        args = ["estimate", str(root / "grid"), "--calibration", str(path), "--models"]
+        assert main([*args, "om1p00_s1p00", "--output", str(out), "--quiet", *extra]) == 0
+    assert without.read_text() == with_figures.read_text()
+    assert list((tmp_path / "a").glob("posterior_*.png")) and not list((tmp_path / "b").glob("*.png"))
+
+
 def test_kaiser_with_b_known_uses_the_measured_bias(calibrated):
     root, _, path = calibrated
     result = estimate(root / "grid", calibration=path, models=["om0p60_s0p80_nu1p00"])

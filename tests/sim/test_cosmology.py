@@ -67,6 +67,24 @@ def test_growth_matches_heath_integral(cosmo):
         assert cosmo.growth_rate(a) == pytest.approx(f, rel=1e-8)
 
 
+def test_vectorised_growth_rates_match_heath_and_the_scalar_solver():
+    """growth_rates_today: many backgrounds in one solve, each as Cosmology.growth_rate
+    and Heath's integral (open, flat, closed, and Einstein-de Sitter exactly 1)."""
+    from bullseye.sim.cosmology import growth_rates_today
+
+    cosmologies = [*NON_EDS, PAPER_HIGH, Cosmology(omega_m=0.2, omega_lambda=0.8)]
+    got = growth_rates_today(
+        [c.omega_m for c in cosmologies], [c.omega_lambda for c in cosmologies]
+    )
+    for c, f in zip(cosmologies, got, strict=True):
+        assert f == pytest.approx(float(c.growth_rate(1.0)), rel=1e-10)
+        assert f == pytest.approx(heath_growth(c, 1.0)[1], rel=1e-8)
+    assert growth_rates_today(1.0, 0.0) == pytest.approx(1.0, rel=1e-12)
+    assert growth_rates_today(np.full((2, 3), 0.3), 0.7).shape == (2, 3)
+    with pytest.raises(BullseyeError, match="omega_m must be positive"):
+        growth_rates_today([0.3, 0.0], 0.7)
+
+
 def test_paper_growth_rates():
     # docs/science.md: f = 0.52 open vs 0.55 flat at a = 1 for omega_m = 0.34; the
     # paper's Omega^0.6 = 0.5235 approximates the open value to ~1.5%.

@@ -38,6 +38,11 @@ def register(subparsers):
         metavar="NAME=LOW,HIGH",
         help="flat prior on omega_m, sigma8 or b (default: the calibration's range)",
     )
+    p.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="only the CSV (and the report section): no posterior or calibration figures",
+    )
     p.add_argument("--workers", type=int, default=1, metavar="N", help="local worker processes")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(handler=handle)
@@ -55,6 +60,7 @@ def handle(args):
             models=args.models,
             b=args.b,
             priors=dict(args.prior),
+            figures=not args.no_figures,
             executor=executor,
             quiet=args.quiet,
         )

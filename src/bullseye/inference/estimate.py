@@ -65,7 +65,9 @@ def set_components(names, statistic_set):
     return groups[statistic_set]
 
 
-def estimate_rows(model, values, label, b=None, priors=None, volume_factor=None, sets=None):
+def estimate_rows(
+    model, values, label, b=None, priors=None, volume_factor=None, sets=None, posteriors=None
+):
     """The rows of one data set: a posterior summary per statistic set.
 
     Parameters
@@ -84,6 +86,9 @@ def estimate_rows(model, values, label, b=None, priors=None, volume_factor=None,
         Analysed volume over one calibration box (default: the number of boxes).
     sets : sequence of (set, b known) or None
         The rows (default :data:`ESTIMATES`).
+    posteriors : dict or None
+        When given, filled with row label (the set, `` (b known)`` added) -> (GridPosterior,
+        quantity -> array on its grid), for the figures.
 
     Returns
     -------
@@ -103,9 +108,11 @@ def estimate_rows(model, values, label, b=None, priors=None, volume_factor=None,
         if b_known and (b is None or not math.isfinite(b)):
             continue
         fixed = {"b": float(b)} if b_known else None
-        summary = posterior_summary(
-            model, data, idx, volume_factor=volume_factor, fixed=fixed, priors=priors
+        summary, posterior, grid = posterior_summary(
+            model, data, idx, volume_factor=volume_factor, fixed=fixed, priors=priors, full=True
         )
+        if posteriors is not None:
+            posteriors[statistic_set + (" (b known)" if b_known else "")] = (posterior, grid)
         row = {
             "data": label,
             "statistics": statistic_set,
@@ -355,35 +362,23 @@ def estimate(
     output = Path(output or base / "estimate" / "estimate.csv")
     for dataset in datasets:
         known = b if b is not None else dataset.b
-        new = estimate_rows(calibrated, dataset.values, dataset.label, known, priors)
-        rows += new
+        posteriors = {} if figures else None
+        rows += estimate_rows(
+            calibrated, dataset.values, dataset.label, known, priors, posteriors=posteriors
+        )
         if figures:
-            figure_paths += _figures(calibrated, calibration, dataset, known, priors, output.parent)
+            figure_paths += _figures(calibrated, calibration, dataset, posteriors, output.parent)
     output.parent.mkdir(parents=True, exist_ok=True)
     write_csv(output, COLUMNS, rows)
     return Estimate(rows, output, figure_paths, refused)
 
 
-def _figures(calibrated, calibration, dataset, b, priors, directory):
+def _figures(calibrated, calibration, dataset, posteriors, directory):
+    """The posterior figure (the rows' own posteriors) and the calibration figure."""
     from .figures import calibration_figure, posterior_figure, write_figure
 
     values = dataset.values
     data = _mean_over_boxes(values)
-    posteriors = {}
-    for statistic_set, b_known in ESTIMATES:
-        idx = calibrated.component_indices(set_components(calibrated.names, statistic_set))
-        if not idx or not np.all(np.isfinite(data[idx])) or (b_known and b is None):
-            continue
-        _, posterior, grid = posterior_summary(
-            calibrated,
-            data,
-            idx,
-            volume_factor=values.shape[0],
-            fixed={"b": b} if b_known else None,
-            priors=priors,
-            full=True,
-        )
-        posteriors[statistic_set + (" (b known)" if b_known else "")] = (posterior, grid)
     paths = write_figure(
         posterior_figure(posteriors, dataset.truth, title=dataset.label),
         directory,

@@ -161,5 +161,6 @@ def coverage_figure(coverage):
 
 
 def write_figure(fig, directory, name):
-    """``name``.png and .pdf in ``directory`` (atomic); returns the paths."""
-    return save(fig, directory, name)
+    """``name``.png and .pdf in ``directory`` (atomic); returns the paths. Laid out by
+    ``tight_layout`` already, so not cropped again (half the drawing of a save)."""
+    return save(fig, directory, name, tight=False)

@@ -15,7 +15,6 @@ The growth rate is the linear f = dlnD/dlna at a = 1 of the calibration's backgr
 :class:`bullseye.sim.cosmology.Cosmology`; f sigma8 multiplies it by the mass's sigma8.
 """
 
-import functools
 import math
 import weakref
 from dataclasses import dataclass
@@ -23,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import BullseyeError
-from ..sim.cosmology import Cosmology
+from ..sim.cosmology import growth_rates_today
 from ..stats.emulator import Emulator
 from ..stats.likelihood import grid_posterior, pooled_covariance
 
@@ -39,19 +38,22 @@ def growth_rate(omega_m, background):
     """Linear growth rate f at a = 1 (dimensionless) for an array of Omega_m.
 
     ``background`` is ``"flat"`` (Omega_Lambda = 1 - Omega_m) or ``"open"``
-    (Omega_Lambda = 0), as in the calibration.
+    (Omega_Lambda = 0), as in the calibration. The distinct values are solved as one
+    system (:func:`bullseye.sim.cosmology.growth_rates_today`) and remembered.
     """
     omega_m = np.asarray(omega_m, dtype=np.float64)
     values, inverse = np.unique(omega_m, return_inverse=True)
-    rates = np.array([_growth_rate(om, background) for om in values.tolist()])
+    known = _GROWTH_RATES.setdefault(background, {})
+    missing = [v for v in values.tolist() if v not in known]
+    if missing:
+        lambdas = [1.0 - v if background == "flat" else 0.0 for v in missing]
+        known.update(zip(missing, growth_rates_today(missing, lambdas).tolist(), strict=True))
+    rates = np.array([known[v] for v in values.tolist()])
     return rates[inverse].reshape(omega_m.shape)
 
 
-@functools.lru_cache(maxsize=4096)
-def _growth_rate(omega_m, background):
-    # one ODE solve per Omega_m (0.1 s): the posterior grid repeats the same few
-    omega_lambda = 1.0 - omega_m if background == "flat" else 0.0
-    return float(Cosmology(omega_m=omega_m, omega_lambda=omega_lambda).growth_rate(1.0))
+#: f at a = 1 by background and Omega_m, solved once per process.
+_GROWTH_RATES = {}
 
 
 @dataclass(frozen=True)

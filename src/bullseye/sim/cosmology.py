@@ -436,3 +436,49 @@ def _scalar_or_array(x):
 PAPER_HIGH = Cosmology(omega_m=1.0)
 #: The paper's low-density model: open, omega_m = 0.34, omega_lambda = 0.
 PAPER_LOW = Cosmology(omega_m=0.34)
+
+
+def growth_rates_today(omega_m, omega_lambda):
+    """Linear growth rate f = dlnD/dlna at a = 1 for many backgrounds at once.
+
+    The first-order growth ODE of :meth:`Cosmology.growth_rate` (g1 = D/a in u = ln a,
+    from the Einstein-de Sitter growing mode at ``A_MIN``, DOP853 at the same
+    tolerances), integrated for every (omega_m, omega_lambda) pair as one vectorised
+    system: what the estimator's posterior grid needs (49 Omega_m values) in one solve
+    instead of 49. Agrees with :meth:`Cosmology.growth_rate` to about 1e-11
+    (tests/sim/test_cosmology.py).
+
+    Parameters
+    ----------
+    omega_m, omega_lambda : array_like
+        Matter and Lambda densities today (broadcast together); omega_k = 1 - both.
+
+    Returns
+    -------
+    numpy.ndarray
+        f at a = 1 (dimensionless), the broadcast shape.
+    """
+    omega_m, omega_lambda = np.broadcast_arrays(
+        np.asarray(omega_m, dtype=np.float64), np.asarray(omega_lambda, dtype=np.float64)
+    )
+    shape = omega_m.shape
+    om, ol = omega_m.ravel(), omega_lambda.ravel()
+    if not np.all(om > 0):
+        raise BullseyeError("omega_m must be positive")
+    ok = 1.0 - om - ol
+    n = om.size
+
+    def rhs(u, y):
+        a = math.exp(u)
+        e2 = om * a**-3 + ok * a**-2 + ol
+        lg = (-3 * om * a**-3 - 2 * ok * a**-2) / (2 * e2)
+        omega = om * a**-3 / e2
+        g1, dg1 = y[:n], y[n:]
+        return np.concatenate([dg1, -(4 + lg) * dg1 - (3 + lg - 1.5 * omega) * g1])
+
+    start = np.concatenate([np.ones(n), np.zeros(n)])
+    res = solve_ivp(rhs, (math.log(A_MIN), 0.0), start, method="DOP853", rtol=1e-12, atol=1e-14)
+    if not res.success:  # pragma: no cover - smooth ODE, never seen
+        raise RuntimeError(f"growth ODE failed: {res.message}")
+    g1, dg1 = res.y[:n, -1], res.y[n:, -1]
+    return (1.0 + dg1 / g1).reshape(shape)
