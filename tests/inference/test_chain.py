@@ -86,7 +86,8 @@ def test_estimate_without_figures_writes_the_same_rows_and_no_figure(calibrated,
         args = ["estimate", str(root / "grid"), "--calibration", str(path), "--models"]
         assert main([*args, "om1p00_s1p00", "--output", str(out), "--quiet", *extra]) == 0
     assert without.read_text() == with_figures.read_text()
-    assert list((tmp_path / "a").glob("posterior_*.png")) and not list((tmp_path / "b").glob("*.png"))
+    assert list((tmp_path / "a").glob("posterior_*.png"))
+    assert not list((tmp_path / "b").glob("*.png"))
 
 
 def test_kaiser_with_b_known_uses_the_measured_bias(calibrated):
@@ -174,7 +175,7 @@ def test_an_anchor_set_joins_the_calibration_and_its_removed_slices_stay_removed
     config = root / "anchored.toml"
     config.write_text(
         CONFIG
-        + '\n[[anchor_sets]]\nomega_m = [0.45]\nsigma8 = [0.9]\nnu = [0.5, 1.0]\n'
+        + "\n[[anchor_sets]]\nomega_m = [0.45]\nsigma8 = [0.9]\nnu = [0.5, 1.0]\n"
         + 'realizations = 2\nseed_group = "retired"\n'
     )
     path = calibrate(config, root / "grid", root / "anchored.h5", quiet=True, precision=False)

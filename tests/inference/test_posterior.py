@@ -166,10 +166,8 @@ def test_anchor_sets_off_the_grid_remove_an_offset_that_varies_across_it():
 
 
 def test_the_prediction_cache_never_hands_one_emulator_anothers_predictions():
-    """Emulators made and dropped in a loop (CPython reuses a freed object's id at once):
-    each posterior grid is evaluated with its own emulator's predictions."""
-    import gc
-
+    """Emulators made and dropped in a loop (CPython frees each by reference counting and
+    reuses its id at once): each is evaluated with its own predictions."""
     from bullseye.inference.posterior import _PREDICTIONS, _cached_predict
 
     class Constant:
@@ -184,5 +182,4 @@ def test_the_prediction_cache_never_hands_one_emulator_anothers_predictions():
     for value in range(50):
         mean, _ = _cached_predict(Constant(float(value)))(points)
         assert np.all(mean == value)
-        gc.collect()
     assert not any(isinstance(e, Constant) for e in _PREDICTIONS.keys())

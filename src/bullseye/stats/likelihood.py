@@ -142,9 +142,8 @@ def log_likelihood(
     """ln p(data | model) for a measured summary vector, at many model points.
 
     The data covariance is C = S (1 / volume_factor + h) + diag(emulator_sigma^2), S the
-    one-box estimate (``covariance``, with ``dof`` degrees of freedom) and h the
-    emulator's level error in units of S (``level_variance``, per point; default 0).
-    With ``method``:
+    one-box estimate (``covariance``, ``dof`` degrees of freedom), h ``level_variance``
+    (default 0). With ``method``:
 
     - ``"gaussian"``: ln N(data; mean, C), S taken as exact;
     - ``"hartlap"``: the same with S replaced by S / h, h = :func:`hartlap_factor`
@@ -175,10 +174,8 @@ def log_likelihood(
         Analysed volume over one calibration box (k boxes analysed together: k).
     method : {"gaussian", "hartlap", "sellentin-heavens"}
     level_variance : array_like, optional
-        h per model point (shape ``model_mean.shape[:-1]``), dimensionless: an error of
-        the emulated means correlated like one box's (an anchored level,
-        :class:`bullseye.inference.posterior.AnchoredEmulator`). Like the volume
-        scaling it multiplies S, so the Sellentin-Heavens t stays exact for it.
+        h per model point, dimensionless (an anchored level's error, correlated like one
+        box's); it scales S as the volume does, so the Sellentin-Heavens t stays exact.
 
     Returns
     -------
@@ -202,22 +199,26 @@ def log_likelihood(
     if emulator_sigma is not None:
         sigma = np.broadcast_to(np.asarray(emulator_sigma, dtype=float), mean.shape)
         sigma = sigma.reshape(-1, d)
-    level = None
-    if level_variance is not None:
-        level = np.broadcast_to(np.asarray(level_variance, dtype=float), shape).reshape(-1)
-        if not np.all(np.isfinite(level) & (level >= 0)):
-            raise BullseyeError("level_variance must be finite and non-negative")
-        unit = covariance / (hartlap_factor(dof, d) if method == "hartlap" else 1.0)
+    level = _levels(level_variance, shape)
+    unit = scaled * volume_factor  # S, Hartlap-scaled like the data's term
     out = np.empty(residual.shape[0])
     for start in range(0, residual.shape[0], CHUNK):
         part = slice(start, start + CHUNK)
         variance = None if sigma is None else sigma[part] ** 2
-        total = scaled
-        if level is not None:
-            total = scaled[:, :, None] + unit[:, :, None] * level[part][None, None, :]
+        total = scaled if level is None else scaled[:, :, None] + unit[:, :, None] * level[part]
         chi2, log_det = _chi2_and_log_det(total, variance, residual[part])
         out[part] = _log_density(chi2, log_det, d, dof, method)
     return out.reshape(shape)
+
+
+def _levels(level_variance, shape):
+    """The level variances h as a flat array over the model points (None: none)."""
+    if level_variance is None:
+        return None
+    level = np.broadcast_to(np.asarray(level_variance, dtype=float), shape).reshape(-1)
+    if not np.all(np.isfinite(level) & (level >= 0)):
+        raise BullseyeError("level_variance must be finite and non-negative")
+    return level
 
 
 def _log_density(chi2, log_det, d, dof, method):
@@ -435,8 +436,7 @@ def grid_posterior(
     dof : int
         Its degrees of freedom.
     axes : dict
-        Name -> 1-D increasing grid, for every parameter, in the order ``predict``
-        takes them (uniform spacing not required).
+        Name -> 1-D increasing grid (any spacing), every parameter, in ``predict``'s order.
     priors : dict, optional
         Name -> (low, high): flat prior bounds (default: the grid's range).
     fixed : dict, optional
@@ -449,8 +449,7 @@ def grid_posterior(
     method : {"gaussian", "hartlap", "sellentin-heavens"}
         See :func:`log_likelihood`.
     level : callable, optional
-        params (m, p) -> h (m,): the emulator's level error in units of one box's
-        covariance (``level_variance`` of :func:`log_likelihood`).
+        params (m, p) -> h (m,) (``level_variance`` of :func:`log_likelihood`).
 
     Returns
     -------

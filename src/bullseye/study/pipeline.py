@@ -116,6 +116,24 @@ def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates
     return timings, records
 
 
+def _write_manifest_and_report(out_dir, config, manifest, collected, started, records):
+    """Finish and write ``manifest.json``, then ``report.html`` when collected."""
+    rundir.finish_manifest(manifest, started, records)
+    with atomic_path(out_dir / "manifest.json") as tmp:
+        Path(tmp).write_text(json.dumps(manifest, indent=1, sort_keys=True))
+    if collected is not None:
+        from .report import write_report
+
+        write_report(out_dir / "report.html", config, manifest, collected)
+
+
+def _check_run_arguments(out_dir, collect, remake_intermediates):
+    """One-line errors for an unusable out_dir, or collecting without intermediates."""
+    if collect and not remake_intermediates:
+        raise BullseyeError("run: the tables and figures read slices; collect remakes them")
+    check_out_dir(out_dir)
+
+
 def run(
     config,
     out_dir,
@@ -138,12 +156,12 @@ def run(
     quiet : bool
         No progress lines on stderr (the log file gets them all the same).
     functions : dict or None
-        Replacement task functions by kind (tests of the machinery).
+        Replacement task functions by kind (tests).
     collect : bool
         Build the per-slice table, tables, figures and report at the end.
     remake_intermediates : bool
-        Remake deleted snapshots, tags and slices even when everything that reads them
-        is done (see the module docstring). Only ``False`` without ``collect``.
+        False: deleted intermediates all of whose readers are done stay deleted (module
+        docstring); only without ``collect``.
 
     Returns
     -------
@@ -152,11 +170,9 @@ def run(
     """
     from .executor import InlineExecutor
 
-    if collect and not remake_intermediates:
-        raise BullseyeError("run: the tables and figures read slices; collect remakes them")
     executor = executor or InlineExecutor()
     out_dir = Path(out_dir)
-    check_out_dir(out_dir)
+    _check_run_arguments(out_dir, collect, remake_intermediates)
     tasks = plan(config)  # may raise for unreadable snapshot files: before writing anything
     rundir.make_out_dir(out_dir)
     rundir.remove_stale_temporaries(out_dir)
@@ -182,13 +198,7 @@ def run(
             collected = collect_outputs(out_dir, config, tasks, records)
             manifest["outputs"].update(collected["outputs"])
             manifest["stages"]["tables, figures"] = {"seconds": round(time.perf_counter() - t0, 2)}
-        rundir.finish_manifest(manifest, started, records)
-        with atomic_path(out_dir / "manifest.json") as tmp:
-            Path(tmp).write_text(json.dumps(manifest, indent=1, sort_keys=True))
-        if collected is not None:
-            from .report import write_report
-
-            write_report(out_dir / "report.html", config, manifest, collected)
+        _write_manifest_and_report(out_dir, config, manifest, collected, started, records)
         report = out_dir / "report.html"
         summary = f"done in {manifest['wall_seconds']:.1f} s: " + (
             f"report {report}" if collect else f"outputs in {out_dir}"
