@@ -319,44 +319,34 @@ def _nanstd(group):
 #: emulator object itself (weakly): a key by ``id()`` would hand a new emulator that reuses
 #: a collected one's id the old one's predictions.
 _PREDICTIONS = weakref.WeakKeyDictionary()
+#: :meth:`AnchoredEmulator.level_variance` by emulator and chunk, the same way.
+_LEVELS = weakref.WeakKeyDictionary()
 
 
-def _cached_predict(emulator):
+def _cached(store, emulator, method):
+    """``method`` (params -> array) remembered per parameter chunk in ``store[emulator]``."""
     import hashlib
 
-    cache = _PREDICTIONS.setdefault(emulator, {})
+    cache = store.setdefault(emulator, {})
 
-    def predict(params):
+    def call(params):
         params = np.ascontiguousarray(params, dtype=np.float64)
         key = (params.shape, hashlib.sha1(params.tobytes()).hexdigest())
         if key not in cache:
             if len(cache) > 64:  # a few grids (priors, fixed b) at most; forget the oldest
                 cache.pop(next(iter(cache)))
-            cache[key] = emulator.predict(params)
+            cache[key] = method(params)
         return cache[key]
 
-    return predict
+    return call
+
+
+def _cached_predict(emulator):
+    return _cached(_PREDICTIONS, emulator, emulator.predict)
 
 
 def _cached_level(emulator):
-    """:meth:`AnchoredEmulator.level_variance`, cached like the predictions."""
-    import hashlib
-
-    cache = _LEVELS.setdefault(emulator, {})
-
-    def level(params):
-        params = np.ascontiguousarray(params, dtype=np.float64)
-        key = (params.shape, hashlib.sha1(params.tobytes()).hexdigest())
-        if key not in cache:
-            if len(cache) > 64:
-                cache.pop(next(iter(cache)))
-            cache[key] = emulator.level_variance(params)
-        return cache[key]
-
-    return level
-
-
-_LEVELS = weakref.WeakKeyDictionary()
+    return _cached(_LEVELS, emulator, emulator.level_variance)
 
 
 def posterior_summary(
