@@ -185,18 +185,11 @@ def anchor_set_nodes(spec, anchor_set, out_dir, setup, executor=None, quiet=Fals
                 f"anchor set {anchor_set.seed_group}: its setup differs from the grid's: "
                 f"{differences[0]}"
             )
-    groups = {m.group for m in config.models if m.tag is None}
-    nodes = []
-    for group in groups:
-        nodes += nodes_from_summaries(
-            config,
-            {n: s for n, s in summaries.items() if config.model(n).group == group},
-            spec.grid.background,
-            anchor_group=group,
-        )
-    order = {name: i for i, name in enumerate(tagged)}
-    nodes.sort(key=lambda n: order[n.model])
-    return tuple(dataclasses.replace(n, model=f"{anchor_set.seed_group}.{n.model}") for n in nodes)
+    nodes = nodes_from_summaries(config, summaries, spec.grid.background)
+    return tuple(
+        dataclasses.replace(n, model=f"{anchor_set.seed_group}.{n.model}", role="anchor")
+        for n in nodes
+    )
 
 
 def model_of(calibration):
