@@ -45,14 +45,16 @@ def _say(message, quiet):
         print(message, file=sys.stderr, flush=True)
 
 
-def needed_tasks(out_dir, tasks):
+def needed_tasks(out_dir, tasks, done=None):
     """Names of the unfinished tasks that must run for every final output to exist.
 
     A task is needed when it is not done and either nothing reads it (a final output:
     statistics, point maps) or a task that is needed reads it. Walked in reverse stage
-    order, so a consumer is decided before its inputs.
+    order, so a consumer is decided before its inputs. ``done`` (name -> bool) is the
+    tasks' :func:`~bullseye.study.rundir.is_done`, checked here when not given.
     """
-    done = {name: rundir.is_done(out_dir, t) for name, t in tasks.items()}
+    if done is None:
+        done = {name: rundir.is_done(out_dir, t) for name, t in tasks.items()}
     readers = {name: [] for name in tasks}
     for name, t in tasks.items():
         for reference in t.inputs:
@@ -72,18 +74,17 @@ def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates
 
     Without ``remake_intermediates``, only the :func:`needed_tasks`."""
     timings, records = {}, {}
-    needed = None if remake_intermediates else needed_tasks(out_dir, tasks)
+    needed = finished = None
+    if not remake_intermediates:  # every record read once, not once per question
+        finished = {name: rundir.is_done(out_dir, t) for name, t in tasks.items()}
+        needed = needed_tasks(out_dir, tasks, finished)
     for stage in STAGES:
-        todo = [
-            t
-            for t in tasks.values()
-            if t.kind == stage
-            and not rundir.is_done(out_dir, t)
-            and (needed is None or t.name in needed)
-        ]
-        if needed is not None:
+        if needed is None:
+            todo = [t for t in tasks.values() if t.kind == stage and not rundir.is_done(out_dir, t)]
+        else:
+            todo = [t for t in tasks.values() if t.kind == stage and t.name in needed]
             skipped = sum(
-                t.kind == stage and t.name not in needed and not rundir.is_done(out_dir, t)
+                t.kind == stage and not finished[t.name] and t.name not in needed
                 for t in tasks.values()
             )
             if skipped:
