@@ -7,7 +7,7 @@ from pathlib import Path
 import bullseye
 
 #: The stages in data-flow order; the shared ``bullseye._*`` modules come before all.
-STAGES = ("sim", "snapshots", "fields", "stats", "survey", "study", "inference", "cli")
+STAGES = ("sim", "snapshots", "tracers", "fields", "stats", "survey", "study", "inference", "cli")
 PACKAGE = Path(bullseye.__file__).parent
 
 

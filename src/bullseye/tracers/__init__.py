@@ -1,0 +1,11 @@
+"""Stage 3 of the data flow: tracers, the points a survey would see, drawn from a snapshot.
+
+A tracer model is a registered kind with one job: from a snapshot (and, where it needs
+them, its halos) and a seeded generator, return a :class:`TracerSet` (positions,
+velocities, optional weights) with its provenance. The later stages (fields, survey,
+study) read tracers, never a kind's internals.
+"""
+
+from .tracer_set import TracerSet
+
+__all__ = ["TracerSet"]
