@@ -7,10 +7,9 @@ are Lagrangian-threshold subsets (:mod:`bullseye.fields.bias`). Here, on held-ou
 particles of highest final real-space density are written as snapshots of the selected
 particles only and estimated as any snapshot is (:func:`alternative_bias_shifts`).
 
-The groups use scipy's cKDTree (periodic ``boxsize``) for the pairs closer than the
-linking length and scipy.sparse.csgraph for their connected components: both are
-dependencies already, exact (every pair within the linking length, no approximation),
-and take seconds for 128^3 particles.
+The groups are the project's one friends-of-friends (:func:`bullseye.tracers.find_halos`,
+exact: every pair within the linking length), at a smaller minimum membership than the
+halos of the galaxies.
 """
 
 import dataclasses
@@ -22,6 +21,7 @@ import numpy as np
 
 from .._errors import BullseyeError
 from .._io import atomic_path
+from ..tracers.halos import find_halos, fof_labels  # noqa: F401  (fof_labels: its old home)
 from .estimate import check_setup, estimate_rows, run_dir_datasets
 from .posterior import growth_rate
 
@@ -61,47 +61,13 @@ SHIFT_COLUMNS = (
 )
 
 
-def fof_labels(position, box_size, linking_length):
-    """Friends-of-friends group of each particle in a periodic box.
-
-    Parameters
-    ----------
-    position : (N, 3) array
-        Comoving positions, Mpc/h, in [0, box_size).
-    box_size : float
-        Box side, Mpc/h.
-    linking_length : float
-        Particles closer than this (Mpc/h, periodic distance) are friends.
-
-    Returns
-    -------
-    (N,) int
-        Group label per particle (0, 1, ...; a lone particle is a group of one).
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
-    position = np.asarray(position, dtype=np.float64) % float(box_size)
-    position[position >= box_size] = 0.0  # float rounding: cKDTree wants [0, box)
-    n = len(position)
-    pairs = cKDTree(position, boxsize=float(box_size)).query_pairs(
-        float(linking_length), output_type="ndarray"
-    )
-    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), (n, n))
-    _, labels = connected_components(graph, directed=False)
-    return labels
-
-
 def fof_tracers(snapshot, min_group_size=MIN_GROUP_SIZE, linking_length=LINKING_LENGTH):
     """Particles of groups of at least ``min_group_size`` members ((N,) bool).
 
     ``linking_length`` is in units of the mean interparticle spacing box / N^(1/3).
     """
-    spacing = snapshot.box_size / snapshot.n_particles ** (1 / 3)
-    labels = fof_labels(snapshot.position, snapshot.box_size, linking_length * spacing)
-    sizes = np.bincount(labels)
-    return sizes[labels] >= int(min_group_size)
+    halos = find_halos(snapshot, linking_length, int(min_group_size), keep_members=True)
+    return halos.particle_halo >= 0
 
 
 def particle_density(snapshot, n_mesh=None):

@@ -4,8 +4,19 @@ A tracer model is a registered kind with one job: from a snapshot (and, where it
 them, its halos) and a seeded generator, return a :class:`TracerSet` (positions,
 velocities, optional weights) with its provenance. The later stages (fields, survey,
 study) read tracers, never a kind's internals.
+
+- :mod:`~bullseye.tracers.halos`: friends-of-friends halos (:func:`find_halos`);
+- :mod:`~bullseye.tracers.profiles`: R_200m, sigma_vir and the NFW profile of a mass;
 """
 
+from .halos import HaloCatalog, find_halos, fof_labels, read_halos, write_halos
 from .tracer_set import TracerSet
 
-__all__ = ["TracerSet"]
+__all__ = [
+    "HaloCatalog",
+    "TracerSet",
+    "find_halos",
+    "fof_labels",
+    "read_halos",
+    "write_halos",
+]
