@@ -7,16 +7,30 @@ study) read tracers, never a kind's internals.
 
 - :mod:`~bullseye.tracers.halos`: friends-of-friends halos (:func:`find_halos`);
 - :mod:`~bullseye.tracers.profiles`: R_200m, sigma_vir and the NFW profile of a mass;
+- :mod:`~bullseye.tracers.hod`: galaxies in halos, the Zheng et al. (2007) occupation
+  (:func:`populate`).
 """
 
 from .halos import HaloCatalog, find_halos, fof_labels, read_halos, write_halos
+from .hod import (
+    HODParameters,
+    halo_environment,
+    mean_occupation,
+    populate,
+    solve_log_m_min,
+)
 from .tracer_set import TracerSet
 
 __all__ = [
+    "HODParameters",
     "HaloCatalog",
     "TracerSet",
     "find_halos",
     "fof_labels",
+    "halo_environment",
+    "mean_occupation",
+    "populate",
     "read_halos",
+    "solve_log_m_min",
     "write_halos",
 ]
