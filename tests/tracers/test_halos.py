@@ -173,6 +173,8 @@ def test_bad_input_is_one_line(tmp_path):
         ({"linking_length": 1.5}, "linking_length"),
         ({"min_members": 1}, "min_members"),
         ({"min_members": 2.5}, "min_members"),
+        ({"min_members": "x"}, "min_members"),
+        ({"linking_length": "x"}, "linking_length"),
     ):
         with pytest.raises(BullseyeError, match=match) as info:
             find_halos(snapshot, **kwargs)

@@ -102,12 +102,17 @@ class HaloCatalog:
 
 
 def _check_parameters(snapshot, linking_length, min_members):
-    if not np.isfinite(linking_length) or not 0 < linking_length < 1:
+    try:
+        link = float(linking_length)
+    except (TypeError, ValueError):
+        link = float("nan")
+    if not np.isfinite(link) or not 0 < link < 1:
         raise BullseyeError(
             f"linking_length must lie in (0, 1) mean interparticle separations, "
             f"got {linking_length!r}"
         )
-    if isinstance(min_members, bool) or int(min_members) != min_members or min_members < 2:
+    whole = isinstance(min_members, int | np.integer) and not isinstance(min_members, bool)
+    if not whole or min_members < 2:
         raise BullseyeError(f"min_members must be an integer >= 2, got {min_members!r}")
     if snapshot.n_particles < 2:
         raise BullseyeError("cannot find halos among fewer than 2 particles")
