@@ -179,9 +179,10 @@ def find_halos(
     sizes = np.bincount(labels)
     halo_labels = np.flatnonzero(sizes >= int(min_members))
     halo_labels = halo_labels[np.argsort(-sizes[halo_labels], kind="stable")]
-    # Each group's first particle (its smallest index) is the reference of its offsets.
-    first = np.full(len(sizes), len(labels), dtype=np.int64)
-    np.minimum.at(first, labels, np.arange(len(labels)))
+    # Each group's first particle is the reference of its offsets: labels are numbered in
+    # the order of first appearance, so a group starts where the running maximum grows.
+    running = np.maximum.accumulate(labels)
+    first = np.flatnonzero(np.r_[True, running[1:] > running[:-1]])
     velocity = np.asarray(snapshot.velocity, dtype=np.float64)
     centre, mean_velocity, dispersion = _group_properties(
         position, velocity, labels, halo_labels, position[first[halo_labels]], box
