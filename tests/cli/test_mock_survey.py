@@ -83,15 +83,20 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
     assert {float(r["filling_factor"]) for r in rows} == {0.05, 0.1, 0.15, 0.2, 0.3}
     written = sorted(p.name for p in out.iterdir())
     assert written == [
+        "manifest.json",
         "null_slab_statistics.csv",
         "ratio_curves.pdf",
         "ratio_curves.png",
         "report.html",
+        "report.html.done",
         "slab_statistics.csv",
+        "slab_statistics.csv.done",
         "survey_ensemble.csv",
         "wedge.pdf",
         "wedge.png",
     ]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["null"] == "real" and manifest["omega_m"]["source"] == "given"
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") == 2 and "Provenance" in page
     assert "bullseye mock" in page  # the mock's own record of its command, shown
@@ -123,13 +128,16 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
     ]
     assert main(argv) == 0
     assert sorted(p.name for p in (tmp_path / "stats_r").iterdir()) == [
+        "manifest.json",
         "slab_statistics.csv",
+        "slab_statistics.csv.done",
         "survey_ensemble.csv",
     ]
     # the summary counts the galaxies inside the footprint and distance range only; with a
     # near edge the slabs hold only the galaxies beyond it
     capsys.readouterr()
-    near = ["survey", str(cat), "--no-report", "--min-distance", "40"]
+    # (--depth-quantile 1: the farthest galaxy is the depth, as the count below assumes)
+    near = ["survey", str(cat), "--no-report", "--min-distance", "40", "--depth-quantile", "1"]
     near += ["--ra-range", "150", "225", "--dec-range", "-5", "5"]
     assert main([*near, "--out", str(tmp_path / "stats_near")]) == 0
     table = Table.read(cat)
@@ -146,7 +154,7 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
     err = _one_line_error(
         capsys, [*argv, "--wedge-slab", "99", "--out", str(tmp_path / "o")], tmp_path
     )
-    assert "--wedge-slab 99 is not a slab" in err
+    assert "(--wedge-slab) 99 is not a slab" in err
 
 
 def test_mock_rings(tmp_path, snapshot_file, capsys):
@@ -191,8 +199,9 @@ def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):
     err = _one_line_error(capsys, ["survey", str(table), "--out", str(tmp_path / "o")], tmp_path)
     assert "Dec outside" in err
     table.write_text("RA,DEC,Z\n10,5,-0.1\n20,5,0.2\n")
-    assert "negative redshift" in _one_line_error(
-        capsys, ["survey", str(table), "--out", str(tmp_path / "o")], tmp_path
+    # z <= 0 rows are dropped and counted (issue 27), and refused with --strict
+    assert "redshift <= 0" in _one_line_error(
+        capsys, ["survey", str(table), "--strict", "--out", str(tmp_path / "o")], tmp_path
     )
     assert "no redshift column" in _one_line_error(
         capsys, ["survey", str(table), "--z-col", "ZHEL", "--out", str(tmp_path / "o")], tmp_path
@@ -217,7 +226,7 @@ def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):
         ],
         tmp_path,
     )
-    for bad, message in (("-1", "must be >= 0"), ("150", "must be less than --max-distance")):
+    for bad, message in (("-1", "must be >= 0"), ("150", "less than max_distance (--max")):
         argv = ["survey", str(table), "--min-distance", bad, "--max-distance", "150"]
         assert message in _one_line_error(capsys, [*argv, "--out", str(tmp_path / "o")], tmp_path)
     assert "empty footprint" in _one_line_error(

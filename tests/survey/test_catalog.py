@@ -66,12 +66,16 @@ def test_bad_catalogues_are_one_line_errors(tmp_path):
     wrong_dec = small_table()
     wrong_dec["dec"][3] = 91.0
     assert "Dec outside [-90, 90]" in _bad(wrong_dec)
+    # z <= 0 and non-finite rows are dropped and counted (below); strict refuses them
     negative = small_table()
     negative["z_cmb"][7] = -0.001
-    assert "negative redshift" in _bad(negative)
+    assert "1 with redshift <= 0" in _bad(negative, strict=True)
     missing = small_table()
     missing["z_cmb"][1] = np.nan
-    assert "non-finite" in _bad(missing)
+    assert "1 with an empty or non-finite" in _bad(missing, strict=True)
+    wrong_ra = small_table()
+    wrong_ra["ra"][4] = 400.0  # was silently wrapped to 40
+    assert "RA outside [0, 360] deg (e.g. 400)" in _bad(wrong_ra)
     assert "no rows" in _bad(table[:0])
     for path, text in (
         (tmp_path / "none.fits", "no such file"),
@@ -115,3 +119,45 @@ def test_catalog_randoms_follow_the_galaxies_distances():
     # smoothed by 25 Mpc/h: the mean is kept, the spread grows in quadrature
     assert np.mean(dist) == pytest.approx(np.mean(r), abs=2.0)
     assert np.std(dist) == pytest.approx(np.sqrt(np.var(r) + 25.0**2), rel=0.05)
+
+
+def test_rows_every_real_catalogue_has_are_dropped_and_counted():
+    table = small_table(20)
+    table["z_cmb"][[2, 5]] = [0.0, -0.002]  # a star, a blueshifted neighbour
+    table["dec"][9] = np.inf
+    cat = catalog_from_table(table, ra="ra", dec="dec", redshift="z_cmb")
+    assert cat.n_galaxies == 17 and cat.dropped == {"non_finite": 1, "z_not_positive": 2}
+    keep = np.ones(20, bool)
+    keep[[2, 5, 9]] = False
+    np.testing.assert_array_equal(cat.redshift, np.asarray(table["z_cmb"])[keep])
+    assert cat.select(cat.redshift > 0.05).dropped == cat.dropped  # the count travels
+    everything = small_table(3)
+    everything["z_cmb"] = 0.0
+    with pytest.raises(BullseyeError, match="no row with a finite position"):
+        catalog_from_table(everything, ra="ra", dec="dec", redshift="z_cmb")
+
+
+def test_csv_blank_cell_and_text_in_a_number_column(tmp_path):
+    path = tmp_path / "cat.csv"
+    # a blank redshift cell was read as z = 0 (a galaxy at the observer); now it is dropped
+    path.write_text("RA,DEC,Z\n10,5,0.1\n20,5,\n30,5,0.2\n")
+    cat = read_catalog(path)
+    np.testing.assert_array_equal(cat.redshift, [0.1, 0.2])
+    assert cat.dropped == {"non_finite": 1}
+    # text in a number column was a traceback (ValueError from numpy)
+    path.write_text("RA,DEC,Z\n10,5,0.1\n20,5,abc\n30,5,\n")
+    with pytest.raises(BullseyeError, match="'Z' is not a number column \\(row 2 is 'abc'\\)"):
+        read_catalog(path)
+
+
+def test_truncated_fits_is_one_line(tmp_path, capsys):
+    whole = tmp_path / "whole.fits"
+    table = small_table(500)
+    write_catalog(whole, Table({"RA": table["ra"], "DEC": table["dec"], "Z": table["z_cmb"]}))
+    data = whole.read_bytes()
+    cut = tmp_path / "cut.fits"
+    cut.write_bytes(data[: len(data) // 2 + 100])  # header whole, data half there
+    with pytest.raises(BullseyeError, match="truncated") as info:
+        read_catalog(cut)
+    assert "\n" not in str(info.value)
+    assert capsys.readouterr().err == ""  # astropy's warning was a second line before

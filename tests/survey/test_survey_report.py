@@ -31,7 +31,10 @@ def test_ratio_medians_are_the_medians_over_slabs():
     first = next(m for m in medians if (m["kind"], m["filling_factor"]) == ("void", 0.1))
     values = [r["void_ratio"] for r in rows if r["filling_factor"] == 0.1]
     assert first["median"] == np.median(values) and first["error"] == 0.01
-    assert first["lo68"] <= first["median"] <= first["hi68"]
+    # the spread of single slabs, renamed from lo68 / hi68: survey_ensemble.csv's lo68 / hi68
+    # are an interval of the median (median -+ error), and one name means one thing
+    assert (first["slab_p16"], first["slab_p84"]) == tuple(np.percentile(values, [16, 84]))
+    assert not {"lo68", "hi68"} & set(first)
     assert ratio_medians(rows, "double") == []  # no double-ratio columns without a null
 
 
@@ -62,3 +65,25 @@ def test_report_is_self_contained_with_the_tables_it_has(tmp_path, percolation):
         "ratio_curves.png",
         "report.html",
     ]
+
+
+def test_report_labels_a_randoms_null_null_and_scrolls_its_percolation_table(tmp_path):
+    rows, null_rows = _rows(True), _rows(True, seed=1)
+    for row, real in zip(rows, null_rows, strict=True):
+        row["void_double_ratio"] = row["void_ratio"] / real["void_ratio"]
+    figures = {}
+    page = write_survey_report(
+        tmp_path / "report.html", {}, figures, rows, null_rows, null_space="null"
+    ).read_text()
+    assert "(real-space null)" not in page and '<td class="text">real</td>' not in page
+    assert "Percolation across the wedge (null (same footprint))" in page
+    assert '<td class="text">null</td>' in page
+    # the wide percolation table scrolls in its own box
+    box = page.index("<div style='overflow-x: auto")
+    assert box < page.index("<table", box) < page.index("</div>", box)
+    header = page[page.index("<h2>Median path ratios</h2>") :]
+    header = header[: header.index("</tr>")]
+    assert "slab_p16" in header and "lo68" not in header
+    # a real-space null keeps its name
+    page = write_survey_report(tmp_path / "r.html", {}, figures, rows, null_rows).read_text()
+    assert "Percolation across the wedge (real-space null)" in page

@@ -1,2 +1,9 @@
 """Stage 5, survey geometry: observer-centred mock catalogues, real redshift catalogues,
-planar slabs through the observer and the paper's statistics in the survey's own wedges."""
+planar slabs through the observer and the paper's statistics in the survey's own wedges.
+
+``bullseye.survey.run(catalog, out_dir, ...)`` (:func:`bullseye.survey.pipeline.run`) measures
+a catalogue into a resumable run directory; ``bullseye survey`` is a thin layer over it."""
+
+from .pipeline import run
+
+__all__ = ["run"]

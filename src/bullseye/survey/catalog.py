@@ -1,8 +1,10 @@
 """Redshift catalogues in and out: FITS, CSV or ECSV through astropy.table (docs/survey.md).
 
 :func:`read_catalog` takes RA and Dec in degrees and a redshift (or cz in km/s) from columns
-the user names, checks them (one-line :class:`BullseyeError` for missing columns, Dec outside
-[-90, 90], negative or non-finite redshifts, an empty catalogue), and converts to comoving
+the user names, checks them (one-line :class:`BullseyeError` for missing columns, text in a
+number column, RA outside [0, 360] or Dec outside [-90, 90], an empty catalogue), drops and
+counts the rows every real catalogue has (blank or non-finite cells, z <= 0; refused with
+``strict``), and converts to comoving
 distances (Mpc/h) and observer-frame positions in a flat Lambda-CDM background of the given
 Omega_m (astropy.cosmology, :class:`bullseye.survey.sky.DistanceRedshift`).
 
@@ -12,7 +14,7 @@ catalogue's own n(z), smoothed (the method is in its docstring and docs/survey.m
 """
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -67,17 +69,29 @@ def catalog_provenance(table):
 
 
 def read_table(path):
-    """An astropy Table from a FITS, ECSV or CSV file (one-line error when unreadable)."""
+    """An astropy Table from a FITS, ECSV or CSV file (one-line error when unreadable).
+
+    astropy's warnings while reading (a truncated FITS file warns before it fails, or reads
+    short) are caught: a truncated file is refused, and the error is one line."""
+    import warnings
+
     from astropy.table import Table
 
     fmt = catalog_format(path)
     if not Path(path).is_file():
         raise BullseyeError(f"{path}: no such file")
-    try:
-        return Table.read(path, format=fmt)
-    except Exception as exc:  # astropy raises many kinds for a malformed file
-        message = " ".join(str(exc).split())[:200]
-        raise BullseyeError(f"{path}: not a readable {fmt} catalogue ({message})") from None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            table = Table.read(path, format=fmt)
+        except Exception as exc:  # astropy raises many kinds for a malformed file
+            table, failure = None, " ".join(str(exc).split())[:200]
+    truncated = any("truncated" in str(w.message) for w in caught)
+    if truncated:
+        raise BullseyeError(f"{path}: the {fmt} file is truncated (shorter than its header says)")
+    if table is None:
+        raise BullseyeError(f"{path}: not a readable {fmt} catalogue ({failure})")
+    return table
 
 
 @dataclass(frozen=True)
@@ -100,6 +114,9 @@ class SurveyCatalog:
         Matter density of the flat background used for the distances.
     source : str
         Where the catalogue came from.
+    dropped : dict
+        Rows of the file left out on reading, by reason -> count (:data:`DROP_REASONS`);
+        empty when none was.
     """
 
     ra: np.ndarray
@@ -110,6 +127,7 @@ class SurveyCatalog:
     weight: np.ndarray
     omega_m: float
     source: str = ""
+    dropped: dict = field(default_factory=dict)
 
     @property
     def n_galaxies(self):
@@ -126,7 +144,34 @@ class SurveyCatalog:
             self.weight[keep],
             self.omega_m,
             self.source,
+            self.dropped,
         )
+
+
+#: Why :func:`catalog_from_table` drops a row: rows every real catalogue has (stars at z = 0,
+#: blueshifted neighbours, blank cells), left out and counted unless ``strict``.
+DROP_REASONS = {
+    "non_finite": "an empty or non-finite RA, Dec, redshift or weight",
+    "z_not_positive": "redshift <= 0 (stars, blueshifted neighbours)",
+}
+
+
+def _numbers(column, name, path):
+    """A table column as float64, blank (masked) cells NaN; text in it is a one-line error."""
+    mask = np.ma.getmaskarray(column)
+    data = np.asarray(column)
+    if data.dtype.kind in "biuf":
+        return np.where(mask, np.nan, data.astype(np.float64))
+    values = np.full(len(data), np.nan)
+    for row in np.flatnonzero(~mask):
+        text = str(data[row]).strip()
+        try:
+            values[row] = float(text) if text else np.nan
+        except ValueError:
+            raise BullseyeError(
+                f"{path}: column {name!r} is not a number column (row {row + 1} is {text[:20]!r})"
+            ) from None
+    return values
 
 
 def _column(table, name, path, role):
@@ -134,41 +179,75 @@ def _column(table, name, path, role):
         near = [c for c in table.colnames if c.upper().startswith(name.upper()[:1])]
         hint = f" (columns starting alike: {', '.join(near)})" if near else ""
         raise BullseyeError(f"{path}: no {role} column {name!r}{hint}")
-    values = np.ma.filled(np.asarray(table[name], dtype=np.float64), np.nan)
-    if not np.all(np.isfinite(values)):
-        raise BullseyeError(f"{path}: column {name!r} has missing or non-finite values")
-    return values
+    if table[name].ndim != 1:
+        raise BullseyeError(f"{path}: column {name!r} is not one number per row")
+    return _numbers(table[name], name, path)
+
+
+def _check_sky(ra_deg, dec_deg, ra, dec, path):
+    """Refuse positions no sky has: a wrong column or unit (radians, hours), not a bad row."""
+    for values, name, lo, hi, label in ((ra_deg, ra, 0, 360, "RA"), (dec_deg, dec, -90, 90, "Dec")):
+        bad = np.isfinite(values) & ((values < lo) | (values > hi))
+        if bad.any():
+            raise BullseyeError(
+                f"{path}: {label} outside [{lo}, {hi}] deg (e.g. {values[bad][0]:g}) in {name!r}: "
+                f"{np.count_nonzero(bad)} rows; a wrong column or unit?"
+            )
+
+
+def _rows_to_drop(columns, z, path, strict):
+    """reason -> (N,) bool of the rows dropped (each counted under its first reason); with
+    ``strict`` any such row is a one-line error instead."""
+    non_finite = ~np.all([np.isfinite(c) for c in columns], axis=0)
+    drop = {"non_finite": non_finite, "z_not_positive": ~non_finite & ~(z > 0)}
+    counts = {k: int(np.count_nonzero(v)) for k, v in drop.items()}
+    if strict and any(counts.values()):
+        what = "; ".join(f"{n} with {DROP_REASONS[k]}" for k, n in counts.items() if n)
+        raise BullseyeError(f"{path}: rows a strict reading refuses: {what}")
+    return drop
 
 
 def catalog_from_table(
-    table, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, omega_m=0.3, source=""
+    table,
+    ra="RA",
+    dec="DEC",
+    redshift="Z",
+    cz=None,
+    weight=None,
+    omega_m=0.3,
+    source="",
+    strict=False,
 ):
     """A :class:`SurveyCatalog` from an astropy Table; see :func:`read_catalog`."""
     path = source or "catalogue"
     if len(table) == 0:
         raise BullseyeError(f"{path}: the catalogue has no rows")
-    ra_deg = _column(table, ra, path, "RA") % 360.0
+    ra_deg = _column(table, ra, path, "RA")
     dec_deg = _column(table, dec, path, "Dec")
-    if np.any(np.abs(dec_deg) > 90):
-        bad = dec_deg[np.abs(dec_deg) > 90][0]
-        raise BullseyeError(f"{path}: Dec outside [-90, 90] deg (e.g. {bad:g}) in {dec!r}")
+    _check_sky(ra_deg, dec_deg, ra, dec, path)
     if cz is not None:
         z = _column(table, cz, path, "cz") / SPEED_OF_LIGHT
-        label = f"cz column {cz!r} (km/s)"
     else:
         z = _column(table, redshift, path, "redshift")
-        label = f"redshift column {redshift!r}"
-    if np.any(z < 0):
-        raise BullseyeError(f"{path}: negative redshift (e.g. {z[z < 0][0]:g}) in {label}")
     w = np.ones(len(z)) if weight is None else _column(table, weight, path, "weight")
     if np.any(w < 0):
         raise BullseyeError(f"{path}: negative weight in {weight!r}")
+    drop = _rows_to_drop((ra_deg, dec_deg, z, w), z, path, strict)
+    keep = ~np.any(list(drop.values()), axis=0)
+    if not keep.any():
+        raise BullseyeError(f"{path}: no row with a finite position and a redshift > 0")
+    ra_deg, dec_deg, z, w = ra_deg[keep] % 360.0, dec_deg[keep], z[keep], w[keep]
     distance = DistanceRedshift(omega_m).distance(z)
     position = cartesian_from_radec(ra_deg, dec_deg, distance)
-    return SurveyCatalog(ra_deg, dec_deg, z, distance, position, w, float(omega_m), str(source))
+    dropped = {k: int(np.count_nonzero(v)) for k, v in drop.items() if v.any()}
+    return SurveyCatalog(
+        ra_deg, dec_deg, z, distance, position, w, float(omega_m), str(source), dropped
+    )
 
 
-def read_catalog(path, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, omega_m=0.3):
+def read_catalog(
+    path, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, omega_m=0.3, strict=False
+):
     """Read a redshift catalogue (FITS, ECSV or CSV by suffix) into the observer frame.
 
     Parameters
@@ -186,19 +265,24 @@ def read_catalog(path, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, o
         Name of a per-galaxy weight column; default all 1.
     omega_m : float
         Omega_m of the flat Lambda-CDM background for the comoving distances (Mpc/h).
+    strict : bool
+        Refuse the rows otherwise dropped (:data:`DROP_REASONS`) with an error.
 
     Returns
     -------
     SurveyCatalog
+        Without the rows of :data:`DROP_REASONS` (an empty or non-finite cell, z <= 0),
+        counted in its ``dropped``.
 
     Raises
     ------
     BullseyeError
-        One line: unreadable file, missing column, Dec outside [-90, 90], negative or missing
-        redshift, negative weight, no rows.
+        One line: unreadable or truncated file, missing column, text in a number column, RA
+        outside [0, 360] or Dec outside [-90, 90] deg (a wrong column or unit), negative
+        weight, no usable rows; with ``strict``, any row that would be dropped.
     """
     table = read_table(path)
-    return catalog_from_table(table, ra, dec, redshift, cz, weight, omega_m, str(path))
+    return catalog_from_table(table, ra, dec, redshift, cz, weight, omega_m, str(path), strict)
 
 
 def selection_function(

@@ -44,7 +44,16 @@ RING_FILLING_FACTORS = (0.3, 0.5)
 #: Most galaxies a point map draws (a random subset beyond; the caption says so).
 MAX_POINTS = 30000
 
-SPACE_COLOURS = {"redshift": "tab:red", "real": "0.35"}
+SPACE_COLOURS = {"redshift": "tab:red", "real": "0.35", "null": "0.35"}
+
+#: How figures and the report name a space: a null that is not a real-space mock (randoms of
+#: the same geometry) is "null", never "real space".
+SPACE_LABELS = {
+    "redshift": "redshift space",
+    "real": "real-space null",
+    "null": "null (same footprint)",
+    "double": "redshift / null",
+}
 
 
 @dataclass(frozen=True, eq=False)
@@ -174,8 +183,9 @@ def wedge_figure(views, filling_factor=0.15, title="", seed=0):
     fig, axes = plt.subplots(1, len(views), figsize=(5.5 * len(views), 6), squeeze=False)
     for ax, (label, view) in zip(axes[0], views.items(), strict=True):
         drawn, _ = _draw_wedge(ax, view, filling_factor, rng, SPACE_COLOURS.get(label, "k"))
+        name = {"redshift": "redshift space", "real": "real space"}.get(label, label)
         ax.set_title(
-            f"{label} space: {len(view.points)} galaxies"
+            f"{name}: {len(view.points)} galaxies"
             + (f" ({drawn} drawn)" if drawn < len(view.points) else "")
         )
     fig.suptitle(
@@ -490,8 +500,8 @@ def ratio_medians(rows, space="redshift", median_error=None):
     rows : list of dict
         Rows of :func:`bullseye.survey.statistics.slab_statistics` (``slab_statistics.csv``).
     space : str
-        A label for the rows ("redshift", "real" for the null, "double" for the double
-        ratio columns ``{kind}_double_ratio``).
+        A label for the rows ("redshift", "real" for a real-space null, "null" for any other
+        null such as randoms, "double" for the double ratio columns ``{kind}_double_ratio``).
     median_error : callable, optional
         values -> half-width of the 68% interval of their median (the survey's errors);
         without it the error column is NaN.
@@ -499,8 +509,10 @@ def ratio_medians(rows, space="redshift", median_error=None):
     Returns
     -------
     list of dict
-        ``space``, ``kind``, ``filling_factor``, ``median``, ``lo68``, ``hi68`` (16th and 84th
-        percentiles of single slabs), ``error`` and ``n_slabs`` (slabs with a finite ratio).
+        ``space``, ``kind``, ``filling_factor``, ``median``, ``slab_p16``, ``slab_p84`` (16th
+        and 84th percentiles of single slabs: their spread, not an interval of the median, so
+        not named lo68 / hi68 as the intervals of survey_ensemble.csv are), ``error`` and
+        ``n_slabs`` (slabs with a finite ratio).
     """
     suffix = "double_ratio" if space == "double" else "ratio"
     out = []
@@ -523,8 +535,8 @@ def ratio_medians(rows, space="redshift", median_error=None):
                     "kind": kind,
                     "filling_factor": phi,
                     "median": float(median),
-                    "lo68": float(lo),
-                    "hi68": float(hi),
+                    "slab_p16": float(lo),
+                    "slab_p84": float(hi),
                     "error": error,
                     "n_slabs": len(values),
                 }
@@ -546,6 +558,7 @@ def ratio_curve_figure(medians):
         raise BullseyeError("no path ratios to draw")
     fig, axes = plt.subplots(1, len(kinds), figsize=(5.5 * len(kinds), 4.2), squeeze=False)
     styles = {"redshift": SPACE_COLOURS["redshift"], "real": SPACE_COLOURS["real"]}
+    styles["null"] = SPACE_COLOURS["real"]
     for ax, kind in zip(axes[0], kinds, strict=True):
         for n, space in enumerate(dict.fromkeys(m["space"] for m in medians)):
             sel = [m for m in medians if (m["kind"], m["space"]) == (kind, space)]
@@ -554,10 +567,9 @@ def ratio_curve_figure(medians):
             phi = np.array([m["filling_factor"] for m in sel])
             median = np.array([m["median"] for m in sel])
             colour = styles.get(space, f"C{n}")
-            label = {"real": "real-space null", "double": "redshift / null"}.get(space, space)
-            ax.fill_between(
-                phi, [m["lo68"] for m in sel], [m["hi68"] for m in sel], color=colour, alpha=0.12
-            )
+            label = SPACE_LABELS.get(space, space)
+            spread = [m["slab_p16"] for m in sel], [m["slab_p84"] for m in sel]
+            ax.fill_between(phi, *spread, color=colour, alpha=0.12)
             error = np.array([m["error"] for m in sel])
             ax.errorbar(
                 phi, median, yerr=np.nan_to_num(error), color=colour, capsize=2, label=label

@@ -6,14 +6,38 @@ that crosses RA = 0 is given with ``ra_min > ra_max`` (``from_bounds(330, 30, ..
 deg from 330 through 0 to 30). RA and Dec are in degrees in the observer frame of
 :mod:`bullseye.survey.sky`. healpy is imported only when a HEALPix mask is used, and is not a
 dependency of bullseye.
+
+A catalogue's own footprint (:func:`catalog_footprint`, docs/survey.md "Footprint from the
+catalogue") follows one rule: the RA range is the circle less its largest empty gap
+(:func:`ra_range_from_gap`, so a strip through RA = 0 stays a strip), the Dec range the
+galaxies' extremes, and, unless only bounds are asked for, a HEALPix coverage map of the
+galaxies inside those bounds (:func:`coverage_mask`): at the finest resolution
+(``nside`` a power of two, :data:`COVERAGE_NSIDES`) whose occupied pixels hold a median of at
+least :data:`COVERAGE_GALAXIES` galaxies, the pixels holding at least :data:`COVERAGE_FILL`
+of that median.
 """
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from .._errors import BullseyeError
 from .sky import unit_vectors
+
+#: The resolutions a coverage map may take (HEALPix nside; 256 is 0.23 deg pixels, 4 is 15
+#: deg).
+COVERAGE_NSIDES = (256, 128, 64, 32, 16, 8, 4)
+
+#: Median galaxies per occupied pixel the coverage map's resolution must reach: then a pixel
+#: inside the survey is empty with Poisson probability e^-20, about 2e-9.
+COVERAGE_GALAXIES = 20
+
+#: A pixel is in the coverage map when it holds at least this fraction of the median count of
+#: the occupied pixels: with a median of 20 an inside pixel falls below 5 with Poisson
+#: probability 2e-5, while an edge pixel the survey covers by less than about a quarter is
+#: left out (its galaxies are then outside the footprint, counted as such).
+COVERAGE_FILL = 0.25
 
 
 def _healpy():
@@ -166,13 +190,145 @@ class Footprint:
         return unit_vectors(ra, dec) * r[:, None]
 
     def attributes(self):
-        """The bounds as plain values (provenance); a HEALPix mask is named, not stored."""
+        """The bounds as plain values (provenance, deg); a HEALPix mask is named by its nside
+        and pixel count, not stored."""
+        mask = self.healpix_mask
         return {
             "ra_min": self.ra_min,
             "ra_max": self.ra_max,
             "dec_min": self.dec_min,
             "dec_max": self.dec_max,
-            "healpix_nside": (
-                None if self.healpix_mask is None else int(np.sqrt(self.healpix_mask.size / 12))
-            ),
+            "healpix_nside": None if mask is None else int(np.sqrt(mask.size / 12)),
+            "healpix_pixels": None if mask is None else int(np.count_nonzero(mask)),
         }
+
+
+def ra_range_from_gap(ra):
+    """The RA range (deg) of a set of directions: the circle less its largest empty gap.
+
+    The gap between the sorted RAs is measured around the circle, the step from the last back
+    to the first (through RA = 0) included, so that a strip through RA = 0 gives a range with
+    ``ra_min > ra_max`` (wrapping) and not the 360 deg less the strip.
+
+    Parameters
+    ----------
+    ra : (N,) array
+        RA of the galaxies, deg in [0, 360).
+
+    Returns
+    -------
+    (float, float)
+        ``(ra_min, ra_max)`` in deg for :meth:`Footprint.from_bounds`, ``ra_max`` just beyond
+        the last galaxy so that every galaxy is inside.
+    """
+    ra = np.sort(np.asarray(ra, dtype=np.float64) % 360.0)
+    if ra.size == 0:
+        raise BullseyeError("empty footprint: no galaxy to take an RA range from")
+    gaps = np.append(np.diff(ra), ra[0] + 360.0 - ra[-1])
+    k = int(np.argmax(gaps))  # the empty gap runs from ra[k] to ra[k + 1]
+    first, last = ra[(k + 1) % ra.size], ra[k]
+    return float(first), float(np.nextafter(last, np.inf))
+
+
+def coverage_mask(ra, dec, nside=None, fill=COVERAGE_FILL, nest=False):
+    """A HEALPix coverage map of galaxies: the pixels they fill (needs healpy).
+
+    Parameters
+    ----------
+    ra, dec : (N,) array
+        Directions of the galaxies, deg.
+    nside : int, optional
+        Resolution; default the finest of :data:`COVERAGE_NSIDES` whose occupied pixels hold a
+        median of at least :data:`COVERAGE_GALAXIES` galaxies (the coarsest if none does).
+    fill : float
+        A pixel is in when it holds at least ``fill`` times the median count of the occupied
+        pixels (:data:`COVERAGE_FILL`).
+    nest : bool
+        NESTED pixel order (default RING).
+
+    Returns
+    -------
+    (12 nside^2,) bool array
+    """
+    hp = _healpy()
+    if not 0 < fill <= 1:
+        raise BullseyeError(f"the coverage fill threshold must be in (0, 1], got {fill:g}")
+    for side in COVERAGE_NSIDES if nside is None else (int(nside),):
+        counts = np.bincount(
+            hp.ang2pix(side, ra, dec, nest=nest, lonlat=True), minlength=12 * side**2
+        )
+        median = float(np.median(counts[counts > 0])) if counts.any() else 0.0
+        if median >= COVERAGE_GALAXIES:
+            break
+    if not counts.any():
+        raise BullseyeError("empty footprint: no galaxy for a coverage map")
+    return counts >= fill * median
+
+
+def _bounds_of(ra, dec, pad=0.0):
+    """RA (largest gap) and Dec bounds (deg) of directions, widened by ``pad`` deg."""
+    ra_min, ra_max = ra_range_from_gap(ra)
+    width = (ra_max - ra_min) % 360.0 or 360.0
+    if width + 2 * pad >= 360.0:
+        ra_min, ra_max = 0.0, 360.0
+    else:
+        ra_min, ra_max = ra_min - pad, ra_max + pad
+    dec_min = max(float(np.min(dec)) - pad, -90.0)
+    dec_max = min(float(np.nextafter(np.max(dec), np.inf)) + pad, 90.0)
+    return ra_min, ra_max, dec_min, dec_max
+
+
+def catalog_footprint(ra, dec, rule="coverage", nside=None, fill=COVERAGE_FILL):
+    """The footprint of a catalogue by the documented rule (module docstring).
+
+    Parameters
+    ----------
+    ra, dec : (N,) array
+        Directions of the galaxies, deg.
+    rule : {"coverage", "bounds"}
+        ``"bounds"``: the RA range of :func:`ra_range_from_gap` and the Dec extremes;
+        ``"coverage"`` (needs healpy): those bounds and the :func:`coverage_mask` of the
+        galaxies.
+    nside, fill
+        Of :func:`coverage_mask`.
+
+    Returns
+    -------
+    Footprint
+    """
+    bounds = _bounds_of(ra, dec)
+    if rule == "bounds":
+        return Footprint.from_bounds(*bounds)
+    if rule != "coverage":
+        raise BullseyeError(f"footprint rule must be coverage or bounds, got {rule!r}")
+    mask = coverage_mask(ra, dec, nside, fill)
+    return Footprint.from_healpix(mask, ra_range=bounds[:2], dec_range=bounds[2:])
+
+
+def read_healpix_footprint(path):
+    """A footprint from a HEALPix map file (FITS, as ``healpy.write_map`` writes it): the
+    pixels with a value > 0 (a completeness, a 0/1 mask; UNSEEN and NaN are out), within the
+    bounds of those pixels (their centres widened by one pixel's size), so that the slabs
+    are centred on the map's sky (needs healpy)."""
+    import warnings
+
+    hp = _healpy()
+    if not Path(path).is_file():
+        raise BullseyeError(f"{path}: no such file")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            values = hp.read_map(str(path), dtype=np.float64)
+        except Exception as exc:  # healpy and astropy raise many kinds for a bad map
+            message = " ".join(str(exc).split())[:200]
+            raise BullseyeError(f"{path}: not a HEALPix map ({message})") from None
+    values = np.asarray(values)
+    if values.ndim != 1:
+        raise BullseyeError(f"{path}: a HEALPix footprint is one map, got shape {values.shape}")
+    inside = np.isfinite(values) & (values != hp.UNSEEN) & (values > 0)
+    if not inside.any():
+        raise BullseyeError(f"empty footprint: {path} has no pixel > 0")
+    nside = hp.npix2nside(values.size)
+    ra, dec = hp.pix2ang(nside, np.flatnonzero(inside), lonlat=True)
+    bounds = _bounds_of(ra, dec, pad=np.degrees(hp.nside2resol(nside)))
+    return Footprint.from_healpix(inside, ra_range=bounds[:2], dec_range=bounds[2:])

@@ -15,7 +15,7 @@ import numpy as np
 from .._io import atomic_path
 from .._outputs import CSS, SCRIPT, figure_html, table_html
 from .._version import __version__
-from .figures import ratio_curve_figure, ratio_medians, wedge_figure, wedge_view
+from .figures import SPACE_LABELS, ratio_curve_figure, ratio_medians, wedge_figure, wedge_view
 
 #: Filling factor of the wedges' contours (the paper's Fig. 3).
 WEDGE_FILLING_FACTOR = 0.15
@@ -49,11 +49,11 @@ def _slab_view(catalog, rows, slab, index, footprint, randoms, max_distance, min
     )
 
 
-def _all_medians(rows, null_rows, median_error):
+def _all_medians(rows, null_rows, median_error, null_space="real"):
     """Median ratios of the catalogue and, with a null, of the null and the double ratio."""
     medians = ratio_medians(rows, "redshift", median_error)
     if null_rows:
-        medians += ratio_medians(null_rows, "real", median_error)
+        medians += ratio_medians(null_rows, null_space, median_error)
         medians += ratio_medians(rows, "double", median_error)
     return medians
 
@@ -70,6 +70,7 @@ def make_survey_figures(
     slab_index=None,
     median_error=None,
     min_distance=0.0,
+    null_space="real",
 ):
     """Write the survey's figures into ``directory``: the wedge of one slab (redshift space,
     beside its real-space null when given) and the median ratio curves.
@@ -95,6 +96,9 @@ def make_survey_figures(
         values -> error of their median (:func:`~bullseye.survey.figures.ratio_medians`).
     min_distance : float
         Near edge of the sample, Mpc/h (as the statistics used).
+    null_space : {"real", "null"}
+        "real" for a real-space null (a mock), "null" for any other (randoms of the same
+        geometry): how the figures label it.
 
     Returns
     -------
@@ -111,22 +115,24 @@ def make_survey_figures(
     depth = (max_distance, min_distance)
     views = {"redshift": _slab_view(catalog, rows, slabs[index], index, footprint, randoms, *depth)}
     if null is not None:
-        views["real"] = _slab_view(null, null_rows, slabs[index], index, footprint, randoms, *depth)
+        views[null_space] = _slab_view(
+            null, null_rows, slabs[index], index, footprint, randoms, *depth
+        )
     title = f"slab {index} of {len(slabs)}, tilt {slabs[index].tilt:.3g} deg"
     caption = (
         f"The wedge of {title}: galaxies within {slabs[index].thickness:.4g} Mpc/h of the plane "
         f"(points), the smoothed density above the threshold of phi = {WEDGE_FILLING_FACTOR} "
         "(grey) and the mask's outline, the observer at the origin (the paper's Figs. 2-3)"
-        + ("; left redshift space, right the real-space null." if null is not None else ".")
+        + (f"; left redshift space, right the {SPACE_LABELS[null_space]}." if null else ".")
     )
     figure = wedge_figure(views, WEDGE_FILLING_FACTOR, title)
     made["wedge"] = (*save_figure(figure, directory, "wedge"), caption)
-    medians = _all_medians(rows, null_rows, median_error)
+    medians = _all_medians(rows, null_rows, median_error, null_space)
     caption = (
         "Median over slabs of the ratio of mean path lengths, radial over transverse, against "
         "filling factor"
         + (
-            ", in redshift space, in the real-space null and their double ratio"
+            f", in redshift space, in the {SPACE_LABELS[null_space]} and their double ratio"
             if null_rows
             else ""
         )
@@ -158,18 +164,21 @@ def _provenance_section(provenance):
     ]
 
 
-def _median_section(rows, null_rows, median_error):
+def _median_section(rows, null_rows, median_error, null_space="real"):
     """The median ratios per filling factor, as a table beside the curves."""
-    medians = _all_medians(rows, null_rows, median_error)
-    columns = ("space", "kind", "filling_factor", "median", "error", "lo68", "hi68", "n_slabs")
+    medians = _all_medians(rows, null_rows, median_error, null_space)
+    columns = ("space", "kind", "filling_factor", "median", "error")
+    columns += ("slab_p16", "slab_p84", "n_slabs")
     return [
         "<h2>Median path ratios</h2>",
         "<p>Per filling factor, the median over slabs of the ratio of mean path lengths along "
-        "rays (radial) over arcs (transverse), censored edge paths dropped; lo68 and hi68 are "
-        "the 16th and 84th percentiles of single slabs, <i>error</i> the error of the median "
-        "(&ndash; where none was computed). Edges and arcs of different lengths make the single "
-        "ratio differ from 1 without distortions; the double ratio over the real-space null "
-        "takes that out.</p>",
+        "rays (radial) over arcs (transverse), censored edge paths dropped; slab_p16 and "
+        "slab_p84 are the 16th and 84th percentiles of single slabs (their spread), "
+        "<i>error</i> the error of the median (&ndash; where none was computed; its interval "
+        "is the lo68 to hi68 of the ensemble table). Edges and arcs of different lengths make "
+        "the single ratio differ from 1 without distortions; the double ratio over a null of "
+        "the same footprint takes that out (over a real-space null, the geometry and the "
+        "clustering; over randoms, the geometry only).</p>",
         table_html(columns, medians, text_columns=("space", "kind")),
     ]
 
@@ -198,7 +207,10 @@ def _percolation_section(rows, label):
         "radially (along the rays) or tangentially (across the arcs) at that filling factor; "
         "<code>*_percolation_*</code>: median over slabs of the filling factor at which it "
         "first spans.</p>",
+        # a table as wide as its columns scrolls in its own box, not the page
+        "<div style='overflow-x: auto; max-width: 100%'>",
         table_html(("filling_factor", *present), table),
+        "</div>",
     ]
 
 
@@ -218,7 +230,13 @@ def _ensemble_section(ensemble_rows):
 
 
 def render_survey_report(
-    provenance, figures, rows, null_rows=None, ensemble_rows=None, median_error=None
+    provenance,
+    figures,
+    rows,
+    null_rows=None,
+    ensemble_rows=None,
+    median_error=None,
+    null_space="real",
 ):
     """The survey's report page as a string (see :func:`write_survey_report`)."""
     slabs = len({int(r["slab"]) for r in rows})
@@ -231,17 +249,17 @@ def render_survey_report(
         f"in a survey's own geometry: {slabs} planar slabs through the observer, each a wedge "
         "smoothed inside its mask, paths along rays from the observer (the line of sight) and "
         "arcs of constant distance (transverse)"
-        + ("; a real-space null in the same footprint and slabs" if null_rows else "")
+        + (f"; a {SPACE_LABELS[null_space]} in the same footprint and slabs" if null_rows else "")
         + f". bullseye {html.escape(__version__)}; every number is in "
         "<code>slab_statistics.csv</code>.</p>",
         *_provenance_section(provenance),
         "<h2>Figures</h2>",
         *(figure_html(png, caption) for png, _pdf, caption in figures.values()),
-        *_median_section(rows, null_rows, median_error),
+        *_median_section(rows, null_rows, median_error, null_space),
     ]
     percolation = _percolation_section(rows, "redshift space")
     if null_rows:
-        percolation += _percolation_section(null_rows, "real-space null")
+        percolation += _percolation_section(null_rows, SPACE_LABELS[null_space])
     if percolation:
         parts += ["<h2>Percolation</h2>", *percolation]
     parts += [*_ensemble_section(ensemble_rows), "</body></html>"]
@@ -249,7 +267,14 @@ def render_survey_report(
 
 
 def write_survey_report(
-    path, provenance, figures, rows, null_rows=None, ensemble_rows=None, median_error=None
+    path,
+    provenance,
+    figures,
+    rows,
+    null_rows=None,
+    ensemble_rows=None,
+    median_error=None,
+    null_space="real",
 ):
     """Write the survey's ``report.html`` atomically; return its path.
 
@@ -267,9 +292,13 @@ def write_survey_report(
         Rows of the ensemble tests, shown as they come.
     median_error : callable, optional
         values -> error of their median.
+    null_space : {"real", "null"}
+        How the null is labelled: a real-space null, or any other null (randoms).
     """
     path = Path(path)
-    page = render_survey_report(provenance, figures, rows, null_rows, ensemble_rows, median_error)
+    page = render_survey_report(
+        provenance, figures, rows, null_rows, ensemble_rows, median_error, null_space
+    )
     with atomic_path(path) as tmp:
         tmp.write_text(page)
     return path
