@@ -252,3 +252,75 @@ def test_mock_magnitude_limited(tmp_path, snapshot_file, capsys):
     bad = [*argv, "--schechter", "-20", "-1", "--abs-mag-range", "-16", "-22"]
     err = _one_line_error(capsys, [*bad, "--out", str(tmp_path / "m.fits")], tmp_path)
     assert "bright < faint" in err
+
+
+def test_survey_input_a_real_catalogue_has(tmp_path, capsys):
+    """Issue 27's bad input: each case a one-line error and exit 2 with nothing written, or
+    a row dropped and named in the summary."""
+    from astropy.table import Table
+
+    from bullseye.survey.footprint import Footprint
+    from bullseye.survey.sky import DistanceRedshift
+
+    rng = np.random.default_rng(4)
+    ra, dec = Footprint.from_bounds(150, 190, -4, 4).random_directions(3000, rng)
+    z = DistanceRedshift(0.3).redshift(100 * np.cbrt(rng.random(3000)))
+    lines = ["RA,DEC,Z,CZ"] + [
+        f"{a},{d},{c},{c * 299792.458}" for a, d, c in zip(ra, dec, z, strict=True)
+    ]
+    good = tmp_path / "good.csv"
+    good.write_text("\n".join(lines) + "\n")
+    out = ["--out", str(tmp_path / "o")]
+
+    def bad(text, options=()):
+        path = tmp_path / "bad.csv"
+        path.write_text(text)
+        err = _one_line_error(capsys, ["survey", str(path), *options, *out], tmp_path)
+        path.unlink()
+        return err
+
+    blank = "\n".join([*lines[:5], "160,0,,", *lines[5:]]) + "\n"
+    assert "is not a number column (row 3 is 'abc')" in bad(
+        "\n".join([*lines[:3], "160,0,abc,1", *lines[3:]]) + "\n"
+    )
+    assert "RA outside [0, 360] deg (e.g. 400)" in bad(
+        "\n".join([*lines[:3], "400,0,0.01,3000", *lines[3:]]) + "\n"
+    )
+    assert "an empty or non-finite" in bad(blank, ["--strict"])
+    assert "no redshift column 'ZCMB'" in bad(blank, ["--z-col", "ZCMB"])
+    for options, message in (
+        (["--z-col", "Z", "--cz-col", "CZ"], "not both"),
+        (["--smoothing", "0"], "--smoothing, Gaussian sigma in Mpc/h) must be a positive"),
+        (["--depth-quantile", "0"], "must be in (0, 1]"),
+        (["--omega-m", "-1"], "Omega_m must be a positive"),
+        (["--footprint", str(tmp_path / "none.fits")], "no such file"),
+    ):
+        assert message in _one_line_error(capsys, ["survey", str(good), *options, *out], tmp_path)
+    truncated = tmp_path / "t.fits"
+    Table.read(good, format="ascii.csv").write(truncated)
+    truncated.write_bytes(truncated.read_bytes()[:20000])
+    err = _one_line_error(capsys, ["survey", str(truncated), *out], tmp_path)
+    assert "truncated" in err
+    truncated.unlink()
+    # a blank redshift was read as z = 0; now the row is dropped and named in the summary
+    (tmp_path / "blank.csv").write_text(blank)
+    assert main(["survey", str(tmp_path / "blank.csv"), "--no-report", *out]) == 0
+    printed = capsys.readouterr().out
+    assert "dropped 1 rows with an empty or non-finite" in printed
+    assert "Omega_m = 0.3 from the default" in printed
+    manifest = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    assert manifest["galaxies"]["dropped"] == {"non_finite": 1}
+    # the same catalogue by cz: the same galaxies (z = cz / c), the same statistics
+    argv = ["survey", str(good), "--cz-col", "CZ", "--no-report", "--out", str(tmp_path / "cz")]
+    assert main(argv) == 0
+    argv = ["survey", str(good), "--no-report", "--out", str(tmp_path / "z")]
+    assert main(argv) == 0
+    from bullseye.survey.pipeline import read_rows
+
+    by_cz, by_z = (read_rows(tmp_path / d / "slab_statistics.csv") for d in ("cz", "z"))
+    assert [r["n_galaxies"] for r in by_cz] == [r["n_galaxies"] for r in by_z]
+    # cz / c rounds z in its last bits (1e-16), which moves paths by no more than 1e-12
+    for column in ("void_ratio", "structure_ratio"):
+        np.testing.assert_allclose(
+            [r[column] for r in by_cz], [r[column] for r in by_z], rtol=1e-9, equal_nan=True
+        )

@@ -157,7 +157,12 @@ def test_truncated_fits_is_one_line(tmp_path, capsys):
     data = whole.read_bytes()
     cut = tmp_path / "cut.fits"
     cut.write_bytes(data[: len(data) // 2 + 100])  # header whole, data half there
-    with pytest.raises(BullseyeError, match="truncated") as info:
-        read_catalog(cut)
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(BullseyeError, match="fits file is truncated") as info:
+            read_catalog(cut)
     assert "\n" not in str(info.value)
-    assert capsys.readouterr().err == ""  # astropy's warning was a second line before
+    # astropy's warning was a second line on stderr before; now it is the error's reason
+    assert caught == [] and capsys.readouterr().err == ""

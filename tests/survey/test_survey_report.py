@@ -82,8 +82,8 @@ def test_report_labels_a_randoms_null_null_and_scrolls_its_percolation_table(tmp
     box = page.index("<div style='overflow-x: auto")
     assert box < page.index("<table", box) < page.index("</div>", box)
     header = page[page.index("<h2>Median path ratios</h2>") :]
-    header = header[: header.index("</tr>")]
-    assert "slab_p16" in header and "lo68" not in header
+    header = header[header.index("<table") : header.index("</tr>")]
+    assert "<th>slab_p16</th>" in header and "lo68" not in header
     # a real-space null keeps its name
     page = write_survey_report(tmp_path / "r.html", {}, figures, rows, null_rows).read_text()
     assert "Percolation across the wedge (real-space null)" in page

@@ -287,8 +287,8 @@ def catalog_footprint(ra, dec, rule="coverage", nside=None, fill=COVERAGE_FILL):
         Directions of the galaxies, deg.
     rule : {"coverage", "bounds"}
         ``"bounds"``: the RA range of :func:`ra_range_from_gap` and the Dec extremes;
-        ``"coverage"`` (needs healpy): those bounds and the :func:`coverage_mask` of the
-        galaxies.
+        ``"coverage"`` (needs healpy): the :func:`coverage_mask` of the galaxies, within the
+        same bounds of the galaxies it keeps.
     nside, fill
         Of :func:`coverage_mask`.
 
@@ -296,12 +296,14 @@ def catalog_footprint(ra, dec, rule="coverage", nside=None, fill=COVERAGE_FILL):
     -------
     Footprint
     """
-    bounds = _bounds_of(ra, dec)
     if rule == "bounds":
-        return Footprint.from_bounds(*bounds)
+        return Footprint.from_bounds(*_bounds_of(ra, dec))
     if rule != "coverage":
         raise BullseyeError(f"footprint rule must be coverage or bounds, got {rule!r}")
     mask = coverage_mask(ra, dec, nside, fill)
+    # the bounds of the galaxies the map keeps, as for a map file (read_healpix_footprint)
+    inside = Footprint.from_healpix(mask).contains(ra, dec)
+    bounds = _bounds_of(np.asarray(ra)[inside], np.asarray(dec)[inside])
     return Footprint.from_healpix(mask, ra_range=bounds[:2], dec_range=bounds[2:])
 
 

@@ -42,9 +42,11 @@ from .._version import __version__
 DEFAULT_OMEGA_M = 0.3
 
 #: The default depth is this quantile of the distances (Mpc/h) of the galaxies inside the
-#: footprint: 1 in 1000 is beyond, which for 25,000 galaxies leaves out 25, enough to drop a
-#: handful of outliers at twice the depth, while for a volume-limited sample (r^3 uniform) it
-#: is 0.9997 of the farthest galaxy's distance.
+#: footprint (the distance of the galaxy at it, numpy's "lower" method): 1 in 1000 is beyond,
+#: which for 25,000 galaxies leaves out 25, enough to drop a handful of outliers at twice
+#: the depth, while for a volume-limited sample (r^3 uniform) it is 0.9997 of the farthest
+#: galaxy's distance. A catalogue with more outliers than 1 in 1000 needs a lower quantile
+#: or an explicit depth; the summary names the depth and the galaxies beyond it.
 DEPTH_QUANTILE = 0.999
 
 #: Every file a run may write, so that a rerun removes those it does not make again.
@@ -156,10 +158,13 @@ def _footprint(options, catalog):
         return rule, "given"
     if rule not in ("coverage", "bounds"):
         mapped = read_healpix_footprint(rule)
-        if ra is None and dec is None:
-            return mapped, f"HEALPix map {rule}"
-        ra = ra or (mapped.ra_min, mapped.ra_max)
-        dec = dec or (mapped.dec_min, mapped.dec_max)
+        inside = mapped.contains(catalog.ra, catalog.dec)
+        if not inside.any():
+            raise BullseyeError(f"empty footprint: no galaxy of the catalogue is inside {rule}")
+        # the slabs go where the data are: the bounds of the galaxies inside the map
+        data = catalog_footprint(catalog.ra[inside], catalog.dec[inside], "bounds")
+        ra = ra or (data.ra_min, data.ra_max)
+        dec = dec or (data.dec_min, data.dec_max)
         return Footprint.from_healpix(mapped.healpix_mask, False, ra, dec), f"HEALPix map {rule}"
     if ra is None and dec is None:
         return catalog_footprint(catalog.ra, catalog.dec, rule), f"the catalogue's {rule}"
@@ -180,7 +185,8 @@ def _depth(catalog, footprint, options):
     far = options["max_distance"]
     rule = "given"
     if far is None:
-        far = float(np.quantile(distance[beyond_near], options["depth_quantile"]))
+        # "lower": a galaxy's own distance, never one interpolated towards an outlier
+        far = float(np.quantile(distance[beyond_near], options["depth_quantile"], method="lower"))
         rule = f"the {options['depth_quantile']:g} quantile of the distances in the footprint"
     if not far > options["min_distance"]:
         raise BullseyeError(f"the depth {far:g} Mpc/h is not beyond the near edge")
@@ -445,8 +451,7 @@ def run(
     omega_m : float, optional
         Flat background; default the catalogue's provenance, else :data:`DEFAULT_OMEGA_M`.
     footprint : {"coverage", "bounds"}, path or Footprint
-        The catalogue's own footprint rule (module docstring), a HEALPix map file (pixels > 0
-        inside), or a footprint.
+        The catalogue's own rule (module docstring), a HEALPix map file (pixels > 0 inside).
     ra_range, dec_range : (float, float), optional
         Explicit bounds, deg (``ra_range[0] > ra_range[1]`` wraps through RA = 0); they replace
         the catalogue's rule, or bound a map file's pixels.
@@ -454,10 +459,8 @@ def run(
         Depth, comoving Mpc/h; default the ``depth_quantile`` quantile of the distances.
     depth_quantile : float
         In (0, 1]; 1 is the farthest galaxy.
-    min_distance : float
-        Near edge, comoving Mpc/h.
-    smoothing : float, optional
-        Gaussian sigma, Mpc/h (> 0); default the shot-noise floor of each slab.
+    min_distance, smoothing : float
+        Near edge, comoving Mpc/h; Gaussian sigma, Mpc/h (default the shot-noise floor).
     randoms, null : path, optional
         Randoms of the same columns (for the selection), and a null catalogue of the same
         footprint (a real-space mock: the double ratio; any other null is labelled "null").
@@ -480,8 +483,7 @@ def run(
         ``wall_seconds``.
     """
     started = time.perf_counter()
-    options = check_options({k: v for k, v in locals().items() if k not in ("started", "out_dir")})
-    options.update(catalog=str(catalog), footprint=_footprint_option(footprint))
+    options = _options({k: v for k, v in locals().items() if k not in ("started", "out_dir")})
     out = _prepare(out_dir)
     inputs = _inputs(options)
     _check_wedge_slab(options, inputs)
@@ -490,10 +492,16 @@ def run(
     return _finish(out, key, options, inputs, rows, real, resumed, started)
 
 
-def _footprint_option(footprint):
+def _options(options):
+    """:func:`run`'s keywords checked, and its paths as text (the manifest and key are JSON)."""
     from .footprint import Footprint
 
-    return footprint if isinstance(footprint, (Footprint, str)) else str(footprint)
+    options = check_options(options)
+    for name in ("catalog", "null", "randoms"):
+        options[name] = None if options[name] is None else str(options[name])
+    if not isinstance(options["footprint"], Footprint):
+        options["footprint"] = str(options["footprint"])
+    return options
 
 
 def _finish(out, key, options, inputs, rows, real, resumed, started):

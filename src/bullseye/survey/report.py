@@ -97,8 +97,7 @@ def make_survey_figures(
     min_distance : float
         Near edge of the sample, Mpc/h (as the statistics used).
     null_space : {"real", "null"}
-        "real" for a real-space null (a mock), "null" for any other (randoms of the same
-        geometry): how the figures label it.
+        How the null is labelled: a real-space mock, or any other null (randoms).
 
     Returns
     -------
@@ -109,7 +108,7 @@ def make_survey_figures(
     from .slabs import survey_slabs
 
     made = {}
-    cut, far, _ = _survey_inputs(catalog, footprint, randoms, max_distance, min_distance)
+    _, far, _ = _survey_inputs(catalog, footprint, randoms, max_distance, min_distance)
     slabs = survey_slabs(footprint, far)
     index = len(slabs) // 2 if slab_index is None else int(slab_index)
     depth = (max_distance, min_distance)
@@ -128,21 +127,16 @@ def make_survey_figures(
     figure = wedge_figure(views, WEDGE_FILLING_FACTOR, title)
     made["wedge"] = (*save_figure(figure, directory, "wedge"), caption)
     medians = _all_medians(rows, null_rows, median_error, null_space)
+    with_null = f", in redshift space, in the {SPACE_LABELS[null_space]} and their double ratio"
     caption = (
         "Median over slabs of the ratio of mean path lengths, radial over transverse, against "
         "filling factor"
-        + (
-            f", in redshift space, in the {SPACE_LABELS[null_space]} and their double ratio"
-            if null_rows
-            else ""
-        )
+        + (with_null if null_rows else "")
         + "; bands: 68% of single slabs"
         + ("; bars: the error of the median." if median_error is not None else ".")
     )
-    made["ratio_curves"] = (
-        *save_figure(ratio_curve_figure(medians), directory, "ratio_curves"),
-        caption,
-    )
+    curves = save_figure(ratio_curve_figure(medians), directory, "ratio_curves")
+    made["ratio_curves"] = (*curves, caption)
     return made
 
 

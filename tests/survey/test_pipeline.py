@@ -1,0 +1,155 @@
+"""``bullseye.survey.run``: the catalogue's own footprint and depth, the run directory
+(manifest, resuming, no stale outputs), Omega_m from the provenance, the null's label."""
+
+import json
+
+import numpy as np
+import pytest
+from astropy.table import Table
+
+import bullseye.survey
+from bullseye.survey.catalog import write_catalog
+from bullseye.survey.footprint import Footprint
+from bullseye.survey.pipeline import read_rows, summary
+from bullseye.survey.sky import DistanceRedshift, radec_from_cartesian
+
+DEPTH = 150.0  # Mpc/h
+
+
+def strip_table(ra_range=(340.0, 20.0), n_density=0.02, seed=0, outliers=(), omega_m=0.3):
+    """Galaxies uniform in volume in an 8 deg strip to DEPTH (Mpc/h), plus ``outliers`` at
+    the given redshifts (in the strip's middle)."""
+    rng = np.random.default_rng(seed)
+    footprint = Footprint.from_bounds(*ra_range, -4, 4)
+    n = rng.poisson(n_density * footprint.bounds_solid_angle * DEPTH**3 / 3)
+    ra, dec, r = radec_from_cartesian(footprint.random_positions(n, DEPTH, rng, 5.0))
+    z = DistanceRedshift(omega_m).redshift(r)
+    centre = footprint.centre
+    ra = np.append(ra, [centre[0]] * len(outliers))
+    dec = np.append(dec, [centre[1]] * len(outliers))
+    return Table({"RA": ra, "DEC": dec, "Z": np.append(z, outliers)})
+
+
+def _statistics(directory):
+    return read_rows(directory / "slab_statistics.csv")
+
+
+def test_a_strip_through_ra_zero_measures_as_the_same_strip_rotated(tmp_path):
+    # The old default, the min-max box of RA, made this strip a 320 deg wedge around RA 180
+    # with no data. Turned by 180 deg about the pole the strip does not cross RA = 0; the
+    # statistics cannot tell the two apart (a rotation about the observer), so they must agree
+    # to rounding.
+    crossing, turned = strip_table(), strip_table()
+    turned["RA"] = (turned["RA"] + 180.0) % 360.0
+    for name, table in (("crossing", crossing), ("turned", turned)):
+        write_catalog(tmp_path / f"{name}.fits", table)
+        bullseye.survey.run(
+            tmp_path / f"{name}.fits", tmp_path / name, footprint="bounds", report=False
+        )
+    manifests = [
+        json.loads((tmp_path / n / "manifest.json").read_text()) for n in ("crossing", "turned")
+    ]
+    footprint = manifests[0]["footprint"]
+    assert footprint["ra_min"] > footprint["ra_max"]  # wraps
+    assert (footprint["ra_max"] - footprint["ra_min"]) % 360 == pytest.approx(40, abs=0.1)
+    assert manifests[0]["galaxies"]["outside_footprint"] == 0
+    a, b = _statistics(tmp_path / "crossing"), _statistics(tmp_path / "turned")
+    assert len(a) == len(b) > 0 and all(r["n_galaxies"] > 50 for r in a)
+    for column in ("n_galaxies", "void_ratio", "structure_ratio", "smoothing_mpch"):
+        # rounding of the turned coordinates (1e-13 Mpc/h) is all that differs
+        np.testing.assert_allclose([r[column] for r in a], [r[column] for r in b], rtol=1e-8)
+
+
+def test_depth_from_a_quantile_and_its_outliers_named(tmp_path):
+    # Three outliers at twice the depth set the old default (the farthest galaxy) and with it
+    # the smoothing and the slab count; the quantile leaves them out and counts them.
+    table = strip_table(ra_range=(150, 190), outliers=(0.1, 0.11, 0.12))
+    write_catalog(tmp_path / "cat.fits", table)
+    manifest = bullseye.survey.run(tmp_path / "cat.fits", tmp_path / "out", report=False)
+    depth = manifest["depth"]["max_distance_mpch"]
+    # the 0.999 quantile of r^3-uniform distances to DEPTH is DEPTH * 0.999^(1/3) = 0.99967
+    # DEPTH, less the few galaxies in each Poisson draw: within 1 per cent
+    assert DEPTH * 0.99 < depth <= DEPTH
+    n = len(table) - 3
+    beyond = manifest["galaxies"]["beyond_depth"]
+    # the outliers, and the quantile's own 1 in 1000 (binomial, +- 5 sigma)
+    assert 3 <= beyond <= 3 + 0.001 * n + 5 * np.sqrt(0.001 * n)
+    lines = summary(manifest, tmp_path / "out")
+    assert any(f"{beyond} galaxies beyond it left out" in line for line in lines)
+    galaxies = manifest["galaxies"]
+    assert galaxies["used"] + beyond + galaxies["outside_footprint"] == galaxies["read"]
+    assert galaxies["read"] == len(table)
+
+
+def test_run_directory_resumes_and_leaves_no_stale_outputs(tmp_path):
+    write_catalog(tmp_path / "cat.fits", strip_table(ra_range=(150, 190)))
+    out = tmp_path / "out"
+    first = bullseye.survey.run(tmp_path / "cat.fits", out, footprint="bounds")
+    assert not first["resumed"] and "wedge.png" in first["outputs"]
+    stamp = (out / "slab_statistics.csv").stat().st_mtime_ns
+    again = bullseye.survey.run(tmp_path / "cat.fits", out, footprint="bounds")
+    assert again["resumed"] and again["key"] == first["key"]
+    assert (out / "slab_statistics.csv").stat().st_mtime_ns == stamp  # read back, not redone
+    # and read back as the numbers they were: the ensemble table made from them is the same
+    assert again["slabs"] == first["slabs"]
+    # another smoothing is another key: measured again
+    other = bullseye.survey.run(tmp_path / "cat.fits", out, footprint="bounds", smoothing=5.0)
+    assert not other["resumed"] and {r["smoothing_mpch"] for r in _statistics(out)} == {5.0}
+    # a rerun without the report removes the old figures and report beside the new tables
+    bullseye.survey.run(tmp_path / "cat.fits", out, footprint="bounds", report=False)
+    on_disk = sorted(p.name for p in out.iterdir())
+    assert on_disk == [
+        "manifest.json",
+        "slab_statistics.csv",
+        "slab_statistics.csv.done",
+        "survey_ensemble.csv",
+    ]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["outputs"] == ["slab_statistics.csv", "survey_ensemble.csv"]
+    assert manifest["inputs"]["catalog"]["sha256"] and manifest["versions"]["bullseye"]
+
+
+def test_omega_m_from_the_catalogues_provenance(tmp_path):
+    table = strip_table(ra_range=(150, 190), omega_m=1.0)
+    table.meta["PROVENANCE"] = json.dumps({"omega_m": 1.0, "space": "redshift"})
+    write_catalog(tmp_path / "mock.fits", table)
+    manifest = bullseye.survey.run(tmp_path / "mock.fits", tmp_path / "a", report=False)
+    assert manifest["omega_m"] == {"value": 1.0, "source": "the catalogue's provenance"}
+    # read in its own background, the distances are the mock's: the depth is DEPTH again
+    assert DEPTH * 0.99 < manifest["depth"]["max_distance_mpch"] <= DEPTH * (1 + 1e-9)
+    given = bullseye.survey.run(tmp_path / "mock.fits", tmp_path / "b", omega_m=0.3, report=False)
+    assert given["omega_m"]["source"] == "given (the catalogue's provenance says 1)"
+    del table.meta["PROVENANCE"]
+    write_catalog(tmp_path / "plain.fits", table)
+    plain = bullseye.survey.run(tmp_path / "plain.fits", tmp_path / "c", report=False)
+    assert plain["omega_m"]["value"] == 0.3
+    assert "Omega_m = 0.3 from the default" in summary(plain, tmp_path / "c")[-1]
+
+
+def test_coverage_footprint_file_reused_and_a_randoms_null_labelled_null(tmp_path):
+    pytest.importorskip("healpy")
+    table = strip_table(ra_range=(150, 190), n_density=0.03)
+    write_catalog(tmp_path / "cat.fits", table)
+    rng = np.random.default_rng(3)
+    ra, dec = Footprint.from_bounds(150, 190, -4, 4).random_directions(len(table), rng)
+    randoms = Table({"RA": ra, "DEC": dec, "Z": rng.permutation(np.asarray(table["Z"]))})
+    write_catalog(tmp_path / "randoms.fits", randoms)
+    first = bullseye.survey.run(
+        tmp_path / "cat.fits", tmp_path / "a", null=tmp_path / "randoms.fits"
+    )
+    assert first["footprint"]["healpix_nside"] and "footprint.fits" in first["outputs"]
+    assert first["null"] == "null"
+    page = (tmp_path / "a" / "report.html").read_text()
+    assert "(real-space null)" not in page and "null (same footprint)" in page
+    # the written coverage map as --footprint FILE: the same footprint, the same statistics
+    again = bullseye.survey.run(
+        tmp_path / "cat.fits",
+        tmp_path / "b",
+        footprint=tmp_path / "a" / "footprint.fits",
+        report=False,
+    )
+    assert again["footprint"]["healpix_pixels"] == first["footprint"]["healpix_pixels"]
+    a, b = _statistics(tmp_path / "a"), _statistics(tmp_path / "b")
+    assert [r["void_ratio"] for r in a] == pytest.approx(
+        [r["void_ratio"] for r in b], rel=1e-9, nan_ok=True
+    )
