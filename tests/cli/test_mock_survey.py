@@ -292,6 +292,7 @@ def test_survey_input_a_real_catalogue_has(tmp_path, capsys):
         (["--z-col", "Z", "--cz-col", "CZ"], "not both"),
         (["--smoothing", "0"], "--smoothing, Gaussian sigma in Mpc/h) must be a positive"),
         (["--depth-quantile", "0"], "must be in (0, 1]"),
+        (["--depth-fraction", "1"], "must be in (0, 1)"),
         (["--omega-m", "-1"], "Omega_m must be a positive"),
         (["--footprint", str(tmp_path / "none.fits")], "no such file"),
     ):

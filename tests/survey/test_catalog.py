@@ -10,6 +10,7 @@ from bullseye.survey.catalog import (
     catalog_from_table,
     catalog_randoms,
     read_catalog,
+    selection_depth,
     selection_function,
     write_catalog,
 )
@@ -166,3 +167,26 @@ def test_truncated_fits_is_one_line(tmp_path, capsys):
     assert "\n" not in str(info.value)
     # astropy's warning was a second line on stderr before; now it is the error's reason
     assert caught == [] and capsys.readouterr().err == ""
+
+
+def test_selection_depth_where_n_of_z_falls_below_a_fraction_of_its_peak():
+    rng = np.random.default_rng(12)
+    # dN/dr = r^2 exp(-r^2 / r0^2) (a flux-limited shape): the peak at r0, and it falls to
+    # 5% of the peak where x^2 exp(1 - x^2) = 0.05, x = r / r0 = 2.04
+    r0 = 100.0
+    r = r0 * np.sqrt(rng.gamma(1.5, 1.0, 200000))  # r^2 / r0^2 ~ Gamma(3/2): that dN/dr
+    x = 2.0
+    for _ in range(50):  # Newton on ln(x^2) + 1 - x^2 = ln 0.05
+        x -= (2 * np.log(x) + 1 - x**2 - np.log(0.05)) / (2 / x - 2 * x)
+    depth = selection_depth(r, 0.05)
+    # binned in 5 Mpc/h and smoothed by one bin: the crossing is found to within a bin, the
+    # bin's centre rule and the one-bin smoothing each move it by at most half to one bin
+    assert depth == pytest.approx(x * r0, abs=2 * 5.0)
+    # outliers far behind an empty stretch change nothing, however many
+    far = np.concatenate([r, rng.uniform(600, 3000, 500)])
+    assert selection_depth(far, 0.05) == depth
+    # a volume-limited sample (dN/dr rising as r^2 to a sharp edge): its farthest galaxy
+    uniform = 150 * np.cbrt(rng.random(5000))
+    assert selection_depth(uniform) == uniform.max()
+    with pytest.raises(BullseyeError, match="must be in"):
+        selection_depth(uniform, 0.0)

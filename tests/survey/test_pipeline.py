@@ -60,25 +60,32 @@ def test_a_strip_through_ra_zero_measures_as_the_same_strip_rotated(tmp_path):
         np.testing.assert_allclose([r[column] for r in a], [r[column] for r in b], rtol=1e-8)
 
 
-def test_depth_from_a_quantile_and_its_outliers_named(tmp_path):
+def test_depth_from_n_of_z_or_a_quantile_and_its_outliers_named(tmp_path):
     # Three outliers at twice the depth set the old default (the farthest galaxy) and with it
-    # the smoothing and the slab count; the quantile leaves them out and counts them.
+    # the smoothing and the slab count; both rules leave them out and count them.
     table = strip_table(ra_range=(150, 190), outliers=(0.1, 0.11, 0.12))
     write_catalog(tmp_path / "cat.fits", table)
-    manifest = bullseye.survey.run(tmp_path / "cat.fits", tmp_path / "out", report=False)
-    depth = manifest["depth"]["max_distance_mpch"]
-    # the 0.999 quantile of r^3-uniform distances to DEPTH is DEPTH * 0.999^(1/3) = 0.99967
-    # DEPTH, less the few galaxies in each Poisson draw: within 1 per cent
-    assert DEPTH * 0.99 < depth <= DEPTH
+    farthest = np.sort(DistanceRedshift(0.3).distance(np.asarray(table["Z"])))[-4]
+    manifest = bullseye.survey.run(
+        tmp_path / "cat.fits", tmp_path / "nz", footprint="bounds", report=False
+    )
+    # the n(z) rule: a volume-limited sample's depth is its farthest galaxy before the gap
+    assert manifest["depth"]["max_distance_mpch"] == pytest.approx(farthest, rel=1e-12)
+    assert manifest["galaxies"]["beyond_depth"] == 3
+    lines = summary(manifest, tmp_path / "nz")
+    assert any("3 galaxies beyond it left out" in line for line in lines)
+    galaxies = manifest["galaxies"]
+    assert galaxies["used"] + 3 + galaxies["outside_footprint"] == galaxies["read"] == len(table)
+    # the quantile rule: the 0.999 quantile of r^3-uniform distances to DEPTH is DEPTH *
+    # 0.999^(1/3) = 0.99967 DEPTH, less the Poisson draw's own scatter: within 1 per cent
+    quantile = bullseye.survey.run(
+        tmp_path / "cat.fits", tmp_path / "q", depth_quantile=0.999, report=False
+    )
+    assert DEPTH * 0.99 < quantile["depth"]["max_distance_mpch"] <= DEPTH
     n = len(table) - 3
-    beyond = manifest["galaxies"]["beyond_depth"]
+    beyond = quantile["galaxies"]["beyond_depth"]
     # the outliers, and the quantile's own 1 in 1000 (binomial, +- 5 sigma)
     assert 3 <= beyond <= 3 + 0.001 * n + 5 * np.sqrt(0.001 * n)
-    lines = summary(manifest, tmp_path / "out")
-    assert any(f"{beyond} galaxies beyond it left out" in line for line in lines)
-    galaxies = manifest["galaxies"]
-    assert galaxies["used"] + beyond + galaxies["outside_footprint"] == galaxies["read"]
-    assert galaxies["read"] == len(table)
 
 
 def test_run_directory_resumes_and_leaves_no_stale_outputs(tmp_path):

@@ -97,22 +97,29 @@ def _add_footprint_options(parser):
 
 
 def _add_depth_options(parser):
-    from ..survey.pipeline import DEPTH_QUANTILE
+    from ..survey.catalog import DEPTH_FRACTION
 
     parser.add_argument(
         "--max-distance",
         type=float,
         default=None,
         metavar="MPC_H",
-        help="depth, comoving Mpc/h (default the --depth-quantile of the distances)",
+        help="depth, comoving Mpc/h (default where dN/dr falls below --depth-fraction of its peak)",
+    )
+    parser.add_argument(
+        "--depth-fraction",
+        type=float,
+        default=DEPTH_FRACTION,
+        metavar="F",
+        help=f"the default depth: where the galaxies' dN/dr in the footprint, in 5 Mpc/h bins, "
+        f"falls below F of its peak (default {DEPTH_FRACTION}); those beyond are counted",
     )
     parser.add_argument(
         "--depth-quantile",
         type=float,
-        default=DEPTH_QUANTILE,
+        default=None,
         metavar="Q",
-        help=f"the default depth's quantile of the galaxies' distances in the footprint "
-        f"(default {DEPTH_QUANTILE}; 1 is the farthest galaxy); those beyond are counted",
+        help="the depth at this quantile of the galaxies' distances instead (1 is the farthest)",
     )
     parser.add_argument(
         "--min-distance",
@@ -147,6 +154,7 @@ def run(args):
         ra_range=args.ra_range,
         dec_range=args.dec_range,
         max_distance=args.max_distance,
+        depth_fraction=args.depth_fraction,
         depth_quantile=args.depth_quantile,
         min_distance=args.min_distance,
         smoothing=args.smoothing,

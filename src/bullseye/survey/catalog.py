@@ -344,6 +344,59 @@ def selection_function(
     return 0.5 * (edges[1:] + edges[:-1]), smoothed / shells
 
 
+#: The default depth's rule (:func:`selection_depth`): where dN/dr falls below this fraction
+#: of its peak, counted in bins of :data:`DEPTH_BIN` Mpc/h smoothed by one bin.
+DEPTH_FRACTION = 0.05
+
+#: Bin of the depth's dN/dr, Mpc/h (as :func:`selection_function`'s).
+DEPTH_BIN = 5.0
+
+
+def selection_depth(distance, fraction=DEPTH_FRACTION, bin_width=DEPTH_BIN):
+    """The depth of a sample where its n(z) falls below a fraction of its peak.
+
+    Rule: count the distances in bins of ``bin_width`` Mpc/h from 0, smooth the counts
+    dN/dr with a Gaussian of one bin (so that a single empty bin of a sparse sample does not
+    end it), and walk out from the peak to the first bin whose smoothed count is below
+    ``fraction`` times the peak; the depth is the distance of the farthest galaxy nearer than
+    that bin's centre. A volume-limited sample (dN/dr rising as r^2 to a sharp edge) gets
+    its farthest galaxy; a flux-limited one is cut where it has thinned to ``fraction`` of its
+    peak; outliers behind an empty stretch (redshift blunders, quasars) are beyond the first
+    low bin and left out, however many or few they are.
+
+    Parameters
+    ----------
+    distance : (N,) array
+        Comoving distances, Mpc/h.
+    fraction : float
+        In (0, 1).
+    bin_width : float
+        Mpc/h.
+
+    Returns
+    -------
+    float
+        The depth, Mpc/h.
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    distance = np.asarray(distance, dtype=np.float64)
+    if len(distance) == 0:
+        raise BullseyeError("no galaxies to take a depth from")
+    if not 0 < fraction < 1:
+        raise BullseyeError(
+            f"the depth's fraction of the n(z) peak must be in (0, 1), got {fraction}"
+        )
+    n_bins = int(np.ceil(distance.max() / bin_width)) + 2
+    counts, edges = np.histogram(distance, n_bins, range=(0.0, n_bins * bin_width))
+    smoothed = gaussian_filter1d(counts.astype(np.float64), 1.0, mode="constant")
+    peak = int(np.argmax(smoothed))
+    low = np.flatnonzero(smoothed[peak:] < fraction * smoothed[peak])
+    edge = 0.5 * (edges[peak + low[0]] + edges[peak + low[0] + 1]) if low.size else np.inf
+    nearer = distance[distance < edge]
+    return float(nearer.max() if nearer.size else distance.max())
+
+
 def catalog_randoms(catalog, footprint, factor=10, seed=1, max_distance=None, **selection):
     """Randoms in the footprint whose distances follow the catalogue's smoothed n(z).
 

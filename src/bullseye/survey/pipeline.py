@@ -16,9 +16,11 @@ The choices a catalogue needs and their rules (each recorded in the manifest):
 - footprint: :func:`bullseye.survey.footprint.catalog_footprint` (the RA range less the
   largest gap on the circle, the Dec extremes, a HEALPix coverage map of the galaxies), or
   a HEALPix map file, or explicit bounds;
-- depth: the :data:`DEPTH_QUANTILE` quantile of the distances of the galaxies inside the
-  footprint beyond the near edge, so that a few outliers (a redshift blunder, a background
-  quasar) do not set it; the galaxies beyond are counted and named in the summary;
+- depth: where the galaxies' dN/dr, inside the footprint and beyond the near edge, falls below
+  :data:`~bullseye.survey.catalog.DEPTH_FRACTION` of its peak
+  (:func:`bullseye.survey.catalog.selection_depth`), or a stated quantile of their distances
+  (``depth_quantile``), so that outliers (a redshift blunder, a background quasar) do not set
+  it; the galaxies beyond are counted and named in the summary;
 - rows every real catalogue has (blank or non-finite cells, z <= 0) are dropped and counted
   (:func:`bullseye.survey.catalog.catalog_from_table`), or refused with ``strict``;
 - Omega_m: given, else the catalogue's own provenance (a bullseye mock records it), else
@@ -37,16 +39,15 @@ import numpy as np
 from .._errors import BullseyeError
 from .._io import atomic_path
 from .._version import __version__
+from .catalog import DEPTH_FRACTION
 
 #: Omega_m of the flat background when neither the caller nor the catalogue gives one.
 DEFAULT_OMEGA_M = 0.3
 
-#: The default depth is this quantile of the distances (Mpc/h) of the galaxies inside the
-#: footprint (the distance of the galaxy at it, numpy's "lower" method): 1 in 1000 is beyond,
-#: which for 25,000 galaxies leaves out 25, enough to drop a handful of outliers at twice
-#: the depth, while for a volume-limited sample (r^3 uniform) it is 0.9997 of the farthest
-#: galaxy's distance. A catalogue with more outliers than 1 in 1000 needs a lower quantile
-#: or an explicit depth; the summary names the depth and the galaxies beyond it.
+#: A depth by quantile (``depth_quantile``) takes the distance of the galaxy at it (numpy's
+#: "lower" method). 0.999 leaves out 1 in 1000, which for 25,000 galaxies is 25; a catalogue
+#: with more outliers than that (the SDSS strip of docs/survey.md has 0.2% at z > 0.3) needs
+#: a lower quantile, the default n(z) rule, or an explicit depth.
 DEPTH_QUANTILE = 0.999
 
 #: Every file a run may write, so that a rerun removes those it does not make again.
@@ -95,7 +96,12 @@ def check_options(options):
             f"min_distance (--min-distance) {near:g} must be less than max_distance "
             f"(--max-distance) {far:g} Mpc/h"
         )
-    if not 0 < options["depth_quantile"] <= 1:
+    if not 0 < options["depth_fraction"] < 1:
+        raise BullseyeError(
+            f"the depth's fraction of the n(z) peak (--depth-fraction) must be in (0, 1), got "
+            f"{options['depth_fraction']}"
+        )
+    if options["depth_quantile"] is not None and not 0 < options["depth_quantile"] <= 1:
         raise BullseyeError(
             f"the depth quantile (--depth-quantile) must be in (0, 1], got "
             f"{options['depth_quantile']}"
@@ -174,7 +180,9 @@ def _footprint(options, catalog):
 
 
 def _depth(catalog, footprint, options):
-    """(depth in Mpc/h, its rule, galaxy counts): the given depth or the quantile's."""
+    """(depth in Mpc/h, its rule, galaxy counts): given, a quantile's, or the n(z) rule's."""
+    from .catalog import selection_depth
+
     inside = footprint.contains(catalog.ra, catalog.dec)
     if not inside.any():
         raise BullseyeError("empty footprint: no galaxy of the catalogue lies inside it")
@@ -182,12 +190,15 @@ def _depth(catalog, footprint, options):
     beyond_near = distance >= options["min_distance"]
     if not beyond_near.any():
         raise BullseyeError(f"no galaxy beyond min_distance {options['min_distance']:g} Mpc/h")
-    far = options["max_distance"]
-    rule = "given"
-    if far is None:
+    far, rule = options["max_distance"], "given"
+    if far is None and options["depth_quantile"] is not None:
         # "lower": a galaxy's own distance, never one interpolated towards an outlier
-        far = float(np.quantile(distance[beyond_near], options["depth_quantile"], method="lower"))
-        rule = f"the {options['depth_quantile']:g} quantile of the distances in the footprint"
+        q = options["depth_quantile"]
+        far = float(np.quantile(distance[beyond_near], q, method="lower"))
+        rule = f"the {q:g} quantile of the distances in the footprint"
+    elif far is None:
+        far = selection_depth(distance[beyond_near], options["depth_fraction"])
+        rule = f"dN/dr in the footprint below {options['depth_fraction']:g} of its peak"
     if not far > options["min_distance"]:
         raise BullseyeError(f"the depth {far:g} Mpc/h is not beyond the near edge")
     counts = {
@@ -427,7 +438,8 @@ def run(
     ra_range=None,
     dec_range=None,
     max_distance=None,
-    depth_quantile=DEPTH_QUANTILE,
+    depth_fraction=DEPTH_FRACTION,
+    depth_quantile=None,
     min_distance=0.0,
     smoothing=None,
     randoms=None,
@@ -456,9 +468,10 @@ def run(
         Explicit bounds, deg (``ra_range[0] > ra_range[1]`` wraps through RA = 0); they replace
         the catalogue's rule, or bound a map file's pixels.
     max_distance : float, optional
-        Depth, comoving Mpc/h; default the ``depth_quantile`` quantile of the distances.
-    depth_quantile : float
-        In (0, 1]; 1 is the farthest galaxy.
+        Depth, comoving Mpc/h; default where dN/dr falls below ``depth_fraction`` of its peak.
+    depth_fraction, depth_quantile : float, optional
+        That fraction, in (0, 1); or instead the depth at this quantile of the distances, in
+        (0, 1] (1 is the farthest galaxy).
     min_distance, smoothing : float
         Near edge, comoving Mpc/h; Gaussian sigma, Mpc/h (default the shot-noise floor).
     randoms, null : path, optional
