@@ -179,9 +179,12 @@ def _column(table, name, path, role):
         near = [c for c in table.colnames if c.upper().startswith(name.upper()[:1])]
         hint = f" (columns starting alike: {', '.join(near)})" if near else ""
         raise BullseyeError(f"{path}: no {role} column {name!r}{hint}")
-    if table[name].ndim != 1:
+    column = table[name]
+    if column.ndim == 2 and column.shape[1] == 1:  # FITS vector columns of length 1
+        column = column[:, 0]
+    if column.ndim != 1:
         raise BullseyeError(f"{path}: column {name!r} is not one number per row")
-    return _numbers(table[name], name, path)
+    return _numbers(column, name, path)
 
 
 def _check_sky(ra_deg, dec_deg, ra, dec, path):

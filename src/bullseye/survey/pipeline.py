@@ -558,9 +558,17 @@ def _manifest(key, options, inputs, rows, resumed):
         "galaxies": inputs["counts"],
         "null": None if inputs["null"] is None else inputs["null_space"],
         "slabs": len({r["slab"] for r in rows}),
+        "median_void_ratio_phi_0.1": _median_at(rows, "void_ratio", 0.1),
         "resumed": bool(resumed),
         "versions": _versions(),
     }
+
+
+def _median_at(rows, column, phi):
+    """Median over slabs of a column at one filling factor (NaN where no slab has a value)."""
+    values = [float(r[column]) for r in rows if float(r["filling_factor"]) == phi]
+    values = [v for v in values if np.isfinite(v)]
+    return float(np.median(values)) if values else float("nan")
 
 
 def summary(manifest, out_dir):
@@ -572,7 +580,9 @@ def summary(manifest, out_dir):
     lines = [
         f"{Path(out_dir) / 'slab_statistics.csv'}: {manifest['slabs']} slabs, "
         f"{galaxies['used']} galaxies in the footprint and distance range "
-        f"({galaxies['read']} rows read)" + ("; statistics resumed" if manifest["resumed"] else "")
+        f"({galaxies['read']} rows read); median void ratio at phi = 0.1: "
+        f"{manifest['median_void_ratio_phi_0.1']:.4g}"
+        + ("; statistics resumed" if manifest["resumed"] else "")
     ]
     for reason, count in galaxies["dropped"].items():
         lines.append(f"dropped {count} rows with {DROP_REASONS[reason]}")
