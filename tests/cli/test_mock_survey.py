@@ -325,3 +325,43 @@ def test_survey_input_a_real_catalogue_has(tmp_path, capsys):
         np.testing.assert_allclose(
             [r[column] for r in by_cz], [r[column] for r in by_z], rtol=1e-9, equal_nan=True
         )
+
+
+def test_mock_and_survey_in_a_healpix_footprint_file(tmp_path, snapshot_file, capsys):
+    healpy = pytest.importorskip("healpy")
+    from astropy.table import Table
+
+    from bullseye.survey.footprint import Footprint, read_healpix_footprint
+
+    # a map of a 75 x 10 deg strip with a 15 deg hole: pixels whose centres are inside
+    nside = 32
+    ra, dec = healpy.pix2ang(nside, np.arange(12 * nside**2), lonlat=True)
+    inside = Footprint.from_bounds(150, 225, -5, 5).contains(ra, dec)
+    inside &= ~Footprint.from_bounds(180, 195, -90, 90).contains(ra, dec)
+    path = tmp_path / "map.fits"
+    healpy.write_map(str(path), inside.astype(np.float32), dtype=np.float32)
+    footprint = read_healpix_footprint(path)
+    cat, randoms = tmp_path / "cat.fits", tmp_path / "randoms.fits"
+    argv = ["mock", str(snapshot_file), "--max-distance", "100", "--density", "0.025"]
+    argv += ["--footprint", str(path), "--out", str(cat), "--randoms", str(randoms)]
+    assert main(argv) == 0
+    for table in (Table.read(cat), Table.read(randoms)):
+        assert footprint.contains(table["RA"], table["DEC"]).all()
+        assert not np.any((table["RA"] > 181) & (table["RA"] < 194))  # the hole
+    provenance = json.loads(Table.read(cat).meta["PROVENANCE"])
+    assert provenance["footprint"]["healpix_pixels"] == int(inside.sum())
+    capsys.readouterr()
+    out = tmp_path / "stats"
+    argv = ["survey", str(cat), "--footprint", str(path), "--no-report", "--out", str(out)]
+    assert main(argv) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["footprint"]["rule"].startswith("HEALPix map")
+    assert manifest["galaxies"]["outside_footprint"] == 0
+    assert manifest["inputs"]["footprint"]["sha256"]
+    # Omega_m from the mock's own provenance (the snapshot's 0.3), and said so
+    assert "Omega_m = 0.3 from the catalogue's provenance" in capsys.readouterr().out
+    # a map with no pixel set is an empty footprint: one line, nothing written
+    empty = tmp_path / "empty.fits"
+    healpy.write_map(str(empty), np.zeros(12 * nside**2, np.float32), dtype=np.float32)
+    argv = ["survey", str(cat), "--footprint", str(empty), "--out", str(tmp_path / "o")]
+    assert "empty footprint" in _one_line_error(capsys, argv, tmp_path)

@@ -56,6 +56,13 @@ def register(subparsers):
         metavar=("MIN", "MAX"),
         help="Dec bounds, deg",
     )
+    parser.add_argument(
+        "--footprint",
+        metavar="MAP.fits",
+        default=None,
+        help="a HEALPix map (pixels > 0 inside; e.g. the footprint.fits of a bullseye survey "
+        "run), within --ra-range and --dec-range when given (needs healpy)",
+    )
     parser.add_argument("--space", choices=("redshift", "real"), default="redshift")
     parser.add_argument("--seed", type=int, default=0, help="seed of the subsample")
     parser.add_argument("--randoms", metavar="R.fits", help="also write randoms here")
@@ -246,7 +253,6 @@ def _write_rings(args, views, rows, record):
 def run(args):
     from ..snapshots.format import read_snapshot
     from ..survey.catalog import catalog_format, write_catalog
-    from ..survey.footprint import Footprint
     from ..survey.mock import mock_catalog, mock_randoms
     from .slices import check_output
 
@@ -259,7 +265,7 @@ def run(args):
         from .._errors import BullseyeError
 
         raise BullseyeError("--randoms needs --out CAT.fits")
-    footprint = Footprint.from_bounds(*args.ra_range, *args.dec_range)
+    footprint = _footprint(args)
     snapshot = read_snapshot(args.snapshot, load_initial_conditions=False)
     rings = _rings(args, snapshot, schechter) if args.rings is not None else None
     if args.out is None:
@@ -277,7 +283,9 @@ def run(args):
         schechter=schechter,
     )
     _record_command(catalog, args)
-    randoms = mock_randoms(catalog, args.randoms_factor, args.seed + 1) if args.randoms else None
+    randoms = None
+    if args.randoms:  # the footprint passed: a HEALPix mask is not stored in the catalogue
+        randoms = mock_randoms(catalog, args.randoms_factor, args.seed + 1, footprint)
     write_catalog(args.out, catalog)
     if rings is not None:
         _write_rings(args, *rings)
@@ -290,6 +298,18 @@ def run(args):
         f"{catalog.meta['REPLICAS']} box replica(s){warning}"
     )
     return 0
+
+
+def _footprint(args):
+    """The bounds, or a HEALPix map file within them (its own pixels' bounds by default)."""
+    from ..survey.footprint import Footprint, read_healpix_footprint
+
+    if args.footprint is None:
+        return Footprint.from_bounds(*args.ra_range, *args.dec_range)
+    mapped = read_healpix_footprint(args.footprint)
+    if tuple(args.ra_range) == (0.0, 360.0) and tuple(args.dec_range) == (-90.0, 90.0):
+        return mapped
+    return Footprint.from_healpix(mapped.healpix_mask, False, args.ra_range, args.dec_range)
 
 
 def _record_command(catalog, args):
