@@ -44,7 +44,10 @@ def _healpy():
     try:
         import healpy
     except ImportError:
-        raise BullseyeError("a HEALPix mask needs healpy, which is not installed") from None
+        raise BullseyeError(
+            "a HEALPix mask needs healpy, which is not installed (pip install healpy; "
+            "bullseye survey --footprint bounds needs none)"
+        ) from None
     return healpy
 
 

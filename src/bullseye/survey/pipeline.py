@@ -163,6 +163,8 @@ def _footprint(options, catalog):
     if isinstance(rule, Footprint):
         return rule, "given"
     if rule not in ("coverage", "bounds"):
+        if not Path(rule).is_file():
+            raise BullseyeError(f"footprint {rule}: no such file (and not coverage or bounds)")
         mapped = read_healpix_footprint(rule)
         inside = mapped.contains(catalog.ra, catalog.dec)
         if not inside.any():
