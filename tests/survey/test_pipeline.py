@@ -160,3 +160,37 @@ def test_coverage_footprint_file_reused_and_a_randoms_null_labelled_null(tmp_pat
     assert [r["void_ratio"] for r in a] == pytest.approx(
         [r["void_ratio"] for r in b], rel=1e-9, nan_ok=True
     )
+
+
+def test_slabs_through_an_empty_band_are_left_out_and_named(tmp_path):
+    pytest.importorskip("healpy")
+    # two bands, Dec -8..-3 and 3..8, an empty band between: the old run failed on the first
+    # slab in the gap ("too few galaxies for one slab"); now the slabs go where the data are
+    south, north = strip_table(seed=1), strip_table(seed=2)
+    south["DEC"] = south["DEC"] * 5 / 8 - 5.5
+    north["DEC"] = north["DEC"] * 5 / 8 + 5.5
+    from astropy.table import vstack
+
+    write_catalog(tmp_path / "cat.fits", vstack([south, north]))
+    manifest = bullseye.survey.run(tmp_path / "cat.fits", tmp_path / "out", report=False)
+    left_out = manifest["slabs_left_out_tilts_deg"]
+    assert left_out and all(abs(t) < 3.5 for t in left_out)
+    rows = _statistics(tmp_path / "out")
+    assert {r["slab"] for r in rows} == set(range(manifest["slabs"]))
+    # brute force: every slab kept holds >= 10 galaxies, every one left out fewer
+    from bullseye.survey.catalog import read_catalog
+    from bullseye.survey.footprint import catalog_footprint
+    from bullseye.survey.slabs import survey_slabs
+
+    catalog = read_catalog(tmp_path / "cat.fits")
+    footprint = catalog_footprint(catalog.ra, catalog.dec)
+    depth = manifest["depth"]["max_distance_mpch"]
+    used = footprint.contains(catalog.ra, catalog.dec) & (catalog.distance <= depth)
+    counts = {
+        round(s.tilt, 9): int(np.count_nonzero(s.contains(catalog.position[used])))
+        for s in survey_slabs(footprint, depth)
+    }
+    assert sorted(t for t, n in counts.items() if n < 10) == sorted(round(t, 9) for t in left_out)
+    kept = {round(r["tilt_deg"], 9): r["n_galaxies"] for r in rows}
+    assert kept == {t: n for t, n in counts.items() if n >= 10}
+    assert any("slabs with fewer than 10 galaxies" in line for line in summary(manifest, "out"))

@@ -50,6 +50,9 @@ DEFAULT_OMEGA_M = 0.3
 #: a lower quantile, the default n(z) rule, or an explicit depth.
 DEPTH_QUANTILE = 0.999
 
+#: A slab with fewer galaxies is left out (and named): slab_statistics' own minimum.
+MIN_SLAB_GALAXIES = 10
+
 #: Every file a run may write, so that a rerun removes those it does not make again.
 OUTPUT_NAMES = (
     "slab_statistics.csv",
@@ -233,8 +236,11 @@ def _inputs(options):
     files = {k: options[k] for k in ("catalog", "null", "randoms") if options[k] is not None}
     if footprint_rule.startswith("HEALPix map"):
         files["footprint"] = options["footprint"]
+    slabs, left_out = place_slabs(catalog, footprint, depth, options["min_distance"])
     return {
         "catalog": catalog,
+        "slabs": slabs,
+        "slabs_left_out": left_out,
         "provenance": provenance,
         "omega_m": {"value": omega_m, "source": omega_m_source},
         "footprint": footprint,
@@ -315,6 +321,7 @@ def _statistics(out, key, inputs, options):
         max_distance=inputs["depth"]["max_distance_mpch"],
         min_distance=options["min_distance"],
         smoothing_length=options["smoothing"],
+        slabs=inputs["slabs"],
     )
     rows = survey_statistics(inputs["catalog"], inputs["footprint"], inputs["randoms"], **measure)
     real = None
@@ -367,6 +374,7 @@ def _report(out, key, inputs, options, rows, real, ensemble, record):
         options["wedge_slab"],
         min_distance=options["min_distance"],
         null_space=inputs["null_space"],
+        slabs=inputs["slabs"],
     )
     provenance = {
         **record,
@@ -404,13 +412,38 @@ def _versions():
     return versions
 
 
-def _check_wedge_slab(options, inputs):
-    """Refuse a wedge slab that the footprint's slabs do not have, before any measuring."""
+def place_slabs(catalog, footprint, depth, min_distance=0.0, min_galaxies=MIN_SLAB_GALAXIES):
+    """The slabs of :func:`~bullseye.survey.slabs.survey_slabs` that hold the data: those with
+    fewer than ``min_galaxies`` of the galaxies inside the footprint and distance range (Mpc/h)
+    are left out (a patchy footprint's empty bands, where a slab would measure nothing).
+
+    Returns
+    -------
+    (list of Slab, list of float)
+        The slabs kept, and the tilts (deg) of those left out.
+    """
     from .slabs import survey_slabs
 
+    inside = footprint.contains(catalog.ra, catalog.dec)
+    inside &= (catalog.distance >= min_distance) & (catalog.distance <= depth)
+    position = catalog.position[inside]
+    kept, left_out = [], []
+    for slab in survey_slabs(footprint, depth):
+        n = int(np.count_nonzero(slab.contains(position)))
+        (kept if n >= min_galaxies else left_out).append(slab)
+    if not kept:
+        raise BullseyeError(
+            f"too few galaxies for one slab: no slab holds {min_galaxies} galaxies of the "
+            "footprint and distance range"
+        )
+    return kept, [float(s.tilt) for s in left_out]
+
+
+def _check_wedge_slab(options, inputs):
+    """Refuse a wedge slab that the footprint's slabs do not have, before any measuring."""
     if options["wedge_slab"] is None or not options["report"]:
         return
-    count = len(survey_slabs(inputs["footprint"], inputs["depth"]["max_distance_mpch"]))
+    count = len(inputs["slabs"])
     if not 0 <= options["wedge_slab"] < count:
         raise BullseyeError(
             f"wedge_slab (--wedge-slab) {options['wedge_slab']} is not a slab (0 to {count - 1})"
@@ -560,6 +593,7 @@ def _manifest(key, options, inputs, rows, resumed):
         "galaxies": inputs["counts"],
         "null": None if inputs["null"] is None else inputs["null_space"],
         "slabs": len({r["slab"] for r in rows}),
+        "slabs_left_out_tilts_deg": inputs["slabs_left_out"],
         "median_void_ratio_phi_0.1": _median_at(rows, "void_ratio", 0.1),
         "resumed": bool(resumed),
         "versions": _versions(),
@@ -586,6 +620,12 @@ def summary(manifest, out_dir):
         f"{manifest['median_void_ratio_phi_0.1']:.4g}"
         + ("; statistics resumed" if manifest["resumed"] else "")
     ]
+    if manifest["slabs_left_out_tilts_deg"]:
+        tilts = ", ".join(f"{t:.3g}" for t in manifest["slabs_left_out_tilts_deg"])
+        lines.append(
+            f"left out {len(manifest['slabs_left_out_tilts_deg'])} slabs with fewer than "
+            f"{MIN_SLAB_GALAXIES} galaxies (tilts {tilts} deg)"
+        )
     for reason, count in galaxies["dropped"].items():
         lines.append(f"dropped {count} rows with {DROP_REASONS[reason]}")
     lines.append(

@@ -58,6 +58,30 @@ def _all_medians(rows, null_rows, median_error, null_space="real"):
     return medians
 
 
+def _wedge_caption(title, slab, null_space):
+    """The wedge figure's caption; ``null_space`` None without a null."""
+    return (
+        f"The wedge of {title}: galaxies within {slab.thickness:.4g} Mpc/h of the plane "
+        f"(points), the smoothed density above the threshold of phi = {WEDGE_FILLING_FACTOR} "
+        "(grey) and the mask's outline, the observer at the origin (the paper's Figs. 2-3)"
+        + (f"; left redshift space, right the {SPACE_LABELS[null_space]}." if null_space else ".")
+    )
+
+
+def _curves_caption(null_space, median_error):
+    """The ratio curves' caption; ``null_space`` None without a null."""
+    with_null = (
+        f", in redshift space, in the {SPACE_LABELS[null_space or 'real']} and their double ratio"
+    )
+    return (
+        "Median over slabs of the ratio of mean path lengths, radial over transverse, against "
+        "filling factor"
+        + (with_null if null_space else "")
+        + "; bands: 68% of single slabs"
+        + ("; bars: the error of the median." if median_error is not None else ".")
+    )
+
+
 def make_survey_figures(
     directory,
     catalog,
@@ -71,6 +95,7 @@ def make_survey_figures(
     median_error=None,
     min_distance=0.0,
     null_space="real",
+    slabs=None,
 ):
     """Write the survey's figures into ``directory``: the wedge of one slab (redshift space,
     beside its real-space null when given) and the median ratio curves.
@@ -93,11 +118,13 @@ def make_survey_figures(
     slab_index : int, optional
         The slab drawn; default the middle one.
     median_error : callable, optional
-        values -> error of their median (:func:`~bullseye.survey.figures.ratio_medians`).
+        values -> error of their median (``ratio_medians``).
     min_distance : float
         Near edge of the sample, Mpc/h (as the statistics used).
     null_space : {"real", "null"}
         How the null is labelled: a real-space mock, or any other null (randoms).
+    slabs : list of Slab, optional
+        The slabs the rows measured (default those of ``survey_slabs``).
 
     Returns
     -------
@@ -109,34 +136,22 @@ def make_survey_figures(
 
     made = {}
     _, far, _ = _survey_inputs(catalog, footprint, randoms, max_distance, min_distance)
-    slabs = survey_slabs(footprint, far)
+    slabs = survey_slabs(footprint, far) if slabs is None else slabs
     index = len(slabs) // 2 if slab_index is None else int(slab_index)
-    depth = (max_distance, min_distance)
-    views = {"redshift": _slab_view(catalog, rows, slabs[index], index, footprint, randoms, *depth)}
+    where = (slabs[index], index, footprint, randoms, max_distance, min_distance)
+    views = {"redshift": _slab_view(catalog, rows, *where)}
     if null is not None:
-        views[null_space] = _slab_view(
-            null, null_rows, slabs[index], index, footprint, randoms, *depth
-        )
+        views[null_space] = _slab_view(null, null_rows, *where)
     title = f"slab {index} of {len(slabs)}, tilt {slabs[index].tilt:.3g} deg"
-    caption = (
-        f"The wedge of {title}: galaxies within {slabs[index].thickness:.4g} Mpc/h of the plane "
-        f"(points), the smoothed density above the threshold of phi = {WEDGE_FILLING_FACTOR} "
-        "(grey) and the mask's outline, the observer at the origin (the paper's Figs. 2-3)"
-        + (f"; left redshift space, right the {SPACE_LABELS[null_space]}." if null else ".")
-    )
     figure = wedge_figure(views, WEDGE_FILLING_FACTOR, title)
+    caption = _wedge_caption(title, slabs[index], null_space if null is not None else None)
     made["wedge"] = (*save_figure(figure, directory, "wedge"), caption)
     medians = _all_medians(rows, null_rows, median_error, null_space)
-    with_null = f", in redshift space, in the {SPACE_LABELS[null_space]} and their double ratio"
-    caption = (
-        "Median over slabs of the ratio of mean path lengths, radial over transverse, against "
-        "filling factor"
-        + (with_null if null_rows else "")
-        + "; bands: 68% of single slabs"
-        + ("; bars: the error of the median." if median_error is not None else ".")
-    )
     curves = save_figure(ratio_curve_figure(medians), directory, "ratio_curves")
-    made["ratio_curves"] = (*curves, caption)
+    made["ratio_curves"] = (
+        *curves,
+        _curves_caption(null_space if null_rows else None, median_error),
+    )
     return made
 
 
