@@ -99,6 +99,11 @@ def test_run_directory_resumes_and_leaves_no_stale_outputs(tmp_path):
     assert (out / "slab_statistics.csv").stat().st_mtime_ns == stamp  # read back, not redone
     # and read back as the numbers they were: the ensemble table made from them is the same
     assert again["slabs"] == first["slabs"]
+    # another slab drawn: the statistics are read back, the figures and report made again
+    page = (out / "report.html").stat().st_mtime_ns
+    drawn = bullseye.survey.run(tmp_path / "cat.fits", out, footprint="bounds", wedge_slab=0)
+    assert drawn["resumed"] and (out / "report.html").stat().st_mtime_ns != page
+    assert "slab 0 of" in (out / "report.html").read_text()
     # another smoothing is another key: measured again
     other = bullseye.survey.run(tmp_path / "cat.fits", out, footprint="bounds", smoothing=5.0)
     assert not other["resumed"] and {r["smoothing_mpch"] for r in _statistics(out)} == {5.0}

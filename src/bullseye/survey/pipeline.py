@@ -360,6 +360,7 @@ def _report(out, key, inputs, options, rows, real, ensemble, record):
     from .report import make_survey_figures, write_survey_report
 
     names = ["wedge.png", "wedge.pdf", "ratio_curves.png", "ratio_curves.pdf", "report.html"]
+    key = f"{key} wedge_slab={options['wedge_slab']}"  # the slab drawn is the report's alone
     if _record_matches(out, _RECORDS[1], key) and all((out / n).exists() for n in names):
         return names
     figures = make_survey_figures(
