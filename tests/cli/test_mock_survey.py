@@ -83,15 +83,20 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
     assert {float(r["filling_factor"]) for r in rows} == {0.05, 0.1, 0.15, 0.2, 0.3}
     written = sorted(p.name for p in out.iterdir())
     assert written == [
+        "manifest.json",
         "null_slab_statistics.csv",
         "ratio_curves.pdf",
         "ratio_curves.png",
         "report.html",
+        "report.html.done",
         "slab_statistics.csv",
+        "slab_statistics.csv.done",
         "survey_ensemble.csv",
         "wedge.pdf",
         "wedge.png",
     ]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["null"] == "real" and manifest["omega_m"]["source"] == "given"
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") == 2 and "Provenance" in page
     assert "bullseye mock" in page  # the mock's own record of its command, shown
@@ -123,13 +128,16 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
     ]
     assert main(argv) == 0
     assert sorted(p.name for p in (tmp_path / "stats_r").iterdir()) == [
+        "manifest.json",
         "slab_statistics.csv",
+        "slab_statistics.csv.done",
         "survey_ensemble.csv",
     ]
     # the summary counts the galaxies inside the footprint and distance range only; with a
     # near edge the slabs hold only the galaxies beyond it
     capsys.readouterr()
-    near = ["survey", str(cat), "--no-report", "--min-distance", "40"]
+    # (--depth-quantile 1: the farthest galaxy is the depth, as the count below assumes)
+    near = ["survey", str(cat), "--no-report", "--min-distance", "40", "--depth-quantile", "1"]
     near += ["--ra-range", "150", "225", "--dec-range", "-5", "5"]
     assert main([*near, "--out", str(tmp_path / "stats_near")]) == 0
     table = Table.read(cat)
@@ -146,7 +154,7 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
     err = _one_line_error(
         capsys, [*argv, "--wedge-slab", "99", "--out", str(tmp_path / "o")], tmp_path
     )
-    assert "--wedge-slab 99 is not a slab" in err
+    assert "(--wedge-slab) 99 is not a slab" in err
 
 
 def test_mock_rings(tmp_path, snapshot_file, capsys):
@@ -191,8 +199,9 @@ def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):
     err = _one_line_error(capsys, ["survey", str(table), "--out", str(tmp_path / "o")], tmp_path)
     assert "Dec outside" in err
     table.write_text("RA,DEC,Z\n10,5,-0.1\n20,5,0.2\n")
-    assert "negative redshift" in _one_line_error(
-        capsys, ["survey", str(table), "--out", str(tmp_path / "o")], tmp_path
+    # z <= 0 rows are dropped and counted (issue 27), and refused with --strict
+    assert "redshift <= 0" in _one_line_error(
+        capsys, ["survey", str(table), "--strict", "--out", str(tmp_path / "o")], tmp_path
     )
     assert "no redshift column" in _one_line_error(
         capsys, ["survey", str(table), "--z-col", "ZHEL", "--out", str(tmp_path / "o")], tmp_path
@@ -217,7 +226,7 @@ def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):
         ],
         tmp_path,
     )
-    for bad, message in (("-1", "must be >= 0"), ("150", "must be less than --max-distance")):
+    for bad, message in (("-1", "must be >= 0"), ("150", "less than max_distance (--max")):
         argv = ["survey", str(table), "--min-distance", bad, "--max-distance", "150"]
         assert message in _one_line_error(capsys, [*argv, "--out", str(tmp_path / "o")], tmp_path)
     assert "empty footprint" in _one_line_error(
@@ -243,3 +252,116 @@ def test_mock_magnitude_limited(tmp_path, snapshot_file, capsys):
     bad = [*argv, "--schechter", "-20", "-1", "--abs-mag-range", "-16", "-22"]
     err = _one_line_error(capsys, [*bad, "--out", str(tmp_path / "m.fits")], tmp_path)
     assert "bright < faint" in err
+
+
+def test_survey_input_a_real_catalogue_has(tmp_path, capsys):
+    """Issue 27's bad input: each case a one-line error and exit 2 with nothing written, or
+    a row dropped and named in the summary."""
+    from astropy.table import Table
+
+    from bullseye.survey.footprint import Footprint
+    from bullseye.survey.sky import DistanceRedshift
+
+    rng = np.random.default_rng(4)
+    ra, dec = Footprint.from_bounds(150, 190, -4, 4).random_directions(3000, rng)
+    z = DistanceRedshift(0.3).redshift(100 * np.cbrt(rng.random(3000)))
+    lines = ["RA,DEC,Z,CZ"] + [
+        f"{a},{d},{c},{c * 299792.458}" for a, d, c in zip(ra, dec, z, strict=True)
+    ]
+    good = tmp_path / "good.csv"
+    good.write_text("\n".join(lines) + "\n")
+    out = ["--out", str(tmp_path / "o")]
+
+    def bad(text, options=()):
+        path = tmp_path / "bad.csv"
+        path.write_text(text)
+        err = _one_line_error(capsys, ["survey", str(path), *options, *out], tmp_path)
+        path.unlink()
+        return err
+
+    blank = "\n".join([*lines[:5], "160,0,,", *lines[5:]]) + "\n"
+    assert "is not a number column (row 3 is 'abc')" in bad(
+        "\n".join([*lines[:3], "160,0,abc,1", *lines[3:]]) + "\n"
+    )
+    assert "RA outside [0, 360] deg (e.g. 400)" in bad(
+        "\n".join([*lines[:3], "400,0,0.01,3000", *lines[3:]]) + "\n"
+    )
+    assert "an empty or non-finite" in bad(blank, ["--strict"])
+    assert "no redshift column 'ZCMB'" in bad(blank, ["--z-col", "ZCMB"])
+    for options, message in (
+        (["--z-col", "Z", "--cz-col", "CZ"], "not both"),
+        (["--smoothing", "0"], "--smoothing, Gaussian sigma in Mpc/h) must be a positive"),
+        (["--depth-quantile", "0"], "must be in (0, 1]"),
+        (["--depth-fraction", "1"], "must be in (0, 1)"),
+        (["--omega-m", "-1"], "Omega_m must be a positive"),
+        (["--footprint", str(tmp_path / "none.fits")], "no such file"),
+    ):
+        assert message in _one_line_error(capsys, ["survey", str(good), *options, *out], tmp_path)
+    truncated = tmp_path / "t.fits"
+    Table.read(good, format="ascii.csv").write(truncated)
+    truncated.write_bytes(truncated.read_bytes()[:20000])
+    err = _one_line_error(capsys, ["survey", str(truncated), *out], tmp_path)
+    assert "truncated" in err
+    truncated.unlink()
+    # a blank redshift was read as z = 0; now the row is dropped and named in the summary
+    (tmp_path / "blank.csv").write_text(blank)
+    assert main(["survey", str(tmp_path / "blank.csv"), "--no-report", *out]) == 0
+    printed = capsys.readouterr().out
+    assert "dropped 1 rows with an empty or non-finite" in printed
+    assert "Omega_m = 0.3 from the default" in printed
+    manifest = json.loads((tmp_path / "o" / "manifest.json").read_text())
+    assert manifest["galaxies"]["dropped"] == {"non_finite": 1}
+    # the same catalogue by cz: the same galaxies (z = cz / c), the same statistics
+    argv = ["survey", str(good), "--cz-col", "CZ", "--no-report", "--out", str(tmp_path / "cz")]
+    assert main(argv) == 0
+    argv = ["survey", str(good), "--no-report", "--out", str(tmp_path / "z")]
+    assert main(argv) == 0
+    from bullseye.survey.pipeline import read_rows
+
+    by_cz, by_z = (read_rows(tmp_path / d / "slab_statistics.csv") for d in ("cz", "z"))
+    assert [r["n_galaxies"] for r in by_cz] == [r["n_galaxies"] for r in by_z]
+    # cz / c rounds z in its last bits (1e-16), which moves paths by no more than 1e-12
+    for column in ("void_ratio", "structure_ratio"):
+        np.testing.assert_allclose(
+            [r[column] for r in by_cz], [r[column] for r in by_z], rtol=1e-9, equal_nan=True
+        )
+
+
+def test_mock_and_survey_in_a_healpix_footprint_file(tmp_path, snapshot_file, capsys):
+    healpy = pytest.importorskip("healpy")
+    from astropy.table import Table
+
+    from bullseye.survey.footprint import Footprint, read_healpix_footprint
+
+    # a map of a 75 x 10 deg strip with a 15 deg hole: pixels whose centres are inside
+    nside = 32
+    ra, dec = healpy.pix2ang(nside, np.arange(12 * nside**2), lonlat=True)
+    inside = Footprint.from_bounds(150, 225, -5, 5).contains(ra, dec)
+    inside &= ~Footprint.from_bounds(180, 195, -90, 90).contains(ra, dec)
+    path = tmp_path / "map.fits"
+    healpy.write_map(str(path), inside.astype(np.float32), dtype=np.float32)
+    footprint = read_healpix_footprint(path)
+    cat, randoms = tmp_path / "cat.fits", tmp_path / "randoms.fits"
+    argv = ["mock", str(snapshot_file), "--max-distance", "100", "--density", "0.025"]
+    argv += ["--footprint", str(path), "--out", str(cat), "--randoms", str(randoms)]
+    assert main(argv) == 0
+    for table in (Table.read(cat), Table.read(randoms)):
+        assert footprint.contains(table["RA"], table["DEC"]).all()
+        assert not np.any((table["RA"] > 181) & (table["RA"] < 194))  # the hole
+    provenance = json.loads(Table.read(cat).meta["PROVENANCE"])
+    assert provenance["footprint"]["healpix_pixels"] == int(inside.sum())
+    capsys.readouterr()
+    out = tmp_path / "stats"
+    argv = ["survey", str(cat), "--footprint", str(path), "--no-report", "--out", str(out)]
+    assert main(argv) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["footprint"]["rule"].startswith("HEALPix map")
+    assert manifest["galaxies"]["outside_footprint"] == 0
+    assert manifest["inputs"]["footprint"]["sha256"]
+    # Omega_m from the mock's own provenance (the snapshot's 0.3), and said so
+    assert "Omega_m = 0.3 from the catalogue's provenance" in capsys.readouterr().out
+    # a map with no pixel set is an empty footprint: one line, nothing written
+    empty = tmp_path / "empty.fits"
+    healpy.write_map(str(empty), np.zeros(12 * nside**2, np.float32), dtype=np.float32)
+    argv = ["survey", str(cat), "--footprint", str(empty), "--out", str(tmp_path / "o")]
+    assert "empty footprint" in _one_line_error(capsys, argv, tmp_path)

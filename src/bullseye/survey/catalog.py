@@ -1,8 +1,10 @@
 """Redshift catalogues in and out: FITS, CSV or ECSV through astropy.table (docs/survey.md).
 
 :func:`read_catalog` takes RA and Dec in degrees and a redshift (or cz in km/s) from columns
-the user names, checks them (one-line :class:`BullseyeError` for missing columns, Dec outside
-[-90, 90], negative or non-finite redshifts, an empty catalogue), and converts to comoving
+the user names, checks them (one-line :class:`BullseyeError` for missing columns, text in a
+number column, RA outside [0, 360] or Dec outside [-90, 90], an empty catalogue), drops and
+counts the rows every real catalogue has (blank or non-finite cells, z <= 0; refused with
+``strict``), and converts to comoving
 distances (Mpc/h) and observer-frame positions in a flat Lambda-CDM background of the given
 Omega_m (astropy.cosmology, :class:`bullseye.survey.sky.DistanceRedshift`).
 
@@ -12,7 +14,7 @@ catalogue's own n(z), smoothed (the method is in its docstring and docs/survey.m
 """
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -67,17 +69,29 @@ def catalog_provenance(table):
 
 
 def read_table(path):
-    """An astropy Table from a FITS, ECSV or CSV file (one-line error when unreadable)."""
+    """An astropy Table from a FITS, ECSV or CSV file (one-line error when unreadable).
+
+    astropy's warnings while reading (a truncated FITS file warns before it fails, or reads
+    short) are caught: a truncated file is refused, and the error is one line."""
+    import warnings
+
     from astropy.table import Table
 
     fmt = catalog_format(path)
     if not Path(path).is_file():
         raise BullseyeError(f"{path}: no such file")
-    try:
-        return Table.read(path, format=fmt)
-    except Exception as exc:  # astropy raises many kinds for a malformed file
-        message = " ".join(str(exc).split())[:200]
-        raise BullseyeError(f"{path}: not a readable {fmt} catalogue ({message})") from None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            table = Table.read(path, format=fmt)
+        except Exception as exc:  # astropy raises many kinds for a malformed file
+            table, failure = None, " ".join(str(exc).split())[:200]
+    truncated = any("truncated" in str(w.message) for w in caught)
+    if truncated:
+        raise BullseyeError(f"{path}: the {fmt} file is truncated (shorter than its header says)")
+    if table is None:
+        raise BullseyeError(f"{path}: not a readable {fmt} catalogue ({failure})")
+    return table
 
 
 @dataclass(frozen=True)
@@ -100,6 +114,9 @@ class SurveyCatalog:
         Matter density of the flat background used for the distances.
     source : str
         Where the catalogue came from.
+    dropped : dict
+        Rows of the file left out on reading, by reason -> count (:data:`DROP_REASONS`);
+        empty when none was.
     """
 
     ra: np.ndarray
@@ -110,6 +127,7 @@ class SurveyCatalog:
     weight: np.ndarray
     omega_m: float
     source: str = ""
+    dropped: dict = field(default_factory=dict)
 
     @property
     def n_galaxies(self):
@@ -126,7 +144,34 @@ class SurveyCatalog:
             self.weight[keep],
             self.omega_m,
             self.source,
+            self.dropped,
         )
+
+
+#: Why :func:`catalog_from_table` drops a row: rows every real catalogue has (stars at z = 0,
+#: blueshifted neighbours, blank cells), left out and counted unless ``strict``.
+DROP_REASONS = {
+    "non_finite": "an empty or non-finite RA, Dec, redshift or weight",
+    "z_not_positive": "redshift <= 0 (stars, blueshifted neighbours)",
+}
+
+
+def _numbers(column, name, path):
+    """A table column as float64, blank (masked) cells NaN; text in it is a one-line error."""
+    mask = np.ma.getmaskarray(column)
+    data = np.asarray(column)
+    if data.dtype.kind in "biuf":
+        return np.where(mask, np.nan, data.astype(np.float64))
+    values = np.full(len(data), np.nan)
+    for row in np.flatnonzero(~mask):
+        text = str(data[row]).strip()
+        try:
+            values[row] = float(text) if text else np.nan
+        except ValueError:
+            raise BullseyeError(
+                f"{path}: column {name!r} is not a number column (row {row + 1} is {text[:20]!r})"
+            ) from None
+    return values
 
 
 def _column(table, name, path, role):
@@ -134,41 +179,78 @@ def _column(table, name, path, role):
         near = [c for c in table.colnames if c.upper().startswith(name.upper()[:1])]
         hint = f" (columns starting alike: {', '.join(near)})" if near else ""
         raise BullseyeError(f"{path}: no {role} column {name!r}{hint}")
-    values = np.ma.filled(np.asarray(table[name], dtype=np.float64), np.nan)
-    if not np.all(np.isfinite(values)):
-        raise BullseyeError(f"{path}: column {name!r} has missing or non-finite values")
-    return values
+    column = table[name]
+    if column.ndim == 2 and column.shape[1] == 1:  # FITS vector columns of length 1
+        column = column[:, 0]
+    if column.ndim != 1:
+        raise BullseyeError(f"{path}: column {name!r} is not one number per row")
+    return _numbers(column, name, path)
+
+
+def _check_sky(ra_deg, dec_deg, ra, dec, path):
+    """Refuse positions no sky has: a wrong column or unit (radians, hours), not a bad row."""
+    for values, name, lo, hi, label in ((ra_deg, ra, 0, 360, "RA"), (dec_deg, dec, -90, 90, "Dec")):
+        bad = np.isfinite(values) & ((values < lo) | (values > hi))
+        if bad.any():
+            raise BullseyeError(
+                f"{path}: {label} outside [{lo}, {hi}] deg (e.g. {values[bad][0]:g}) in {name!r}: "
+                f"{np.count_nonzero(bad)} rows; a wrong column or unit?"
+            )
+
+
+def _rows_to_drop(columns, z, path, strict):
+    """reason -> (N,) bool of the rows dropped (each counted under its first reason); with
+    ``strict`` any such row is a one-line error instead."""
+    non_finite = ~np.all([np.isfinite(c) for c in columns], axis=0)
+    drop = {"non_finite": non_finite, "z_not_positive": ~non_finite & ~(z > 0)}
+    counts = {k: int(np.count_nonzero(v)) for k, v in drop.items()}
+    if strict and any(counts.values()):
+        what = "; ".join(f"{n} with {DROP_REASONS[k]}" for k, n in counts.items() if n)
+        raise BullseyeError(f"{path}: rows a strict reading refuses: {what}")
+    return drop
 
 
 def catalog_from_table(
-    table, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, omega_m=0.3, source=""
+    table,
+    ra="RA",
+    dec="DEC",
+    redshift="Z",
+    cz=None,
+    weight=None,
+    omega_m=0.3,
+    source="",
+    strict=False,
 ):
     """A :class:`SurveyCatalog` from an astropy Table; see :func:`read_catalog`."""
     path = source or "catalogue"
     if len(table) == 0:
         raise BullseyeError(f"{path}: the catalogue has no rows")
-    ra_deg = _column(table, ra, path, "RA") % 360.0
+    ra_deg = _column(table, ra, path, "RA")
     dec_deg = _column(table, dec, path, "Dec")
-    if np.any(np.abs(dec_deg) > 90):
-        bad = dec_deg[np.abs(dec_deg) > 90][0]
-        raise BullseyeError(f"{path}: Dec outside [-90, 90] deg (e.g. {bad:g}) in {dec!r}")
+    _check_sky(ra_deg, dec_deg, ra, dec, path)
     if cz is not None:
         z = _column(table, cz, path, "cz") / SPEED_OF_LIGHT
-        label = f"cz column {cz!r} (km/s)"
     else:
         z = _column(table, redshift, path, "redshift")
-        label = f"redshift column {redshift!r}"
-    if np.any(z < 0):
-        raise BullseyeError(f"{path}: negative redshift (e.g. {z[z < 0][0]:g}) in {label}")
     w = np.ones(len(z)) if weight is None else _column(table, weight, path, "weight")
     if np.any(w < 0):
         raise BullseyeError(f"{path}: negative weight in {weight!r}")
+    drop = _rows_to_drop((ra_deg, dec_deg, z, w), z, path, strict)
+    keep = ~np.any(list(drop.values()), axis=0)
+    if not keep.any():
+        raise BullseyeError(f"{path}: no row with a finite position and a redshift > 0")
+    ra_deg, dec_deg, z, w = ra_deg[keep] % 360.0, dec_deg[keep], z[keep], w[keep]
     distance = DistanceRedshift(omega_m).distance(z)
     position = cartesian_from_radec(ra_deg, dec_deg, distance)
-    return SurveyCatalog(ra_deg, dec_deg, z, distance, position, w, float(omega_m), str(source))
+    dropped = {k: int(np.count_nonzero(v)) for k, v in drop.items() if v.any()}
+    return SurveyCatalog(
+        ra_deg, dec_deg, z, distance, position, w, float(omega_m), str(source), dropped
+    )
 
 
-def read_catalog(path, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, omega_m=0.3):
+def read_catalog(
+    path, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, omega_m=0.3, strict=False
+):
     """Read a redshift catalogue (FITS, ECSV or CSV by suffix) into the observer frame.
 
     Parameters
@@ -186,19 +268,24 @@ def read_catalog(path, ra="RA", dec="DEC", redshift="Z", cz=None, weight=None, o
         Name of a per-galaxy weight column; default all 1.
     omega_m : float
         Omega_m of the flat Lambda-CDM background for the comoving distances (Mpc/h).
+    strict : bool
+        Refuse the rows otherwise dropped (:data:`DROP_REASONS`) with an error.
 
     Returns
     -------
     SurveyCatalog
+        Without the rows of :data:`DROP_REASONS` (an empty or non-finite cell, z <= 0),
+        counted in its ``dropped``.
 
     Raises
     ------
     BullseyeError
-        One line: unreadable file, missing column, Dec outside [-90, 90], negative or missing
-        redshift, negative weight, no rows.
+        One line: unreadable or truncated file, missing column, text in a number column, RA
+        outside [0, 360] or Dec outside [-90, 90] deg (a wrong column or unit), negative
+        weight, no usable rows; with ``strict``, any row that would be dropped.
     """
     table = read_table(path)
-    return catalog_from_table(table, ra, dec, redshift, cz, weight, omega_m, str(path))
+    return catalog_from_table(table, ra, dec, redshift, cz, weight, omega_m, str(path), strict)
 
 
 def selection_function(
@@ -258,6 +345,59 @@ def selection_function(
     smoothed = gaussian_filter1d(counts.astype(np.float64), smoothing / bin_width, mode="reflect")
     shells = solid_angle * (edges[1:] ** 3 - edges[:-1] ** 3) / 3.0
     return 0.5 * (edges[1:] + edges[:-1]), smoothed / shells
+
+
+#: The default depth's rule (:func:`selection_depth`): where dN/dr falls below this fraction
+#: of its peak, counted in bins of :data:`DEPTH_BIN` Mpc/h smoothed by one bin.
+DEPTH_FRACTION = 0.05
+
+#: Bin of the depth's dN/dr, Mpc/h (as :func:`selection_function`'s).
+DEPTH_BIN = 5.0
+
+
+def selection_depth(distance, fraction=DEPTH_FRACTION, bin_width=DEPTH_BIN):
+    """The depth of a sample where its n(z) falls below a fraction of its peak.
+
+    Rule: count the distances in bins of ``bin_width`` Mpc/h from 0, smooth the counts
+    dN/dr with a Gaussian of one bin (so that a single empty bin of a sparse sample does not
+    end it), and walk out from the peak to the first bin whose smoothed count is below
+    ``fraction`` times the peak; the depth is the distance of the farthest galaxy nearer than
+    that bin's centre. A volume-limited sample (dN/dr rising as r^2 to a sharp edge) gets
+    its farthest galaxy; a flux-limited one is cut where it has thinned to ``fraction`` of its
+    peak; outliers behind an empty stretch (redshift blunders, quasars) are beyond the first
+    low bin and left out, however many or few they are.
+
+    Parameters
+    ----------
+    distance : (N,) array
+        Comoving distances, Mpc/h.
+    fraction : float
+        In (0, 1).
+    bin_width : float
+        Mpc/h.
+
+    Returns
+    -------
+    float
+        The depth, Mpc/h.
+    """
+    from scipy.ndimage import gaussian_filter1d
+
+    distance = np.asarray(distance, dtype=np.float64)
+    if len(distance) == 0:
+        raise BullseyeError("no galaxies to take a depth from")
+    if not 0 < fraction < 1:
+        raise BullseyeError(
+            f"the depth's fraction of the n(z) peak must be in (0, 1), got {fraction}"
+        )
+    n_bins = int(np.ceil(distance.max() / bin_width)) + 2
+    counts, edges = np.histogram(distance, n_bins, range=(0.0, n_bins * bin_width))
+    smoothed = gaussian_filter1d(counts.astype(np.float64), 1.0, mode="constant")
+    peak = int(np.argmax(smoothed))
+    low = np.flatnonzero(smoothed[peak:] < fraction * smoothed[peak])
+    edge = 0.5 * (edges[peak + low[0]] + edges[peak + low[0] + 1]) if low.size else np.inf
+    nearer = distance[distance < edge]
+    return float(nearer.max() if nearer.size else distance.max())
 
 
 def catalog_randoms(catalog, footprint, factor=10, seed=1, max_distance=None, **selection):
