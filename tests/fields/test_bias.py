@@ -5,6 +5,7 @@ from _snapshots import lattice_snapshot as _snapshot
 from bullseye import BullseyeError
 from bullseye.fields.bias import (
     bias_from_meshes,
+    cross_bias,
     find_nu_for_bias,
     measure_bias,
     read_tags,
@@ -71,6 +72,53 @@ def test_bias_of_a_known_multiple_is_that_multiple():
     assert b_power == pytest.approx(1.8, rel=1e-12)
 
 
+def _poisson_tracers(delta, b, nbar_cell, seed):
+    """Counts drawn per cell with mean nbar_cell (1 + b delta), as a density contrast about
+    the expected mean: particles at the cell centres, so the mesh is the counts themselves
+    (no assignment window), and b delta is the tracers' true field exactly."""
+    mean = nbar_cell * (1 + b * delta)
+    assert mean.min() > 0  # no clipping: the linear bias holds in every cell
+    counts = np.random.default_rng(seed).poisson(mean)
+    return counts / nbar_cell - 1, int(counts.sum())
+
+
+def test_cross_bias_of_a_known_multiple_is_that_multiple():
+    delta = linear_field(32, 200.0, Cosmology(), seed=1)
+    b, error = cross_bias(delta, 1.8 * delta, 200.0, window=None)
+    assert b == pytest.approx(1.8, rel=1e-12)  # one field, times 1.8: exact
+    assert error == pytest.approx(0.0, abs=1e-12)  # no residual at all
+
+
+def test_cross_bias_of_a_poisson_sample_is_unbiased_and_its_error_is_its_scatter():
+    # A Gaussian field of rms 0.05 per cell (b delta never below -1) sampled at 0.5
+    # tracers per cell: the shot noise 1/n dominates the tracers' low-k power.
+    n, box, b = 32, 400.0, 2.0
+    delta = np.random.default_rng(7).normal(size=(n, n, n))
+    delta = np.fft.irfftn(np.fft.rfftn(delta) * _low_pass(n, box), s=delta.shape, axes=(0, 1, 2))
+    delta *= 0.05 / delta.std()
+    pulls, auto = [], []
+    for seed in range(30):
+        tracer, n_tracers = _poisson_tracers(delta, b, 0.5, seed)
+        estimate, error = cross_bias(delta, tracer, box, k_max=0.1, window=None)
+        pulls.append((estimate - b) / error)
+        auto.append(bias_from_meshes(delta, tracer, box, k_max=0.1, window=None)[1])
+    pulls = np.array(pulls)
+    # 30 draws: the mean pull scatters by 1/sqrt(30) = 0.18 and its rms by about 0.13
+    assert abs(pulls.mean()) < 3 / np.sqrt(30)
+    assert 0.6 < pulls.std() < 1.4
+    # The auto-power b = sqrt(P_tt / P_mm) without the noise is pushed up by it, far
+    # beyond the cross b's error (shot noise is most of the tracers' power here).
+    assert np.mean(auto) > b + 10 * abs(error)
+
+
+def _low_pass(n, box):
+    """exp(-k^2 R^2 / 2) at R = 10 Mpc/h: a smooth field whose low-k modes carry the power."""
+    k = 2 * np.pi * np.fft.fftfreq(n, box / n)
+    kh = 2 * np.pi * np.fft.rfftfreq(n, box / n)
+    k2 = k[:, None, None] ** 2 + k[None, :, None] ** 2 + kh[None, None, :] ** 2
+    return np.exp(-k2 * 50.0)
+
+
 def test_bias_of_a_clustered_subset_among_a_uniform_lattice():
     # Population A: an undisplaced lattice (uniform, no noise at all on the mesh).
     # Population B (tagged): a lattice moved by small displacements. CIC is
@@ -95,6 +143,7 @@ def test_bias_of_a_clustered_subset_among_a_uniform_lattice():
     # float32 positions: the "uniform" lattice is exact to ~1e-7 of a cell
     assert result["b_sigma8"] == pytest.approx(2.0, rel=1e-5)
     assert result["b_power"] == pytest.approx(2.0, rel=1e-5)
+    assert result["b_cross"] == pytest.approx(2.0, rel=1e-5)  # the same exact multiple
     assert result["tagged_fraction"] == 0.5
 
 

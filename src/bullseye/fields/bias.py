@@ -29,6 +29,12 @@ Poisson noise removed, and b = sqrt(P_tagged / P_all) over the modes below a
 k_max (default :func:`bias_k_max`: 0.1 h/Mpc, or the lowest shells of a small
 box). The full particle set is not noise-subtracted: it started on a lattice,
 and its noise is far below Poisson at low k.
+
+The one definition of b for the estimators (issue 25) is the cross power,
+b = P_tm / P_mm over the same modes (:func:`cross_bias`): the tracers' noise does
+not correlate with the matter, so it needs no noise model, where the auto-power
+b_power does (and b_sigma8, on the nonlinear field, differs from it by 5-12%).
+It is recorded beside b_sigma8 as ``b_cross``.
 """
 
 import h5py
@@ -306,6 +312,65 @@ def bias_from_meshes(delta_all, delta_tagged, box_size, n_tagged=None, k_max=Non
     return float(b_sigma8), float(np.sqrt(max(ratio, 0.0)))
 
 
+def cross_bias_from_modes(matter, tracer, k_max):
+    """b = P_tm / P_mm over the modes with |k| <= ``k_max`` (h/Mpc), and its error.
+
+    ``matter`` and ``tracer`` are :func:`bullseye.fields.multipoles.mode_power` dicts of
+    the same mesh geometry (window-deconvolved ``delta_k``). The sums run over the stored
+    rfft modes, each weighted by its share of an independent mode, so that
+    b = sum w Re(t m*) / sum w |m|^2 (Mpc/h)^3 / (Mpc/h)^3. The tracer's noise
+    (stochasticity and shot noise) is uncorrelated with the matter field, so it averages
+    out of the cross power: no noise model is subtracted.
+
+    The error holds the matter modes fixed (b is defined on the box's own modes, so their
+    sample variance cancels): with the residual r = t - b m of power N per mode,
+    var(b) = N / (2 sum w |m|^2), N estimated as sum w |r|^2 / sum w.
+    """
+    low = matter["k"] <= k_max
+    if not low.any():
+        raise BullseyeError(f"no Fourier mode below k_max = {k_max} h/Mpc in this box")
+    m, t, w = matter["delta_k"][low], tracer["delta_k"][low], matter["weight"][low]
+    auto = np.sum(w * (m.real**2 + m.imag**2))
+    b = np.sum(w * (t.real * m.real + t.imag * m.imag)) / auto
+    r = t - b * m
+    noise = np.sum(w * (r.real**2 + r.imag**2)) / np.sum(w)
+    return float(b), float(np.sqrt(noise / (2 * auto)))
+
+
+def cross_bias(delta_matter, delta_tracer, box_size, k_max=None, window="cic"):
+    """The one definition of the tracers' linear bias: b = P_tm / P_mm at k <= k_max.
+
+    The cross power of tracers and matter is free of the tracers' shot noise, which
+    the auto-power ratio sqrt(P_tt / P_mm) needs subtracted (and which, for sparse
+    tracers such as galaxies at 1e-4 to 1e-3 (h/Mpc)^3, dominates it). It is the
+    large-scale bias of the standard estimator (e.g. Seljak 2009, PRL 102, 021302;
+    Baldauf et al. 2010, PRD 81, 063531), reported beside b_sigma8.
+
+    Parameters
+    ----------
+    delta_matter, delta_tracer : (n, n, n) arrays
+        Density contrast of the matter (all particles) and of the tracers, on the same
+        mesh, in the same space.
+    box_size : float
+        Mpc/h.
+    k_max : float, optional
+        Upper end, h/Mpc (modes with |k| <= k_max); default :func:`bias_k_max` of the box.
+    window : {"cic", None}
+        Mass-assignment window to divide out (the same for both meshes).
+
+    Returns
+    -------
+    b_cross, b_cross_error : float
+        Dimensionless; the error holds the matter modes fixed (:func:`cross_bias_from_modes`).
+    """
+    from .multipoles import mode_power
+
+    k_max = bias_k_max(box_size) if k_max is None else float(k_max)
+    matter = mode_power(delta_matter, box_size, window=window, k_max=k_max)
+    tracer = mode_power(delta_tracer, box_size, window=window, k_max=k_max)
+    return cross_bias_from_modes(matter, tracer, k_max)
+
+
 class _BiasMeter:
     """Measures b for many tag sets of one snapshot, painting the full mesh once;
     ``k_max`` (h/Mpc) None is :func:`bias_k_max` of the box."""
@@ -322,6 +387,16 @@ class _BiasMeter:
         modes = mode_power(mesh, snapshot.box_size)
         self.sigma8_all = _sigma8_from_modes(modes, snapshot.box_size)
         self.power_all = _low_k_power(modes, self.k_max)
+        self.modes_all = modes
+
+    def cross(self, tags):
+        """(b_cross, its error) of the tagged particles: :func:`cross_bias` on these meshes."""
+        from .mesh import snapshot_mesh
+        from .multipoles import mode_power
+
+        mesh, _ = snapshot_mesh(self.snapshot, "real", "z", tags=tags, cell_size=self.cell_size)
+        tracer = mode_power(mesh, self.snapshot.box_size)
+        return cross_bias_from_modes(self.modes_all, tracer, self.k_max)
 
     def __call__(self, tags):
         from .mesh import snapshot_mesh
@@ -362,16 +437,20 @@ def measure_bias(snapshot, tags, nu=None, cell_size=None, k_max=None, subtract_s
     -------
     dict
         ``tagged_fraction``, ``nu``, ``b_sigma8`` (sigma8 ratio), ``b_power``
-        (sqrt of the power ratio below ``k_max``), ``k_max`` (h/Mpc),
-        ``n_tagged``.
+        (sqrt of the power ratio below ``k_max``), ``b_cross`` and ``b_cross_error``
+        (P_tagged,all / P_all,all below ``k_max``, :func:`cross_bias`: free of shot noise,
+        so the same whether or not it is subtracted), ``k_max`` (h/Mpc), ``n_tagged``.
     """
     meter = _BiasMeter(snapshot, cell_size, k_max, subtract_shot_noise)
     b_sigma8, b_power, n_tagged = meter(tags)
+    b_cross, b_cross_error = meter.cross(tags)
     return {
         "tagged_fraction": n_tagged / snapshot.n_particles,
         "nu": np.nan if nu is None else float(nu),
         "b_sigma8": b_sigma8,
         "b_power": b_power,
+        "b_cross": b_cross,
+        "b_cross_error": b_cross_error,
         "k_max": meter.k_max,
         "n_tagged": n_tagged,
     }
