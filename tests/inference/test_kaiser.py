@@ -9,17 +9,21 @@ from _fields import gaussian_field
 from _snapshots import lattice_snapshot
 from bullseye import BullseyeError
 from bullseye._fft import irfftn, rfftn, wavenumbers
+from bullseye.fields.box_multipoles import read_box_multipoles
+from bullseye.fields.mesh import density_contrast, space_positions
 from bullseye.fields.multipoles import beta_from_ratio, kaiser_beta, power_multipoles
 from bullseye.inference.kaiser import (
+    LEGACY_CACHE_DIR,
     box_kaiser_beta,
-    cache_path,
+    legacy_key,
     snapshot_kaiser_betas,
     study_kaiser_betas,
 )
 from bullseye.sim.ic import lpt_displacements
-from bullseye.snapshots.format import write_snapshot
+from bullseye.snapshots.format import read_snapshot, write_snapshot
 from bullseye.study import rundir
 from bullseye.study.executor import InlineExecutor
+from bullseye.study.tasks import plan
 
 
 def _linear_spectrum(k, mu2):
@@ -118,23 +122,54 @@ def study_copy(tiny_study, tmp_path):
     return copy, config
 
 
-def test_cache_is_reused_and_resumes(study_copy):
+def test_betas_come_from_the_multipoles_stage_and_resume(study_copy):
     run_dir, config = study_copy
     first = CountingExecutor()
     betas = study_kaiser_betas(run_dir, config, executor=first)
-    # 2 realizations of 3 models; high_biased is measured with high, from one read
+    # 2 realizations of 3 models, each with its multipoles task: the run made them all
     assert sorted(betas) == [(m, r) for m in ("high", "high_biased", "low") for r in (0, 1)]
-    assert first.jobs == 4
-    again = CountingExecutor()
-    assert _same(study_kaiser_betas(run_dir, config, executor=again), betas)
-    assert again.jobs == 0
-    cache_path(run_dir, "high_biased", 1).unlink()  # as if stopped before writing it
+    assert first.jobs == 0
+    (run_dir / "multipoles/high_biased_r1.npz.done").unlink()  # as if stopped before it
     resumed = CountingExecutor()
     assert _same(study_kaiser_betas(run_dir, config, executor=resumed), betas)
     assert resumed.jobs == 1
     other = CountingExecutor()
     changed = study_kaiser_betas(run_dir, config, executor=other, k_max=0.12)
-    assert other.jobs == 4 and changed[("high", 0)]["k_max"] == 0.12
+    assert other.jobs == 0 and changed[("high", 0)]["k_max"] == 0.12  # from the same poles
+    with pytest.raises(BullseyeError, match="kept up to 0.2 h/Mpc"):
+        study_kaiser_betas(run_dir, config, k_max=0.3)
+
+
+def _direct_beta(snapshot_path, tags_path):
+    """The Kaiser beta as bullseye 0.8.0's inference.kaiser measured it for itself: paint the
+    tracers in redshift space per axis, P0, P2 up to 0.2 h/Mpc (the largest k_max it kept),
+    P2/P0 at k_max 0.1 averaged over the axes and inverted."""
+    snapshot = read_snapshot(snapshot_path)
+    tags = None
+    if tags_path is not None:
+        with np.load(tags_path) as f:
+            tags = f["tags"].astype(bool)
+    ratios = []
+    for axis in "xyz":
+        position = space_positions(snapshot, "redshift", axis)
+        tracers = position if tags is None else position[tags]
+        delta = density_contrast(tracers, snapshot.box_size, snapshot.attrs["n_side"])
+        poles = power_multipoles(
+            delta, snapshot.box_size, axis, n_particles=len(tracers),
+            subtract_shot_noise=tags is not None, k_max=0.2,
+        )  # fmt: skip
+        ratios.append(kaiser_beta(poles, [0.1, 0.15, 0.2])["ratio"][0])
+    return beta_from_ratio(np.mean(ratios))
+
+
+def test_stage_betas_are_the_direct_measurement_bit_for_bit(study_copy):
+    run_dir, config = study_copy
+    betas = study_kaiser_betas(run_dir, config)
+    for model, tags in (("high", None), ("high_biased", "bias/high_biased_r0.npz")):
+        snapshot = run_dir / "snapshots/high_r0.h5"
+        direct = _direct_beta(snapshot, None if tags is None else run_dir / tags)
+        # bit for bit (NaN alike): the calibration's numbers do not move with the stage
+        assert np.array_equal(betas[(model, 0)]["beta"], direct, equal_nan=True), model
 
 
 def test_tagged_boxes_are_the_bias_tasks_tracers(study_copy):
@@ -146,13 +181,37 @@ def test_tagged_boxes_are_the_bias_tasks_tracers(study_copy):
         beta = betas[("high_biased", r)]
         assert beta["n_tracers"] == record["result"]["n_tagged"]
         assert beta["shot_noise_subtracted"]
-        # measured with its parent's particles in one pass, yet as if alone
         alone = box_kaiser_beta(
             run_dir / f"snapshots/high_r{r}.h5", run_dir / f"bias/high_biased_r{r}.npz"
         )
         assert _same({0: alone["beta_axes"]}, {0: beta["beta_axes"]})
-        entry = json.loads(cache_path(run_dir, "high_biased", r).read_text())
-        assert _same({0: entry["result"]}, {0: beta})
+        # the stage records the shot-noise-free b beside the bias task's b_sigma8
+        _, scalars = read_box_multipoles(run_dir / f"multipoles/high_biased_r{r}.npz")
+        assert scalars["b_cross"] == pytest.approx(record["result"]["b_cross"], rel=1e-12)
+        assert scalars["shot_noise_subtracted"] and scalars["k_max_h_mpc"] == 0.2
+
+
+def test_deleted_snapshots_use_the_old_cache_and_are_not_remade(study_copy):
+    run_dir, config = study_copy
+    tasks = plan(config)
+    betas = study_kaiser_betas(run_dir, config)
+    task = tasks["multipoles/high_biased/r0"]
+    old = dict(betas[("high_biased", 0)], beta=0.123)  # marked: read, not measured
+    key = legacy_key(0.1, ("x", "y", "z"), [tasks[ref].key for ref in task.inputs])
+    cache = run_dir / LEGACY_CACHE_DIR / "high_biased_r0.json"
+    cache.parent.mkdir(parents=True)
+    cache.write_text(json.dumps({"key": key, "result": old}))
+    (run_dir / task.output).unlink()  # a directory of before the stage, snapshots deleted
+    (run_dir / "snapshots/high_r0.h5").unlink()
+    again = study_kaiser_betas(run_dir, config)
+    assert again[("high_biased", 0)]["beta"] == 0.123
+    assert again[("high", 1)]["beta"] == betas[("high", 1)]["beta"]
+    (run_dir / tasks["multipoles/high/r0"].output).unlink()  # and no cache for it
+    with pytest.raises(BullseyeError, match="multipoles/high/r0: its snapshot or tags are gone"):
+        study_kaiser_betas(run_dir, config, models=["high"])
+    cache.write_text(json.dumps({"key": key[::-1], "result": old}))  # another key: not used
+    with pytest.raises(BullseyeError, match="high_biased/r0: its snapshot"):
+        study_kaiser_betas(run_dir, config, models=["high_biased"])
 
 
 def test_tags_of_another_snapshot_are_refused(study_copy, tmp_path):

@@ -68,6 +68,8 @@ def test_plan_covers_the_study_with_distinct_content_keys():
     assert kinds.count("simulate") == 2 and kinds.count("bias") == 1
     assert kinds.count("points") == 3
     assert kinds.count("slices") == 3 and kinds.count("statistics") == 18
+    assert kinds.count("multipoles") == 3  # one per model's tracers: high, high_biased, low
+    assert tasks["multipoles/high_biased/r0"].inputs == ("simulate/high/r0", "bias/high_biased/r0")
     assert len({t.key for t in tasks.values()}) == len(tasks)
     files = [t.output for t in tasks.values()]
     files += [f for t in tasks.values() for f in t.files.values()]
@@ -162,13 +164,37 @@ def test_removed_intermediates_stay_removed_unless_a_needed_task_reads_them(tmp_
     (out / "statistics/low_real_x_r0.npz").unlink()
     second = lean()
     ran = {stage: v["ran"] for stage, v in second["stages"].items()}
-    assert ran == {"simulate": 1, "bias": 0, "points": 0, "slices": 1, "statistics": 1}
+    assert ran == {
+        "simulate": 1, "bias": 0, "points": 0, "slices": 1, "statistics": 1, "multipoles": 0
+    }  # fmt: skip
     assert sorted(p.name for p in (out / "snapshots").glob("*.h5")) == ["low_r0.h5"]
     assert {p: p.read_bytes() for p in (out / "statistics").glob("*.npz")} == statistics
     # the default remakes them all; a collecting run must
     assert run_fake(out)["stages"]["simulate"]["ran"] == 1
     with pytest.raises(BullseyeError, match="collect remakes them"):
         pipeline.run(TINY, out, quiet=True, functions=FAKE, remake_intermediates=False)
+
+
+def test_a_new_stage_does_not_remake_removed_intermediates(tmp_path):
+    """A run directory of before the multipoles stage, its snapshots deleted: a lean rerun
+    adds the multipoles only of the boxes whose inputs are at hand."""
+    out = tmp_path / "run"
+    run_fake(out)
+    for path in (out / "multipoles").iterdir():
+        path.unlink()
+    for path in (out / "snapshots").glob("high_r0.h5*"):
+        path.unlink()
+    for path in (out / "slices").iterdir():
+        path.unlink()
+    lean = pipeline.run(
+        TINY, out, quiet=True, functions=FAKE, collect=False, remake_intermediates=False
+    )
+    ran = {stage: v["ran"] for stage, v in lean["stages"].items()}
+    assert ran == {
+        "simulate": 0, "bias": 0, "points": 0, "slices": 0, "statistics": 0, "multipoles": 1
+    }  # fmt: skip
+    assert sorted(p.name for p in (out / "multipoles").glob("*.npz")) == ["low_r0.npz"]
+    assert not (out / "snapshots/high_r0.h5").exists()
 
 
 def _fake_interrupted_after_two_files(task, inputs, out):

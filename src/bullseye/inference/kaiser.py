@@ -1,11 +1,11 @@
 """The Kaiser beta of one box's tracers in redshift space, the standard estimator's summary.
 
-Per box (a snapshot, or its tagged particles), the tracers are painted by CIC in
-plane-parallel redshift space along each box axis in turn, their multipoles measured
-(:func:`bullseye.fields.multipoles.power_multipoles`, CIC window divided out) and
-beta = f / b found by inverting the linear Kaiser (1987) ratio P2/P0 over the shells
-up to ``k_max`` (the ratio inversion, ``beta_ratio``, of
-:func:`bullseye.fields.multipoles.kaiser_beta`); the box's beta is that of P2/P0
+Per box (a snapshot, or its tagged particles), the tracers' multipoles along each box
+axis are those of :func:`bullseye.fields.box_multipoles.box_multipoles` (CIC window
+divided out; in a study, the outputs of its ``multipoles`` stage,
+:mod:`bullseye.study.tasks`), and beta = f / b is found by inverting the linear Kaiser
+(1987) ratio P2/P0 over the shells up to ``k_max`` (the ratio inversion, ``beta_ratio``,
+of :func:`bullseye.fields.multipoles.kaiser_beta`); the box's beta is that of P2/P0
 averaged over the three lines of sight (one inversion, which a noisy axis's ratio
 outside Kaiser's range does not turn into NaN).
 
@@ -18,10 +18,15 @@ calibration may choose another without measuring again. The Poisson noise is
 subtracted for tagged subsets only: particles that started on a lattice have far
 less than Poisson noise at low k (as for the measured b, :mod:`bullseye.fields.bias`).
 
-Each box's result is cached as ``RUN_DIR/inference/kaiser/<model>_r<r>.json``, written
-atomically with the key of what it was made from (:func:`kaiser_key`); a cache entry
-whose key differs is measured again. :func:`study_kaiser_betas` measures every
-missing one through an executor, so the work resumes and runs in parallel.
+The multipoles are measured up to 0.2 h/Mpc (:data:`bullseye.fields.box_multipoles.K_MAX`,
+the largest of :data:`EXTRA_K_MAX`), exactly as this module measured them for itself
+before the stage, so every beta is the one it gave then, bit for bit. Its own cache
+(``RUN_DIR/inference/kaiser/<model>_r<r>.json``, keyed by :func:`legacy_key`) held betas,
+not multipoles, so the stage cannot take it over: in a run directory made before the stage,
+each box whose snapshot is still there is measured once more (about a second a box at
+128^3). The old keys are kept for reading only, for the boxes whose snapshots were deleted
+once measured (retired anchor sets): their cached beta, made by the same code, is used;
+nothing writes that cache any more.
 """
 
 import hashlib
@@ -33,8 +38,6 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import BullseyeError
-from .._io import atomic_path
-from .._numerics import stage_version
 
 #: Default upper end of the P2/P0 shells, h/Mpc (module docstring).
 K_MAX = 0.1
@@ -42,11 +45,10 @@ K_MAX = 0.1
 EXTRA_K_MAX = (0.15, 0.2)
 #: Lines of sight of the box average.
 AXES = ("x", "y", "z")
-#: Names the estimator in the cache key: a change of its definition must rekey the cache
-#: (the version alone does not change between commits).
-ESTIMATOR = "beta_ratio of P2/P0 averaged over the lines of sight; noise off tagged sets"
-#: Where a run directory keeps the cache.
-CACHE_DIR = Path("inference") / "kaiser"
+#: The estimator's name and numbers' version in the keys of the old cache (read only).
+LEGACY_ESTIMATOR = "beta_ratio of P2/P0 averaged over the lines of sight; noise off tagged sets"
+LEGACY_VERSION = "0.5.0"
+LEGACY_CACHE_DIR = Path("inference") / "kaiser"
 
 
 def read_box_tags(tags_path, ids):
@@ -134,73 +136,95 @@ def snapshot_kaiser_betas(
     subtract_shot_noise=None,
 ):
     """:func:`box_kaiser_beta` of several tracer sets of one snapshot (all particles and
-    tagged subsets: None or a tag file each), reading it and moving it to redshift space
-    once per line of sight. Each result is the one :func:`box_kaiser_beta` gives alone
-    (the redshift-space mapping moves each particle on its own)."""
-    from ..fields.mesh import density_contrast, mesh_size, space_positions
-    from ..fields.multipoles import check_k_max, kaiser_beta, power_multipoles
+    tagged subsets: None or a tag file each), reading it once. Each result is the one
+    :func:`box_kaiser_beta` gives alone."""
+    from ..fields.box_multipoles import K_MAX as POLES_K_MAX
+    from ..fields.box_multipoles import box_multipoles
     from ..snapshots.format import read_snapshot
 
     start = time.perf_counter()
-    if not axes:
-        raise BullseyeError("axes: at least one line of sight")
     snapshot = read_snapshot(snapshot_path, load_initial_conditions=False)
-    box = float(snapshot.box_size)
-    check_k_max([k_max], box, name="k_max")
-    extra = [k for k in EXTRA_K_MAX if k * (1 + 1e-12) >= 2 * np.pi / box]  # above k_f
-    k_values = np.unique(np.array([float(k_max), *extra]))
-    primary = int(np.flatnonzero(np.isclose(k_values, float(k_max), rtol=1e-12))[0])
-    n_mesh = mesh_size(snapshot, cell_size)
+    k_values = kaiser_k_values(k_max, snapshot.box_size)
+    poles_k_max = max(POLES_K_MAX, float(k_values.max()))  # 0.2 unless asked for more
     model_names = [None] * len(tags_paths) if model_names is None else list(model_names)
-    sets = []
+    measured = []
     for path in tags_paths:
         tags = None if path is None else read_box_tags(path, snapshot.id)
         if tags is not None and not tags.any():
             raise BullseyeError(f"{path}: no particle is tagged: the biased field is empty")
-        subtract = tags is not None if subtract_shot_noise is None else bool(subtract_shot_noise)
-        sets.append((tags, subtract))
-    estimates = [[] for _ in sets]
-    for axis in axes:
-        position = space_positions(snapshot, "redshift", axis)
-        for i, (tags, subtract) in enumerate(sets):
-            tracers = position if tags is None else position[tags]
-            poles = power_multipoles(
-                density_contrast(tracers, box, n_mesh), box, axis, n_particles=len(tracers),
-                subtract_shot_noise=subtract, k_max=k_values.max(),
-            )  # fmt: skip
-            estimates[i].append(kaiser_beta(poles, k_values))
+        options = dict(cell_size=cell_size, subtract_shot_noise=subtract_shot_noise)
+        measured.append(box_multipoles(snapshot, tags, axes, poles_k_max, **options))
     seconds = round(time.perf_counter() - start, 3)
     out = []
-    for (tags, subtract), per_axis, path, name in zip(
-        sets, estimates, tags_paths, model_names, strict=True
-    ):
-        n_tracers = snapshot.n_particles if tags is None else int(np.count_nonzero(tags))
-        beta_axes = [float(b["beta_ratio"][primary]) for b in per_axis]
-        beta, error = _mean_ratio_beta(per_axis, primary)
-        by_k_max = {f"{k:g}": _mean_ratio_beta(per_axis, i)[0] for i, k in enumerate(k_values)}
-        out.append(
-            {
-                "beta": beta,
-                "beta_error": error,
-                "ratio": float(np.mean([b["ratio"][primary] for b in per_axis])),
-                "beta_axes": beta_axes,
-                "beta_error_axes": [float(b["beta_ratio_error"][primary]) for b in per_axis],
-                "k_max": float(k_max),
-                "n_modes": int(per_axis[0]["n_modes"][primary]),
-                "beta_by_k_max": by_k_max,
-                "n_tracers": n_tracers,
-                "number_density": n_tracers / box**3,
-                "box_size": box,
-                "n_mesh": int(n_mesh),
-                "shot_noise_subtracted": subtract,
-                "axes": list(axes),
-                "model": name,
-                "snapshot": str(snapshot_path),
-                "tags": None if path is None else str(path),
-                "seconds": seconds,
-            }
-        )
+    for box, path, name in zip(measured, tags_paths, model_names, strict=True):
+        provenance = {"model": name, "snapshot": str(snapshot_path)}
+        provenance.update(tags=None if path is None else str(path), seconds=seconds)
+        out.append(kaiser_from_multipoles(box, k_max, provenance))
     return out
+
+
+def kaiser_k_values(k_max, box_size):
+    """The k_max values (h/Mpc, ascending) of one box's betas: ``k_max`` and those of
+    :data:`EXTRA_K_MAX` above the box's fundamental mode (a one-line error for a
+    ``k_max`` below it)."""
+    from ..fields.multipoles import check_k_max
+
+    box = float(box_size)
+    check_k_max([k_max], box, name="k_max")
+    extra = [k for k in EXTRA_K_MAX if k * (1 + 1e-12) >= 2 * np.pi / box]  # above k_f
+    return np.unique(np.array([float(k_max), *extra]))
+
+
+def kaiser_from_multipoles(box, k_max=K_MAX, provenance=None):
+    """The Kaiser beta of one box from its multipoles along each line of sight.
+
+    Parameters
+    ----------
+    box : dict
+        :func:`bullseye.fields.box_multipoles.box_multipoles`'s result: ``poles`` (axis ->
+        Multipoles) measured up to ``k_max`` (h/Mpc), at least the largest
+        :func:`kaiser_k_values`, and ``n_tracers``, ``number_density``, ``box_size``,
+        ``n_mesh``, ``shot_noise_subtracted``.
+    k_max : float
+        Last shell centre of the beta, h/Mpc.
+    provenance : dict, optional
+        Added to the result (``model``, ``snapshot``, ``tags``, ``seconds``).
+
+    Returns
+    -------
+    dict
+        As :func:`box_kaiser_beta`.
+    """
+    from ..fields.multipoles import kaiser_beta
+
+    k_values = kaiser_k_values(k_max, box["box_size"])
+    primary = int(np.flatnonzero(np.isclose(k_values, float(k_max), rtol=1e-12))[0])
+    if k_values.max() > box["k_max"] * (1 + 1e-12):
+        raise BullseyeError(
+            f"k_max {k_values.max():g} h/Mpc: the multipoles were kept up to {box['k_max']:g} h/Mpc"
+        )
+    per_axis = [kaiser_beta(poles, k_values) for poles in box["poles"].values()]
+    beta, error = _mean_ratio_beta(per_axis, primary)
+    result = {
+        "beta": beta,
+        "beta_error": error,
+        "ratio": float(np.mean([b["ratio"][primary] for b in per_axis])),
+        "beta_axes": [float(b["beta_ratio"][primary]) for b in per_axis],
+        "beta_error_axes": [float(b["beta_ratio_error"][primary]) for b in per_axis],
+        "k_max": float(k_max),
+        "n_modes": int(per_axis[0]["n_modes"][primary]),
+        "beta_by_k_max": {
+            f"{k:g}": _mean_ratio_beta(per_axis, i)[0] for i, k in enumerate(k_values)
+        },
+        "n_tracers": int(box["n_tracers"]),
+        "number_density": float(box["number_density"]),
+        "box_size": float(box["box_size"]),
+        "n_mesh": int(box["n_mesh"]),
+        "shot_noise_subtracted": bool(box["shot_noise_subtracted"]),
+        "axes": list(box["poles"]),
+    }
+    result.update(provenance or {})
+    return result
 
 
 def _mean_ratio_beta(per_axis, i):
@@ -220,62 +244,12 @@ def _mean_ratio_beta(per_axis, i):
     return beta, ratio_error / slope
 
 
-def cache_path(run_dir, model, realization):
-    """``RUN_DIR/inference/kaiser/<model>_r<realization>.json``."""
-    return Path(run_dir) / CACHE_DIR / f"{model}_r{int(realization)}.json"
+def study_multipole_tasks(config, tasks=None, models=None):
+    """(model, realization) -> the name of the multipoles task of its tracers.
 
-
-def kaiser_key(params, input_keys):
-    """sha256 of the estimator, its parameters, its inputs' task keys and the
-    version of its numbers (:mod:`bullseye._numerics`)."""
-    text = json.dumps(
-        {
-            "estimator": ESTIMATOR,
-            "params": params,
-            "inputs": list(input_keys),
-            "version": stage_version("kaiser"),
-        },
-        sort_keys=True,
-        separators=(",", ":"),
-    )
-    return hashlib.sha256(text.encode()).hexdigest()
-
-
-def read_cached(path, key):
-    """The cached result at ``path`` when its key is ``key``, else None."""
-    try:
-        entry = json.loads(Path(path).read_text())
-    except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
-        return None
-    return entry.get("result") if entry.get("key") == key else None
-
-
-def measure_and_cache(snapshot_path, entries, params):
-    """Measure the tracer sets of one snapshot and write each one's cache entry atomically.
-
-    ``entries``: (cache path, key, tags path or None, model) per tracer set. Module
-    level, so that an executor's worker processes can run it; returns the results.
+    A view's boxes are those of the model it views (the same tracers, one task), listed
+    under the view's name. ``models`` restricts the list (names; default every model).
     """
-    tags_paths = [tags for _, _, tags, _ in entries]
-    names = [model for _, _, _, model in entries]
-    results = snapshot_kaiser_betas(snapshot_path, tags_paths, names, **params)
-    for (path, key, _, _), result in zip(entries, results, strict=True):
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_path(path) as tmp:
-            text = json.dumps({"key": key, "result": result}, indent=1, sort_keys=True)
-            Path(tmp).write_text(text)
-    return results
-
-
-def study_boxes(run_dir, config, tasks=None, models=None):
-    """The boxes of a study: (model, realization) -> (snapshot path, tags path or None,
-    their task keys).
-
-    A view's boxes are those of the model it views (the same tracers), listed under the
-    view's name. ``models`` restricts the list (names; default every model).
-    """
-    from ..study import rundir
     from ..study.tasks import plan
 
     tasks = plan(config) if tasks is None else tasks
@@ -284,27 +258,63 @@ def study_boxes(run_dir, config, tasks=None, models=None):
     for model in config.models:
         if model.name not in wanted:
             continue
-        root, own = model.root, model.particles
         for r in range(config.realizations_of(model.name)):
-            snapshot = f"simulate/{own.name}/r{r}"
-            if snapshot not in tasks:
-                snapshot = f"snapshot/{own.name}/r{r}"
-            if snapshot not in tasks:
-                continue
-            bias = f"bias/{root.name}/r{r}" if root.source == "tag" else None
-            if bias is not None and bias not in tasks:
-                continue  # left out by the plan: snapshots without initial conditions
-            refs = [snapshot] + ([bias] if bias else [])
-            paths = [rundir.input_path(run_dir, tasks, ref) for ref in refs]
-            keys = [tasks[ref].key for ref in refs]
-            boxes[(model.name, r)] = (paths[0], paths[1] if bias else None, keys, root.name)
+            name = f"multipoles/{model.root.name}/r{r}"
+            if name in tasks:  # else left out by the plan (no initial conditions to tag)
+                boxes[(model.name, r)] = name
     return boxes
 
 
-def study_kaiser_betas(
-    run_dir, config, models=None, executor=None, k_max=K_MAX, axes=AXES, cell_size=None
-):
-    """The Kaiser beta of every box of a study, measuring only those not cached.
+def legacy_key(k_max, axes, input_keys):
+    """The old cache's key of a box: sha256 of the estimator, its parameters (k_max h/Mpc,
+    lines of sight, the particle grid's cell), its inputs' task keys and its version."""
+    params = {"k_max": float(k_max), "axes": list(axes), "cell_size": None}
+    text = json.dumps(
+        {
+            "estimator": LEGACY_ESTIMATOR,
+            "params": params,
+            "inputs": list(input_keys),
+            "version": LEGACY_VERSION,
+        },
+        sort_keys=True,
+        separators=(",", ":"),
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def legacy_cached_beta(run_dir, tasks, task, k_max=K_MAX, axes=AXES):
+    """The old cache's beta of the box of multipoles task ``task``, or None when there is
+    none of its key (module docstring)."""
+    p = task.params
+    path = Path(run_dir) / LEGACY_CACHE_DIR / f"{p['model']}_r{int(p['realization'])}.json"
+    try:
+        entry = json.loads(path.read_text())
+    except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    key = legacy_key(k_max, axes, [tasks[ref].key for ref in task.inputs])
+    return entry.get("result") if entry.get("key") == key else None
+
+
+def run_missing(run_dir, tasks, names, executor=None):
+    """Run the tasks ``names`` that are not done in ``run_dir`` (their inputs must be),
+    through ``executor`` (default this process), as :func:`bullseye.study.pipeline.run`
+    runs a stage; returns the names run."""
+    from ..study import rundir
+    from ..study.executor import InlineExecutor
+
+    executor = executor or InlineExecutor()
+    todo = [tasks[n] for n in dict.fromkeys(names) if not rundir.is_done(run_dir, tasks[n])]
+    items = [
+        (str(run_dir), t, [rundir.input_path(run_dir, tasks, r) for r in t.inputs], None)
+        for t in todo
+    ]
+    for _ in executor.map_unordered(rundir.execute_task, items):
+        pass
+    return [t.name for t in todo]
+
+
+def study_kaiser_betas(run_dir, config, models=None, executor=None, k_max=K_MAX, axes=AXES):
+    """The Kaiser beta of every box of a study, from its ``multipoles`` stage.
 
     Parameters
     ----------
@@ -315,35 +325,56 @@ def study_kaiser_betas(
     models : sequence of str, optional
         Only these models.
     executor : bullseye.study.executor.Executor, optional
-        Where the missing boxes are measured (default this process).
-    k_max, axes, cell_size
-        As :func:`box_kaiser_beta` (k_max h/Mpc, cell_size Mpc/h).
+        Where the multipoles tasks not yet done are run (default this process).
+    k_max : float
+        As :func:`box_kaiser_beta`, h/Mpc; at most the stage's 0.2 h/Mpc.
+    axes : sequence of {"x", "y", "z"}
+        Lines of sight averaged over (of the stage's three).
 
     Returns
     -------
     dict
-        (model, realization) -> :func:`box_kaiser_beta`'s dict. A view shares the cache
-        entry of the model it views.
+        (model, realization) -> :func:`box_kaiser_beta`'s dict. A view shares the
+        multipoles of the model it views.
     """
-    from ..study.executor import InlineExecutor
+    from ..fields.box_multipoles import read_box_multipoles
+    from ..study import rundir
+    from ..study.tasks import plan
 
-    executor = executor or InlineExecutor()
-    params = {"k_max": float(k_max), "axes": list(axes), "cell_size": cell_size}
-    found, labels, jobs = {}, {}, {}
-    boxes = study_boxes(run_dir, config, None, models)
-    for (model, r), (snapshot, tags, keys, root) in boxes.items():
-        path = str(cache_path(run_dir, root, r))
-        labels.setdefault(path, []).append((model, r))  # a view shares its model's box
-        if path in found or any(path == e[0] for e in jobs.get(snapshot, ())):
-            continue
-        key = kaiser_key(params, keys)
-        cached = read_cached(path, key)
-        if cached is not None:
-            found[path] = cached
-        else:  # one job per snapshot: its particles and tagged subsets together
-            jobs.setdefault(snapshot, []).append((path, key, tags, root))
-    todo = [(snapshot, entries, params) for snapshot, entries in jobs.items()]
-    for i, results in executor.map_unordered(measure_and_cache, todo):
-        for entry, result in zip(todo[i][1], results, strict=True):
-            found[entry[0]] = result
-    return {label: found[path] for path, group in labels.items() for label in group}
+    tasks = plan(config)
+    boxes = study_multipole_tasks(config, tasks, models)
+    found, runnable = {}, []
+    for name in dict.fromkeys(boxes.values()):
+        task = tasks[name]
+        if rundir.is_done(run_dir, task) or all(
+            rundir.is_done(run_dir, tasks[ref]) for ref in task.inputs
+        ):
+            runnable.append(name)
+        elif (cached := legacy_cached_beta(run_dir, tasks, task, k_max, axes)) is not None:
+            found[name] = cached
+        else:
+            raise BullseyeError(f"{name}: its snapshot or tags are gone, and no beta is cached")
+    run_missing(run_dir, tasks, runnable, executor)
+    for name in runnable:
+        task = tasks[name]
+        output = Path(run_dir) / task.output
+        poles, scalars = read_box_multipoles(output)
+        missing = [a for a in axes if a not in poles]
+        if missing:
+            raise BullseyeError(f"axes: {', '.join(missing)} not among the stage's {list(poles)}")
+        box = {
+            "poles": {a: poles[a] for a in axes},
+            "n_tracers": scalars["n_tracers"],
+            "number_density": scalars["number_density_h3_mpc3"],
+            "box_size": scalars["box_size_mpc_h"],
+            "n_mesh": scalars["n_mesh"],
+            "shot_noise_subtracted": scalars["shot_noise_subtracted"],
+            "k_max": scalars["k_max_h_mpc"],
+        }
+        inputs = [rundir.input_path(run_dir, tasks, r) for r in task.inputs]
+        record = rundir.read_record(rundir.record_path(output)) or {}
+        provenance = {"model": task.params["model"], "snapshot": inputs[0]}
+        provenance.update(tags=inputs[1] if len(inputs) > 1 else None)
+        provenance["seconds"] = record.get("seconds")
+        found[name] = kaiser_from_multipoles(box, k_max, provenance)
+    return {label: found[name] for label, name in boxes.items()}

@@ -8,7 +8,7 @@ A run directory (docs/outputs.md) holds the resolved ``config.toml``, a
 The tasks and their keys come from :func:`bullseye.study.tasks.plan`, their bodies
 from :mod:`bullseye.study.stages`; records, resuming and the manifest are
 :mod:`bullseye.study.rundir`'s, the tables and figures :mod:`bullseye.study.collect`'s.
-Stages run in order (simulate, bias, points, slices, statistics), each stage's tasks
+Stages run in order (simulate, bias, points, slices, statistics, multipoles), each stage's tasks
 in parallel through an :mod:`bullseye.study.executor`; the tables, figures and
 report are then rebuilt from the task outputs in this process (they take seconds).
 
@@ -45,11 +45,18 @@ def _say(message, quiet):
         print(message, file=sys.stderr, flush=True)
 
 
+#: Stages newer than run directories whose intermediates were deleted: a task of theirs is
+#: needed only where its inputs are at hand (done, or remade anyway), so that such a
+#: directory is not re-simulated for them (the Kaiser beta reads the old cache there).
+LATE_STAGES = ("multipoles",)
+
+
 def needed_tasks(out_dir, tasks, done=None):
     """Names of the unfinished tasks that must run for every final output to exist.
 
     A task is needed when it is not done and either nothing reads it (a final output:
-    statistics, point maps) or a task that is needed reads it. Walked in reverse stage
+    statistics, point maps) or a task that is needed reads it; a task of the
+    :data:`LATE_STAGES` only when its inputs are done or needed. Walked in reverse stage
     order, so a consumer is decided before its inputs. ``done`` (name -> bool) is the
     tasks' :func:`~bullseye.study.rundir.is_done`, checked here when not given.
     """
@@ -62,9 +69,14 @@ def needed_tasks(out_dir, tasks, done=None):
     needed = set()
     for stage in reversed(STAGES):
         for name, t in tasks.items():
-            if t.kind != stage or done[name]:
+            if t.kind != stage or done[name] or stage in LATE_STAGES:
                 continue
             if not readers[name] or any(r in needed for r in readers[name]):
+                needed.add(name)
+    for name, t in tasks.items():  # read by nothing: their inputs decide
+        if t.kind in LATE_STAGES and not done[name]:
+            inputs = [producer(reference)[0] for reference in t.inputs]
+            if all(done[i] or i in needed for i in inputs):
                 needed.add(name)
     return needed
 

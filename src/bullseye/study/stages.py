@@ -151,6 +151,29 @@ def statistics(task, inputs, tmp):
     return {"rows": len(index), "line_offset": getattr(lines["line_of_sight"], "offset", None)}
 
 
+def multipoles(task, inputs, tmp):
+    """P0, P2, P4 of one box's tracers in redshift space along each line of sight, and
+    their b = P_tm / P_mm (:mod:`bullseye.fields.box_multipoles`)."""
+    from ..fields.box_multipoles import box_multipoles, box_multipoles_arrays, tracer_cross_bias
+
+    p = task.params
+    snapshot = _load_snapshot(inputs[0])
+    tags = _tags(inputs[1]).astype(bool) if len(inputs) > 1 else None
+    # a box under 2 pi / 0.2 = 31.4 Mpc/h keeps its first shell
+    k_max = max(float(p["k_max"]), 2 * np.pi / float(snapshot.box_size))
+    measured = box_multipoles(snapshot, tags, p["axes"], k_max, p["cell_size"])
+    b_cross, b_cross_error = tracer_cross_bias(snapshot, tags, p["cell_size"])
+    extra = {"b_cross": b_cross, "b_cross_error": b_cross_error, "model": p["model"]}
+    savez(tmp, **box_multipoles_arrays(measured, extra))
+    return {
+        "n_tracers": measured["n_tracers"],
+        "number_density_h3_mpc3": measured["number_density"],
+        "shot_noise_subtracted": measured["shot_noise_subtracted"],
+        "b_cross": b_cross,
+        "b_cross_error": b_cross_error,
+    }
+
+
 #: Task kind -> its function.
 TASK_FUNCTIONS = {
     "simulate": simulate,
@@ -158,4 +181,5 @@ TASK_FUNCTIONS = {
     "points": points,
     "slices": slices,
     "statistics": statistics,
+    "multipoles": multipoles,
 }

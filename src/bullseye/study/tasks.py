@@ -15,7 +15,10 @@ Per model, in the config's order:
 - ``slices/{model}/r{r}``: every space and line of sight of one snapshot (and tags),
   from one read, with the model's slice settings; its files are parts
   ``"{space}/{axis}"``. A view's take the snapshot (and bias task) of the model it views;
-- ``statistics/{model}/{space}/{axis}/r{r}``: path lengths and percolation of one set.
+- ``statistics/{model}/{space}/{axis}/r{r}``: path lengths and percolation of one set;
+- ``multipoles/{model}/r{r}``: P0, P2, P4 of the model's tracers in redshift space along
+  each line of sight, up to 0.2 h/Mpc, and their b = P_tm / P_mm (none for a view: its
+  tracers are those of the model it views).
 """
 
 import dataclasses
@@ -28,7 +31,7 @@ from .._numerics import stage_version
 from ..fields.points import LSTAR_DENSITY
 from ._schema import file_hash
 
-STAGES = ("simulate", "bias", "points", "slices", "statistics")
+STAGES = ("simulate", "bias", "points", "slices", "statistics", "multipoles")
 
 log = logging.getLogger("bullseye.run")
 
@@ -117,6 +120,7 @@ def plan(config):
                 raise BullseyeError(f"comparisons: model {model!r} has no particles to compare")
     _points_tasks(config, tasks, runs)
     _slice_tasks(config, tasks, runs)
+    _multipole_tasks(config, tasks, runs)
     return tasks
 
 
@@ -264,3 +268,26 @@ def _slice_tasks(config, tasks, runs):
                 name = f"statistics/{model}/{space}/{axis}/r{r}"
                 output = f"statistics/{model}_{space}_{axis}_r{r}.npz"
                 _add(tasks, Task("statistics", name, output, params, (f"{slices}:{part}",)))
+
+
+def _multipole_tasks(config, tasks, runs):
+    """One multipoles task per model and realization: its tracers (all particles, or the
+    bias task's tags) in redshift space along x, y and z, on the particle grid (what the
+    Kaiser beta of :mod:`bullseye.inference.kaiser` always measured). A view has none."""
+    from ..fields.box_multipoles import AXES, K_MAX
+
+    for model, realizations in runs.items():
+        if config.model(model).source == "view":
+            continue
+        for r, snap, bias in realizations:
+            inputs = (snap,) if bias is None else (snap, bias)
+            params = {
+                "model": model,
+                "realization": r,
+                "space": "redshift",
+                "axes": list(AXES),
+                "k_max": K_MAX,
+                "cell_size": None,
+            }
+            output = f"multipoles/{model}_r{r}.npz"
+            _add(tasks, Task("multipoles", f"multipoles/{model}/r{r}", output, params, inputs))
