@@ -181,6 +181,8 @@ def test_a_release_reruns_only_the_stages_whose_numbers_changed(monkeypatch):
     assert tasks_module.stage_version("bias") == "99.0.0"
     _, bumped = _plan(tables)
     changed = {n for n in before if before[n].key != bumped[n].key}
-    # The tags, and the point map, slices and statistics made from them; nothing else.
+    # The tags, and the point map, slices, statistics and multipoles made from them; nothing
+    # else.
     made_from_tags = ("bias/", "points/high_biased", "slices/high_biased/", "statistics/high_")
+    made_from_tags += ("multipoles/high_biased/",)
     assert changed == {n for n in before if n.startswith(made_from_tags)}
