@@ -362,11 +362,20 @@ def geometry_from_attributes(attrs):
 # --- cutting the planes -------------------------------------------------------------
 
 
+def whole_cells(thickness):
+    """A slice thickness in cells: an int when whole (as every thickness was before the
+    real thicknesses of :mod:`bullseye.fields.slicing_rule`), else a float."""
+    return int(thickness) if float(thickness).is_integer() else float(thickness)
+
+
 def extract_slices(mesh, line_of_sight_axis, stride=4, thickness=1, space="redshift"):
     """Every ``stride``-th plane of a cubic mesh, normal to the slice-plane axis.
 
     A slice of thickness t starting at plane k is the mean of the t adjacent
-    planes k, k+1, ..., k+t-1 (periodic), so t = 1 is one mesh plane.
+    planes k, k+1, ..., k+t-1 (periodic), so t = 1 is one mesh plane. A thickness
+    that is not a whole number of cells (:mod:`bullseye.fields.slicing_rule`) adds
+    plane k + floor(t) with weight t - floor(t): the mean over a slab of t cells
+    from the lower face of plane k, continuous in t.
 
     Parameters
     ----------
@@ -376,8 +385,8 @@ def extract_slices(mesh, line_of_sight_axis, stride=4, thickness=1, space="redsh
         Fixes the planes (:meth:`Geometry.slice_planes`).
     stride : int
         Keep planes 0, stride, 2*stride, ... (the paper keeps every 4th).
-    thickness : int
-        Planes averaged into one slice, at least 1 and at most ``stride``
+    thickness : int or float
+        Cells averaged into one slice, at least 1 and at most ``stride``
         would keep slices disjoint (not required).
     space : {"real", "redshift"}
         The space of the slices (the geometry's planes may depend on it).
@@ -394,11 +403,12 @@ def extract_slices(mesh, line_of_sight_axis, stride=4, thickness=1, space="redsh
     n = mesh.shape[0]
     if mesh.ndim != 3 or mesh.shape != (n, n, n):
         raise BullseyeError(f"mesh must be a cube, got shape {mesh.shape}")
-    stride, thickness = int(stride), int(thickness)
+    stride, cells = int(stride), float(thickness)
     if not 1 <= stride <= n:
         raise BullseyeError(f"stride must lie in [1, {n}] planes, got {stride}")
-    if not 1 <= thickness <= n:
+    if not 1 <= cells <= n:
         raise BullseyeError(f"thickness must lie in [1, {n}] cells, got {thickness}")
+    thickness, fraction = int(np.floor(cells)), cells - np.floor(cells)
     normal = AXIS_NAMES.index(as_geometry(line_of_sight_axis).slice_planes(space).plane_axis)
     plane_index = np.arange(0, n, stride)
 
@@ -414,6 +424,9 @@ def extract_slices(mesh, line_of_sight_axis, stride=4, thickness=1, space="redsh
     slices = planes(0)
     for offset in range(1, thickness):
         slices += planes(offset)
-    if thickness > 1:
+    if fraction > 0:  # a partial last plane; whole thicknesses keep their exact sums
+        slices += fraction * planes(thickness)
+        slices /= cells
+    elif thickness > 1:
         slices /= thickness
     return slices, plane_index

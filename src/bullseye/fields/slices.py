@@ -22,6 +22,7 @@ from .geometry import (
     check_space,
     extract_slices,
     geometry_from_attributes,
+    whole_cells,
 )
 
 #: Reports slice sets whose r0 falls below one cell (one line per set).
@@ -245,10 +246,10 @@ class SliceSet:
         0 or 1: the array axis of each slice along the line of sight.
     cell_size : float
         Mpc/h.
-    stride, thickness : int
-        Planes between kept slices; planes averaged per slice.
-    smoothing_fraction : float
-        lambda / r0.
+    stride, thickness : int, int or float
+        Planes between kept slices; cells averaged per slice (``extract_slices``).
+    smoothing_fraction, extra_smoothing : float
+        lambda / r0; Mpc/h added to it in quadrature (0: the paper's lambda).
     biased : bool
         Built from tagged particles only.
     source : str
@@ -276,8 +277,9 @@ class SliceSet:
     line_of_sight_array_axis: int
     cell_size: float
     stride: int = 4
-    thickness: int = 1
+    thickness: int | float = 1
     smoothing_fraction: float = 0.5
+    extra_smoothing: float = 0.0
     biased: bool = False
     source: str = ""
     correlation_length_fallback: np.ndarray | None = None
@@ -312,8 +314,9 @@ class SliceSet:
 
 
 def slices_from_mesh(
-    mesh, cell_size, space, axis, stride=4, thickness=1, smoothing_fraction=0.5, **extra
-):
+    mesh, cell_size, space, axis, stride=4, thickness=1, smoothing_fraction=0.5,
+    extra_smoothing=0.0, **extra,
+):  # fmt: skip
     """The smoothed slice ensemble of a density mesh (see :func:`slice_ensemble`)."""
     if not smoothing_fraction >= 0:
         raise BullseyeError(f"smoothing fraction must be >= 0, got {smoothing_fraction}")
@@ -330,6 +333,8 @@ def slices_from_mesh(
         radius, xi, cell_size, fallback="median", return_fallback=True
     )
     smoothing = smoothing_fraction * r0
+    if extra_smoothing > 0:  # Gaussians add in quadrature (fields.slicing_rule)
+        smoothing = np.hypot(smoothing, float(extra_smoothing))
     smoothed = _smoothed(fk, shape, smoothing / cell_size).astype(np.float32)
     below_cell = r0 < cell_size
     if below_cell.any():
@@ -350,8 +355,9 @@ def slices_from_mesh(
         geometry=geometry,
         cell_size=float(cell_size),
         stride=int(stride),
-        thickness=int(thickness),
+        thickness=whole_cells(thickness),
         smoothing_fraction=float(smoothing_fraction),
+        extra_smoothing=float(extra_smoothing),
         **extra,
     )
 
@@ -381,6 +387,7 @@ def slice_ensemble(
     smoothing_fraction=0.5,
     source="",
     mesh=None,
+    extra_smoothing=0.0,
 ):
     """The paper's smoothed slices of one snapshot in one space and geometry.
 
@@ -404,12 +411,14 @@ def slice_ensemble(
         The biased field: only these particles.
     stride : int
         Keep every ``stride``-th plane (paper: 4).
-    thickness : int
-        Planes averaged into each slice (paper: 1).
+    thickness : int or float
+        Cells averaged into each slice (paper: 1; :mod:`bullseye.fields.slicing_rule`).
     cell_size : float, optional
         Mesh cell in Mpc/h; default the particle grid.
     smoothing_fraction : float
         lambda / r0 (paper: 1/2).
+    extra_smoothing : float
+        Mpc/h, added in quadrature to lambda (paper: 0; :mod:`bullseye.fields.slicing_rule`).
     source : str
         Recorded as the slices' origin (the snapshot's path).
     mesh : (n, n, n) array, optional
@@ -442,6 +451,7 @@ def slice_ensemble(
         stride=stride,
         thickness=thickness,
         smoothing_fraction=smoothing_fraction,
+        extra_smoothing=extra_smoothing,
         biased=tags is not None,
         source=str(source),
     )
@@ -457,6 +467,7 @@ def slice_ensembles(
     cell_size=None,
     smoothing_fraction=0.5,
     source="",
+    extra_smoothing=0.0,
 ):
     """Every (space, line of sight) slice ensemble of one snapshot, sharing work.
 
@@ -473,7 +484,7 @@ def slice_ensembles(
         Spaces wanted.
     axes : sequence of {"x", "y", "z"} or Geometry
         Lines of sight wanted (for real space, the axis that plays it), or geometries.
-    tags, stride, thickness, cell_size, smoothing_fraction, source
+    tags, stride, thickness, cell_size, smoothing_fraction, source, extra_smoothing
         As for :func:`slice_ensemble`.
 
     Returns
@@ -493,6 +504,7 @@ def slice_ensembles(
         cell_size=cell_size,
         smoothing_fraction=smoothing_fraction,
         source=source,
+        extra_smoothing=extra_smoothing,
     )
     out = {}
     for space in dict.fromkeys(spaces):
@@ -560,8 +572,10 @@ def write_slices(path, sliceset):
         f.attrs["cell_size"] = float(s.cell_size)
         f.attrs["cell_size_units"] = "Mpc/h"
         f.attrs["stride"] = int(s.stride)
-        f.attrs["thickness"] = int(s.thickness)
+        f.attrs["thickness"] = whole_cells(s.thickness)
         f.attrs["thickness_units"] = "cells"
+        if s.extra_smoothing > 0:  # files of the paper's setup stay as they were
+            f.attrs["extra_smoothing_mpc_h"] = float(s.extra_smoothing)
         f.attrs["smoothing_fraction"] = float(s.smoothing_fraction)
         f.attrs["biased"] = bool(s.biased)
         f.attrs["source"] = str(s.source)
@@ -638,6 +652,7 @@ def read_slices(path):
         data = {k: f[k][...] for k in _DATASETS}
         attrs = {k: attribute_value(f.attrs[k]) for k in _ATTRIBUTES}
         source = attribute_value(f.attrs.get("source", ""))
+        extra_smoothing = float(attribute_value(f.attrs.get("extra_smoothing_mpc_h", 0.0)))
         flags = {name: f[name][...].astype(bool) if name in f else None for name in _FLAGS}
         geometry_attrs = {
             k: attribute_value(v) for k, v in f.attrs.items() if k.startswith("geometry")
@@ -671,8 +686,9 @@ def read_slices(path):
         line_of_sight_array_axis=int(attrs["line_of_sight_array_axis"]),
         cell_size=float(attrs["cell_size"]),
         stride=int(attrs["stride"]),
-        thickness=int(attrs["thickness"]),
+        thickness=whole_cells(attrs["thickness"]),
         smoothing_fraction=float(attrs["smoothing_fraction"]),
+        extra_smoothing=extra_smoothing,
         biased=bool(attrs["biased"]),
         source=str(source),
         **flags,

@@ -116,6 +116,7 @@ def slices(task, inputs, files):
         thickness=p["thickness"],
         cell_size=p["cell_size"],
         smoothing_fraction=p["smoothing_fraction"],
+        extra_smoothing=p.get("extra_smoothing", 0.0),  # the slicing rule's, at sparse tracers
     )
     n_slices = {}
     for (space, axis), sliceset in sets.items():

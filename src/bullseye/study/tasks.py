@@ -225,6 +225,40 @@ def _points_tasks(config, tasks, runs):
         _add(tasks, Task("points", f"points/{model}", output, params, inputs))
 
 
+def tracer_density(config, model):
+    """The stated number density of a model's tracers, (h/Mpc)^3, or None.
+
+    None for every model kind so far: all the particles of a run started on a lattice (their
+    noise is far below Poisson) and tags are counted only once made, so their slices keep the
+    paper's setup (the slicing rule's dense limit) and their task keys. Tracer kinds with a
+    target density n_g (issue 25) give it here.
+    """
+    return None
+
+
+def slice_rule_params(sl, cell_size, number_density=None):
+    """The thickness (cells) and smoothing of a slices task: the model's slice settings ``sl``,
+    raised where the slicing rule at its tracers' density asks for more
+    (:func:`bullseye.fields.slicing_rule.slicing_rule`, on ``cell_size`` Mpc/h cells): the
+    thicker of the two, and the rule's extra smoothing (Mpc/h), set only when not zero.
+
+    Without a density, or at one above the rule's dense limit, these are the settings as
+    they were, so the task keys of such models do not change.
+    """
+    from ..fields.geometry import whole_cells
+    from ..fields.slicing_rule import slicing_rule
+
+    params = {"thickness": sl.thickness, "smoothing_fraction": sl.smoothing_fraction}
+    if number_density is None:
+        return params
+    rule = slicing_rule(number_density, cell_size, smoothing_fraction=sl.smoothing_fraction)
+    options = rule.slice_options()
+    params["thickness"] = whole_cells(max(sl.thickness, options["thickness"]))
+    if "extra_smoothing" in options:
+        params["extra_smoothing"] = options["extra_smoothing"]
+    return params
+
+
 def _slice_tasks(config, tasks, runs):
     """One slices task per model and realization, then the statistics of each of its sets.
 
@@ -243,9 +277,8 @@ def _slice_tasks(config, tasks, runs):
                 "spaces": list(sl.spaces),
                 "axes": list(sl.axes),
                 "stride": sl.stride,
-                "thickness": sl.thickness,
                 "cell_size": sl.cell_size,
-                "smoothing_fraction": sl.smoothing_fraction,
+                **slice_rule_params(sl, config.cell_size, tracer_density(config, model)),
             }
             files = {
                 f"{space}/{axis}": f"slices/{model}_{space}_{axis}_r{r}.h5"

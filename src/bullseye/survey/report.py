@@ -102,11 +102,11 @@ def make_survey_figures(
         name -> (png path, pdf path, caption).
     """
     from .._outputs import save_figure
-    from .slabs import survey_slabs
+    from .statistics import default_slabs
 
     made = {}
-    cut, far, _ = _survey_inputs(catalog, footprint, randoms, max_distance, min_distance)
-    slabs = survey_slabs(footprint, far)
+    cut, far, selection = _survey_inputs(catalog, footprint, randoms, max_distance, min_distance)
+    slabs = default_slabs(footprint, far, selection, min_distance)  # the statistics' slabs
     index = len(slabs) // 2 if slab_index is None else int(slab_index)
     depth = (max_distance, min_distance)
     views = {"redshift": _slab_view(catalog, rows, slabs[index], index, footprint, randoms, *depth)}

@@ -3,20 +3,23 @@ transverse per slab, and the double ratio against a real-space null (docs/survey
 
 Choices set from the tracer density (documented in docs/survey.md):
 
-- slab thickness: the paper's 1.333 Mpc/h by default; the grid cell equals it;
+- slab thickness: that of the one slicing rule (:func:`bullseye.fields.slicing_rule.slicing_rule`,
+  docs/science.md sec. 3.5) at the sample's mean density over its volume: the paper's
+  1.333 Mpc/h above 0.075 (h/Mpc)^3, thicker (continuously) below; the grid cell equals it;
 - edge margin: paths and thresholds only farther than 4 smoothing lengths from the wedge's
   edge, where the smoothing no longer sees the edge;
-- smoothing: a Gaussian sigma of at least the shot-noise floor
+- smoothing: the rule's shot-noise floor at the slab's thickness and the wedge's mean n,
   ``sqrt(galaxies / (4 pi n thickness))``, where 4 pi sigma^2 is the effective area of a 2-D
   Gaussian (1 / integral of its square) and ``galaxies`` (default 5) the galaxies it should
   hold. At the L* density 0.037 (h/Mpc)^3 a 1.333 Mpc/h slab has 0.049 galaxies per
-  (Mpc/h)^2: the paper's lambda = r0 / 2 of about 2 Mpc/h holds 2.5 galaxies, and the floor
-  is 2.8 Mpc/h.
+  (Mpc/h)^2: the paper's lambda = r0 / 2 of about 2 Mpc/h would hold 2.5 galaxies; the rule
+  takes a 1.69 Mpc/h slab and sigma = 2.53 Mpc/h.
 """
 
 import numpy as np
 
 from .._errors import BullseyeError
+from ..fields.slicing_rule import slicing_rule, smoothing_floor
 from .catalog import selection_function
 from .slabs import PAPER_THICKNESS, survey_slabs, wedge_density, wedge_grid
 from .wedge_paths import wedge_path_ratios
@@ -33,10 +36,24 @@ EDGE_MARGIN = 4.0
 
 def shot_noise_smoothing(number_density, thickness=PAPER_THICKNESS, galaxies=5.0):
     """Gaussian sigma (Mpc/h) whose effective area 4 pi sigma^2 holds ``galaxies`` galaxies of
-    a slab of ``thickness`` (Mpc/h) at ``number_density`` ((h/Mpc)^3)."""
-    if not number_density > 0:
-        raise BullseyeError(f"number density must be positive, got {number_density}")
-    return float(np.sqrt(galaxies / (4 * np.pi * number_density * thickness)))
+    a slab of ``thickness`` (Mpc/h) at ``number_density`` ((h/Mpc)^3): the slicing rule's
+    :func:`~bullseye.fields.slicing_rule.smoothing_floor`."""
+    return smoothing_floor(number_density, thickness, galaxies)
+
+
+def survey_density(selection, max_distance, min_distance=0.0):
+    """The sample's mean density over its volume, (h/Mpc)^3: n(r) weighted by r^2 dr between
+    ``min_distance`` and ``max_distance`` (Mpc/h), on 1024 shells (n(r) is smooth)."""
+    edges = np.linspace(float(min_distance), float(max_distance), 1025)
+    r = 0.5 * (edges[1:] + edges[:-1])
+    return float(np.sum(r**2 * selection(r)) / np.sum(r**2))
+
+
+def default_slabs(footprint, max_distance, selection, min_distance=0.0):
+    """The survey's slabs (:func:`~bullseye.survey.slabs.survey_slabs`) at the thickness of
+    the slicing rule at the sample's mean density (:func:`survey_density`)."""
+    rule = slicing_rule(survey_density(selection, max_distance, min_distance))
+    return survey_slabs(footprint, max_distance, thickness=rule.thickness)
 
 
 def constant_selection(density):
@@ -103,7 +120,7 @@ def slab_statistics(
     selection : callable
         n(r) in (h/Mpc)^3 (:func:`constant_selection`, :func:`tabulated_selection`).
     slabs : list of Slab, optional
-        Default :func:`bullseye.survey.slabs.survey_slabs` of the footprint.
+        Default :func:`default_slabs`: the slicing rule's thickness at the mean density.
     filling_factors : sequence of float
         Filling factors of the thresholds.
     smoothing_length : float, optional
@@ -132,7 +149,8 @@ def slab_statistics(
         :func:`~bullseye.survey.wedge_percolation.wedge_percolation` at it.
     """
     position = np.asarray(position, dtype=np.float64)
-    slabs = survey_slabs(footprint, max_distance) if slabs is None else slabs
+    if slabs is None:
+        slabs = default_slabs(footprint, max_distance, selection, min_distance)
     options = dict(
         min_galaxies=min_galaxies,
         cell_size=cell_size,
