@@ -186,3 +186,27 @@ def test_a_release_reruns_only_the_stages_whose_numbers_changed(monkeypatch):
     made_from_tags = ("bias/", "points/high_biased", "slices/high_biased/", "statistics/high_")
     made_from_tags += ("multipoles/high_biased/",)
     assert changed == {n for n in before if n.startswith(made_from_tags)}
+
+
+def test_slicing_rule_keeps_the_keys_of_dense_tracers_and_thickens_sparse_ones(monkeypatch):
+    """The slices tasks take the slicing rule (fields.slicing_rule) at a model's stated tracer
+    density: at densities above its dense limit (the presets' particles, 0.42 (h/Mpc)^3, and
+    the paper's, 2) every task key is the one without a density; at galaxy densities the
+    slices are thicker (a real number of cells) and smoothed more."""
+    from bullseye.fields.slicing_rule import slicing_rule
+    from bullseye.study import tasks as tasks_module
+
+    config, before = _plan(VIEW_MODELS)
+    for density in (0.42, 2.0):
+        monkeypatch.setattr(tasks_module, "tracer_density", lambda c, m, n=density: n)
+        dense = pipeline.plan(config)
+        assert {n: t.key for n, t in dense.items()} == {n: t.key for n, t in before.items()}
+    monkeypatch.setattr(tasks_module, "tracer_density", lambda c, m: 1e-3)
+    sparse = pipeline.plan(config)
+    rule = slicing_rule(1e-3, config.cell_size)
+    for model in ("high", "biased_thick"):  # thickness 1 and 2 cells: both below the rule's
+        params = sparse[f"slices/{model}/r0"].params
+        assert params["thickness"] * config.cell_size == pytest.approx(rule.thickness, rel=1e-12)
+        assert params["extra_smoothing"] == rule.extra_smoothing > 0
+    assert sparse["simulate/high/r0"].key == before["simulate/high/r0"].key
+    assert sparse["slices/high/r0"].key != before["slices/high/r0"].key
