@@ -139,9 +139,10 @@ def test_ecsv_hands_the_mock_to_the_survey_chain(tmp_path):
     # the chain sees exactly the galaxies within half a thickness of each slab's plane
     footprint = Footprint.from_bounds(150, 220, 8, 12)
     far = float(distance.max())
-    rows = survey_statistics(catalog, footprint, filling_factors=(0.1,))
-    position = cartesian_from_radec(ra, dec, distance)
+    # the paper's 1.333 Mpc/h slabs, given: the default's thickness follows the density
     slabs = survey_slabs(footprint, far)
+    rows = survey_statistics(catalog, footprint, filling_factors=(0.1,), slabs=slabs)
+    position = cartesian_from_radec(ra, dec, distance)
     assert [r["slab"] for r in rows] == list(range(len(slabs)))
     for row, slab in zip(rows, slabs, strict=True):
         assert row["n_galaxies"] == np.count_nonzero(

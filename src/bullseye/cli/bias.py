@@ -91,4 +91,8 @@ def run(args):
     print(f"nu {'from tag file' if nu is None else f'{nu:.4f} (tagging {args.tagging})'}")
     print(f"b (sigma8 ratio) {result['b_sigma8']:.4f}")
     print(f"b (sqrt P ratio, k <= {result['k_max']:.4g} h/Mpc) {result['b_power']:.4f}")
+    print(
+        f"b (P_tm / P_mm, k <= {result['k_max']:.4g} h/Mpc) {result['b_cross']:.4f} "
+        f"+- {result['b_cross_error']:.4f}"
+    )
     return 0
