@@ -95,7 +95,10 @@ def test_full_disk_in_a_task_is_one_line_and_the_rerun_resumes(tmp_path, monkeyp
     monkeypatch.delenv(DISK_FULL)
     manifest = pipeline.run(TINY, out, quiet=True, functions=FAKE, collect=False)
     ran = {stage: manifest["stages"][stage]["ran"] for stage in tasks.STAGES}
-    assert ran == {"simulate": 0, "bias": 0, "points": 0, "slices": 3, "statistics": 18}
+    # the multipoles stage comes after the slices: it had not started
+    assert ran == {
+        "simulate": 0, "bias": 0, "points": 0, "slices": 3, "statistics": 18, "multipoles": 3
+    }  # fmt: skip
     assert task_outputs(out) == task_outputs(reference)
 
 

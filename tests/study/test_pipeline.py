@@ -620,7 +620,9 @@ def test_slices_task_interrupted_between_its_files_is_redone_whole(tiny_run, tmp
     assert not rundir.is_done(out, task)
     manifest = pipeline.run(TINY, out, quiet=True, collect=False)
     ran = {name: stage["ran"] for name, stage in manifest["stages"].items()}
-    assert ran == {"simulate": 0, "bias": 0, "points": 0, "slices": 1, "statistics": 0}
+    assert ran == {
+        "simulate": 0, "bias": 0, "points": 0, "slices": 1, "statistics": 0, "multipoles": 0
+    }  # fmt: skip
     assert science_outputs(out) == science_outputs(reference)
 
 

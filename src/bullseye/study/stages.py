@@ -162,8 +162,13 @@ def multipoles(task, inputs, tmp):
     tags = _tags(inputs[1]).astype(bool) if len(inputs) > 1 else None
     # a box under 2 pi / 0.2 = 31.4 Mpc/h keeps its first shell
     k_max = max(float(p["k_max"]), 2 * np.pi / float(snapshot.box_size))
-    measured = box_multipoles(snapshot, tags, p["axes"], k_max, p["cell_size"])
-    b_cross, b_cross_error = tracer_cross_bias(snapshot, tags, p["cell_size"])
+    cell = p["cell_size"]
+    if cell is None and p.get("cell_size_off_grid") is not None:
+        grid = round(snapshot.n_particles ** (1 / 3))
+        if "n_side" not in snapshot.attrs and grid**3 != snapshot.n_particles:
+            cell = p["cell_size_off_grid"]
+    measured = box_multipoles(snapshot, tags, p["axes"], k_max, cell)
+    b_cross, b_cross_error = tracer_cross_bias(snapshot, tags, cell)
     extra = {"b_cross": b_cross, "b_cross_error": b_cross_error, "model": p["model"]}
     savez(tmp, **box_multipoles_arrays(measured, extra))
     return {

@@ -306,7 +306,8 @@ def _slice_tasks(config, tasks, runs):
 def _multipole_tasks(config, tasks, runs):
     """One multipoles task per model and realization: its tracers (all particles, or the
     bias task's tags) in redshift space along x, y and z, on the particle grid (what the
-    Kaiser beta of :mod:`bullseye.inference.kaiser` always measured). A view has none."""
+    Kaiser beta of :mod:`bullseye.inference.kaiser` always measured; for a snapshot file
+    that is not a particle grid, on the slices' cell). A view has none."""
     from ..fields.box_multipoles import AXES, K_MAX
 
     for model, realizations in runs.items():
@@ -322,5 +323,8 @@ def _multipole_tasks(config, tasks, runs):
                 "k_max": K_MAX,
                 "cell_size": None,
             }
+            if config.model(model).particles.source == "snapshots":
+                # a user's file need not be a particle grid: then the slices' cell (Mpc/h)
+                params["cell_size_off_grid"] = config.slices_of(model).cell_size
             output = f"multipoles/{model}_r{r}.npz"
             _add(tasks, Task("multipoles", f"multipoles/{model}/r{r}", output, params, inputs))
