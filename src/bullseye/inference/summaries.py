@@ -261,7 +261,8 @@ def study_summaries(
     models : sequence of str, optional
         Default every model.
     executor : bullseye.study.executor.Executor, optional
-        Measures the Kaiser betas not yet cached (:func:`.kaiser.study_kaiser_betas`).
+        Runs the multipoles tasks the Kaiser betas read, where not done
+        (:func:`.kaiser.study_kaiser_betas`).
     filling_factors : sequence of float, optional
         Of the path ratios; default :func:`summary_filling_factors`.
     kaiser : bool
