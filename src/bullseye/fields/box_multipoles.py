@@ -7,9 +7,11 @@ and P0, P2, P4 measured in shells of width k_f = 2 pi / L up to :data:`K_MAX` = 
 covariance). The Poisson noise is subtracted for subsets (tagged particles, galaxies) and
 not for all the particles of a run: those started on a lattice, and their noise is far
 below Poisson at low k (as for the measured b, :mod:`bullseye.fields.bias`). The noise
-taken off is Jing's (2005) per-mode C(k) / (nbar W^2(k)), 1/nbar at low k; its
-anisotropy on a cubic mesh is a mesh artefact, so at k <= 0.2 h/Mpc it is in effect
-1/nbar off P0 alone.
+taken off is Jing's (2005) per-mode C(k) / (nbar W^2(k)), 1/nbar at low k (to 3e-6 up to
+0.2 h/Mpc at 128^3 in 170.667 Mpc/h). It comes off P0; its P2 is zero by the mesh's cubic
+symmetry (1e-16 of 1/nbar); its P4 is not: a shell of few modes samples L4(mu) unevenly, so
+white noise has a P4 of up to 0.9/nbar in the lowest shells, which the per-mode subtraction
+takes off with it, as the estimator's own P4 of that noise.
 
 Beside them, the tracers' bias b = P_tm / P_mm below :func:`bullseye.fields.bias.bias_k_max`
 in real space (:func:`bullseye.fields.bias.cross_bias`; 1 for all the particles).
