@@ -15,7 +15,10 @@ Per model, in the config's order:
 - ``slices/{model}/r{r}``: every space and line of sight of one snapshot (and tags),
   from one read, with the model's slice settings; its files are parts
   ``"{space}/{axis}"``. A view's take the snapshot (and bias task) of the model it views;
-- ``statistics/{model}/{space}/{axis}/r{r}``: path lengths and percolation of one set.
+- ``statistics/{model}/{space}/{axis}/r{r}``: path lengths and percolation of one set;
+- ``multipoles/{model}/r{r}``: P0, P2, P4 of the model's tracers in redshift space along
+  each line of sight, up to 0.2 h/Mpc, and their b = P_tm / P_mm (none for a view: its
+  tracers are those of the model it views).
 """
 
 import dataclasses
@@ -28,7 +31,7 @@ from .._numerics import stage_version
 from ..fields.points import LSTAR_DENSITY
 from ._schema import file_hash
 
-STAGES = ("simulate", "bias", "points", "slices", "statistics")
+STAGES = ("simulate", "bias", "points", "slices", "statistics", "multipoles")
 
 log = logging.getLogger("bullseye.run")
 
@@ -117,6 +120,7 @@ def plan(config):
                 raise BullseyeError(f"comparisons: model {model!r} has no particles to compare")
     _points_tasks(config, tasks, runs)
     _slice_tasks(config, tasks, runs)
+    _multipole_tasks(config, tasks, runs)
     return tasks
 
 
@@ -221,6 +225,40 @@ def _points_tasks(config, tasks, runs):
         _add(tasks, Task("points", f"points/{model}", output, params, inputs))
 
 
+def tracer_density(config, model):
+    """The stated number density of a model's tracers, (h/Mpc)^3, or None.
+
+    None for every model kind so far: all the particles of a run started on a lattice (their
+    noise is far below Poisson) and tags are counted only once made, so their slices keep the
+    paper's setup (the slicing rule's dense limit) and their task keys. Tracer kinds with a
+    target density n_g (issue 25) give it here.
+    """
+    return None
+
+
+def slice_rule_params(sl, cell_size, number_density=None):
+    """The thickness (cells) and smoothing of a slices task: the model's slice settings ``sl``,
+    raised where the slicing rule at its tracers' density asks for more
+    (:func:`bullseye.fields.slicing_rule.slicing_rule`, on ``cell_size`` Mpc/h cells): the
+    thicker of the two, and the rule's extra smoothing (Mpc/h), set only when not zero.
+
+    Without a density, or at one above the rule's dense limit, these are the settings as
+    they were, so the task keys of such models do not change.
+    """
+    from ..fields.geometry import whole_cells
+    from ..fields.slicing_rule import slicing_rule
+
+    params = {"thickness": sl.thickness, "smoothing_fraction": sl.smoothing_fraction}
+    if number_density is None:
+        return params
+    rule = slicing_rule(number_density, cell_size, smoothing_fraction=sl.smoothing_fraction)
+    options = rule.slice_options()
+    params["thickness"] = whole_cells(max(sl.thickness, options["thickness"]))
+    if "extra_smoothing" in options:
+        params["extra_smoothing"] = options["extra_smoothing"]
+    return params
+
+
 def _slice_tasks(config, tasks, runs):
     """One slices task per model and realization, then the statistics of each of its sets.
 
@@ -239,9 +277,8 @@ def _slice_tasks(config, tasks, runs):
                 "spaces": list(sl.spaces),
                 "axes": list(sl.axes),
                 "stride": sl.stride,
-                "thickness": sl.thickness,
                 "cell_size": sl.cell_size,
-                "smoothing_fraction": sl.smoothing_fraction,
+                **slice_rule_params(sl, config.cell_size, tracer_density(config, model)),
             }
             files = {
                 f"{space}/{axis}": f"slices/{model}_{space}_{axis}_r{r}.h5"
@@ -264,3 +301,30 @@ def _slice_tasks(config, tasks, runs):
                 name = f"statistics/{model}/{space}/{axis}/r{r}"
                 output = f"statistics/{model}_{space}_{axis}_r{r}.npz"
                 _add(tasks, Task("statistics", name, output, params, (f"{slices}:{part}",)))
+
+
+def _multipole_tasks(config, tasks, runs):
+    """One multipoles task per model and realization: its tracers (all particles, or the
+    bias task's tags) in redshift space along x, y and z, on the particle grid (what the
+    Kaiser beta of :mod:`bullseye.inference.kaiser` always measured; for a snapshot file
+    that is not a particle grid, on the slices' cell). A view has none."""
+    from ..fields.box_multipoles import AXES, K_MAX
+
+    for model, realizations in runs.items():
+        if config.model(model).source == "view":
+            continue
+        for r, snap, bias in realizations:
+            inputs = (snap,) if bias is None else (snap, bias)
+            params = {
+                "model": model,
+                "realization": r,
+                "space": "redshift",
+                "axes": list(AXES),
+                "k_max": K_MAX,
+                "cell_size": None,
+            }
+            if config.model(model).particles.source == "snapshots":
+                # a user's file need not be a particle grid: then the slices' cell (Mpc/h)
+                params["cell_size_off_grid"] = config.slices_of(model).cell_size
+            output = f"multipoles/{model}_r{r}.npz"
+            _add(tasks, Task("multipoles", f"multipoles/{model}/r{r}", output, params, inputs))

@@ -132,11 +132,12 @@ def make_survey_figures(
         name -> (png path, pdf path, caption).
     """
     from .._outputs import save_figure
-    from .slabs import survey_slabs
+    from .statistics import default_slabs
 
     made = {}
-    _, far, _ = _survey_inputs(catalog, footprint, randoms, max_distance, min_distance)
-    slabs = survey_slabs(footprint, far) if slabs is None else slabs
+    _, far, selection = _survey_inputs(catalog, footprint, randoms, max_distance, min_distance)
+    if slabs is None:  # the statistics' own slabs
+        slabs = default_slabs(footprint, far, selection, min_distance)
     index = len(slabs) // 2 if slab_index is None else int(slab_index)
     where = (slabs[index], index, footprint, randoms, max_distance, min_distance)
     views = {"redshift": _slab_view(catalog, rows, *where)}
