@@ -207,9 +207,8 @@ def test_bad_inputs_are_one_line_exit_2(tmp_path, snapshot_file, capsys):
         capsys, ["survey", str(table), "--z-col", "ZHEL", "--out", str(tmp_path / "o")], tmp_path
     )
     table.write_text("RA,DEC,Z\n10,-10,0.01\n20,10,0.02\n12,0,0.015\n")
-    # three galaxies are so sparse that the slicing rule's slabs (fields.slicing_rule) do not
-    # fit in 20 deg; in 80 deg one does, and holds too few of them
-    assert "holds no slab at a spacing" in _one_line_error(
+    # three galaxies: no slab (in 20 deg or in 80 deg) holds enough of them
+    assert "too few galaxies" in _one_line_error(
         capsys, ["survey", str(table), "--out", str(tmp_path / "o")], tmp_path
     )
     table.write_text("RA,DEC,Z\n10,-40,0.01\n20,40,0.02\n12,0,0.015\n")

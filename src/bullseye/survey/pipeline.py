@@ -236,7 +236,7 @@ def _inputs(options):
     files = {k: options[k] for k in ("catalog", "null", "randoms") if options[k] is not None}
     if footprint_rule.startswith("HEALPix map"):
         files["footprint"] = options["footprint"]
-    slabs, left_out = place_slabs(catalog, footprint, depth, options["min_distance"], randoms)
+    slabs, left_out = place_slabs(catalog, footprint, depth, options["min_distance"])
     return {
         "catalog": catalog,
         "slabs": slabs,
@@ -413,29 +413,23 @@ def _versions():
     return versions
 
 
-def place_slabs(
-    catalog, footprint, depth, min_distance=0.0, randoms=None, min_galaxies=MIN_SLAB_GALAXIES
-):
-    """The statistics' default slabs (:func:`~bullseye.survey.statistics.default_slabs`: the
-    slicing rule's thickness at the sample's mean density, its n(r) from ``randoms`` as the
-    statistics make it) that hold the data: those with fewer than ``min_galaxies`` of the
-    galaxies inside the footprint and distance range (Mpc/h) are left out (a patchy
-    footprint's empty bands, where a slab would measure nothing).
+def place_slabs(catalog, footprint, depth, min_distance=0.0, min_galaxies=MIN_SLAB_GALAXIES):
+    """The slabs of :func:`~bullseye.survey.slabs.survey_slabs` that hold the data: those with
+    fewer than ``min_galaxies`` of the galaxies inside the footprint and distance range (Mpc/h)
+    are left out (a patchy footprint's empty bands, where a slab would measure nothing).
 
     Returns
     -------
     (list of Slab, list of float)
         The slabs kept, and the tilts (deg) of those left out.
     """
-    from .statistics import catalog_selection, default_slabs, survey_cut
+    from .slabs import survey_slabs
 
-    cut, far = survey_cut(catalog, footprint, depth, min_distance)
-    selection = catalog_selection(cut, footprint, randoms, far, min_distance)
     inside = footprint.contains(catalog.ra, catalog.dec)
     inside &= (catalog.distance >= min_distance) & (catalog.distance <= depth)
     position = catalog.position[inside]
     kept, left_out = [], []
-    for slab in default_slabs(footprint, far, selection, min_distance):
+    for slab in survey_slabs(footprint, depth):
         n = int(np.count_nonzero(slab.contains(position)))
         (kept if n >= min_galaxies else left_out).append(slab)
     if not kept:
