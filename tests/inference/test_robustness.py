@@ -1,8 +1,8 @@
 """Robustness of the estimator: the precision table, the bias model the calibration never
 saw, and the sensitivity finite differences.
 
-The FoF groups are held against a brute-force twin (every periodic pair distance), the
-density threshold against its own count, the precision table against the 1/sqrt(V)
+The FoF groups and the density threshold are tested with their tracer kinds
+(tests/tracers/test_fof_members.py, test_density.py); the precision table against the 1/sqrt(V)
 scaling the covariance implies (exact without the emulator error, slower with it), and
 the finite differences against a synthetic linear case. The precision table runs on the
 tiny calibration grid of tests/inference/test_chain.py (one module-scoped fixture).
@@ -10,91 +10,9 @@ tiny calibration grid of tests/inference/test_chain.py (one module-scoped fixtur
 
 import numpy as np
 import pytest
-from scipy.sparse.csgraph import connected_components
 
 from bullseye import BullseyeError
 from bullseye.inference import bias_models, robustness
-from bullseye.sim.snapshot import Snapshot
-
-
-def _brute_force_labels(position, box_size, linking_length):
-    """Groups from every pair's minimum-image distance (O(N^2))."""
-    d = position[:, None, :] - position[None, :, :]
-    d -= box_size * np.round(d / box_size)
-    friends = np.sqrt(np.sum(d**2, axis=-1)) < linking_length
-    return connected_components(friends, directed=False)[1]
-
-
-def _same_partition(a, b):
-    """True when two labelings put the same particles together."""
-    pairs = {(x, y) for x, y in zip(a.tolist(), b.tolist(), strict=True)}
-    return len(pairs) == len(set(a.tolist())) == len(set(b.tolist()))
-
-
-def test_fof_groups_match_a_brute_force_twin_across_the_periodic_boundary():
-    rng = np.random.default_rng(3)
-    box = 10.0
-    # clumps straddling the faces and corners, and a uniform background
-    centres = np.array([[0.1, 5.0, 5.0], [9.9, 9.9, 0.05], [5.0, 5.0, 5.0]])
-    clumps = [c + 0.3 * rng.standard_normal((40, 3)) for c in centres]
-    position = np.concatenate([*clumps, rng.uniform(0, box, (300, 3))]) % box
-    for linking in (0.2, 0.5, 0.9):
-        fast = bias_models.fof_labels(position, box, linking)
-        slow = _brute_force_labels(position, box, linking)
-        assert _same_partition(fast, slow), linking
-    # a clump cut by a face is one group only with the periodic wrap
-    labels = bias_models.fof_labels(position, box, 0.5)
-    assert len(set(labels[:40].tolist())) < 5
-
-
-def _snapshot(position, box):
-    n = len(position)
-    return Snapshot(
-        box_size=box,
-        scale_factor=1.0,
-        omega_m=0.3,
-        omega_lambda=0.7,
-        h=0.7,
-        position=position.astype(np.float32),
-        velocity=np.zeros((n, 3), np.float32),
-        id=np.arange(n, dtype=np.uint64),
-        attrs={"n_side": 16},
-    )
-
-
-def test_fof_tracers_keep_the_groups_above_the_size():
-    rng = np.random.default_rng(5)
-    box = 32.0
-    clump = 16.0 + 0.05 * rng.standard_normal((30, 3))  # one tight group of 30
-    lattice = (np.indices((16, 16, 16)).reshape(3, -1).T + 0.5) * 2.0  # spacing 2 > 0.2 * 2
-    snapshot = _snapshot(np.concatenate([clump, lattice]) % box, box)
-    tags = bias_models.fof_tracers(snapshot, min_group_size=20)
-    assert tags[:30].all() and not tags[30:].any()
-    assert not bias_models.fof_tracers(snapshot, min_group_size=31).any()
-
-
-def test_the_density_threshold_keeps_the_fraction_of_densest_particles():
-    rng = np.random.default_rng(7)
-    box = 32.0
-    clump = 8.0 + 1.0 * rng.standard_normal((500, 3))
-    snapshot = _snapshot(np.concatenate([clump, rng.uniform(0, box, (3596, 3))]) % box, box)
-    density = bias_models.particle_density(snapshot)
-    for fraction in (0.05, 0.1, 0.3):
-        tags = bias_models.density_tracers(snapshot, fraction)
-        assert tags.sum() == round(fraction * snapshot.n_particles)
-        assert density[tags].min() >= density[~tags].max()
-    # the densest tenth lies in the clump, which holds an eighth of the particles
-    assert bias_models.density_tracers(snapshot, 0.1)[:500].mean() > 0.75
-    with pytest.raises(BullseyeError, match="tracer fraction"):
-        bias_models.density_tracers(snapshot, 0.0)
-
-
-def test_the_smoothed_density_conserves_the_mean():
-    rng = np.random.default_rng(9)
-    snapshot = _snapshot(rng.uniform(0, 32.0, (4096, 3)), 32.0)
-    # the CIC readout of a smoothed mesh of zero mean averages to about zero over
-    # uniformly placed particles (their own shot noise aside)
-    assert abs(bias_models.particle_density(snapshot).mean()) < 0.05
 
 
 def test_the_finite_differences_recover_a_synthetic_slope():

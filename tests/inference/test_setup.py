@@ -71,3 +71,36 @@ def test_slice_files_record_their_slicing(tiny_study):
     study = setup_of(config, "high")
     assert compare(study, from_files, unknown="skip") == []
     assert compare(study, from_files)[0] == "particles per side: data unknown, calibration 48"
+
+
+def test_a_calibration_on_lagrangian_tags_refuses_other_tracer_kinds_in_one_line():
+    cal = Setup(tracer_density=(0.05, 0.5), tracer_kind="lagrangian")
+    for kind in ("hod", "fof", "density"):
+        data = dataclasses.replace(cal, tracer_kind=kind)
+        assert compare(cal, data) == [f"tracer kind: data {kind}, calibration lagrangian"]
+    # all particles are the nu -> -infinity limit of the tags: taken, density range aside
+    assert compare(cal, dataclasses.replace(cal, tracer_kind="particles")) == []
+    # the robustness study estimates other kinds on purpose
+    assert compare(cal, dataclasses.replace(cal, tracer_kind="hod"), tracer_kind=False) == []
+
+
+def test_a_setup_without_a_kind_is_lagrangian_and_hod_parameters_are_not_compared():
+    legacy = Setup.from_dict({k: v for k, v in Setup().to_dict().items() if k != "tracer_kind"})
+    assert legacy.tracer_kind is None
+    hod = dataclasses.replace(legacy, tracer_kind="hod", tracer_density=(1e-3, 1e-3))
+    hod_cal = dataclasses.replace(hod, tracer_density=(2e-4, 2e-3))
+    assert compare(legacy, dataclasses.replace(legacy, tracer_kind="lagrangian")) == []
+    assert compare(legacy, dataclasses.replace(hod, tracer_density=None)) == [
+        "tracer kind: data hod, calibration lagrangian"
+    ]
+    # a calibration on HOD galaxies takes HOD data of any occupation parameters inside its
+    # n_g range, and refuses an n_g outside it
+    assert compare(hod_cal, hod) == []
+    outside = dataclasses.replace(hod, tracer_density=(1e-2, 1e-2))
+    assert [line.split(":")[0] for line in compare(hod_cal, outside)] == ["tracer density"]
+
+
+def test_a_study_model_records_its_tracer_kind():
+    quick = config_module.preset("quick")
+    assert setup_of(quick, "high").tracer_kind == "particles"
+    assert setup_of(quick, "high_biased").tracer_kind == "lagrangian"

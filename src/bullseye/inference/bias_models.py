@@ -1,16 +1,14 @@
 """Tracers chosen by a bias model the calibration never saw, and how far they move the estimate.
 
 Issue 14 asks for "a bias model that is not in the calibration": the calibration's tracers
-are Lagrangian-threshold subsets (:mod:`bullseye.fields.bias`). Here, on held-out boxes,
-(a) the particles of friends-of-friends groups above a size (Davis et al. 1985, ApJ 292,
-371; linking length 0.2 of the mean interparticle spacing) and (b) the same fraction of
-particles of highest final real-space density are written as snapshots of the selected
-particles only and estimated as any snapshot is (:func:`alternative_bias_shifts`).
-
-The groups use scipy's cKDTree (periodic ``boxsize``) for the pairs closer than the
-linking length and scipy.sparse.csgraph for their connected components: both are
-dependencies already, exact (every pair within the linking length, no approximation),
-and take seconds for 128^3 particles.
+are Lagrangian-threshold subsets (the ``lagrangian`` tracer kind). Here, on held-out
+boxes, the tracers of two other kinds of the registry (:mod:`bullseye.tracers.registry`):
+(a) ``fof``, the particles of friends-of-friends groups above a size (Davis et al. 1985,
+ApJ 292, 371; linking length 0.2 of the mean interparticle spacing) and (b) ``density``,
+the same fraction of particles of highest final real-space density, are written as
+snapshots of those tracers only and estimated as any snapshot is
+(:func:`alternative_bias_shifts`). Their tracer kind is refused by a calibration on
+Lagrangian tags; this study estimates them on purpose and checks the rest of the setup.
 """
 
 import dataclasses
@@ -22,16 +20,13 @@ import numpy as np
 
 from .._errors import BullseyeError
 from .._io import atomic_path
+from ..fields.bias import measure_tracer_bias
+from ..snapshots.format import read_snapshot, write_snapshot
+from ..tracers.fof_members import LINKING_LENGTH, MIN_GROUP_SIZE
+from ..tracers.registry import make_tracers
 from .estimate import check_setup, estimate_rows, run_dir_datasets
 from .posterior import growth_rate
 
-#: Linking length of the groups, in units of the mean interparticle spacing.
-LINKING_LENGTH = 0.2
-#: Default smallest group (particles) of the FoF tracers: b = 1.93 (sigma8 ratio), tracer
-#: fraction 0.34, in a 128^3-particle 170.667 Mpc/h box at Omega_m 0.3, sigma8 0.93 (5
-#: particles give b = 1.87, 20 give 2.00, 80 give 2.41: the particles are too heavy for
-#: groups of b 1.5).
-MIN_GROUP_SIZE = 10
 #: Columns of the per-box rows and of the summary of :func:`alternative_bias_shifts`.
 SHIFT_QUANTITIES = ("f", "omega_m")
 BOX_COLUMNS = (
@@ -61,94 +56,17 @@ SHIFT_COLUMNS = (
 )
 
 
-def fof_labels(position, box_size, linking_length):
-    """Friends-of-friends group of each particle in a periodic box.
-
-    Parameters
-    ----------
-    position : (N, 3) array
-        Comoving positions, Mpc/h, in [0, box_size).
-    box_size : float
-        Box side, Mpc/h.
-    linking_length : float
-        Particles closer than this (Mpc/h, periodic distance) are friends.
-
-    Returns
-    -------
-    (N,) int
-        Group label per particle (0, 1, ...; a lone particle is a group of one).
-    """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
-    position = np.asarray(position, dtype=np.float64) % float(box_size)
-    position[position >= box_size] = 0.0  # float rounding: cKDTree wants [0, box)
-    n = len(position)
-    pairs = cKDTree(position, boxsize=float(box_size)).query_pairs(
-        float(linking_length), output_type="ndarray"
-    )
-    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), (n, n))
-    _, labels = connected_components(graph, directed=False)
-    return labels
-
-
-def fof_tracers(snapshot, min_group_size=MIN_GROUP_SIZE, linking_length=LINKING_LENGTH):
-    """Particles of groups of at least ``min_group_size`` members ((N,) bool).
-
-    ``linking_length`` is in units of the mean interparticle spacing box / N^(1/3).
-    """
-    spacing = snapshot.box_size / snapshot.n_particles ** (1 / 3)
-    labels = fof_labels(snapshot.position, snapshot.box_size, linking_length * spacing)
-    sizes = np.bincount(labels)
-    return sizes[labels] >= int(min_group_size)
-
-
-def particle_density(snapshot, n_mesh=None):
-    """Final real-space CIC density contrast, Gaussian-smoothed at one cell, at each particle.
-
-    The mesh is the snapshot's (:func:`bullseye.fields.mesh.mesh_size`); the Gaussian's
-    sigma is one cell; the value is read back at each particle by CIC (dimensionless).
-    """
-    from .._fft import irfftn, rfftn, wavenumbers
-    from ..fields.mesh import density_contrast, mesh_size
-    from ..sim._cic_reference import readout
-
-    n = int(n_mesh or mesh_size(snapshot))
-    box = float(snapshot.box_size)
-    delta = density_contrast(snapshot.position, box, n)
-    cell = box / n
-    k = wavenumbers(n, box)
-    kz = wavenumbers(n, box, real=True)
-    k2 = k[:, None, None] ** 2 + k[None, :, None] ** 2 + kz[None, None, :] ** 2
-    smoothed = irfftn(rfftn(delta) * np.exp(-0.5 * k2 * cell**2), delta.shape)
-    return readout(np.ascontiguousarray(smoothed), snapshot.position, box)
-
-
-def density_tracers(snapshot, fraction, n_mesh=None):
-    """The ``fraction`` of particles of highest smoothed final density ((N,) bool).
-
-    Exactly round(fraction N) particles (:func:`particle_density`; ties broken by order).
-    """
-    if not 0 < fraction <= 1:
-        raise BullseyeError(f"tracer fraction must lie in (0, 1], got {fraction}")
-    density = particle_density(snapshot, n_mesh)
-    count = int(round(fraction * len(density)))
-    tags = np.zeros(len(density), dtype=bool)
-    if count:
-        tags[np.argsort(-density, kind="stable")[:count]] = True
-    return tags
-
-
-def subset_snapshot(snapshot, tags):
-    """The snapshot of the tagged particles only, with the parent's attributes."""
+def tracer_snapshot(snapshot, tracers):
+    """The snapshot of a tracer set drawn from ``snapshot``: the tracers' positions and
+    velocities with the parent's attributes and its tracer kind (``tracer_kind``, which
+    the estimator's setup check reads)."""
     return dataclasses.replace(
         snapshot,
-        position=snapshot.position[tags],
-        velocity=snapshot.velocity[tags],
-        id=snapshot.id[tags],
+        position=tracers.position,
+        velocity=tracers.velocity,
+        id=np.arange(tracers.n_tracers, dtype=np.uint64),
         delta_linear=None,
-        attrs=dict(snapshot.attrs),
+        attrs={**snapshot.attrs, "tracer_kind": tracers.provenance["kind"]},
     )
 
 
@@ -179,9 +97,6 @@ def _tracer_sets(path, directory, min_group_size):
 
     Returns tracer kind -> (subset snapshot path, record dict: fraction, b, sizes).
     """
-    from ..fields.bias import measure_bias
-    from ..snapshots.format import read_snapshot, write_snapshot
-
     record_file = directory / f"{path.stem}.json"
     files = {kind: directory / f"{path.stem}_{kind}.h5" for kind in ("fof", "density")}
     if record_file.exists() and all(f.exists() for f in files.values()):
@@ -189,14 +104,15 @@ def _tracer_sets(path, directory, min_group_size):
         if record.get("min_group_size") == int(min_group_size):
             return {kind: (files[kind], record[kind]) for kind in files}
     snapshot = read_snapshot(path, load_initial_conditions=False)
-    fof = fof_tracers(snapshot, min_group_size)
-    selections = {"fof": fof, "density": density_tracers(snapshot, float(fof.mean()))}
+    fof = make_tracers(snapshot, "fof", min_group_size=int(min_group_size))
+    fraction = fof.n_tracers / snapshot.n_particles
+    sets = {"fof": fof, "density": make_tracers(snapshot, "density", fraction=fraction)}
     record = {"min_group_size": int(min_group_size)}
-    for kind, tags in selections.items():
-        bias = measure_bias(snapshot, tags)
-        write_snapshot(files[kind], subset_snapshot(snapshot, tags))
+    for kind, tracers in sets.items():
+        bias = measure_tracer_bias(snapshot, tracers)
+        write_snapshot(files[kind], tracer_snapshot(snapshot, tracers))
         record[kind] = {
-            "tracer_fraction": float(tags.mean()),
+            "tracer_fraction": tracers.n_tracers / snapshot.n_particles,
             "b_sigma8": float(bias["b_sigma8"]),
         }
     with atomic_path(record_file) as tmp:
@@ -242,7 +158,8 @@ def _estimate_tracers(label, kind, path, record, truth, calibration, calibrated,
         **{f"{q}_true": truth[q] for q in ("omega_m", "sigma8", "f")},
     }
     try:
-        check_setup(calibration, dataset)
+        # these tracers' kind is not the calibration's by design; the rest must match
+        check_setup(calibration, dataset, tracer_kind=False)
     except BullseyeError as exc:
         return [{**base, "statistics": "", "b_known": False, "setup": f"refused: {exc}"}]
     rows = estimate_rows(calibrated, dataset.values, label, b=record["b_sigma8"])
@@ -294,10 +211,10 @@ def alternative_bias_shifts(
     On each box (default: realization 0 of every held-out node), (a) the particles of
     friends-of-friends groups of at least ``min_group_size`` members (linking length
     :data:`LINKING_LENGTH` of the mean interparticle spacing) and (b) the same fraction
-    of particles of highest final real-space density (:func:`density_tracers`) are
+    of particles of highest final real-space density (:func:`bullseye.tracers.density.density_tracers`) are
     written as snapshots of those particles only, sliced and measured with the
     calibration's settings (:func:`bullseye.inference.estimate.snapshot_run`) and
-    estimated; b is measured (sigma8 ratio, :func:`bullseye.fields.bias.measure_bias`)
+    estimated; b is measured (sigma8 ratio, :func:`bullseye.fields.bias.measure_tracer_bias`)
     and used for the b-known rows. A tracer set whose setup the calibration refuses
     (e.g. a tracer density outside its range) gets one row saying so and no estimate.
     Resumable: the tracer files and their run directories are kept in ``out_dir``.

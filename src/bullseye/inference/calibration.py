@@ -48,6 +48,7 @@ SETUP_UNITS = {
     "path_stride": "cells",
     "gamma": "h/Mpc",
     "tracer_density": "tracers per (Mpc/h)^3: lowest, highest",
+    "tracer_kind": "a kind of bullseye.tracers.registry (none recorded: lagrangian)",
 }
 #: Units of each node's datasets.
 NODE_UNITS = {

@@ -284,11 +284,16 @@ def _are_slice_files(paths):
     return all(kinds)
 
 
-def check_setup(calibration, dataset):
-    """Refuse, in one line, a data set whose setup differs from the calibration's."""
+def check_setup(calibration, dataset, tracer_kind=True):
+    """Refuse, in one line, a data set whose setup differs from the calibration's.
+
+    ``tracer_kind`` False leaves the tracer kind out (:func:`.setup.compare`).
+    """
     from .setup import compare
 
-    differences = compare(calibration.setup, dataset.setup, unknown=dataset.unknown)
+    differences = compare(
+        calibration.setup, dataset.setup, unknown=dataset.unknown, tracer_kind=tracer_kind
+    )
     if differences:
         raise BullseyeError(
             f"{dataset.label}: the calibration does not apply: {'; '.join(differences)}"

@@ -18,6 +18,11 @@ from .._errors import BullseyeError
 RTOL = 1e-6
 #: The geometry of every study: periodic boxes sliced along each axis in turn.
 BOX_GEOMETRY = "box, plane-parallel"
+#: The kind of a setup that records none: every calibration before the kind was recorded
+#: was made on Lagrangian tags.
+LEGACY_TRACER_KIND = "lagrangian"
+#: Calibration kind -> the data kinds it takes besides its own.
+ALSO_ACCEPTS = {"lagrangian": ("particles",)}
 
 
 @dataclass(frozen=True)
@@ -65,6 +70,9 @@ class Setup:
         is flat), ``curved`` otherwise.
     tracer_density : tuple of float or None
         (lowest, highest) tracers per (Mpc/h)^3.
+    tracer_kind : str or None
+        The tracers' kind (:data:`bullseye.tracers.registry.KINDS`); None is
+        ``lagrangian`` (:data:`LEGACY_TRACER_KIND`: setups that predate the kind).
     """
 
     geometry: str = BOX_GEOMETRY
@@ -86,6 +94,7 @@ class Setup:
     n_s: float | None = 1.0
     background: str | None = "flat"
     tracer_density: tuple | None = None
+    tracer_kind: str | None = None
 
     def to_dict(self):
         """Plain JSON-able dict (lists for tuples)."""
@@ -188,7 +197,21 @@ def setup_of(config, model, tracer_density=None):
         n_s=n_s,
         background=background,
     )
+    setup = dataclasses.replace(setup, tracer_kind=_tracer_kind(m))
     return setup if tracer_density is None else setup.with_tracer_density(tracer_density)
+
+
+def _tracer_kind(model):
+    """The tracer kind of a study's model: its tracers', ``lagrangian`` for a tag, the
+    kind a tracer snapshot records (``tracer_kind``), else ``particles``."""
+    root = model.root
+    if root.source == "tag":
+        return "lagrangian"
+    if root.source == "tracers":
+        return root.tracers.kind
+    if root.source == "snapshots":
+        return str(_snapshot_attributes(root.snapshots[0]).get("tracer_kind", "particles"))
+    return "particles"
 
 
 def setup_of_slices(paths, path_stride=None, filling_factors=(0.05, 0.1, 0.15, 0.2)):
@@ -272,7 +295,7 @@ def _text(value, unit=""):
     return f"{value}{unit}"
 
 
-def compare(calibration_setup, data_setup, unknown="refuse"):
+def compare(calibration_setup, data_setup, unknown="refuse", tracer_kind=True):
     """Every way the data's setup differs from the calibration's, one line each.
 
     Floats are equal within :data:`RTOL` (relative). The data must have the calibration's
@@ -285,6 +308,9 @@ def compare(calibration_setup, data_setup, unknown="refuse"):
     unknown : {"refuse", "skip"}
         What a quantity the data do not record (None, e.g. the PM steps of slice files)
         gives: a difference, or nothing.
+    tracer_kind : bool
+        Compare the tracer kinds (module docstring). False only for a study that
+        estimates other kinds on purpose (the robustness study's bias models).
 
     Returns
     -------
@@ -316,7 +342,19 @@ def compare(calibration_setup, data_setup, unknown="refuse"):
             f"{_text(cal.filling_factors)}"
         )
     lines.extend(_density_difference(cal.tracer_density, data.tracer_density, unknown))
+    if tracer_kind:
+        lines.extend(_kind_difference(cal.tracer_kind, data.tracer_kind, unknown))
     return lines
+
+
+def _kind_difference(cal, data, unknown):
+    """The tracer-kind line of :func:`compare` (empty when the calibration takes the kind)."""
+    if data is None and unknown == "skip":
+        return []
+    cal, data = cal or LEGACY_TRACER_KIND, data or LEGACY_TRACER_KIND
+    if data == cal or data in ALSO_ACCEPTS.get(cal, ()):
+        return []
+    return [f"tracer kind: data {data}, calibration {cal}"]
 
 
 def _density_difference(cal, data, unknown):
