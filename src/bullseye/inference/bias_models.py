@@ -22,7 +22,7 @@ from .._errors import BullseyeError
 from .._io import atomic_path
 from ..fields.bias import measure_tracer_bias
 from ..snapshots.format import read_snapshot, write_snapshot
-from ..tracers.fof_members import LINKING_LENGTH, MIN_GROUP_SIZE
+from ..tracers.fof_members import MIN_GROUP_SIZE
 from ..tracers.registry import make_tracers
 from .estimate import check_setup, estimate_rows, run_dir_datasets
 from .posterior import growth_rate
@@ -210,9 +210,10 @@ def alternative_bias_shifts(
 
     On each box (default: realization 0 of every held-out node), (a) the particles of
     friends-of-friends groups of at least ``min_group_size`` members (linking length
-    :data:`LINKING_LENGTH` of the mean interparticle spacing) and (b) the same fraction
-    of particles of highest final real-space density (:func:`bullseye.tracers.density.density_tracers`) are
-    written as snapshots of those particles only, sliced and measured with the
+    :data:`bullseye.tracers.fof_members.LINKING_LENGTH` of the mean interparticle
+    spacing) and (b) the same fraction of particles of highest final real-space density
+    (:func:`bullseye.tracers.density.density_tracers`), both tracer kinds of the registry,
+    are written as snapshots of those tracers only, sliced and measured with the
     calibration's settings (:func:`bullseye.inference.estimate.snapshot_run`) and
     estimated; b is measured (sigma8 ratio, :func:`bullseye.fields.bias.measure_tracer_bias`)
     and used for the b-known rows. A tracer set whose setup the calibration refuses
