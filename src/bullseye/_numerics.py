@@ -16,7 +16,9 @@ included, resume).
 #: Stage (task kind) -> the release whose numbers its outputs are.
 STAGE_VERSIONS = {
     "simulate": "0.5.0",
+    "halos": "0.9.0",
     "bias": "0.5.0",
+    "tracers": "0.9.0",
     "points": "0.5.0",
     "slices": "0.5.0",
     "statistics": "0.5.0",

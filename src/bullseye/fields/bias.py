@@ -28,6 +28,7 @@ from ..tracers.lagrangian import (  # noqa: F401  (re-exported: the names users 
     tag_particles,
     tagging_field,
 )
+from ..tracers.registry import make_tracers
 
 
 def sigma8_of_mesh(delta, box_size, n_particles=None, window="cic"):
@@ -334,6 +335,43 @@ def find_nu_for_bias(
             f"reached for nu in [{lo}, {hi}]"
         )
     return float(scipy.optimize.brentq(excess, lo, hi, xtol=1e-3))
+
+
+def draw_tracers(snapshot, kind, seed=0, number_density=None, halos=None, target_bias=0.0,
+                 **params):  # fmt: skip
+    """:func:`bullseye.tracers.registry.make_tracers`, with a Lagrangian target bias.
+
+    The one entry of the CLI and the study. A ``lagrangian`` draw with ``target_bias``
+    > 0 is tagged at the nu whose b_sigma8 equals it (:func:`find_nu_for_bias`, on the
+    full tags; the random subsample keeps b in expectation) and records both in its
+    provenance (``target_bias``, ``nu``). Measuring b needs the final meshes, which is
+    why this lives here and not in the tracers stage.
+
+    Parameters
+    ----------
+    snapshot, kind, seed, number_density, halos, **params
+        As :func:`~bullseye.tracers.registry.make_tracers` (n_g in (h/Mpc)^3).
+    target_bias : float
+        Wanted b (``lagrangian`` only); 0 is off.
+
+    Returns
+    -------
+    TracerSet
+    """
+    target = float(target_bias or 0.0)
+    if target:
+        if kind != "lagrangian":
+            raise BullseyeError(f"a target bias is for lagrangian tracers, not {kind!r}")
+        if "nu" in params:
+            raise BullseyeError("give nu or a target bias, not both")
+        params["nu"] = find_nu_for_bias(
+            snapshot, target, kernel=params.get("kernel", "cic"),
+            smoothing_radius=params.get("radius"),
+        )  # fmt: skip
+    tracers = make_tracers(snapshot, kind, seed, number_density, halos, **params)
+    if target:
+        tracers.provenance["target_bias"] = target
+    return tracers
 
 
 # --- tag files -------------------------------------------------------------------

@@ -8,6 +8,8 @@ model has exactly one source of particles:
 - a tagged subset of another model's particles (``tag = {of = "high", nu = 1.0}``):
   the Lagrangian bias of Thomas et al. (2003, sec. 2), whose biased model is the
   subset of the high-Omega run where the linear density, CIC-smoothed, exceeds 1 sigma;
+- tracers of a registered kind drawn from another model's particles (``[models.tracers]
+  kind = "hod"``, :mod:`bullseye.study.tracer_models`), at a number density;
 - a view of another model (``view_of = "high"``): its particles (and tags), sliced with
   the view's own slice settings, with no simulation or tagging of its own.
 
@@ -34,6 +36,7 @@ from ..fields.bias import PAPER_TAGGING_RADIUS, TAGGING_KERNELS
 from ..sim.cosmology import Cosmology
 from . import _schema
 from .comparisons import Comparison
+from .tracer_models import Tracers, parse_tracers
 
 #: Linear spectra of a simulated model (:class:`bullseye.sim.cosmology.Cosmology`): BBKS
 #: with shape ``gamma`` (h/Mpc) and index ``n_s``; a tabulated P(k); a tabulated T(k) with
@@ -158,6 +161,8 @@ class Model:
         Snapshot files (resolved, sorted): the model's particles instead of simulations.
     tag : Tag or None
         The model is a tagged subset of another's particles.
+    tracers : Tracers or None
+        The model is tracers of a registered kind drawn from another's particles.
     view_of : Model or None
         The model is a view of another (never itself a view): the same particles and
         tags, sliced with this model's ``slicing``.
@@ -178,16 +183,19 @@ class Model:
     seed_group: str | None = None
     snapshots: tuple = ()
     tag: Tag | None = None
+    tracers: Tracers | None = None
     view_of: "Model | None" = None
     slicing: Slicing = Slicing()
 
     @property
     def source(self):
-        """``"simulate"``, ``"snapshots"``, ``"tag"`` or ``"view"``."""
+        """``"simulate"``, ``"snapshots"``, ``"tag"``, ``"tracers"`` or ``"view"``."""
         if self.view_of is not None:
             return "view"
         if self.tag is not None:
             return "tag"
+        if self.tracers is not None:
+            return "tracers"
         return "snapshots" if self.snapshots else "simulate"
 
     @property
@@ -202,6 +210,8 @@ class Model:
         the model it views."""
         if self.view_of is not None:
             return self.view_of.particles
+        if self.tracers is not None:
+            return self.tracers.of
         return self.tag.of if self.tag is not None else self
 
     @property
@@ -244,6 +254,8 @@ class Model:
             return {"name": self.name, "view_of": self.view_of.name}
         if self.tag is not None:
             return {"name": self.name, "tag": self.tag.to_dict()}
+        if self.tracers is not None:
+            return {"name": self.name, "tracers": self.tracers.to_dict()}
         if self.snapshots:
             return {"name": self.name, "snapshots": list(self.snapshots)}
         d = {"name": self.name, **self.cosmology_params(), "spectrum": self.spectrum}
@@ -261,6 +273,8 @@ class Model:
             text = f"{self.name}: a view of {self.view_of.name}"
         elif self.tag is not None:
             text = f"{self.name}: particles of {self.tag.of.name} tagged {self.tag.describe()}"
+        elif self.tracers is not None:
+            text = f"{self.name}: {self.tracers.describe()}"
         elif self.snapshots:
             text = f"{self.name}: {len(self.snapshots)} snapshot files"
         else:
@@ -308,8 +322,8 @@ def paired(model_a, model_b):
 
 _COSMOLOGY_KEYS = ("omega_m", "omega_lambda", "h", "sigma8", "spectrum", "gamma", "n_s")
 _KEYS = ("name", *_COSMOLOGY_KEYS, "spectrum_file", "realizations", "seed_group")
-_KEYS += ("snapshots", "tag", "view_of", "slicing")
-_SOURCES = ("snapshots", "tag", "view_of")
+_KEYS += ("snapshots", "tag", "tracers", "view_of", "slicing")
+_SOURCES = ("snapshots", "tag", "tracers", "view_of")
 _KINDS = {
     "omega_m": float,
     "omega_lambda": float,
@@ -358,12 +372,14 @@ def parse_models(items, base_dir="."):
     own = {
         name: _own_particles(key, name, item, base_dir)
         for key, name, item in entries
-        if not any(k in item for k in ("tag", "view_of"))
+        if not any(k in item for k in ("tag", "tracers", "view_of"))
     }
     shown = {**own}
     for key, name, item in entries:
         if "tag" in item:
             shown[name] = _tagged(key, name, item, own)
+        elif "tracers" in item:
+            shown[name] = _drawn(key, name, item, own)
     views = {name: (key, item) for key, name, item in entries if "view_of" in item}
     for name in views:
         shown[name] = _view(name, views, shown)
@@ -446,6 +462,18 @@ def _tagged(key, name, item, own):
     return Model(name, tag=tagging, slicing=_slicing(key, item))
 
 
+def _drawn(key, name, item, own):
+    """A model of tracers of a registered kind drawn from another model's particles."""
+    extra = [k for k in item if k not in ("name", "tracers", "slicing")]
+    if extra:
+        raise BullseyeError(
+            f"{key}.{extra[0]}: a model of tracers has the cosmology, realizations and seeds "
+            "of the model it draws from"
+        )
+    tracers = parse_tracers(f"{key}.tracers", item["tracers"], own)
+    return Model(name, tracers=tracers, slicing=_slicing(key, item))
+
+
 def _view(name, views, shown):
     """The view ``name`` of ``views`` (name -> (key, table)), a view of a view being one of
     the root; ``shown``: the models that are not views."""
@@ -522,13 +550,19 @@ def validate_models(models):
                     "not itself a view"
                 )
         elif m.source == "tag":
-            if m.tag.of not in models or m.tag.of.source in ("tag", "view"):
+            if m.tag.of not in models or m.tag.of.source in ("tag", "tracers", "view"):
                 raise BullseyeError(
                     f"{key}.tag.of: {m.tag.of.name!r} is not a model of this study with "
                     "particles of its own"
                 )
             check_tag(f"{key}.tag", m.tag.nu, m.tag.target_bias)
             check_tagging(f"{key}.tag", m.tag.kernel, m.tag.radius)
+        elif m.source == "tracers":
+            if m.tracers.of not in models or m.tracers.of.source in ("tag", "tracers", "view"):
+                raise BullseyeError(
+                    f"{key}.tracers.of: {m.tracers.of.name!r} is not a model of this study "
+                    "with particles of its own"
+                )
         elif m.source == "simulate":
             _schema.check_choice(f"{key}.spectrum", [m.spectrum], SPECTRA)
             if m.realizations is not None:

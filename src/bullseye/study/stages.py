@@ -30,8 +30,17 @@ def savez(path, **arrays):
 
 
 def _load_snapshot(path, initial_conditions=False):
-    from ..snapshots.format import read_snapshot
+    """A snapshot file, or a tracer file as the snapshot of its tracers (a model of
+    tracers' slices and points read its tracers where the others read their snapshot)."""
+    import h5py
 
+    from ..snapshots.format import read_snapshot
+    from ..tracers.tracer_file import FORMAT, read_tracers, tracer_snapshot
+
+    with h5py.File(path, "r") as f:
+        is_tracers = f.attrs.get("format") == FORMAT
+    if is_tracers:
+        return tracer_snapshot(read_tracers(path))
     return read_snapshot(path, load_initial_conditions=initial_conditions)
 
 
@@ -79,6 +88,47 @@ def bias(task, inputs, tmp):
         measured["radius_mpc_h"] = float(radius)
     savez(tmp, tags=tags, id=snapshot.id, measured=np.array(json.dumps(measured)))
     return measured
+
+
+def halos(task, inputs, tmp):
+    """The FoF halos of one snapshot (:func:`bullseye.tracers.halos.find_halos`)."""
+    from ..tracers.halos import find_halos, write_halos
+
+    p = task.params
+    catalog = find_halos(_load_snapshot(inputs[0]), p["linking_length"], p["min_members"])
+    write_halos(tmp, catalog)
+    return {"n_halos": len(catalog.mass)}
+
+
+def tracers(task, inputs, tmp):
+    """The tracers of a model of a registered kind (:func:`bullseye.fields.bias.draw_tracers`).
+
+    Inputs: the snapshot, and the halos for a kind that needs them. Returns the count,
+    the number density ((h/Mpc)^3) and, for a Lagrangian target bias, the nu found.
+    """
+    from ..fields.bias import draw_tracers
+    from ..tracers.tracer_file import write_tracers
+
+    p = task.params
+    snapshot = _load_snapshot(inputs[0], initial_conditions=p["kind"] == "lagrangian")
+    catalog = None
+    if len(inputs) > 1:
+        from ..tracers.halos import read_halos
+
+        catalog = read_halos(inputs[1])
+    params = dict(p["parameters"])
+    if p["target_bias"]:
+        del params["nu"]  # found for the target
+    drawn = draw_tracers(
+        snapshot, p["kind"], p["seed"], p["number_density"], catalog,
+        target_bias=p["target_bias"], **params,
+    )  # fmt: skip
+    write_tracers(tmp, drawn)
+    result = {"n_tracers": drawn.n_tracers, "number_density": drawn.number_density}
+    for key in ("nu", "log_m_min_used"):
+        if drawn.provenance.get(key) is not None:
+            result[key] = float(drawn.provenance[key])
+    return result
 
 
 def points(task, inputs, tmp):
@@ -154,7 +204,9 @@ def statistics(task, inputs, tmp):
 #: Task kind -> its function.
 TASK_FUNCTIONS = {
     "simulate": simulate,
+    "halos": halos,
     "bias": bias,
+    "tracers": tracers,
     "points": points,
     "slices": slices,
     "statistics": statistics,

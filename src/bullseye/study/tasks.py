@@ -9,8 +9,15 @@ Per model, in the config's order:
 
 - ``simulate/{model}/r{r}``: a PM run (simulated models), or ``snapshot/{model}/r{r}``,
   the user's file (models of snapshots);
+- ``halos/{model}/{finder}/r{r}``: the FoF halos of one snapshot (``finder``: the
+  halo finder's parameters, e.g. ``linking_length0.2_min_members20``), one per snapshot
+  and finder, read by every
+  tracer draw that needs them;
 - ``bias/{model}/r{r}``: the tags of a tagged model, from its source's snapshot, with
   its tagging kernel;
+- ``tracers/{model}/r{r}``: the tracers of a model of a registered kind (its
+  ``[models.tracers]``), from its source's snapshot (and halos), seeded per model and
+  realization; a tracer file (:mod:`bullseye.tracers.tracer_file`);
 - ``points/{model}``: the Fig. 2 point map (realization 0; none for a view);
 - ``slices/{model}/r{r}``: every space and line of sight of one snapshot (and tags),
   from one read, with the model's slice settings; its files are parts
@@ -26,9 +33,10 @@ import logging
 from .._errors import BullseyeError
 from .._numerics import stage_version
 from ..fields.points import LSTAR_DENSITY
+from ..tracers.registry import tracer_kind
 from ._schema import file_hash
 
-STAGES = ("simulate", "bias", "points", "slices", "statistics")
+STAGES = ("simulate", "halos", "bias", "tracers", "points", "slices", "statistics")
 
 log = logging.getLogger("bullseye.run")
 
@@ -111,6 +119,7 @@ def plan(config):
     tasks = {}
     snapshots = _snapshot_tasks(config, tasks)
     runs = _bias_tasks(config, tasks, snapshots)
+    runs = _tracer_tasks(config, tasks, snapshots, runs)
     for c in config.comparisons:
         for model in (c.model_a, c.model_b):
             if model not in runs:
@@ -174,8 +183,8 @@ def _bias_tasks(config, tasks, snapshots):
     """
     runs = {}
     for model in config.models:
-        if model.source == "view":
-            continue
+        if model.source in ("view", "tracers"):
+            continue  # a model of tracers: _tracer_tasks
         if model.source != "tag":
             runs[model.name] = [(r, snap, None) for r, snap in snapshots[model.name]]
             continue
@@ -196,8 +205,74 @@ def _bias_tasks(config, tasks, snapshots):
     for model in config.models:
         if model.root.name in runs:
             ordered[model.name] = runs[model.root.name]
-        elif model.source == "view":
+        elif model.source == "view" and model.root.source != "tracers":
             log.warning("%s is left out: no %s model to view", model.name, model.root.name)
+    return ordered
+
+
+def tracers_params(config, model, realization):
+    """Parameters of one tracer draw: the kind, all its parameters, n_g, the seed.
+
+    The seed is derived from the study's base seed, the model's name and the
+    realization (:func:`bullseye.study.models.derive_seed`), so two models of tracers
+    of one run draw independently and adding realizations keeps the earlier draws.
+    """
+    from .models import derive_seed
+
+    spec = model.tracers
+    return {
+        "kind": spec.kind,
+        "parameters": spec.parameters,
+        "number_density": spec.number_density,
+        "target_bias": spec.target_bias,
+        "seed": derive_seed(config.seed, f"tracers:{model.name}", realization),
+        "realization": realization,
+    }
+
+
+def _halo_task(tasks, model, realization, snap, kind, params):
+    """The halos task of one snapshot and finder (added once, shared by every draw)."""
+    finder = {k: params[k] for k in tracer_kind(kind).halo_parameters}
+    label = "_".join(f"{k}{v:g}" for k, v in sorted(finder.items())) or "default"
+    name = f"halos/{model}/{label}/r{realization}"
+    if name not in tasks:
+        output = f"halos/{model}_{label}_r{realization}.h5"
+        params = {**finder, "realization": realization}
+        _add(tasks, Task("halos", name, output, params, (snap,)))
+    return name
+
+
+def _tracer_tasks(config, tasks, snapshots, runs):
+    """The tracers of each model of a registered kind (and the halos they need).
+
+    Returns ``runs`` with, for each such model, ``(r, tracers task, None)``: the tracer
+    file takes the place of the snapshot in the slices and points tasks. The views of
+    such a model are added after it, in the config's order.
+    """
+    drawn = {}
+    for model in config.models:
+        if model.source != "tracers":
+            continue
+        needs_halos = tracer_kind(model.tracers.kind).needs_halos
+        drawn[model.name] = []
+        for r, snap in snapshots[model.tracers.of.name]:
+            inputs = (snap,)
+            if needs_halos:
+                spec = model.tracers
+                halos = _halo_task(tasks, spec.of.name, r, snap, spec.kind, spec.parameters)
+                inputs = (snap, halos)
+            name = f"tracers/{model.name}/r{r}"
+            params = tracers_params(config, model, r)
+            _add(tasks, Task("tracers", name, f"tracers/{model.name}_r{r}.h5", params, inputs))
+            drawn[model.name].append((r, name, None))
+    if not drawn:
+        return runs
+    ordered = {}
+    for model in config.models:
+        if model.name in runs:
+            ordered[model.name] = runs[model.name]
+        elif model.root.name in drawn:
+            ordered[model.name] = drawn[model.root.name]
     return ordered
 
 

@@ -75,4 +75,5 @@ KIND = TracerKind(
     description="galaxies in FoF halos by an HOD (Zheng et al. 2007; Hearin et al. 2016)",
     selects=False,
     needs_halos=True,
+    halo_parameters=tuple(HALO_DEFAULTS),
 )

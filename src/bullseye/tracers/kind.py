@@ -25,6 +25,9 @@ class TracerKind:
         True: the function selects particles and the registry subsamples them.
     needs_halos : bool
         The kind reads a halo catalogue (made from the snapshot when not given).
+    halo_parameters : tuple of str
+        Those of its parameters that make the halos (the halo finder's), so that a
+        study finds one catalogue per snapshot and finder, shared by every draw.
     calibrated : bool
         Whether a calibration may be made on it (``density`` is a validation model).
     """
@@ -36,4 +39,5 @@ class TracerKind:
     description: str = ""
     selects: bool = True
     needs_halos: bool = False
+    halo_parameters: tuple = ()
     calibrated: bool = True
