@@ -49,6 +49,9 @@ from .stats.measure import measure_slices, path_length_ratios, spanning_differen
 from .stats.paths import mean_path_length, path_length_curve, path_lengths
 from .stats.percolation import clusters, spanning_filling_factor
 from .stats.thresholds import filling_factor_threshold, filling_factor_thresholds
+from .tracers.registry import make_tracers
+from .tracers.tracer_file import read_tracers, write_tracers
+from .tracers.tracer_set import TracerSet
 
 __all__ = [
     "calibrate",
@@ -107,4 +110,9 @@ __all__ = [
     "write_multipoles",
     "write_slices",
     "write_tags",
+    # tracers
+    "TracerSet",
+    "make_tracers",
+    "read_tracers",
+    "write_tracers",
 ]

@@ -22,6 +22,7 @@ COMMANDS = [
     "import_",
     "run",
     "bias",
+    "tracers",
     "slices",
     "multipoles",
     "measure",
