@@ -138,3 +138,11 @@ def test_a_study_of_drawn_tracers_runs_and_slices_the_tracers(tmp_path):
     again = pipeline.run(config, tmp_path / "run", quiet=True)
     assert again["stages"]["tracers"]["ran"] == 0  # resumed: every draw is kept
     assert np.isfinite([float(r["void_ratio"]) for r in rows if r["model"] == "tags"]).any()
+    # the estimator's Kaiser beta reads the drawn tracers, not the parent's particles,
+    # and takes their Poisson noise off
+    from bullseye.inference.kaiser import box_kaiser_beta, study_boxes
+
+    path = study_boxes(tmp_path / "run", config)[("tags", 0)][0]
+    assert str(path).endswith("tracers/tags_r0.h5")
+    beta = box_kaiser_beta(path, axes=("z",))
+    assert beta["n_tracers"] == round(n_g * 64.0**3) and beta["shot_noise_subtracted"]

@@ -139,12 +139,14 @@ def snapshot_kaiser_betas(
     (the redshift-space mapping moves each particle on its own)."""
     from ..fields.mesh import density_contrast, mesh_size, space_positions
     from ..fields.multipoles import check_k_max, kaiser_beta, power_multipoles
-    from ..snapshots.format import read_snapshot
+    from ..tracers.tracer_file import is_tracer_file, read_points
 
     start = time.perf_counter()
     if not axes:
         raise BullseyeError("axes: at least one line of sight")
-    snapshot = read_snapshot(snapshot_path, load_initial_conditions=False)
+    snapshot = read_points(snapshot_path)
+    # a tracer file is a sparse set like a tagged one: its Poisson noise comes off
+    sparse = is_tracer_file(snapshot_path)
     box = float(snapshot.box_size)
     check_k_max([k_max], box, name="k_max")
     extra = [k for k in EXTRA_K_MAX if k * (1 + 1e-12) >= 2 * np.pi / box]  # above k_f
@@ -157,7 +159,9 @@ def snapshot_kaiser_betas(
         tags = None if path is None else read_box_tags(path, snapshot.id)
         if tags is not None and not tags.any():
             raise BullseyeError(f"{path}: no particle is tagged: the biased field is empty")
-        subtract = tags is not None if subtract_shot_noise is None else bool(subtract_shot_noise)
+        subtract = bool(subtract_shot_noise)
+        if subtract_shot_noise is None:
+            subtract = tags is not None or sparse
         sets.append((tags, subtract))
     estimates = [[] for _ in sets]
     for axis in axes:
@@ -287,7 +291,9 @@ def study_boxes(run_dir, config, tasks=None, models=None):
         root, own = model.root, model.particles
         for r in range(config.realizations_of(model.name)):
             snapshot = f"simulate/{own.name}/r{r}"
-            if snapshot not in tasks:
+            if root.source == "tracers":
+                snapshot = f"tracers/{root.name}/r{r}"  # the drawn tracers, not the parent
+            elif snapshot not in tasks:
                 snapshot = f"snapshot/{own.name}/r{r}"
             if snapshot not in tasks:
                 continue

@@ -32,16 +32,9 @@ def savez(path, **arrays):
 def _load_snapshot(path, initial_conditions=False):
     """A snapshot file, or a tracer file as the snapshot of its tracers (a model of
     tracers' slices and points read its tracers where the others read their snapshot)."""
-    import h5py
+    from ..tracers.tracer_file import read_points
 
-    from ..snapshots.format import read_snapshot
-    from ..tracers.tracer_file import FORMAT, read_tracers, tracer_snapshot
-
-    with h5py.File(path, "r") as f:
-        is_tracers = f.attrs.get("format") == FORMAT
-    if is_tracers:
-        return tracer_snapshot(read_tracers(path))
-    return read_snapshot(path, load_initial_conditions=initial_conditions)
+    return read_points(path, load_initial_conditions=initial_conditions)
 
 
 def _tags(path):

@@ -131,3 +131,22 @@ def tracer_snapshot(tracers):
         source="bullseye",
         attrs=attrs,
     )
+
+
+def is_tracer_file(path):
+    """True when ``path`` is a tracer file (its ``format`` attribute), False otherwise."""
+    try:
+        with h5py.File(path, "r") as f:
+            return attribute_value(f.attrs.get("format", "")) == FORMAT
+    except OSError:
+        return False
+
+
+def read_points(path, load_initial_conditions=False):
+    """A snapshot file, or a tracer file as the snapshot of its tracers
+    (:func:`tracer_snapshot`): what the stages that take either read."""
+    from ..snapshots.format import read_snapshot
+
+    if is_tracer_file(path):
+        return tracer_snapshot(read_tracers(path))
+    return read_snapshot(path, load_initial_conditions=load_initial_conditions)
