@@ -146,3 +146,18 @@ def test_a_study_of_drawn_tracers_runs_and_slices_the_tracers(tmp_path):
     assert str(path).endswith("tracers/tags_r0.h5")
     beta = box_kaiser_beta(path, axes=("z",))
     assert beta["n_tracers"] == round(n_g * 64.0**3) and beta["shot_noise_subtracted"]
+
+
+def test_the_docs_tracers_example_reads_as_described():
+    import tomllib
+
+    text = (ROOT / "docs" / "config.md").read_text()
+    block = text[text.index("**Tracers of a kind**") :]
+    block = block[block.index("```toml") + len("```toml") : block.index("```\n", 10)]
+    models = tomllib.loads(block)["models"]
+    if "hod" not in registry.KINDS:  # until the halos branch is merged
+        models = [m for m in models if m["tracers"]["kind"] != "hod"]
+    config, tasks = _plan(*models)
+    sparse = config.model("sparse_tags").tracers
+    assert sparse.target_bias == 1.8 and sparse.number_density == 0.01
+    assert tasks["tracers/sparse_tags/r0"].params["target_bias"] == 1.8
