@@ -104,3 +104,28 @@ def test_a_study_model_records_its_tracer_kind():
     quick = config_module.preset("quick")
     assert setup_of(quick, "high").tracer_kind == "particles"
     assert setup_of(quick, "high_biased").tracer_kind == "lagrangian"
+
+
+def test_a_grid_of_tags_and_all_particles_records_lagrangian_and_refuses_a_mix():
+    from bullseye.inference.setup import common_tracer_kind
+
+    assert common_tracer_kind(["particles", "lagrangian", "particles"]) == "lagrangian"
+    assert common_tracer_kind(["particles"]) == "particles"
+    assert common_tracer_kind(["hod", "hod"]) == "hod"
+    assert common_tracer_kind([None, "lagrangian"]) == "lagrangian"
+    with pytest.raises(BullseyeError, match="tracer kinds differ: hod, lagrangian"):
+        common_tracer_kind(["lagrangian", "hod"])
+
+
+def test_the_shipped_calibration_predates_the_kind_and_is_read_as_lagrangian():
+    from bullseye.inference.calibrate import default_calibration_path
+    from bullseye.inference.calibration import read_calibration
+
+    shipped = read_calibration(default_calibration_path()).setup
+    assert shipped.tracer_kind is None
+    tags = dataclasses.replace(shipped, tracer_kind="lagrangian")
+    assert compare(shipped, tags) == []
+    assert compare(shipped, dataclasses.replace(shipped, tracer_kind="particles")) == []
+    assert compare(shipped, dataclasses.replace(shipped, tracer_kind="hod")) == [
+        "tracer kind: data hod, calibration lagrangian"
+    ]

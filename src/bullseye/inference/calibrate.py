@@ -9,6 +9,7 @@ were made with (:mod:`bullseye.inference.setup`) go into one HDF5 file
 held-out declaration, so that the validation can show its boxes were kept apart.
 """
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -74,14 +75,19 @@ def fit_model(names, nodes, background, emulator=None):
 
 def calibration_setup(config, summaries):
     """The setup of the grid (every node's, checked equal), with the tracer-density range."""
-    from .setup import compare, setup_of
+    from .setup import common_tracer_kind, compare, setup_of
 
     setups = [setup_of(config, name) for name in summaries]
     for other in setups[1:]:
-        if differences := compare(setups[0], other, unknown="skip"):
+        # the kinds are checked together below: tags and all particles are one family
+        if differences := compare(setups[0], other, unknown="skip", tracer_kind=False):
             raise BullseyeError(f"calibration: the nodes differ in setup: {differences[0]}")
+    try:
+        kind = common_tracer_kind(s.tracer_kind for s in setups)
+    except BullseyeError as exc:
+        raise BullseyeError(f"calibration: {exc}") from None
     densities = np.concatenate([s.tracer_density for s in summaries.values()])
-    return setups[0].with_tracer_density(densities)
+    return dataclasses.replace(setups[0], tracer_kind=kind).with_tracer_density(densities)
 
 
 def calibrate(

@@ -347,6 +347,20 @@ def compare(calibration_setup, data_setup, unknown="refuse", tracer_kind=True):
     return lines
 
 
+def common_tracer_kind(kinds):
+    """The kind a calibration on nodes of these kinds records, or a one-line error.
+
+    Lagrangian tags and all particles (their nu -> -infinity limit) make one family,
+    recorded as ``lagrangian`` when a node is tagged; any other kind must be the only one.
+    """
+    found = {k or LEGACY_TRACER_KIND for k in kinds}
+    if len(found) == 1:
+        return found.pop()
+    if found <= {"lagrangian", *ALSO_ACCEPTS["lagrangian"]}:
+        return "lagrangian"
+    raise BullseyeError(f"the nodes' tracer kinds differ: {', '.join(sorted(found))}")
+
+
 def _kind_difference(cal, data, unknown):
     """The tracer-kind line of :func:`compare` (empty when the calibration takes the kind)."""
     if data is None and unknown == "skip":
