@@ -418,3 +418,21 @@ def test_a_bias_below_that_of_nu_zero_is_found_at_negative_nu():
     assert nu < 0
     b = measure_bias(snapshot, tag_particles(snapshot, nu=nu))["b_sigma8"]
     assert b == pytest.approx(target, abs=0.01)
+
+
+def test_the_bias_of_a_tracer_set_is_that_of_the_same_particles_as_tags():
+    from bullseye.fields.bias import measure_tracer_bias
+    from bullseye.tracers import make_tracers
+
+    n, box = 32, 128.0
+    snap = _snapshot(linear_field(n, box, Cosmology(), seed=6), box, displacement_scale=1.0)
+    tags = tag_particles(snap, nu=1.0)
+    want = measure_bias(snap, tags)
+    got = measure_tracer_bias(snap, make_tracers(snap, "lagrangian", nu=1.0))
+    # the same particles painted on the same mesh: equal to the last bit
+    assert (got["b_sigma8"], got["b_power"]) == (want["b_sigma8"], want["b_power"])
+    assert got["n_tracers"] == tags.sum() and got["tracer_density"] == tags.sum() / box**3
+    # all particles, their noise kept as the reference's is: b = 1 exactly
+    every = measure_tracer_bias(snap, make_tracers(snap, "particles"), subtract_shot_noise=False)
+    assert every["b_sigma8"] == pytest.approx(1.0, rel=1e-12)
+    assert every["b_power"] == pytest.approx(1.0, rel=1e-12)

@@ -85,3 +85,19 @@ def test_the_example_of_hod_galaxies_runs_at_a_tiny_size(tmp_path):
     assert galaxies.provenance["kind"] == "hod" and galaxies.n_tracers > 0
     rows = tables.read_csv(tmp_path / "run" / "slice_results.csv")
     assert {"high_galaxies", "low_galaxies"} <= {r["model"] for r in rows}
+
+
+def test_the_cli_writes_the_same_hod_galaxies_as_python(box, tmp_path):
+    from bullseye.cli import main
+    from bullseye.snapshots.format import write_snapshot
+    from bullseye.tracers import read_tracers
+
+    snapshot, halos = box
+    write_snapshot(tmp_path / "snap.h5", snapshot)
+    argv = ["tracers", str(tmp_path / "snap.h5"), "--kind", "hod", "--number-density", "5e-4"]
+    argv += ["--param", "alpha=1.1", "--seed", "3", "--out", str(tmp_path / "g.h5")]
+    assert main(argv) == 0
+    got = read_tracers(tmp_path / "g.h5")
+    want = make_tracers(snapshot, "hod", seed=3, number_density=5e-4, halos=halos, alpha=1.1)
+    np.testing.assert_array_equal(got.position, want.position)
+    assert got.provenance["log_m_min_used"] == want.provenance["log_m_min_used"]

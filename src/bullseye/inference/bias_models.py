@@ -144,7 +144,7 @@ def _estimate_tracers(label, kind, path, record, truth, calibration, calibrated,
     run_dir = snapshot_run(
         [path], calibration, work_dir=work / f"{label}_{kind}", executor=executor
     )
-    dataset = run_dir_datasets(run_dir, calibration, ["data"], executor)[0]
+    dataset = run_dir_datasets(run_dir, calibration, ["data"], executor, tracer_kind=False)[0]
     density = dataset.setup.tracer_density
     low, high = calibrated.ranges["b"]
     base = {

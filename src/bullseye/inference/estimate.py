@@ -173,13 +173,16 @@ def _is_run_dir(path):
     return path.is_dir() and (path / "config.toml").exists()
 
 
-def run_dir_datasets(run_dir, calibration, models=None, executor=None, refused=None):
+def run_dir_datasets(
+    run_dir, calibration, models=None, executor=None, refused=None, tracer_kind=True
+):
     """The data sets of a run directory: one per model (all of it unless ``models``).
 
     A model whose setup differs from the calibration's in what is known before its
-    summaries are measured (box, slicing, spectrum, background) is refused before that
-    cost: with ``models`` given, as an error; else its one line goes to ``refused`` (a
-    list) and the others are measured.
+    summaries are measured (box, slicing, spectrum, background, tracer kind) is refused
+    before that cost: with ``models`` given, as an error; else its one line goes to
+    ``refused`` (a list) and the others are measured. ``tracer_kind`` False leaves the
+    kind out (:func:`.setup.compare`).
     """
     from ..study import config as config_module
     from .setup import compare, setup_of
@@ -192,7 +195,8 @@ def run_dir_datasets(run_dir, calibration, models=None, executor=None, refused=N
             raise BullseyeError(f"--models: {name!r} is not a model of {run_dir}")
     names = []
     for name in models or known:
-        differences = compare(calibration.setup, setup_of(config, name), unknown="skip")
+        data = setup_of(config, name)
+        differences = compare(calibration.setup, data, unknown="skip", tracer_kind=tracer_kind)
         if not differences:
             names.append(name)
             continue

@@ -145,8 +145,7 @@ def snapshot_kaiser_betas(
     if not axes:
         raise BullseyeError("axes: at least one line of sight")
     snapshot = read_points(snapshot_path)
-    # a tracer file is a sparse set like a tagged one: its Poisson noise comes off
-    sparse = is_tracer_file(snapshot_path)
+    sparse = is_tracer_file(snapshot_path)  # like a tagged set: its Poisson noise comes off
     box = float(snapshot.box_size)
     check_k_max([k_max], box, name="k_max")
     extra = [k for k in EXTRA_K_MAX if k * (1 + 1e-12) >= 2 * np.pi / box]  # above k_f
@@ -159,9 +158,8 @@ def snapshot_kaiser_betas(
         tags = None if path is None else read_box_tags(path, snapshot.id)
         if tags is not None and not tags.any():
             raise BullseyeError(f"{path}: no particle is tagged: the biased field is empty")
-        subtract = bool(subtract_shot_noise)
-        if subtract_shot_noise is None:
-            subtract = tags is not None or sparse
+        default = tags is not None or sparse
+        subtract = default if subtract_shot_noise is None else bool(subtract_shot_noise)
         sets.append((tags, subtract))
     estimates = [[] for _ in sets]
     for axis in axes:

@@ -19,6 +19,7 @@ import numpy as np
 from .._errors import BullseyeError
 from .._io import atomic_path, attribute_value
 from ..sim.snapshot import Snapshot
+from ..snapshots.format import read_snapshot
 from .tracer_set import TracerSet
 
 #: The ``format`` attribute of a tracer file.
@@ -145,8 +146,6 @@ def is_tracer_file(path):
 def read_points(path, load_initial_conditions=False):
     """A snapshot file, or a tracer file as the snapshot of its tracers
     (:func:`tracer_snapshot`): what the stages that take either read."""
-    from ..snapshots.format import read_snapshot
-
     if is_tracer_file(path):
         return tracer_snapshot(read_tracers(path))
     return read_snapshot(path, load_initial_conditions=load_initial_conditions)
