@@ -94,7 +94,9 @@ def test_full_disk_in_a_task_is_one_line_and_the_rerun_resumes(tmp_path, monkeyp
     assert not temporaries(out) and not list((out / "slices").iterdir())  # nothing half-written
     monkeypatch.delenv(DISK_FULL)
     manifest = pipeline.run(TINY, out, quiet=True, functions=FAKE, collect=False)
-    ran = {stage: manifest["stages"][stage]["ran"] for stage in tasks.STAGES}
+    # the stages with tasks (the tiny study has no halos or drawn tracers)
+    ran = {stage: manifest["stages"][stage]["ran"] for stage in tasks.STAGES
+           if stage in manifest["stages"]}  # fmt: skip
     assert ran == {"simulate": 0, "bias": 0, "points": 0, "slices": 3, "statistics": 18}
     assert task_outputs(out) == task_outputs(reference)
 

@@ -405,7 +405,10 @@ def test_tiny_preset_writes_the_table_contracts(tiny_run):
     # The run directory around them.
     assert (out / "report.html").stat().st_size > 10000
     assert cfg.load(out / "config.toml") == TINY
-    assert set(manifest["stages"]) == {*pipeline.STAGES, "tables, figures"}
+    # every stage the tiny study has tasks in (it has no halos or drawn tracers)
+    planned = {t.kind for t in pipeline.plan(TINY).values()}
+    assert set(manifest["stages"]) == {*planned, "tables, figures"}
+    assert planned == set(pipeline.STAGES) - {"halos", "tracers"}
     assert "done in" in (out / "run.log").read_text()
     assert len(list((out / "figures").glob("*.png"))) == len(list((out / "figures").glob("*.pdf")))
     # Figs. 2-5, the delta_phi histograms and the bias-sensitivity figure

@@ -1,6 +1,8 @@
 """The tracer file: a round trip that keeps every array bit for bit and the provenance,
 units on every dataset, fletcher32, atomic writes and one-line errors."""
 
+import json
+
 import h5py
 import numpy as np
 import pytest
@@ -65,3 +67,14 @@ def test_a_failed_write_leaves_no_file(tmp_path):
     with pytest.raises(BullseyeError, match=r"\(N, 3\)"):
         write_tracers(tmp_path / "bad.h5", bad)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_kinds_own_provenance_tables_and_numpy_values_are_written(tmp_path):
+    _, tracers = _tracers()
+    extra = {"n_halos": np.int64(40), "masses": np.array([1.0, 2.0]), "hod": {"alpha": 1.0}}
+    rich = TracerSet(tracers.position, tracers.velocity, 16.0, None,
+                     {**tracers.provenance, **extra})  # fmt: skip
+    write_tracers(tmp_path / "r.h5", rich)
+    back = read_tracers(tmp_path / "r.h5").provenance
+    assert back["n_halos"] == 40 and back["masses"] == [1.0, 2.0]
+    assert json.loads(back["hod"]) == {"alpha": 1.0}

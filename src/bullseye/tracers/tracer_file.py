@@ -44,11 +44,24 @@ def _units(provenance):
 
 
 def _attribute(value):
+    """A provenance value as an HDF5 attribute: None as "none", numpy scalars unwrapped,
+    tables and lists (a kind's own provenance may hold them) as JSON text."""
     if value is None:
         return "none"
     if isinstance(value, np.generic):
         return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist() if value.ndim else value.item()
+    if isinstance(value, dict | list | tuple):
+        return json.dumps(value, sort_keys=True, default=_plain)
     return value
+
+
+def _plain(value):
+    """JSON of numpy values inside provenance tables."""
+    if isinstance(value, np.generic | np.ndarray):
+        return value.tolist()
+    raise TypeError(f"provenance value {value!r} is not JSON")
 
 
 def write_tracers(path, tracers):
@@ -68,7 +81,7 @@ def write_tracers(path, tracers):
         f.attrs["number_density"] = float(tracers.number_density)
         for key, value in provenance.items():
             f.attrs[key] = value
-        f.attrs["provenance"] = json.dumps(provenance, sort_keys=True)
+        f.attrs["provenance"] = json.dumps(provenance, sort_keys=True, default=_plain)
         f.attrs["provenance_units"] = json.dumps(_units(provenance), sort_keys=True)
         g = f.create_group("tracers")
         columns = {
