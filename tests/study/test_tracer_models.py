@@ -161,3 +161,30 @@ def test_the_docs_tracers_example_reads_as_described():
     sparse = config.model("sparse_tags").tracers
     assert sparse.target_bias == 1.8 and sparse.number_density == 0.01
     assert tasks["tracers/sparse_tags/r0"].params["target_bias"] == 1.8
+
+
+@pytest.mark.slow
+def test_hod_models_share_one_cached_halo_task_per_snapshot_and_resume(tmp_path, monkeypatch):
+    # The hod kind on stand-ins of the halos branch's modules (tests/tracers/_fake_halos.py):
+    # the plumbing of the halos and tracers stages, not the physics of either.
+    from bullseye.tracers import read_tracers
+    from tracers._fake_halos import install_fake_halo_modules
+
+    calls = {}
+    install_fake_halo_modules(monkeypatch, n_halos=60, galaxies_per_halo=4, calls=calls)
+    hod = {"of": "high", "kind": "hod", "log_m_min": 12.0}
+    config, tasks = _plan(
+        {"name": "gal_a", "tracers": hod},
+        {"name": "gal_b", "tracers": {**hod, "alpha": 1.2}},
+    )
+    assert [t.name for t in tasks.values() if t.kind == "halos"] == [
+        "halos/high/linking_length0.2_min_members20/r0"
+    ]
+    manifest = pipeline.run(config, tmp_path / "run", quiet=True)
+    assert manifest["stages"]["halos"]["ran"] == 1 and len(calls["find"]) == 1
+    assert manifest["stages"]["tracers"]["ran"] == 2
+    a = read_tracers(tmp_path / "run" / "tracers/gal_a_r0.h5")
+    assert a.provenance["kind"] == "hod" and a.provenance["n_halos"] == 60
+    again = pipeline.run(config, tmp_path / "run", quiet=True)
+    assert again["stages"]["halos"]["ran"] == 0 and again["stages"]["tracers"]["ran"] == 0
+    assert len(calls["find"]) == 1  # the catalogue was read back, not found again
