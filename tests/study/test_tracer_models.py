@@ -135,6 +135,21 @@ def test_a_study_of_drawn_tracers_runs_and_slices_the_tracers(tmp_path):
         assert drawn.n_tracers == round(n_g * 64.0**3)
     rows = tables.read_csv(tmp_path / "run" / "slice_results.csv")
     assert {r["model"] for r in rows} == {"high", "sparse", "tags"}
+    # each draw's b in its record, as the estimator's summaries read it: the nu = 1 tags
+    # are biased (b about 1.7, docs/fields.md); a random subsample of all particles keeps
+    # b = 1 (its sampling scatter at 13107 tracers measured at a few per cent)
+    from bullseye.inference.summaries import _bias_of
+    from bullseye.study import rundir
+
+    tasks = pipeline.plan(config)
+    record = rundir.read_record(rundir.record_path(tmp_path / "run" / "tracers/tags_r0.h5"))
+    assert record["result"]["b_sigma8"] > 1.3
+    assert _bias_of(tmp_path / "run", tasks, config.model("tags"), 0) == (
+        record["result"]["b_sigma8"],
+        1.0,
+    )
+    b_sparse, _ = _bias_of(tmp_path / "run", tasks, config.model("sparse"), 0)
+    assert 0.85 < b_sparse < 1.15
     again = pipeline.run(config, tmp_path / "run", quiet=True)
     assert again["stages"]["tracers"]["ran"] == 0  # resumed: every draw is kept
     assert np.isfinite([float(r["void_ratio"]) for r in rows if r["model"] == "tags"]).any()

@@ -205,10 +205,12 @@ def realization_values(results, model, names, realizations, space="redshift"):
 
 
 def _bias_of(run_dir, tasks, model, r):
-    """(b, nu) of one realization of a tagged model from its bias task's record."""
+    """(b, nu) of one realization of a tagged model from its bias task's record, or of a
+    model of tracers from its tracers task's (nu NaN unless a lagrangian kind's)."""
     from ..study import rundir
 
-    task = tasks.get(f"bias/{model.root.name}/r{r}")
+    stage = "tracers" if model.root.source == "tracers" else "bias"
+    task = tasks.get(f"{stage}/{model.root.name}/r{r}")
     if task is None:
         return math.nan, math.nan
     record = rundir.read_record(rundir.record_path(Path(run_dir) / task.output))
@@ -296,7 +298,7 @@ def study_summaries(
         if results is not None:
             values = realization_values(results, name, names, realizations)
         b, nu = np.ones(len(realizations)), np.full(len(realizations), np.nan)
-        if model.root.source == "tag":
+        if model.root.source in ("tag", "tracers"):
             for i, r in enumerate(realizations):
                 b[i], nu[i] = _bias_of(run_dir, tasks, model, int(r))
         density = np.full(len(realizations), np.nan)

@@ -97,9 +97,11 @@ def tracers(task, inputs, tmp):
     """The tracers of a model of a registered kind (:func:`bullseye.fields.bias.draw_tracers`).
 
     Inputs: the snapshot, and the halos for a kind that needs them. Returns the count,
-    the number density ((h/Mpc)^3) and, for a Lagrangian target bias, the nu found.
+    the number density ((h/Mpc)^3), b_sigma8 and b_power against all particles
+    (:func:`bullseye.fields.bias.measure_tracer_bias`, the tracers' Poisson noise off)
+    and, for a Lagrangian target bias, the nu found.
     """
-    from ..fields.bias import draw_tracers
+    from ..fields.bias import bias_k_max, draw_tracers, measure_tracer_bias
     from ..tracers.tracer_file import write_tracers
 
     p = task.params
@@ -118,6 +120,9 @@ def tracers(task, inputs, tmp):
     )  # fmt: skip
     write_tracers(tmp, drawn)
     result = {"n_tracers": drawn.n_tracers, "number_density": drawn.number_density}
+    if drawn.n_tracers:  # b as the bias task measures it (the estimator's b-known rows)
+        measured = measure_tracer_bias(snapshot, drawn, k_max=bias_k_max(snapshot.box_size))
+        result.update(b_sigma8=measured["b_sigma8"], b_power=measured["b_power"])
     for key in ("nu", "log_m_min_used"):
         if drawn.provenance.get(key) is not None:
             result[key] = float(drawn.provenance[key])
