@@ -165,7 +165,8 @@ def make_tracers(snapshot, kind, seed=0, number_density=None, halos=None, **para
         provenance["n_selected"] = len(selected)
     else:
         tracers, resolved = spec.function(snapshot, rng, halos, n_g, **values)
-        provenance.update(tracers.provenance, **resolved)
+        # the kind's own record first: the registry's keys (kind, parameters, seed) win
+        provenance = {**tracers.provenance, **resolved, **provenance}
     provenance.update(parent_provenance(snapshot), bullseye_version=__version__)
     return TracerSet(tracers.position, tracers.velocity, tracers.box_size, tracers.weight,
                      provenance)  # fmt: skip
