@@ -129,3 +129,25 @@ def test_the_shipped_calibration_predates_the_kind_and_is_read_as_lagrangian():
     assert compare(shipped, dataclasses.replace(shipped, tracer_kind="hod")) == [
         "tracer kind: data hod, calibration lagrangian"
     ]
+
+
+def test_estimate_refuses_a_run_directorys_model_of_another_kind_before_measuring(tmp_path):
+    from types import SimpleNamespace
+
+    from bullseye.inference.estimate import run_dir_datasets
+
+    models = [
+        {"name": "high", "omega_m": 1.0},
+        {"name": "tags", "tag": {"of": "high", "nu": 1.0}},
+        {"name": "dense", "tracers": {"of": "high", "kind": "density", "fraction": 0.2}},
+    ]
+    config = config_module.from_dict({"models": models}, base=config_module.preset("tiny"))
+    (tmp_path / "config.toml").write_text(config_module.to_toml(config))
+    assert setup_of(config, "dense").tracer_kind == "density"
+    calibration = SimpleNamespace(setup=setup_of(config, "tags"))
+    # refused from the config alone: no summary is measured (the run directory is empty)
+    with pytest.raises(BullseyeError) as info:
+        run_dir_datasets(tmp_path, calibration, models=["dense"])
+    assert str(info.value) == (
+        "dense: the calibration does not apply: tracer kind: data density, calibration lagrangian"
+    )
