@@ -71,3 +71,83 @@ def test_slice_files_record_their_slicing(tiny_study):
     study = setup_of(config, "high")
     assert compare(study, from_files, unknown="skip") == []
     assert compare(study, from_files)[0] == "particles per side: data unknown, calibration 48"
+
+
+def test_a_calibration_on_lagrangian_tags_refuses_other_tracer_kinds_in_one_line():
+    cal = Setup(tracer_density=(0.05, 0.5), tracer_kind="lagrangian")
+    for kind in ("hod", "fof", "density"):
+        data = dataclasses.replace(cal, tracer_kind=kind)
+        assert compare(cal, data) == [f"tracer kind: data {kind}, calibration lagrangian"]
+    # all particles are the nu -> -infinity limit of the tags: taken, density range aside
+    assert compare(cal, dataclasses.replace(cal, tracer_kind="particles")) == []
+    # the robustness study estimates other kinds on purpose
+    assert compare(cal, dataclasses.replace(cal, tracer_kind="hod"), tracer_kind=False) == []
+
+
+def test_a_setup_without_a_kind_is_lagrangian_and_hod_parameters_are_not_compared():
+    legacy = Setup.from_dict({k: v for k, v in Setup().to_dict().items() if k != "tracer_kind"})
+    assert legacy.tracer_kind is None
+    hod = dataclasses.replace(legacy, tracer_kind="hod", tracer_density=(1e-3, 1e-3))
+    hod_cal = dataclasses.replace(hod, tracer_density=(2e-4, 2e-3))
+    assert compare(legacy, dataclasses.replace(legacy, tracer_kind="lagrangian")) == []
+    assert compare(legacy, dataclasses.replace(hod, tracer_density=None)) == [
+        "tracer kind: data hod, calibration lagrangian"
+    ]
+    # a calibration on HOD galaxies takes HOD data of any occupation parameters inside its
+    # n_g range, and refuses an n_g outside it
+    assert compare(hod_cal, hod) == []
+    outside = dataclasses.replace(hod, tracer_density=(1e-2, 1e-2))
+    assert [line.split(":")[0] for line in compare(hod_cal, outside)] == ["tracer density"]
+
+
+def test_a_study_model_records_its_tracer_kind():
+    quick = config_module.preset("quick")
+    assert setup_of(quick, "high").tracer_kind == "particles"
+    assert setup_of(quick, "high_biased").tracer_kind == "lagrangian"
+
+
+def test_a_grid_of_tags_and_all_particles_records_lagrangian_and_refuses_a_mix():
+    from bullseye.inference.setup import common_tracer_kind
+
+    assert common_tracer_kind(["particles", "lagrangian", "particles"]) == "lagrangian"
+    assert common_tracer_kind(["particles"]) == "particles"
+    assert common_tracer_kind(["hod", "hod"]) == "hod"
+    assert common_tracer_kind([None, "lagrangian"]) == "lagrangian"
+    with pytest.raises(BullseyeError, match="tracer kinds differ: hod, lagrangian"):
+        common_tracer_kind(["lagrangian", "hod"])
+
+
+def test_the_shipped_calibration_predates_the_kind_and_is_read_as_lagrangian():
+    from bullseye.inference.calibrate import default_calibration_path
+    from bullseye.inference.calibration import read_calibration
+
+    shipped = read_calibration(default_calibration_path()).setup
+    assert shipped.tracer_kind is None
+    tags = dataclasses.replace(shipped, tracer_kind="lagrangian")
+    assert compare(shipped, tags) == []
+    assert compare(shipped, dataclasses.replace(shipped, tracer_kind="particles")) == []
+    assert compare(shipped, dataclasses.replace(shipped, tracer_kind="hod")) == [
+        "tracer kind: data hod, calibration lagrangian"
+    ]
+
+
+def test_estimate_refuses_a_run_directorys_model_of_another_kind_before_measuring(tmp_path):
+    from types import SimpleNamespace
+
+    from bullseye.inference.estimate import run_dir_datasets
+
+    models = [
+        {"name": "high", "omega_m": 1.0},
+        {"name": "tags", "tag": {"of": "high", "nu": 1.0}},
+        {"name": "dense", "tracers": {"of": "high", "kind": "density", "fraction": 0.2}},
+    ]
+    config = config_module.from_dict({"models": models}, base=config_module.preset("tiny"))
+    (tmp_path / "config.toml").write_text(config_module.to_toml(config))
+    assert setup_of(config, "dense").tracer_kind == "density"
+    calibration = SimpleNamespace(setup=setup_of(config, "tags"))
+    # refused from the config alone: no summary is measured (the run directory is empty)
+    with pytest.raises(BullseyeError) as info:
+        run_dir_datasets(tmp_path, calibration, models=["dense"])
+    assert str(info.value) == (
+        "dense: the calibration does not apply: tracer kind: data density, calibration lagrangian"
+    )

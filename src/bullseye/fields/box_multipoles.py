@@ -117,6 +117,19 @@ def tracer_cross_bias(snapshot, tags=None, cell_size=None):
     return cross_bias(matter, tracer, snapshot.box_size)
 
 
+def drawn_cross_bias(parent, tracers, cell_size=None):
+    """(b, its error) = P_tm / P_mm below :func:`~bullseye.fields.bias.bias_k_max` of drawn
+    tracers (a snapshot of them, e.g. HOD galaxies, in the parent's box) against all the
+    particles of their ``parent`` snapshot, both in real space on the parent's mesh."""
+    from .bias import cross_bias
+    from .mesh import mesh_size, snapshot_mesh
+
+    cell = float(parent.box_size) / mesh_size(parent, cell_size)
+    matter, _ = snapshot_mesh(parent, "real", "z", cell_size=cell)
+    tracer, _ = snapshot_mesh(tracers, "real", "z", cell_size=cell)
+    return cross_bias(matter, tracer, parent.box_size)
+
+
 def box_multipoles_arrays(measured, extra=None):
     """The arrays of the multipoles file (module docstring) of :func:`box_multipoles`'s
     result, with ``extra`` scalars (their units in their names) added."""

@@ -140,10 +140,12 @@ def snapshot_kaiser_betas(
     :func:`box_kaiser_beta` gives alone."""
     from ..fields.box_multipoles import K_MAX as POLES_K_MAX
     from ..fields.box_multipoles import box_multipoles
-    from ..snapshots.format import read_snapshot
+    from ..tracers.tracer_file import is_tracer_file, read_points
 
     start = time.perf_counter()
-    snapshot = read_snapshot(snapshot_path, load_initial_conditions=False)
+    snapshot = read_points(snapshot_path)
+    if subtract_shot_noise is None and is_tracer_file(snapshot_path):
+        subtract_shot_noise = True  # drawn tracers: like a tagged set, Poisson noise comes off
     k_values = kaiser_k_values(k_max, snapshot.box_size)
     poles_k_max = max(POLES_K_MAX, float(k_values.max()))  # 0.2 unless asked for more
     model_names = [None] * len(tags_paths) if model_names is None else list(model_names)

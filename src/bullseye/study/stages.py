@@ -30,9 +30,11 @@ def savez(path, **arrays):
 
 
 def _load_snapshot(path, initial_conditions=False):
-    from ..snapshots.format import read_snapshot
+    """A snapshot file, or a tracer file as the snapshot of its tracers (a model of
+    tracers' slices and points read its tracers where the others read their snapshot)."""
+    from ..tracers.tracer_file import read_points
 
-    return read_snapshot(path, load_initial_conditions=initial_conditions)
+    return read_points(path, load_initial_conditions=initial_conditions)
 
 
 def _tags(path):
@@ -79,6 +81,52 @@ def bias(task, inputs, tmp):
         measured["radius_mpc_h"] = float(radius)
     savez(tmp, tags=tags, id=snapshot.id, measured=np.array(json.dumps(measured)))
     return measured
+
+
+def halos(task, inputs, tmp):
+    """The FoF halos of one snapshot (:func:`bullseye.tracers.halos.find_halos`)."""
+    from ..tracers.halos import find_halos, write_halos
+
+    p = task.params
+    catalog = find_halos(_load_snapshot(inputs[0]), p["linking_length"], p["min_members"])
+    write_halos(tmp, catalog)
+    return {"n_halos": len(catalog.mass)}
+
+
+def tracers(task, inputs, tmp):
+    """The tracers of a model of a registered kind (:func:`bullseye.fields.bias.draw_tracers`).
+
+    Inputs: the snapshot, and the halos for a kind that needs them. Returns the count,
+    the number density ((h/Mpc)^3), b_sigma8 and b_power against all particles
+    (:func:`bullseye.fields.bias.measure_tracer_bias`, the tracers' Poisson noise off)
+    and, for a Lagrangian target bias, the nu found.
+    """
+    from ..fields.bias import bias_k_max, draw_tracers, measure_tracer_bias
+    from ..tracers.tracer_file import write_tracers
+
+    p = task.params
+    snapshot = _load_snapshot(inputs[0], initial_conditions=p["kind"] == "lagrangian")
+    catalog = None
+    if len(inputs) > 1:
+        from ..tracers.halos import read_halos
+
+        catalog = read_halos(inputs[1])
+    params = dict(p["parameters"])
+    if p["target_bias"]:
+        del params["nu"]  # found for the target
+    drawn = draw_tracers(
+        snapshot, p["kind"], p["seed"], p["number_density"], catalog,
+        target_bias=p["target_bias"], **params,
+    )  # fmt: skip
+    write_tracers(tmp, drawn)
+    result = {"n_tracers": drawn.n_tracers, "number_density": drawn.number_density}
+    if drawn.n_tracers:  # b as the bias task measures it (the estimator's b-known rows)
+        measured = measure_tracer_bias(snapshot, drawn, k_max=bias_k_max(snapshot.box_size))
+        result.update(b_sigma8=measured["b_sigma8"], b_power=measured["b_power"])
+    for key in ("nu", "log_m_min_used"):
+        if drawn.provenance.get(key) is not None:
+            result[key] = float(drawn.provenance[key])
+    return result
 
 
 def points(task, inputs, tmp):
@@ -155,11 +203,18 @@ def statistics(task, inputs, tmp):
 def multipoles(task, inputs, tmp):
     """P0, P2, P4 of one box's tracers in redshift space along each line of sight, and
     their b = P_tm / P_mm (:mod:`bullseye.fields.box_multipoles`)."""
-    from ..fields.box_multipoles import box_multipoles, box_multipoles_arrays, tracer_cross_bias
+    from ..fields.box_multipoles import (
+        box_multipoles,
+        box_multipoles_arrays,
+        drawn_cross_bias,
+        tracer_cross_bias,
+    )
+    from ..tracers.tracer_file import is_tracer_file
 
     p = task.params
     snapshot = _load_snapshot(inputs[0])
-    tags = _tags(inputs[1]).astype(bool) if len(inputs) > 1 else None
+    drawn = is_tracer_file(inputs[0])  # then inputs[1] is the parent snapshot
+    tags = _tags(inputs[1]).astype(bool) if len(inputs) > 1 and not drawn else None
     # a box under 2 pi / 0.2 = 31.4 Mpc/h keeps its first shell
     k_max = max(float(p["k_max"]), 2 * np.pi / float(snapshot.box_size))
     cell = p["cell_size"]
@@ -167,8 +222,12 @@ def multipoles(task, inputs, tmp):
         grid = round(snapshot.n_particles ** (1 / 3))
         if "n_side" not in snapshot.attrs and grid**3 != snapshot.n_particles:
             cell = p["cell_size_off_grid"]
-    measured = box_multipoles(snapshot, tags, p["axes"], k_max, cell)
-    b_cross, b_cross_error = tracer_cross_bias(snapshot, tags, cell)
+    if drawn:  # a sparse draw: its Poisson noise comes off, b against the parent's matter
+        measured = box_multipoles(snapshot, None, p["axes"], k_max, cell, subtract_shot_noise=True)
+        b_cross, b_cross_error = drawn_cross_bias(_load_snapshot(inputs[1]), snapshot, cell)
+    else:
+        measured = box_multipoles(snapshot, tags, p["axes"], k_max, cell)
+        b_cross, b_cross_error = tracer_cross_bias(snapshot, tags, cell)
     extra = {"b_cross": b_cross, "b_cross_error": b_cross_error, "model": p["model"]}
     savez(tmp, **box_multipoles_arrays(measured, extra))
     return {
@@ -183,7 +242,9 @@ def multipoles(task, inputs, tmp):
 #: Task kind -> its function.
 TASK_FUNCTIONS = {
     "simulate": simulate,
+    "halos": halos,
     "bias": bias,
+    "tracers": tracers,
     "points": points,
     "slices": slices,
     "statistics": statistics,
