@@ -26,8 +26,12 @@ def _plan(*models, base=TINY):
     return config, pipeline.plan(config)
 
 
+#: Stages added after the digests were made (their tasks are new; the others' keys stand).
+NEW_STAGES = ("multipoles",)
+
+
 def _digest(tasks):
-    keys = {name: task.key for name, task in tasks.items()}
+    keys = {name: task.key for name, task in tasks.items() if task.kind not in NEW_STAGES}
     return hashlib.sha256(json.dumps(keys, sort_keys=True).encode()).hexdigest()
 
 
@@ -155,12 +159,18 @@ def test_a_study_of_drawn_tracers_runs_and_slices_the_tracers(tmp_path):
     assert np.isfinite([float(r["void_ratio"]) for r in rows if r["model"] == "tags"]).any()
     # the estimator's Kaiser beta reads the drawn tracers, not the parent's particles,
     # and takes their Poisson noise off
-    from bullseye.inference.kaiser import box_kaiser_beta, study_boxes
+    from bullseye.inference.kaiser import box_kaiser_beta, study_multipole_tasks
 
-    path = study_boxes(tmp_path / "run", config)[("tags", 0)][0]
-    assert str(path).endswith("tracers/tags_r0.h5")
-    beta = box_kaiser_beta(path, axes=("z",))
+    task = tasks[study_multipole_tasks(config, tasks)[("tags", 0)]]
+    assert task.inputs == ("tracers/tags/r0", "simulate/high/r0")  # the draw and its parent
+    beta = box_kaiser_beta(tmp_path / "run" / "tracers/tags_r0.h5", axes=("z",))
     assert beta["n_tracers"] == round(n_g * 64.0**3) and beta["shot_noise_subtracted"]
+    # the multipoles stage: the draw's b_cross against its parent's matter, as biased as
+    # its b_sigma8 says (nu = 1 tags), the subsample's near 1
+    with np.load(tmp_path / "run" / "multipoles/tags_r0.npz") as f:
+        assert f["b_cross"] > 1.3
+    with np.load(tmp_path / "run" / "multipoles/sparse_r0.npz") as f:
+        assert 0.85 < f["b_cross"] < 1.15
 
 
 def test_the_docs_tracers_example_reads_as_described():

@@ -76,6 +76,9 @@ def test_the_example_of_hod_galaxies_runs_at_a_tiny_size(tmp_path):
 
     data = tomllib.loads((EXAMPLES / "hod_galaxies.toml").read_text())
     data["preset"] = "tiny"
+    for model in data["models"]:  # the tiny box's few halos: satellites alone give ~6e-4
+        if "tracers" in model:
+            model["tracers"]["number_density"] = 1e-3
     config = cfg.from_dict(data, base_dir=EXAMPLES)
     manifest = pipeline.run(config, tmp_path / "run", quiet=True)
     # one FoF per snapshot, read by each galaxy model's draw

@@ -28,7 +28,7 @@ import numpy as np
 
 from .._errors import BullseyeError
 from .._version import __version__
-from . import density, fof_members, lagrangian, particles
+from . import density, fof_members, hod_kind, lagrangian, particles
 from .kind import TracerKind  # noqa: F401  (the type of every entry)
 from .tracer_set import TracerSet
 
@@ -172,15 +172,5 @@ def make_tracers(snapshot, kind, seed=0, number_density=None, halos=None, **para
                      provenance)  # fmt: skip
 
 
-for _module in (lagrangian, density, fof_members, particles):
+for _module in (lagrangian, density, fof_members, particles, hod_kind):
     register(_module.KIND)
-
-try:
-    from . import hod_kind
-except ModuleNotFoundError as exc:  # pragma: no cover - until the halos branch is merged
-    # halos.py and hod.py come with the halos work (issue 25); any other missing module
-    # is a real error.
-    if exc.name not in ("bullseye.tracers.halos", "bullseye.tracers.hod"):
-        raise
-else:
-    register(hod_kind.KIND)
