@@ -166,16 +166,23 @@ HASHES_0_3 = {
 #: with the kernel added, so their run directories have new names.
 HASHES_CIC = {
     "tiny": "960866e47899220f547eac2aef4568a7dbc34cc216f67f10e54ab143b352b26e",
-    "quick": "46d138ebc668d0feb3b03d7316cdac8206effc48a926590915394258053809a8",
+    "quick": "bc91a42a4107c15bce78380321ae2f43e8afc4a829c2d8125acc7010e148bcae",
     "paper": "e565532c3b4c6a9fd750b3b0f1ef3660eab2d1c2aacaa8e18e334e982ec8cc6b",
 }
+#: quick's hash was 46d138ebc668... until its low model became flat (issue 24).
+#: quick with its flat low model tagged on the grid field: the 0.3 keys with flat_low.
+QUICK_0_3 = "f59f7afa338e88f1686004e43b66015cb8ca8261b62c839d12c8188fdc2bed7f"
 
 
 def test_presets_are_the_papers_three_models_tagged_with_cic():
     for name, config in cfg.PRESETS.items():
         assert config.model_names == ("high", "high_biased", "low")
         high, biased, low = config.models
-        assert (high.omega_m, low.omega_m, low.omega_lambda) == (1.0, 0.34, 0.0)
+        # quick's low model is flat, the shipped calibration's background (issue 24);
+        # tiny and paper keep the paper's open one.
+        flat = name == "quick"
+        assert (high.omega_m, low.omega_m) == (1.0, 0.34)
+        assert low.omega_lambda == pytest.approx(0.66 if flat else 0.0, abs=1e-12)
         assert biased.tag.of is high and biased.tag.nu == 1.0
         assert (biased.tag.kernel, biased.tag.radius) == ("cic", None)  # SCIENCE.md sec. 2
         assert config.statistics.contour_filling_factor == 0.15  # the paper's Fig. 3
@@ -184,7 +191,7 @@ def test_presets_are_the_papers_three_models_tagged_with_cic():
         # Tagged on the grid field as 0.3 did, a preset is 0.3's study, with 0.3's hash.
         grid = dataclasses.replace(biased, tag=dataclasses.replace(biased.tag, kernel="grid"))
         as_0_3 = dataclasses.replace(config, models=(high, grid, low))
-        assert as_0_3.hash() == HASHES_0_3[name], name
+        assert as_0_3.hash() == (QUICK_0_3 if flat else HASHES_0_3[name]), name
 
 
 def test_old_model_keys_translate_into_the_same_models_list(tmp_path):
@@ -220,8 +227,8 @@ def test_old_model_keys_translate_into_the_same_models_list(tmp_path):
             'name = "low"\nomega_m = 0.34',
         )
     )
-    assert cfg.load(write(tmp_path, 'preset = "quick"\n' + trio, "trio.toml")) == cfg.preset(
-        "quick"
+    assert cfg.load(write(tmp_path, 'preset = "paper"\n' + trio, "trio.toml")) == cfg.preset(
+        "paper"
     )
 
 

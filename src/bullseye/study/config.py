@@ -244,7 +244,7 @@ class RunConfig:
 # --- presets -----------------------------------------------------------------------
 
 #: Named studies: the paper's three models (high, high_biased, low) at three sizes.
-#: ``quick`` is the default of ``bullseye run``.
+#: ``quick`` is the default of ``bullseye run``; its low model is flat (see below).
 PRESETS = {
     "tiny": RunConfig(
         name="tiny",
@@ -253,7 +253,11 @@ PRESETS = {
         slices=SliceSettings(stride=2),
         statistics=StatisticsSettings(path_stride=2),
     ),
-    "quick": RunConfig(name="quick", realizations=1),
+    # quick's low model is flat (Omega_Lambda = 0.66), the background of the shipped
+    # calibration, so that every model of the default run is estimated; the paper's low
+    # model is open, and the paper omits Lambda as a small, linear effect on velocities
+    # (its sec. 2.1; f differs by about 4%). ``paper`` keeps the paper's open model.
+    "quick": RunConfig(name="quick", realizations=1, models=legacy.paper_models(flat_low=True)),
     "paper": RunConfig(
         name="paper",
         realizations=3,
