@@ -18,6 +18,8 @@ from bullseye.study import config as cfg
 #: sha256 of every tables/*.csv, taken at 0.5.0 (issue 13 changes the science on purpose:
 #: the tagging kernel cic, real-space planes normal to their own axis, path lines at offset
 #: stride/2, realization-level columns, and the bias-sensitivity tables). Before: 8dd5cbf.
+#: quick's tables that involve its low model were re-taken when that model became flat
+#: (issue 24: the shipped calibration's background); bias.csv, of high alone, held.
 GOLDEN = {
     "tiny": {
         "bias.csv": "5709d0b897bb137a55986496ee2721dbf9230fd40a809b235856640edbd02762",
@@ -31,13 +33,13 @@ GOLDEN = {
     },
     "quick": {
         "bias.csv": "40e1fa2782fb021027c5bb15db7bddd782821e68998f6f6d711724191b5a1497",
-        "bias_sensitivity.csv": "b6448969ab1e957bf456ee7cc36650e4cc0a2d9f6ec3e304a6110a687e41bf7f",
-        "bias_verdicts.csv": "e610c9c78c2a2e22eec0ff407e1584f6e2499081b9260a437d8f3e3dd34c8584",
+        "bias_sensitivity.csv": "6efaa8df5523757e8d37b8b5747e1859c17d5beb61b46fe1402aac3363229631",
+        "bias_verdicts.csv": "4ea00afcbc718a8c4e9a8750ce8181201a6b38c49c67338d6a50fcc2135e7fbc",
         "path_ratio_medians.csv": (
-            "2d462990c32fb9359b76dcaed13b1b52f0b032a5944399c0653dcee38111b67e"
+            "6cdb2022405a333f602552f88a87c6c24312b91a86eec22a152e26aa6a0fcb00"
         ),
-        "percolation.csv": "a4cf6eb1dca378a6a92bcfa5a8a6071e60f1f2aa2c0c3489d1352f8770e93c78",
-        "wilcoxon.csv": "455080a0863fde62a7bf9afd763f834451da1c58194ecff2f1a7639db2a7afcd",
+        "percolation.csv": "0c61f4c9c6ae0fb9795457631ea633354322c04c3dc956a6b93ee5423453ed77",
+        "wilcoxon.csv": "c9ef6d9ad3648f7a90b6c2d539a071ace43a4e484ca3b92e4872615365233101",
     },
 }
 
