@@ -19,6 +19,7 @@ import numpy as np
 
 from .._errors import BullseyeError
 from ..study.table_formats import write_csv
+from .marginals import posterior_edges, truth_edges
 from .posterior import QUANTITIES, posterior_summary
 
 #: (statistic set, b known) of the rows of an estimate, in order.
@@ -39,7 +40,12 @@ SET_DESCRIPTIONS = {
     "joint": "paths, delta_phi and Kaiser beta",
 }
 STATISTICS = ("median", "lo68", "hi68", "lo95", "hi95")
-#: Columns of estimate.csv (f, Omega_m, sigma8, b and f sigma8 are dimensionless).
+#: Columns of estimate.csv (f, Omega_m, sigma8, b and f sigma8 are dimensionless): the
+#: summaries, the truth of a simulated model (empty when unknown), and the prior-edge flags
+#: (docs/outputs.md): ``posterior_at_prior_edge`` lists ``NAME low|high`` where the
+#: posterior piles up at its flat prior's edge
+#: (:func:`bullseye.inference.marginals.posterior_edges`), ``truth_at_prior_edge`` where
+#: the truth sits on an edge or ``NAME outside`` it; both separated by "; ", empty if none.
 COLUMNS = (
     "data",
     "statistics",
@@ -47,6 +53,9 @@ COLUMNS = (
     "n_boxes",
     "volume_factor",
     *(f"{q}_{s}" for q in QUANTITIES for s in STATISTICS),
+    *(f"truth_{q}" for q in QUANTITIES),
+    "posterior_at_prior_edge",
+    "truth_at_prior_edge",
 )
 
 
@@ -66,7 +75,15 @@ def set_components(names, statistic_set):
 
 
 def estimate_rows(
-    model, values, label, b=None, priors=None, volume_factor=None, sets=None, posteriors=None
+    model,
+    values,
+    label,
+    b=None,
+    priors=None,
+    volume_factor=None,
+    sets=None,
+    posteriors=None,
+    truth=None,
 ):
     """The rows of one data set: a posterior summary per statistic set.
 
@@ -89,6 +106,9 @@ def estimate_rows(
     posteriors : dict or None
         When given, filled with row label (the set, `` (b known)`` added) -> (GridPosterior,
         quantity -> array on its grid), for the figures.
+    truth : dict or None
+        The data's true quantities when known (a simulated model: f, f_sigma8, omega_m,
+        sigma8, b), for the ``truth_*`` columns and ``truth_at_prior_edge``.
 
     Returns
     -------
@@ -123,6 +143,10 @@ def estimate_rows(
         for q in QUANTITIES:
             for s in STATISTICS:
                 row[f"{q}_{s}"] = summary[q][s]
+        for q in QUANTITIES:
+            row[f"truth_{q}"] = (truth or {}).get(q)
+        row["posterior_at_prior_edge"] = "; ".join(posterior_edges(posterior))
+        row["truth_at_prior_edge"] = "; ".join(truth_edges(truth, posterior.axes))
         rows.append(row)
     return rows
 
@@ -214,10 +238,24 @@ def run_dir_datasets(run_dir, calibration, models=None, executor=None, refused=N
         parent = model if model.tag is None else model.tag.of
         truth = None
         if getattr(parent, "source", None) == "simulate":
-            truth = {"omega_m": parent.omega_m, "sigma8": parent.sigma8, "b": b}
+            truth = _truth(parent, b)
         setup = setup_of(config, model.name).with_tracer_density(s.tracer_density)
         out.append(DataSet(model.name, values, b, setup, truth))
     return out
+
+
+def _truth(model, b):
+    """The true quantities of a simulated model: f of its own background at a = 1."""
+    from ..sim.cosmology import growth_rates_today
+
+    f = float(growth_rates_today([model.omega_m], [model.omega_lambda])[0])
+    return {
+        "f": f,
+        "f_sigma8": f * model.sigma8,
+        "omega_m": model.omega_m,
+        "sigma8": model.sigma8,
+        "b": b,
+    }
 
 
 def _reordered(values, names, wanted):
@@ -364,7 +402,13 @@ def estimate(
         known = b if b is not None else dataset.b
         posteriors = {} if figures else None
         rows += estimate_rows(
-            calibrated, dataset.values, dataset.label, known, priors, posteriors=posteriors
+            calibrated,
+            dataset.values,
+            dataset.label,
+            known,
+            priors,
+            posteriors=posteriors,
+            truth=dataset.truth,
         )
         if figures:
             figure_paths += _figures(calibrated, calibration, dataset, posteriors, output.parent)
@@ -380,7 +424,7 @@ def _figures(calibrated, calibration, dataset, posteriors, directory):
     values = dataset.values
     data = _mean_over_boxes(values)
     paths = write_figure(
-        posterior_figure(posteriors, dataset.truth, title=dataset.label),
+        posterior_figure(posteriors, dataset.truth, calibrated.background, title=dataset.label),
         directory,
         f"posterior_{dataset.label}",
     )

@@ -19,15 +19,12 @@ LABELS = {"f": "f", "f_sigma8": r"f $\sigma_8$", "omega_m": r"$\Omega_m$", "b": 
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "black")
 
 
-def _weighted_density(values, weights, bins):
-    density, edges = np.histogram(values.ravel(), bins=bins, weights=weights.ravel())
-    width = np.diff(edges)
-    total = density.sum()
-    return 0.5 * (edges[1:] + edges[:-1]), density / (total * width) if total > 0 else density
-
-
-def posterior_figure(posteriors, truth=None, title=""):
+def posterior_figure(posteriors, truth=None, background="flat", title=""):
     """Marginal posteriors of one data set.
+
+    Each marginal is the grid posterior's density carried onto the quantity by a change
+    of variables (:func:`bullseye.inference.marginals.marginal_density`), not a histogram
+    of grid points, which saw-tooths.
 
     Parameters
     ----------
@@ -35,27 +32,30 @@ def posterior_figure(posteriors, truth=None, title=""):
         Row label -> (GridPosterior, quantity -> array on its grid), as returned by
         :func:`bullseye.inference.posterior.posterior_summary` with ``full=True``.
     truth : dict or None
-        quantity -> true value (drawn as a vertical line).
+        quantity -> true value (drawn as a vertical line; None: unknown).
+    background : str
+        ``flat`` or ``open``: the calibration's, how f follows from Omega_m.
     title : str
     """
     import matplotlib.pyplot as plt
 
+    from .marginals import marginal_density
+
     fig, axes = plt.subplots(1, len(LABELS), figsize=(3.2 * len(LABELS), 3.0))
     for ax, (quantity, label) in zip(axes, LABELS.items(), strict=True):
-        for color, (row, (posterior, values)) in zip(_COLORS, posteriors.items(), strict=False):
-            v = values[quantity]
-            low, high = float(np.min(v)), float(np.max(v))
-            if high - low < 1e-9:
-                ax.axvline(low, color=color, linestyle=":", label=row)
+        for color, (row, (posterior, _)) in zip(_COLORS, posteriors.items(), strict=False):
+            x, density = marginal_density(posterior, quantity, background)
+            if x.size == 1:  # held fixed (b known)
+                ax.axvline(x[0], color=color, linestyle=":", label=row)
                 continue
-            x, density = _weighted_density(v, posterior.weights(), np.linspace(low, high, 41))
             ax.plot(x, density, color=color, label=row)
-        if truth and quantity in truth:
+        if truth and truth.get(quantity) is not None:
             ax.axvline(truth[quantity], color="grey", linestyle="--", linewidth=1)
         ax.set_xlabel(label)
         ax.set_yticks([])
     axes[0].set_ylabel("posterior density")
-    axes[-1].legend(fontsize=7, frameon=False)
+    # outside the last panel: inside it, it covered the b marginals
+    axes[-1].legend(fontsize=7, frameon=False, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     if title:
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
