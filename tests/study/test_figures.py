@@ -172,3 +172,23 @@ def test_figures_show_the_papers_models_first_and_at_most_six():
     assert shown[:3] == ["low", "high", "high_biased"] and len(shown) == MAX_FIGURE_MODELS == 6
     assert shown[3:] == ["a", "b", "c"]
     assert figure_models(["x", "y"]) == ["x", "y"]
+
+
+def test_fig4_legend_sits_beside_the_map_not_on_it():
+    """Issue 24: the legend covered paths in a corner of the slice."""
+    sliced = random_slices(n_slices=1)
+    fig = figures.path_example_figure(sliced.slices[0], 0, sliced.cell_size)
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    legend = ax.get_legend().get_window_extent()
+    assert legend.x0 >= ax.get_window_extent().x1  # wholly right of the axes
+    figures.plt.close(fig)
+
+
+def test_bias_figure_promises_bars_only_with_realizations_to_make_them():
+    from bullseye.study.bias_figures import _bars_text
+
+    one = {"model": np.array(["high", "high", "low"]), "realization": np.array([0, 0, 0])}
+    two = {"model": np.array(["high", "high", "low"]), "realization": np.array([0, 1, 0])}
+    assert "no bars" in _bars_text(one)
+    assert _bars_text(two) == "(bars: realization-level error of the median)"

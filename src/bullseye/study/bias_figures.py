@@ -142,11 +142,21 @@ def bias_figure(results, variants, references, default_slicing=DEFAULT_SLICING):
     for ax in axes[-1]:
         ax.set_xlabel("filling factor phi")
     fig.suptitle(
-        "Bias sensitivity, redshift space: median ratio of mean path lengths "
-        "(bars: realization-level error of the median)"
+        "Bias sensitivity, redshift space: median ratio of mean path lengths " + _bars_text(results)
     )
     fig.tight_layout()
     return fig
+
+
+def _bars_text(results):
+    """What the bars are: realization-level errors, or none with one realization a model
+    (:func:`~bullseye.stats.realizations.realization_error` has none at m = 1)."""
+    runs = {}
+    for model, realization in zip(results["model"], results["realization"], strict=True):
+        runs.setdefault(str(model), set()).add(int(realization))
+    if max((len(r) for r in runs.values()), default=0) < 2:
+        return "(one realization: no realization-level error of the median, so no bars)"
+    return "(bars: realization-level error of the median)"
 
 
 def write_bias_figure(directory, results, variants, references, default_slicing=DEFAULT_SLICING):

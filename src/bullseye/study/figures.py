@@ -161,7 +161,8 @@ def path_example_figure(slice2d, line_of_sight_array_axis, cell_size, filling_fa
                     ax.plot([x, x], [a * cell_size, b * cell_size], color=colours[above], lw=2)
     ax.plot([], [], color="tab:red", lw=2, label="structure paths")
     ax.plot([], [], color="tab:blue", lw=2, label="void paths")
-    ax.legend(loc="upper right", framealpha=0.9)
+    # beside the map, not on it: any corner of the slice may hold structure
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     ax.set_xlabel("transverse [Mpc/h] (thin: transverse paths)")
     ax.set_ylabel("line of sight [Mpc/h] (thick: line-of-sight paths)")
     ax.set_title(f"Paths at phi = {filling_factor} (grey: above the threshold)")
