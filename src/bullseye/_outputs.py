@@ -55,19 +55,31 @@ def save_figure(fig, directory, name, tight=True):
     return paths
 
 
-#: The reports' style sheet.
+#: The reports' style sheet. Every table sits in its own scrolling box (``.scroll``), so a
+#: wide one scrolls there and never widens the page; long code (paths, versions) wraps.
 CSS = """
-body { font-family: sans-serif; max-width: 70em; margin: 2em auto; padding: 0 1em;
+body { font-family: sans-serif; max-width: 80em; margin: 1em auto; padding: 0 1em;
        color: #222; line-height: 1.4; }
-table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }
+h1 { font-size: 1.5em; margin: 0.3em 0; } h2 { font-size: 1.25em; margin: 0.8em 0 0.4em; }
+.scroll { overflow-x: auto; max-width: 100%; }
+table { border-collapse: collapse; margin: 0.4em 0; font-size: 0.9em; }
 th, td { border: 1px solid #bbb; padding: 0.2em 0.5em; text-align: right; }
 th { background: #eee; } td.text { text-align: left; }
 .summary { font-size: 1.05em; }
 .agree { color: #0a6b0a; } .disagree { color: #a00; } .neutral { color: #555; }
 .undetermined { color: #8a5a00; } .noverdict { color: #555; font-style: italic; }
-figure { margin: 1.5em 0; } figure img { max-width: 100%; border: 1px solid #ddd; }
+figure { margin: 1em 0; } img { max-width: 100%; height: auto; }
+figure img { border: 1px solid #ddd; }
 figcaption { font-size: 0.9em; color: #444; }
-code { background: #f4f4f4; padding: 0 0.2em; }
+code { background: #f4f4f4; padding: 0 0.2em; overflow-wrap: anywhere; }
+details { margin: 0.5em 0; border-top: 1px solid #ddd; padding-top: 0.3em; }
+summary { cursor: pointer; font-weight: bold; font-size: 1.1em; }
+.lead { display: grid; grid-template-columns: minmax(0, 5fr) minmax(0, 2fr); gap: 0 1.5em; }
+.lead figure { margin: 0.3em 0; } .lead figure img { max-height: 46vh; }
+.lead h3 { margin-top: 0.3em; }
+@media (max-width: 50em) { .lead { grid-template-columns: minmax(0, 1fr); } }
+table.estimate td { white-space: nowrap; }
+.true { color: #555; }
 """
 
 #: Counts the figures that decoded, so a headless browser's DOM shows they rendered.
@@ -99,7 +111,21 @@ def table_html(columns, rows, text_columns=()):
             else:
                 cells.append(f"<td>{cell_html(value)}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
-    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+    return scroll(f"<table><tr>{head}</tr>{''.join(body)}</table>")
+
+
+def scroll(table):
+    """A table in its own horizontally scrolling box (a wide one does not widen the page)."""
+    return f"<div class='scroll'>{table}</div>"
+
+
+def details(summary, parts, open_=False):
+    """Report parts folded under a heading the reader can open (``summary`` is HTML)."""
+    return [
+        f"<details{' open' if open_ else ''}><summary>{summary}</summary>",
+        *parts,
+        "</details>",
+    ]
 
 
 def figure_html(png, caption):

@@ -72,3 +72,30 @@ def test_import_note_when_an_option_replaces_a_header_value(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "note" in err[0] and "Omega0" in err[0] and "0.31" in err[0], err
     assert read_snapshot(out).omega_m == 0.31
+
+
+def test_no_help_text_prints_a_doubled_percent_sign():
+    """argparse %-formats help strings but not descriptions: "68%%" there printed as is."""
+    import argparse
+
+    from bullseye.cli import build_parser
+
+    parser = build_parser()
+    subparsers = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sub in subparsers.choices.items():
+        text = sub.format_help()
+        assert "%%" not in text, name
+    assert "68% and 95%" in subparsers.choices["estimate"].format_help()
+
+
+def test_the_last_line_of_a_run_names_its_report(tmp_path, monkeypatch, capsys):
+    """docs/cli.md: "The last line says where report.html is", estimate made or not."""
+    from bullseye.cli import run as run_command
+    from bullseye.inference import report
+
+    for refused in (None, "low: the calibration does not apply: box side"):
+        monkeypatch.setattr(report, "estimate_into_report", lambda *a, r=refused, **k: r)
+        run_command._estimate(tmp_path, None, quiet=False)
+        last = capsys.readouterr().err.strip().splitlines()[-1]
+        assert last.endswith(str(tmp_path / "report.html")), last
+        assert ("not made" in last) == (refused is not None)

@@ -77,6 +77,8 @@ def test_mock_then_survey(tmp_path, snapshot_file, capsys):
         str(out),
     ]
     assert main(argv) == 0
+    # the last line names the report (issue 24)
+    assert capsys.readouterr().out.strip().splitlines()[-1] == f"report: {out / 'report.html'}"
     with open(out / "slab_statistics.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) > 0 and "void_double_ratio" in rows[0]

@@ -21,7 +21,7 @@ from bullseye.cli import main
 from bullseye.inference.calibrate import model_of
 from bullseye.inference.calibration import file_hash, read_calibration
 from bullseye.inference.estimate import estimate
-from bullseye.inference.report import estimate_html
+from bullseye.inference.report import estimate_html, headline_rows
 from bullseye.inference.robustness import precision_answer, precision_rows
 
 pytestmark = pytest.mark.slow
@@ -75,7 +75,12 @@ def test_a_grid_node_estimated_from_its_own_boxes_is_bracketed(calibrated):
     section = estimate_html(result, root / "grid", path, precision)
     assert "What this calibration can deliver" in section
     assert html.escape(precision["answer"][1]) in section
-    assert section.count("<tr>") == 1 + len(result.rows) + 1 + len(rows)
+    # the headline table (a row per model), every statistic set's, the precision table
+    headline = headline_rows(result.rows)
+    assert [r["statistics"] for r in headline] == ["joint"]
+    assert section.count("<tr>") == 1 + len(headline) + 1 + len(result.rows) + 1 + len(rows)
+    # the figures are embedded (a copied report keeps them), not linked
+    assert section.count("<img") == section.count('src="data:image/png;base64,') > 0
 
 
 def test_estimate_without_figures_writes_the_same_rows_and_no_figure(calibrated, tmp_path):

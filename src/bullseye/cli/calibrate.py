@@ -36,7 +36,7 @@ def register(subparsers):
         help="the estimator's coverage on the held-out boxes of a calibration config",
         description="Simulate the held-out boxes declared in the calibration config's "
         "[held_out] (their own seeds), estimate each one alone with the frozen calibration, "
-        "and write the 68%% and 95%% coverage, the bias of the estimates and a coverage plot "
+        "and write the 68% and 95% coverage, the bias of the estimates and a coverage plot "
         "(DIR/validation/). The calibration's hash is recorded.",
     )
     p.add_argument("--calibration", metavar="FILE.h5", help="default: the shipped calibration")

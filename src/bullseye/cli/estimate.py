@@ -20,7 +20,7 @@ def register(subparsers):
         "background) and the bias b of a data set from its Bull's Eye statistics and its "
         "Kaiser beta, with a calibration (default: the shipped one). Each statistic alone, "
         "the Bull's Eye statistics together, Kaiser beta with b known, and all jointly; "
-        "medians with 68%% and 95%% intervals. A data setup that differs from the "
+        "medians with 68% and 95% intervals. A data setup that differs from the "
         "calibration's is refused.",
     )
     p.add_argument(
@@ -82,5 +82,6 @@ def handle(args):
             precision = read_calibration(args.calibration or default_calibration_path()).precision
             label = args.calibration or "the shipped calibration"
             section = estimate_html(result, run_dir, label, precision)
-            insert_estimate_section(run_dir / "report.html", section)
+            if insert_estimate_section(run_dir / "report.html", section):
+                print(f"report: {run_dir / 'report.html'}")  # the last line names it
     return 0

@@ -55,6 +55,7 @@ def register(subparsers):
 
 def handle(args):
     import dataclasses
+    from pathlib import Path
 
     from ..study import config as cfg
     from ..study.executor import make_executor
@@ -73,7 +74,7 @@ def handle(args):
         with make_executor(args.workers, args.scheduler, args.dask_local) as executor:
             run(config, out_dir, executor=executor, quiet=args.quiet)
             if not args.no_estimate:
-                _estimate(out_dir, executor, args.quiet)
+                _estimate(Path(out_dir), executor, args.quiet)
     finally:
         # A worker that failed writing may still have been alive when the error was
         # reported; once the pool is shut down its temporaries are stale.
@@ -98,6 +99,7 @@ def _estimate(out_dir, executor, quiet):
         if (error := system_error(exc)) is None:
             raise
         refused = os_error_message(error)  # the study's outputs stand; only this is lost
-    if not quiet:
-        line = f"estimate: not made: {refused}" if refused else "estimate: in the report"
-        print(line, file=sys.stderr, flush=True)
+    if not quiet:  # the last line names the report, as docs/cli.md says
+        report = out_dir / "report.html"
+        line = f"estimate: not made: {refused}; report: {report}" if refused else None
+        print(line or f"estimate: in the report {report}", file=sys.stderr, flush=True)

@@ -204,4 +204,6 @@ def run(args):
         "median void ratio at phi = 0.1: "
         f"{np.nanmedian(at_01):.4g}"
     )
+    if not args.no_report:
+        print(f"report: {out / 'report.html'}")  # the last line names the report
     return 0

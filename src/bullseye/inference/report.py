@@ -8,13 +8,24 @@ apply to this run.
 """
 
 import html
+import math
 from pathlib import Path
 
 from .._io import atomic_path
-from ..study.report import ESTIMATE_BEGIN, ESTIMATE_END
+from .._outputs import details, figure_html, scroll
+from ..study.report import DETAIL_BEGIN, DETAIL_END, ESTIMATE_BEGIN, ESTIMATE_END
 from .estimate import SET_DESCRIPTIONS
 
-_TITLE = "<h2>Omega_0 from the Bull's Eye (docs/estimate.md)</h2>"
+_TITLE = "<h3>f, f sigma8 and Omega_m from the Bull's Eye (docs/estimate.md)</h3>"
+#: Between the section's headline (the first screen) and its detail (folded, lower down).
+DETAIL_SPLIT = "<!-- estimate:detail -->"
+#: The statistic set of the headline row, in order of preference: every statistic jointly,
+#: which passes the held-out validation (docs/estimate.md), then the Bull's Eye alone.
+HEADLINE_SETS = ("joint", "bullseye", "paths")
+#: The headline quantities and their names on the page.
+_SHOWN = (("f", "f"), ("f_sigma8", "f sigma8"), ("omega_m", "Omega_m"))
+_NAMES = {"omega_m": "Omega_m", "sigma8": "sigma8", "b": "b"}
+_SIDES = {"low": "lower", "high": "upper"}
 
 
 def _relative(path, run_dir):
@@ -31,36 +42,144 @@ def _interval(row, q):
     )
 
 
-def estimate_html(result, run_dir, calibration_path, precision=None):
-    """The section of an :class:`~bullseye.inference.estimate.Estimate` (with the
-    calibration's ``precision`` table when given)."""
-    head = (
-        "<p>Posterior medians with 68% and 95% intervals (equal-tailed), flat priors over the "
-        f"calibration's range, from <code>{html.escape(str(calibration_path))}</code>; each "
-        "model's boxes analysed together. f is the linear growth rate at a = 1, Omega_m "
-        "assumes the calibration's background. Table: "
-        f"<code>{html.escape(_relative(result.output, run_dir))}</code>.</p>"
+def _truth(row, q):
+    value = row.get(f"truth_{q}")
+    return value if value is not None and math.isfinite(value) else None
+
+
+def headline_rows(rows):
+    """Per data set, its headline row: the first of :data:`HEADLINE_SETS` it has (b free)."""
+    out = {}
+    for statistic_set in reversed(HEADLINE_SETS):
+        for r in rows:
+            if r["statistics"] == statistic_set and not r["b_known"]:
+                out[r["data"]] = r
+    return [out[d] for d in dict.fromkeys(r["data"] for r in rows) if d in out]
+
+
+def _flags(text):
+    """``"omega_m high; b low"`` -> [("Omega_m", "upper"), ...]."""
+    pairs = [item.split() for item in (text or "").split("; ") if item]
+    return [(_NAMES.get(name, name), _SIDES.get(side, side)) for name, side in pairs]
+
+
+def _listed(pairs):
+    return ", ".join(f"{name} ({side})" for name, side in pairs)
+
+
+def flag_sentence(row):
+    """One sentence on a headline row: its truth against its 68% intervals, and where the
+    truth or the posterior sits on an edge of the prior (the calibration's range)."""
+    words = []
+    known = [(q, label) for q, label in _SHOWN if _truth(row, q) is not None]
+    outside = [
+        label for q, label in known if not row[q + "_lo68"] <= _truth(row, q) <= row[q + "_hi68"]
+    ]
+    if known:
+        words.append(
+            "the truth lies inside its 68% intervals"
+            if not outside
+            else f"the truth lies outside the 68% intervals of {', '.join(outside)}"
+        )
+    truth = _flags(row.get("truth_at_prior_edge"))
+    beyond = [name for name, side in truth if side == "outside"]
+    on_edge = [(name, side) for name, side in truth if side != "outside"]
+    if on_edge:
+        words.append(f"true {_listed(on_edge)} on the prior's edge")
+    if beyond:
+        words.append(f"true {', '.join(beyond)} outside the prior")
+    piled = _flags(row.get("posterior_at_prior_edge"))
+    if piled:
+        words.append(f"posterior piled up at the edge in {_listed(piled)}")
+    if not words:
+        return ""
+    return f"{row['data']}: " + "; ".join(words) + "."
+
+
+def _headline_table(rows):
+    head = "<tr><th>model</th><th>statistics</th>" + "".join(
+        f"<th>{label} (68%)</th><th class='true'>true</th>" for _, label in _SHOWN
     )
+    body = [head + "</tr>"]
+    for r in rows:
+        cells = []
+        for q, _ in _SHOWN:
+            truth = _truth(r, q)
+            cells.append(
+                f"<td>{r[q + '_median']:.3f} [{r[q + '_lo68']:.3f}, {r[q + '_hi68']:.3f}]</td>"
+                f"<td class='true'>{'&ndash;' if truth is None else f'{truth:.3f}'}</td>"
+            )
+        title = html.escape(SET_DESCRIPTIONS.get(r["statistics"], ""))
+        body.append(
+            f"<tr><td class='text'>{html.escape(r['data'])}</td>"
+            f"<td class='text' title='{title}'>{html.escape(r['statistics'])}</td>"
+            f"{''.join(cells)}</tr>"
+        )
+    return scroll(f"<table class='estimate'>{''.join(body)}</table>")
+
+
+def _every_row_table(result):
     rows = [
         "<table><tr><th>data</th><th>statistics</th><th>boxes</th><th>f</th>"
-        "<th>f sigma8</th><th>Omega_m</th><th>b</th></tr>"
+        "<th>f sigma8</th><th>Omega_m</th><th>b</th><th>posterior at prior edge</th>"
+        "<th>truth at prior edge</th></tr>"
     ]
     for r in result.rows:
         label = r["statistics"] + (" (b known)" if r["b_known"] else "")
         title = html.escape(SET_DESCRIPTIONS.get(r["statistics"], ""))
         cells = "".join(f"<td>{_interval(r, q)}</td>" for q in ("f", "f_sigma8", "omega_m", "b"))
+        flags = "".join(
+            f"<td class='text'>{html.escape(r.get(c) or '')}</td>"
+            for c in ("posterior_at_prior_edge", "truth_at_prior_edge")
+        )
         rows.append(
-            f"<tr><td>{html.escape(r['data'])}</td><td title='{title}'>{html.escape(label)}</td>"
-            f"<td>{r['n_boxes']}</td>{cells}</tr>"
+            f"<tr><td class='text'>{html.escape(r['data'])}</td>"
+            f"<td class='text' title='{title}'>{html.escape(label)}</td>"
+            f"<td>{r['n_boxes']}</td>{cells}{flags}</tr>"
         )
     rows.append("</table>")
-    rows += [f"<p>Not estimated: {html.escape(line)}</p>" for line in result.refused]
+    return scroll("".join(rows))
+
+
+def estimate_html(result, run_dir, calibration_path, precision=None):
+    """The section of an :class:`~bullseye.inference.estimate.Estimate` (with the
+    calibration's ``precision`` table when given): each model's headline estimate beside
+    its truth and one sentence on it, then, folded, every statistic set, the figures
+    (embedded) and the calibration's precision."""
+    headline = headline_rows(result.rows)
+    sentences = [s for s in map(flag_sentence, headline) if s]
+    lead = [
+        _headline_table(headline),
+        "<p class='neutral'>Posterior medians [68% intervals] from the Bull's Eye and the "
+        "Kaiser beta jointly, flat priors over the calibration's range (docs/estimate.md); "
+        "<i>true</i>: the simulated model's own value.</p>",
+    ]
+    if sentences:
+        lead.append("<ul>" + "".join(f"<li>{html.escape(s)}</li>" for s in sentences) + "</ul>")
+    lead += [f"<p>Not estimated: {html.escape(line)}</p>" for line in result.refused]
+    every = [
+        "<p>Posterior medians with 68% and 95% intervals (equal-tailed), flat priors over the "
+        f"calibration's range, from <code>{html.escape(str(calibration_path))}</code>; each "
+        "model's boxes analysed together. f is the linear growth rate at a = 1, Omega_m "
+        "assumes the calibration's background. Table: "
+        f"<code>{html.escape(_relative(result.output, run_dir))}</code>.</p>",
+        _every_row_table(result),
+    ]
     figures = [
-        f"<figure><img src='{html.escape(_relative(p, run_dir))}' style='max-width:100%'></figure>"
+        figure_html(p, f"{Path(p).stem.replace('_', ' ', 1)}")
         for p in result.figures
         if str(p).endswith(".png")
     ]
-    return "\n".join([_TITLE, head, *rows, *figures, precision_html(precision)])
+    parts = [
+        *lead,
+        DETAIL_SPLIT,
+        *details("The estimate of every statistic set, with 95% intervals", every),
+    ]
+    if figures:
+        parts += details("Posterior and calibration figures of the estimate", figures)
+    if precision:
+        parts += details("What this calibration can deliver", [precision_html(precision)])
+    return "\n".join(parts)
 
 
 def precision_html(precision):
@@ -69,12 +188,11 @@ def precision_html(precision):
     if not precision:
         return ""
     rows = [
-        "<h3>What this calibration can deliver</h3>",
         "<p>Half widths of the 68% intervals from noiseless data at the fiducial point, the "
         "covariance of one calibration box scaled to the volume, the emulator's error (and "
         "the anchored level's) kept: it does not shrink with volume.</p>",
-        "<table><tr><th>volume</th><th>statistics</th><th>sigma(f sigma8)</th>"
-        "<th>sigma(f)</th><th>sigma(Omega_m)</th></tr>",
+        "<div class='scroll'><table><tr><th>volume</th><th>statistics</th>"
+        "<th>sigma(f sigma8)</th><th>sigma(f)</th><th>sigma(Omega_m)</th></tr>",
     ]
     for r in precision["rows"]:
         label = r["statistics"] + (" (b known)" if r["b_known"] else "")
@@ -82,7 +200,7 @@ def precision_html(precision):
         rows.append(
             f"<tr><td>{html.escape(r['volume'])}</td><td>{html.escape(label)}</td>{cells}</tr>"
         )
-    rows.append("</table>")
+    rows.append("</table></div>")
     rows += [f"<p>{html.escape(line)}</p>" for line in precision["answer"]]
     return "\n".join(rows)
 
@@ -92,16 +210,29 @@ def refusal_html(message):
     return f"{_TITLE}\n<p>Not estimated: {html.escape(message)}</p>"
 
 
+def _replaced(text, begin_marker, end_marker, content):
+    begin, end = text.find(begin_marker), text.find(end_marker)
+    if begin < 0 or end < begin:
+        return None
+    return text[: begin + len(begin_marker)] + "\n" + content + "\n" + text[end:]
+
+
 def insert_estimate_section(report_path, section):
-    """Replace the marked section of ``report.html`` (atomic); False if it has none."""
+    """Replace the marked section of ``report.html`` (atomic); False if it has none.
+
+    The part of ``section`` after :data:`DETAIL_SPLIT` goes between the detail markers
+    lower down; a report without them (older ones) gets it in place."""
     report_path = Path(report_path)
     if not report_path.exists():
         return False
     text = report_path.read_text()
-    begin, end = text.find(ESTIMATE_BEGIN), text.find(ESTIMATE_END)
-    if begin < 0 or end < begin:
+    headline, _, detail = section.partition(DETAIL_SPLIT)
+    with_detail = _replaced(text, DETAIL_BEGIN, DETAIL_END, detail)
+    if with_detail is None:
+        headline, with_detail = headline + detail, text
+    new = _replaced(with_detail, ESTIMATE_BEGIN, ESTIMATE_END, headline)
+    if new is None:
         return False
-    new = text[: begin + len(ESTIMATE_BEGIN)] + "\n" + section + "\n" + text[end:]
     with atomic_path(report_path) as tmp:
         Path(tmp).write_text(new)
     return True

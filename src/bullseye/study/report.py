@@ -1,12 +1,15 @@
 """``report.html``: one self-contained page that reads the run for a person.
 
 Figures are embedded as base64 PNG, so the file can be mailed or opened
-offline. The page shows the run's parameters, each table beside the paper's
-values with a sentence per result on whether it agrees, at the level of
+offline. The page opens with the answer (issue 24): each model's estimate of f,
+f sigma8 and Omega_m beside its truth (filled in by the inference stage), the
+paper's Fig. 5 and the verdict counts. Below, each folded under a heading: a
+sentence per result on whether it agrees with the paper, at the level of
 realizations (the independent unit) and, labelled optimistic, of slices (as the
-paper), the realization-level tests and why they are weaker (the floors
-1/C(2m, m) and 2^-m of m realizations per model), and the run's timing. How to
-read it: docs/outputs.md.
+paper), every table beside the paper's values, the realization-level tests and
+why they are weaker (the floors 1/C(2m, m) and 2^-m of m realizations per
+model), the figures, the parameters and the run's timing. How to read it:
+docs/outputs.md.
 """
 
 import html
@@ -18,7 +21,9 @@ from .._io import atomic_path
 from .._outputs import CSS as _CSS
 from .._outputs import SCRIPT as _SCRIPT
 from .._outputs import cell_html as _fmt
+from .._outputs import details as _details
 from .._outputs import figure_html as _figure_html
+from .._outputs import scroll as _scroll
 from .._outputs import table_html as _table_html
 from ..stats import registry
 from . import paper
@@ -51,7 +56,7 @@ def _wilcoxon_html(rows):
             f"<td>{_paper_text(row)}</td><td>{row['n_a']}</td><td>{row['n_b']}</td>"
             "</tr>"
         )
-    return f"<table><tr>{head}</tr>{''.join(body)}</table>"
+    return _scroll(f"<table><tr>{head}</tr>{''.join(body)}</table>")
 
 
 def _median_cell(row):
@@ -82,7 +87,9 @@ def _path_pivot_html(path_rows, phis):
                     row.append(f"<td>{_median_cell(r)}</td>")
                 if present:
                     body.append("<tr>" + "".join(row) + "</tr>")
-    return f"<table><tr><th>space</th><th>paths</th><th>phi</th>{head}</tr>{''.join(body)}</table>"
+    return _scroll(
+        f"<table><tr><th>space</th><th>paths</th><th>phi</th>{head}</tr>{''.join(body)}</table>"
+    )
 
 
 def _head(config):
@@ -92,10 +99,9 @@ def _head(config):
         f"<title>bullseye run {html.escape(config.name)}</title>",
         f"<style>{_CSS}</style><script>{_SCRIPT}</script></head><body>",
         f"<h1>bullseye run: {html.escape(config.name)}</h1>",
-        "<p>A reproduction of Thomas, Melott, Feldman &amp; Shandarin, <i>Quantifying the "
-        "Bull's Eye Effect</i> (astro-ph/0305475): path lengths and percolation of thin "
-        "density slices in real and redshift space, for a high-Omega model, the same run's "
-        "biased particles, and a low-Omega model.</p>",
+        "<p>Thomas, Melott, Feldman &amp; Shandarin, <i>Quantifying the Bull's Eye "
+        "Effect</i> (astro-ph/0305475), reproduced: path lengths and percolation of thin "
+        "slices in real and redshift space. Omega_m is the paper's Omega_0.</p>",
     ]
 
 
@@ -127,7 +133,7 @@ def _parameters_section(config, manifest, results, runs):
         [{"parameter": k, "value": str(v)} for k, v in params],
         text_columns=("parameter", "value"),
     )
-    return ["<h2>Parameters</h2>", table]
+    return _details("Parameters", [table])
 
 
 def _table_title(table, phi):
@@ -188,25 +194,62 @@ def _slice_count(items):
     return judged.count("agree"), len(judged)
 
 
-def _paper_section(wilcoxon, path_rows, phi, n_slices):
-    """Results against the paper: the counts at both levels, the rule, one sentence per result."""
-    groups = _verdict_groups(wilcoxon, path_rows, phi)
-    every = [item for _, items in groups for item in items]
+def _counts_html(every):
+    """The verdict counts at both levels, the realization level first (the honest one)."""
     agree, judged = _slice_count(every)
-    level, upper = f"{paper.SIGNIFICANCE:g}", f"{1 - paper.SIGNIFICANCE:g}"
-    parts = [
-        "<h2>Results against the paper</h2>",
+    return (
         f"<p class='summary'><b>Realization level</b> (the independent unit): "
         f"<b>{_count_text(every)}</b>. <b>Slice level</b> (optimistic: slices of one box "
-        f"are not independent; the paper's own unit): <b>{agree} of {judged}</b> agree.</p>",
+        f"are not independent; the paper's own unit): <b>{agree} of {judged}</b> agree.</p>"
+    )
+
+
+def _answer_section(groups, figures, runs):
+    """The first screen: the estimate (filled in by the inference stage), the paper's Fig. 5
+    and the verdict counts."""
+    every = [item for _, items in groups for item in items]
+    note = ""
+    if min(runs.values(), default=0) <= 1:
+        unpaired = paper.realizations_needed(paper.SIGNIFICANCE)
+        paired = paper.realizations_needed(paper.SIGNIFICANCE, True)
+        note = (
+            "With one realization per model there is no realization-level verdict: a "
+            f"realization-level test's floor drops below {paper.SIGNIFICANCE:g} only from "
+            f"{unpaired} realizations per model ({paired} paired). "
+        )
+    lead = ["<div class='lead'>"]
+    if "fig5_path_ratios" in figures:
+        png, _pdf, caption, _sources = figures["fig5_path_ratios"]
+        lead.append(_figure_html(png, caption))
+    lead += [
+        "<div class='verdicts'><h3>The paper's results reproduced</h3>",
+        _counts_html(every),
+        f"<p>{note}Every result's sentence, and the rule, are under <i>Results against the "
+        "paper</i> below.</p></div></div>",
+    ]
+    return [
+        "<h2>What this run found</h2>",
+        *_estimate_section(),
+        *lead,
+        DETAIL_BEGIN,
+        DETAIL_END,
+    ]
+
+
+def _paper_section(groups, n_slices):
+    """Results against the paper: the rule, then one sentence per result, a group per fold."""
+    level, upper = f"{paper.SIGNIFICANCE:g}", f"{1 - paper.SIGNIFICANCE:g}"
+    parts = [
+        "<h2>Results against the paper, result by result</h2>",
         "<p>A test agrees when it reaches the paper's verdict at the "
         f"{paper.SIGNIFICANCE:.0%} level: P &lt; {level} where the paper finds a difference, "
         f"{level} &le; P &le; {upper} where it finds none, P &gt; {upper} where it finds one "
         "the other way. A realization-level test whose floor cannot go below "
         f"{level} is <i>undetermined</i>, never a disagreement; with one realization there is "
-        "<i>no verdict</i>. Slice-level paired tests, which the paper does not give, are shown "
-        "in grey and not counted. The Fig. 5 sentences use the realization-level error of the "
-        "median."
+        "<i>no verdict</i>. Sentences marked <i>slice level</i> test every slice as the "
+        "paper did (optimistic); slice-level paired tests, which the paper does not give, "
+        "are shown in grey and not counted. The Fig. 5 sentences use the realization-level "
+        "error of the median."
         + (
             f" This run has {n_slices} slices per model and space against the paper's "
             f"{paper.PAPER_SLICES}, so the paper's P &lt; 1e-7 results need not all be reached "
@@ -221,28 +264,33 @@ def _paper_section(wilcoxon, path_rows, phi, n_slices):
         counts = f"realization level: {_count_text(items)}"
         if judged:
             counts += f"; slice level (optimistic): {agree} of {judged} agree"
-        parts.append(f"<h3>{html.escape(title)}</h3><p>{html.escape(counts)}.</p><ul>")
+        sentences = ["<ul>"]
         for verdict, sentence, _ in items:
-            parts.append(f"<li class='{_css(verdict)}'>{html.escape(sentence)}</li>")
-        parts.append("</ul>")
+            sentences.append(f"<li class='{_css(verdict)}'>{html.escape(sentence)}</li>")
+        sentences.append("</ul>")
+        summary = f"{html.escape(title)} <span class='neutral'>({html.escape(counts)})</span>"
+        parts += _details(summary, sentences)
     return parts
 
 
 def _tests_section(wilcoxon, phi):
     """Tests between ensembles: every P value beside the paper's."""
-    return [
-        "<h2>Tests between ensembles (paper Tables 1&ndash;3)</h2>"
-        f"<p>Table 1 compares the void path ratio (line of sight / transverse mean path) in "
-        f"redshift space at phi = {phi}; Tables 2 and 3 compare delta_phi = phi_L &minus; phi_T. "
-        "P is the one-sided probability that A is <i>not</i> greater than B; K-S is two-sided. "
-        "Rows of unit <i>slices</i> test every slice as the paper did (Wilcoxon rank-sum; the "
-        "paired signed-rank test where both samples are the same planes of the same "
-        "particles): optimistic. The row of unit <i>realizations</i> tests each run's median "
-        "(rank_sum_realizations; sign_flip_realizations where paired, with the paired t-test "
-        "beside it), with its floor and verdict. &lsquo;paper&rsquo; is the published value "
-        "(&lt; 1e-7 where the paper says only &ldquo;vanishingly small&rdquo;).</p>",
-        _wilcoxon_html(wilcoxon),
-    ]
+    return _details(
+        "Tests between ensembles (paper Tables 1&ndash;3)",
+        [
+            f"<p>Table 1 compares the void path ratio (line of sight / transverse mean path) "
+            f"in redshift space at phi = {phi}; Tables 2 and 3 compare delta_phi = phi_L "
+            "&minus; phi_T. P is the one-sided probability that A is <i>not</i> greater than "
+            "B; K-S is two-sided. Rows of unit <i>slices</i> test every slice as the paper did "
+            "(Wilcoxon rank-sum; the paired signed-rank test where both samples are the same "
+            "planes of the same particles): optimistic. The row of unit <i>realizations</i> "
+            "tests each run's median (rank_sum_realizations; sign_flip_realizations where "
+            "paired, with the paired t-test beside it), with its floor and verdict. "
+            "&lsquo;paper&rsquo; is the published value (&lt; 1e-7 where the paper says only "
+            "&ldquo;vanishingly small&rdquo;).</p>",
+            _wilcoxon_html(wilcoxon),
+        ],
+    )
 
 
 def _realization_floors(runs):
@@ -265,7 +313,6 @@ def _correlation_section(wilcoxon, runs):
     """Realization-level tests: why they are weaker, and how many realizations they need."""
     m = paper.PAPER_REALIZATIONS
     parts = [
-        "<h3>Realization-level tests</h3>"
         "<p>The slices of one box are not independent: neighbouring slices share structures, "
         "and the three lines of sight of one run share its particles. The independent unit is "
         "the realization (one run), so the paper's P values, which treat every slice as "
@@ -307,7 +354,7 @@ def _correlation_section(wilcoxon, runs):
         )
     parts.append("<p>Realizations per model a realization-level test needs:</p>")
     parts.append(_table_html(tuple(needs[0]), needs))
-    return parts
+    return _details("Realization-level tests: why they are weaker, what they need", parts)
 
 
 def _tables_section(tables, phi):
@@ -321,10 +368,10 @@ def _tables_section(tables, phi):
         if name not in tables:
             continue
         columns, rows, caption = tables[name]
-        parts.append(f"<h2>{html.escape(title)}</h2>")
+        body = []
         if name == "path_ratio_medians":
             phis = [p for p in (0.05, phi, 0.15, 0.3) if any(r["phi"] == p for r in rows)]
-            parts.append(
+            body.append(
                 f"<p>{html.escape(caption)}: median over slices &plusmn; the half-width of its "
                 "realization-level 68% interval (bootstrap over realizations for m &ge; 5; "
                 "Student t on s/sqrt(m) for 2 &le; m &lt; 5; with one realization none, and "
@@ -334,10 +381,11 @@ def _tables_section(tables, phi):
                 "in <code>tables/path_ratio_medians.csv</code>. 1 means no preferred "
                 "direction.</p>"
             )
-            parts.append(_path_pivot_html(rows, phis))
-            continue
-        parts.append(f"<p>{html.escape(caption)}</p>")
-        parts.append(_table_html(columns, rows, text_columns=("space", "model", "kind")))
+            body.append(_path_pivot_html(rows, phis))
+        else:
+            body.append(f"<p>{html.escape(caption)}</p>")
+            body.append(_table_html(columns, rows, text_columns=("space", "model", "kind")))
+        parts += _details(html.escape(title), body)
     return parts
 
 
@@ -346,7 +394,6 @@ def _bias_section(study):
     if not study:
         return []
     parts = [
-        "<h2>Does bias change the answer? (docs/bias.md)</h2>",
         "<p>The shift of the median void ratio at phi = 0.1, tagged minus unbiased particles of "
         "the same runs, carried to the paper's b = 1.8 and turned into an Omega_m shift by this "
         "run's high-minus-low slope. The paper's claim holds if |Delta Omega_m| + 2 sigma &lt; "
@@ -362,57 +409,81 @@ def _bias_section(study):
     pngs = [p for p in study["figures"] if str(p).endswith(".png")]
     caption = "Median void and structure path ratios against phi, per tagging variant"
     parts += [_figure_html(png, caption) for png in pngs]
-    return parts
+    return _details("Does bias change the answer? (docs/bias.md)", parts)
 
 
 #: Markers of the estimator's section, which ``bullseye estimate`` fills in later
-#: (:func:`bullseye.inference.report.insert_estimate_section`).
+#: (:func:`bullseye.inference.report.insert_estimate_section`): its headline at the top,
+#: its folded detail below the first screen.
 ESTIMATE_BEGIN, ESTIMATE_END = "<!-- estimate:begin -->", "<!-- estimate:end -->"
+DETAIL_BEGIN, DETAIL_END = "<!-- estimate-detail:begin -->", "<!-- estimate-detail:end -->"
 
 
 def _estimate_section():
-    """Placeholder of the Omega_0 estimate (the inference stage comes after the study)."""
+    """Placeholder of the Omega_m estimate (the inference stage comes after the study)."""
     return [
         ESTIMATE_BEGIN,
-        "<h2>Omega_0 from the Bull's Eye (docs/estimate.md)</h2>",
-        "<p>Not estimated yet: <code>bullseye estimate RUN_DIR</code> fills this section.</p>",
+        "<p>Estimate of f, f sigma8 and Omega_m: not made yet; <code>bullseye estimate "
+        "RUN_DIR</code> fills this section (docs/estimate.md).</p>",
         ESTIMATE_END,
     ]
 
 
 def _figures_section(figures):
-    """Every figure, embedded."""
-    parts = ["<h2>Figures</h2>"]
-    for png, _pdf, caption, _sources in figures.values():
-        parts.append(_figure_html(png, caption))
-    return parts
+    """Every figure but Fig. 5 (at the top), embedded."""
+    parts = []
+    for name, (png, _pdf, caption, _sources) in figures.items():
+        if name != "fig5_path_ratios":
+            parts.append(_figure_html(png, caption))
+    return _details("Figures (paper Figs. 2&ndash;4, delta_phi; Fig. 5 is at the top)", parts)
+
+
+def _made_seconds(manifest):
+    """stage -> seconds its tasks took when they were made, from the task records.
+
+    A rerun skips finished tasks, so its own stage times are near zero; the records keep
+    each task's time from the run that made it (an output of several files, one task,
+    counts once)."""
+    tasks = {}
+    for record in manifest.get("outputs", {}).values():
+        if "task" in record and "seconds" in record:
+            tasks[record["task"]] = record["seconds"]
+    made = {}
+    for task, seconds in tasks.items():
+        stage = task.split("/")[0]
+        made[stage] = made.get(stage, 0.0) + float(seconds)
+    return made
 
 
 def _timing_section(manifest):
-    """Stage times, wall time, memory and versions."""
+    """Stage times of this run and of the run that made each task, memory and versions."""
+    made = _made_seconds(manifest)
     stage_rows = [
         {
             "stage": name,
-            "seconds": info.get("seconds"),
+            "seconds, this run": info.get("seconds"),
             "tasks run": info.get("ran", ""),
             "of": info.get("tasks", ""),
+            "seconds when made": round(made[name], 2) if name in made else None,
         }
         for name, info in manifest["stages"].items()
     ]
+    columns = ("stage", "seconds, this run", "tasks run", "of", "seconds when made")
     peak = manifest.get("peak_rss_mib", {})
     versions = json.dumps(manifest["versions"], sort_keys=True)
-    return [
-        "<h2>Timing</h2>",
-        _table_html(("stage", "seconds", "tasks run", "of"), stage_rows, text_columns=("stage",)),
+    parts = [
+        _table_html(columns, stage_rows, text_columns=("stage",)),
         f"<p>Wall time {manifest.get('wall_seconds', 0):.1f} s on "
         f"{html.escape(manifest['executor'])}"
         f" ({manifest['cpu_count']} cores); peak memory {peak.get('this_process', 0):.0f} MiB in "
         f"this process, {peak.get('largest_task_process', 0):.0f} MiB in the largest process "
         "that ran a task. Started "
         f"{manifest['started']}, finished {manifest.get('finished', '')}. A rerun skips finished "
-        "tasks, so a resumed run's stage times count only the work it did.</p>",
+        "tasks: its own stage times count only the work it did, and <i>seconds when made</i> "
+        "sums each task's time in the run that made it (its record).</p>",
         f"<p>Versions: <code>{html.escape(versions)}</code></p>",
     ]
+    return _details("Timing", parts)
 
 
 def render(config, manifest, collected):
@@ -432,16 +503,18 @@ def render(config, manifest, collected):
     phi = config.statistics.test_filling_factor
     runs = _realizations_per_model(results)
     n_slices = _slices_per(results) if results["slice"].size else 0
+    groups = _verdict_groups(wilcoxon, tables["path_ratio_medians"][1], phi)
     parts = [
         *_head(config),
-        *_parameters_section(config, manifest, results, runs),
-        *_paper_section(wilcoxon, tables["path_ratio_medians"][1], phi, n_slices),
+        *_answer_section(groups, collected["figures"], runs),
+        *_paper_section(groups, n_slices),
+        "<h2>The detail</h2>",
         *_tests_section(wilcoxon, phi),
         *_correlation_section(wilcoxon, runs),
         *_bias_section(collected.get("bias_study")),
-        *_estimate_section(),
         *_tables_section(tables, phi),
         *_figures_section(collected["figures"]),
+        *_parameters_section(config, manifest, results, runs),
         *_timing_section(manifest),
         "</body></html>",
     ]
