@@ -1,3 +1,4 @@
+import html
 import re
 import shutil
 import subprocess
@@ -49,6 +50,21 @@ def chromium():
     if exe is None:
         pytest.skip("Debian's chromium is not installed (.ci/run installs it)")
     return exe
+
+
+def _flags(tmp_path):
+    return [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--hide-scrollbars",
+        f"--user-data-dir={tmp_path / 'profile'}",
+    ]
 
 
 @pytest.mark.usefixtures("stats")
@@ -157,3 +173,143 @@ def test_one_realization_renders_with_no_verdict(tmp_path):
     assert "paper-style" in text  # the pivot's errors, labelled
     # The slice level still stands, labelled optimistic.
     assert re.search(r"<b>\d+ of \d+</b> agree", summary)
+
+
+# --- the first screen, in a real browser (issue 24) ------------------------------------
+
+#: Measures the laid-out page after load and posts it to the host page (below): the
+#: viewport, the page's own width, any element outside the viewport's width that no
+#: scrolling box of its own holds, each <img>'s source kind, and where the estimate table,
+#: Fig. 5 and the verdict counts sit.
+LAYOUT_PROBE = """<script>
+window.addEventListener("load", function () {
+  var w = window.innerWidth, wide = [];
+  document.querySelectorAll("body *").forEach(function (el) {
+    if (el.closest(".scroll") && !el.classList.contains("scroll")) return;
+    if (el.closest("details:not([open])") && el.tagName !== "SUMMARY") return;
+    var r = el.getBoundingClientRect();
+    if (r.width > 0 && (r.right > w + 1 || r.left < -1)) wide.push(el.tagName + ":" + r.right);
+  });
+  function box(sel) {
+    var el = document.querySelector(sel);
+    if (!el) return null;
+    var r = el.getBoundingClientRect();
+    return [r.top, r.bottom];
+  }
+  var imgs = Array.prototype.map.call(document.images, function (i) {
+    return i.getAttribute("src").slice(0, 22);
+  });
+  parent.postMessage(JSON.stringify({
+    width: w, height: window.innerHeight, scroll_width: document.documentElement.scrollWidth,
+    wide: wide, images: imgs, estimate: box("table.estimate"), fig5: box(".lead figure img"),
+    counts: box(".lead .summary")
+  }), "*");
+});
+</script>"""
+
+
+def _estimate_of(data, tmp_path):
+    """An Estimate of the three models (numbers of a quick run), figures from the study."""
+    from bullseye.inference.estimate import COLUMNS, Estimate
+    from bullseye.inference.posterior import QUANTITIES
+
+    rows = []
+    for name, truth in (("high", 1.0), ("high_biased", 1.0), ("low", 0.34)):
+        for statistics, b_known in (("paths", False), ("kaiser", True), ("joint", False)):
+            row = dict.fromkeys(COLUMNS, 0.5)
+            row.update(data=name, statistics=statistics, b_known=b_known, n_boxes=1)
+            for q in QUANTITIES:
+                row.update({f"{q}_lo95": 0.41, f"{q}_lo68": 0.45, f"{q}_median": 0.5})
+                row.update({f"{q}_hi68": 0.55, f"{q}_hi95": 0.61, f"truth_{q}": truth})
+            row["posterior_at_prior_edge"] = "omega_m high; b low" if truth == 1.0 else ""
+            row["truth_at_prior_edge"] = "omega_m high" if truth == 1.0 else "b low"
+            rows.append(row)
+    pngs = [v[0] for v in data["figures"].values()][:2]
+    return Estimate(rows, tmp_path / "estimate" / "estimate.csv", pngs, [])
+
+
+#: A host page holding the probed report in a frame of exactly the viewport wanted (a
+#: headless window keeps room for a browser's frame and is at least 500 px wide); the
+#: frame's probe posts its measurements up, for --dump-dom to read from the host.
+HOST = """<!DOCTYPE html><html><body style="margin:0">
+<iframe src="{src}" width="{width}" height="{height}" style="border:0;display:block"></iframe>
+<script>window.addEventListener("message", function (e) {{
+  document.body.setAttribute("data-layout", e.data); }});</script></body></html>"""
+
+
+def _layout(exe, tmp_path, page, width, height):
+    """The probe's measurements of ``page`` in a viewport of width x height CSS pixels."""
+    import json
+
+    host = tmp_path / f"host_{width}.html"
+    host.write_text(HOST.format(src=page.name, width=width, height=height))
+    window = f"--window-size={width + 200},{height + 400}"
+    dom = subprocess.run(
+        [exe, *_flags(tmp_path), window, "--virtual-time-budget=10000", "--dump-dom"]
+        + [host.as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
+    found = re.search(r'data-layout="([^"]*)"', dom)
+    assert found, dom[:300]
+    return json.loads(html.unescape(found.group(1)))
+
+
+@pytest.mark.usefixtures("stats")
+def test_the_first_screen_holds_the_estimate_and_nothing_is_wider_than_the_page(tmp_path):
+    from bullseye.inference.report import estimate_html, insert_estimate_section
+
+    data = collected(tmp_path, realizations=1)
+    path = report.write_report(tmp_path / "report.html", cfg.preset("tiny"), MANIFEST, data)
+    result = _estimate_of(data, tmp_path)
+    assert insert_estimate_section(path, estimate_html(result, tmp_path, "calibration.h5"))
+    text = path.read_text()
+    # Every figure inline, the estimate's too: a copied report.html keeps them all.
+    assert text.count("<img") == text.count('src="data:image/png;base64,') == 5 + 2
+    exe = chromium()
+    probe = tmp_path / "probed.html"
+    probe.write_text(text.replace("</body>", LAYOUT_PROBE + "</body>"))
+    for size, width, height in (("1400,900", 1400, 900), ("390,844", 390, 844)):
+        layout = _layout(exe, tmp_path, probe, width, height)
+        assert (layout["width"], layout["height"]) == (width, height)
+        # No element reaches past the page: wide tables scroll inside their own box.
+        assert layout["scroll_width"] <= width and layout["wide"] == [], layout["wide"][:5]
+        assert all(src.startswith("data:image/png;base64") for src in layout["images"])
+        # The first screen: the estimate table, whole.
+        top, bottom = layout["estimate"]
+        assert 0 < top < bottom <= height, layout["estimate"]
+        if width == 1400:  # beside it Fig. 5 and the verdict counts, on one screen
+            assert layout["fig5"][1] <= height and layout["counts"][1] <= height, layout
+        shot = tmp_path / f"first_screen_{width}.png"
+        subprocess.run(
+            [
+                exe,
+                *_flags(tmp_path),
+                f"--screenshot={shot}",
+                f"--window-size={size}",
+                probe.as_uri(),
+            ],
+            capture_output=True,
+            timeout=120,
+        )
+        assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_estimate_names_each_models_truth_and_prior_edge(tmp_path):
+    from bullseye.inference.report import flag_sentence
+
+    row = {"data": "high", "statistics": "joint"}
+    for q in ("f", "f_sigma8", "omega_m"):
+        row.update({f"{q}_lo68": 0.8, f"{q}_hi68": 0.95, f"truth_{q}": 1.0})
+    row.update(posterior_at_prior_edge="omega_m high", truth_at_prior_edge="omega_m high")
+    sentence = flag_sentence(row)
+    assert "outside the 68% intervals of f, f sigma8, Omega_m" in sentence
+    assert "true Omega_m (upper) on the prior's edge" in sentence
+    assert "posterior piled up at the edge in Omega_m (upper)" in sentence
+    inside = {**row, "truth_at_prior_edge": "b outside", "posterior_at_prior_edge": ""}
+    for q in ("f", "f_sigma8", "omega_m"):
+        inside[f"truth_{q}"] = 0.9
+    assert flag_sentence(inside) == (
+        "high: the truth lies inside its 68% intervals; true b outside the prior."
+    )
