@@ -91,7 +91,7 @@ def test_estimate_without_figures_writes_the_same_rows_and_no_figure(calibrated,
         args = ["estimate", str(root / "grid"), "--calibration", str(path), "--models"]
         assert main([*args, "om1p00_s1p00", "--output", str(out), "--quiet", *extra]) == 0
     assert without.read_text() == with_figures.read_text()
-    assert list((tmp_path / "a").glob("posterior_*.png"))
+    assert (tmp_path / "a" / "posterior.png").exists()
     assert not list((tmp_path / "b").glob("*.png"))
 
 

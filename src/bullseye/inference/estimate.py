@@ -396,53 +396,48 @@ def estimate(
         datasets = kept
     for dataset in datasets:
         check_setup(calibration, dataset)
-    rows, figure_paths = [], []
+    rows, figure_paths, posteriors = [], [], []
     output = Path(output or base / "estimate" / "estimate.csv")
     for dataset in datasets:
         known = b if b is not None else dataset.b
-        posteriors = {} if figures else None
+        posteriors.append({} if figures else None)
         rows += estimate_rows(
             calibrated,
             dataset.values,
             dataset.label,
             known,
             priors,
-            posteriors=posteriors,
+            posteriors=posteriors[-1],
             truth=dataset.truth,
         )
-        if figures:
-            figure_paths += _figures(calibrated, calibration, dataset, posteriors, output.parent)
+    if figures:
+        figure_paths = _figures(calibrated, calibration, datasets, posteriors, output.parent)
     output.parent.mkdir(parents=True, exist_ok=True)
     write_csv(output, COLUMNS, rows)
     return Estimate(rows, output, figure_paths, refused)
 
 
-def _figures(calibrated, calibration, dataset, posteriors, directory):
-    """The posterior figure (the rows' own posteriors) and the calibration figure."""
+def _figures(calibrated, calibration, datasets, posteriors, directory):
+    """The posterior figure (the rows' own posteriors) and the calibration figure, each
+    one file for every data set (``posterior`` and ``calibration_curves``)."""
+    from .calibrate import grid_and_anchor, node_arrays
     from .figures import calibration_figure, posterior_figure, write_figure
 
-    values = dataset.values
-    data = _mean_over_boxes(values)
-    paths = write_figure(
-        posterior_figure(posteriors, dataset.truth, calibrated.background, title=dataset.label),
-        directory,
-        f"posterior_{dataset.label}",
-    )
-    from .calibrate import grid_and_anchor, node_arrays
-
+    by_data = [(d.label, p, d.truth) for d, p in zip(datasets, posteriors, strict=True)]
+    paths = write_figure(posterior_figure(by_data, calibrated.background), directory, "posterior")
     params, means, errors = node_arrays(grid_and_anchor(calibration.nodes)[0])
-    error = (
-        np.nanstd(values, axis=0, ddof=1) / np.sqrt(values.shape[0])
-        if len(values) > 1
-        else (np.sqrt(np.diag(calibrated.covariance)))
-    )
-    sigma8 = (dataset.truth or {}).get("sigma8") or float(np.median(params[:, 1]))
-    paths += write_figure(
-        calibration_figure(calibrated, params, means, errors, data, error, sigma8),
-        directory,
-        f"calibration_{dataset.label}",
-    )
-    return paths
+    bands = []
+    for dataset in datasets:
+        values = dataset.values
+        error = (
+            np.nanstd(values, axis=0, ddof=1) / np.sqrt(values.shape[0])
+            if len(values) > 1
+            else (np.sqrt(np.diag(calibrated.covariance)))
+        )
+        bands.append((dataset.label, _mean_over_boxes(values), error))
+    sigma8 = (datasets[0].truth or {}).get("sigma8") or float(np.median(params[:, 1]))
+    figure = calibration_figure(calibrated, params, means, errors, bands, sigma8)
+    return paths + write_figure(figure, directory, "calibration_curves")
 
 
 def format_rows(rows):

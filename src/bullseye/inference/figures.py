@@ -1,69 +1,76 @@
 """Figures of the estimator: the posterior, the calibration curves, the coverage.
 
-- :func:`posterior_figure`: marginal posteriors of f, f sigma8, Omega_m and b of one
+- :func:`posterior_figure`: marginal posteriors of f, f sigma8, Omega_m and b, a row per
   data set, one line per statistic set.
 - :func:`calibration_figure`: the calibration's node means of a few summaries against
   Omega_m (one line per bias level, at the sigma8 nearest the data's), the emulator
-  through them, and the data's value as a band.
+  through them, and each data set's value as a band.
 - :func:`coverage_figure`: the held-out coverage of the intervals against their
   nominal level, with the binomial 95% band of a calibrated estimator.
 """
 
-import numpy as np
-from scipy import stats as scipy_stats
+import matplotlib
 
-from ..study.figures import save
+matplotlib.use("Agg")  # files only, as study/figures.py; pyplot itself is imported late
+
+import numpy as np  # noqa: E402
+
+from .._outputs import save_figure as save  # noqa: E402
 
 #: Labels of the summarised quantities.
-LABELS = {"f": "f", "f_sigma8": r"f $\sigma_8$", "omega_m": r"$\Omega_m$", "b": "b"}
+LABELS = {"f": "f", "f_sigma8": "f sigma8", "omega_m": "Omega_m", "b": "b"}
 _COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "black")
 
 
-def posterior_figure(posteriors, truth=None, background="flat", title=""):
-    """Marginal posteriors of one data set.
+def posterior_figure(data_sets, background="flat"):
+    """Marginal posteriors of every data set: a row each, a column per quantity.
 
     Each marginal is the grid posterior's density carried onto the quantity by a change
     of variables (:func:`bullseye.inference.marginals.marginal_density`), not a histogram
-    of grid points, which saw-tooths.
+    of grid points, which saw-tooths. One figure for all data sets, laid out by fixed
+    margins: drawing is most of ``bullseye estimate``'s time (docs/benchmarks.md).
 
     Parameters
     ----------
-    posteriors : dict
-        Row label -> (GridPosterior, quantity -> array on its grid), as returned by
-        :func:`bullseye.inference.posterior.posterior_summary` with ``full=True``.
-    truth : dict or None
-        quantity -> true value (drawn as a vertical line; None: unknown).
+    data_sets : list of (str, dict, dict or None)
+        Per data set: its label; row label -> (GridPosterior, quantity -> array on its
+        grid), as returned by :func:`bullseye.inference.posterior.posterior_summary` with
+        ``full=True``; and quantity -> true value (a dashed line; None: unknown).
     background : str
         ``flat`` or ``open``: the calibration's, how f follows from Omega_m.
-    title : str
     """
     import matplotlib.pyplot as plt
 
     from .marginals import marginal_density
 
-    fig, axes = plt.subplots(1, len(LABELS), figsize=(3.2 * len(LABELS), 3.0))
-    for ax, (quantity, label) in zip(axes, LABELS.items(), strict=True):
-        for color, (row, (posterior, _)) in zip(_COLORS, posteriors.items(), strict=False):
-            x, density = marginal_density(posterior, quantity, background)
-            if x.size == 1:  # held fixed (b known)
-                ax.axvline(x[0], color=color, linestyle=":", label=row)
-                continue
-            ax.plot(x, density, color=color, label=row)
-        if truth and truth.get(quantity) is not None:
-            ax.axvline(truth[quantity], color="grey", linestyle="--", linewidth=1)
-        ax.set_xlabel(label)
-        ax.set_yticks([])
-    axes[0].set_ylabel("posterior density")
-    # outside the last panel: inside it, it covered the b marginals
-    axes[-1].legend(fontsize=7, frameon=False, loc="upper left", bbox_to_anchor=(1.0, 1.0))
-    if title:
-        fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+    rows = max(1, len(data_sets))
+    fig, axes = plt.subplots(
+        rows, len(LABELS), figsize=(13.0, 1.9 * rows + 0.7), sharex="col", squeeze=False
+    )
+    for row_axes, (label, posteriors, truth) in zip(axes, data_sets, strict=False):
+        for ax, quantity in zip(row_axes, LABELS, strict=True):
+            for color, (row, (posterior, _)) in zip(_COLORS, posteriors.items(), strict=False):
+                x, density = marginal_density(posterior, quantity, background)
+                if x.size == 1:  # held fixed (b known)
+                    ax.axvline(x[0], color=color, linestyle=":", label=row)
+                    continue
+                ax.plot(x, density, color=color, label=row)
+            if truth and truth.get(quantity) is not None:
+                ax.axvline(truth[quantity], color="grey", linestyle="--", linewidth=1)
+            ax.set_yticks([])
+        row_axes[0].set_ylabel(label, fontsize=9)
+    for ax, text in zip(axes[-1], LABELS.values(), strict=True):
+        ax.set_xlabel(text)
+    # beside the last panel of the first row: inside, it covered the b marginals
+    axes[0, -1].legend(fontsize=7, frameon=False, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    fig.suptitle("posterior densities (dashed: the truth)", fontsize=9)
+    fig.subplots_adjust(left=0.04, right=0.88, bottom=0.55 / fig.get_figheight(), wspace=0.08)
+    fig.subplots_adjust(top=1 - 0.35 / fig.get_figheight(), hspace=0.12)
     return fig
 
 
-def calibration_figure(model, node_params, node_means, node_errors, data, data_error, sigma8):
-    """Calibration curves of the summaries with the data point on them.
+def calibration_figure(model, node_params, node_means, node_errors, data_sets, sigma8):
+    """Calibration curves of the summaries with every data set's value on them.
 
     Parameters
     ----------
@@ -72,8 +79,9 @@ def calibration_figure(model, node_params, node_means, node_errors, data, data_e
         Omega_m, sigma8, mean b of the nodes.
     node_means, node_errors : (n, d) arrays
         Node means and their standard errors.
-    data, data_error : (d,) arrays
-        The data's summary vector and its 1-sigma error (NaN where not measured).
+    data_sets : list of (str, (d,) array, (d,) array)
+        Per data set: its label, summary vector and 1-sigma error (NaN where not
+        measured), drawn as a band in the data set's colour.
     sigma8 : float
         The sigma8 whose nodes are drawn (the nearest on the grid is used).
     """
@@ -87,8 +95,8 @@ def calibration_figure(model, node_params, node_means, node_errors, data, data_e
     s8_values = np.unique(node_params[:, 1])
     s8 = s8_values[np.argmin(np.abs(s8_values - sigma8))]
     on = np.abs(node_params[:, 1] - s8) < 1e-9
-    fig, axes = plt.subplots(1, len(shown), figsize=(3.4 * len(shown), 3.0))
-    axes = np.atleast_1d(axes)
+    fig, axes = plt.subplots(1, len(shown), figsize=(3.4 * len(shown), 3.2), squeeze=False)
+    axes = axes[0]
     levels = _bias_levels(node_params[on])
     om = np.linspace(model.ranges["omega_m"][0], model.ranges["omega_m"][1], 60)
     for ax, j in zip(axes, shown, strict=True):
@@ -107,14 +115,28 @@ def calibration_figure(model, node_params, node_means, node_errors, data, data_e
             grid = np.column_stack([om, np.full_like(om, s8), np.full_like(om, p[:, 2].mean())])
             mean, _ = model.emulator.predict(grid)
             ax.plot(om, mean[:, j], color=color, linewidth=1)
-        if np.isfinite(data[j]):
-            ax.axhspan(data[j] - data_error[j], data[j] + data_error[j], color="grey", alpha=0.3)
-            ax.axhline(data[j], color="grey", linewidth=1)
-        ax.set_xlabel(r"$\Omega_m$")
+        for k, (label, data, error) in enumerate(data_sets):
+            if np.isfinite(data[j]):
+                shade = _DATA_SHADES[k % len(_DATA_SHADES)]
+                ax.axhspan(data[j] - error[j], data[j] + error[j], color=shade, alpha=0.25)
+                ax.axhline(data[j], color=shade, linewidth=1, label=f"data: {label}")
+        ax.set_xlabel("Omega_m")
         ax.set_title(names[j], fontsize=9)
-    axes[0].legend(fontsize=7, frameon=False, title=rf"$\sigma_8$ = {s8:g}", title_fontsize=7)
-    fig.tight_layout()
+    # beside the last panel: inside the first, it covered nodes at high summaries
+    axes[-1].legend(
+        fontsize=7,
+        frameon=False,
+        title=f"sigma8 = {s8:g}",
+        title_fontsize=7,
+        loc="upper left",
+        bbox_to_anchor=(1.0, 1.0),
+    )
+    fig.subplots_adjust(left=0.05, right=0.88, bottom=0.16, top=0.9, wspace=0.25)
     return fig
+
+
+#: Colours of the data sets' bands in the calibration figure (none of the bias levels').
+_DATA_SHADES = ("0.35", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
 def _bias_levels(params):
@@ -143,6 +165,7 @@ def coverage_figure(coverage):
         quantity -> (levels (k,), covered fractions (k,), number of boxes n).
     """
     import matplotlib.pyplot as plt
+    from scipy import stats as scipy_stats
 
     fig, ax = plt.subplots(figsize=(4.2, 4.0))
     levels = np.linspace(0.01, 0.99, 99)
