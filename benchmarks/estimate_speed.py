@@ -1,62 +1,79 @@
-"""Wall time of ``bullseye estimate`` on a run directory against the floor of reading it.
+"""Wall time of ``bullseye estimate RUN_DIR`` with its figures, against a floor in the same run.
 
 Usage::
 
-    python benchmarks/estimate_speed.py RUN_DIR [--calibration FILE.h5] [--models A,B]
+    python benchmarks/estimate_speed.py RUN_DIR [--calibration FILE.h5] [--repeat 3]
 
-RUN_DIR is a finished ``bullseye run`` directory (the quick preset by default). Times
-:func:`bullseye.inference.estimate.estimate` of the models given (default the quick
-preset's flat ones, ``high,high_biased``: its ``low`` model is open, which a flat
-calibration refuses), every statistic set, figures off, the CSV into a temporary
-directory, against the floor it cannot go below: reading the run's per-realization
-summaries (:func:`bullseye.inference.summaries.study_summaries`, the Kaiser betas cached
-by the first call). Prints both (best of ``--repeat``, seconds) and their ratio. The
-issue's budget is 10 s with the shipped calibration.
+RUN_DIR is a finished ``bullseye run`` directory (the quick preset: its three models are
+all estimated by the shipped calibration). Each repeat runs, one after the other:
+
+- the floor: a fresh Python that imports matplotlib and saves one empty figure (what any
+  command that writes a PNG pays before its own work);
+- ``python -m bullseye estimate RUN_DIR`` as a user types it: every model and statistic
+  set, the posterior and calibration figures (PNG and PDF, beside the CSV, which goes
+  into a temporary directory) and the report's section (RUN_DIR/report.html is
+  rewritten, as the command does).
+
+Interleaving them puts both under the same load, so on a shared machine their ratio is
+the number to compare. Prints the best wall time of each (seconds), their ratio, and the
+CPU seconds of the best (the children's user + system). The target of issue 24 is
+under 2 s for the estimate on a quiet machine (docs/benchmarks.md).
 """
 
 import argparse
+import os
+import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from bullseye.inference.estimate import estimate
-from bullseye.inference.summaries import study_summaries
-from bullseye.study import config as config_module
+FLOOR = (
+    "import matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot as plt; "
+    "fig = plt.figure(); fig.savefig({path!r})"
+)
 
 
-def best_of(repeat, function):
-    """Shortest wall time (s) of ``repeat`` calls of ``function``."""
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        function()
-        times.append(time.perf_counter() - start)
-    return min(times)
+def timed(command, env):
+    """(wall seconds, CPU seconds) of one command, its output discarded."""
+
+    def cpu():
+        usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return usage.ru_utime + usage.ru_stime
+
+    cpu0, start = cpu(), time.perf_counter()
+    subprocess.run(command, env=env, check=True, capture_output=True)
+    return time.perf_counter() - start, cpu() - cpu0
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)
     parser.add_argument("--calibration", default=None, help="default: the shipped one")
-    parser.add_argument("--models", default="high,high_biased", help="comma-separated")
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
-    config = config_module.load(args.run_dir / "config.toml")
-    models = args.models.split(",")
+    env = dict(os.environ)
+    src = Path(__file__).resolve().parents[1] / "src"
+    env["PYTHONPATH"] = os.pathsep.join([str(src), env.get("PYTHONPATH", "")])
     with tempfile.TemporaryDirectory() as tmp:
-        output = Path(tmp) / "estimate.csv"
-
-        def run_estimate():
-            return estimate(
-                args.run_dir, calibration=args.calibration, output=output, figures=False
-            )
-
-        rows = len(run_estimate().rows)  # also caches the Kaiser betas
-        full = best_of(args.repeat, run_estimate)
-    floor = best_of(args.repeat, lambda: study_summaries(args.run_dir, config, models=models))
-    print(f"estimate ({len(models)} models, {rows} rows): {full:.3f} s")
-    print(f"floor (study_summaries, reading the run): {floor:.3f} s")
-    print(f"ratio: {full / floor:.1f}")
+        floor = [sys.executable, "-c", FLOOR.format(path=str(Path(tmp) / "empty.png"))]
+        command = [sys.executable, "-m", "bullseye", "estimate", str(args.run_dir), "--quiet"]
+        command += ["--output", str(Path(tmp) / "estimate.csv")]
+        if args.calibration:
+            command += ["--calibration", args.calibration]
+        subprocess.run(command, env=env, check=True, capture_output=True)  # warm file caches
+        floors, estimates = [], []
+        for _ in range(args.repeat):
+            floors.append(timed(floor, env))
+            estimates.append(timed(command, env))
+    best_floor, best = min(floors), min(estimates)
+    print(
+        f"floor (import matplotlib, save one empty figure): {best_floor[0]:.2f} s wall, "
+        f"{best_floor[1]:.2f} s CPU"
+    )
+    print(f"bullseye estimate with figures: {best[0]:.2f} s wall, {best[1]:.2f} s CPU")
+    print(f"ratio (wall): {best[0] / best_floor[0]:.1f}")
 
 
 if __name__ == "__main__":

@@ -33,8 +33,8 @@ def format_value(value, digits=None):
     return str(value)
 
 
-def save_figure(fig, directory, name, tight=True):
-    """Write ``name``.png (150 dpi) and ``name``.pdf atomically; return both paths.
+def save_figure(fig, directory, name, tight=True, dpi=150):
+    """Write ``name``.png (``dpi``, default 150) and ``name``.pdf atomically; return both paths.
 
     The PDF carries no creation date, so the same figure gives the same bytes.
     ``tight=False`` keeps the figure's own size instead of cropping it to its artists
@@ -46,7 +46,7 @@ def save_figure(fig, directory, name, tight=True):
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     paths = []
-    for ext, extra in (("png", {"dpi": 150}), ("pdf", {"metadata": {"CreationDate": None}})):
+    for ext, extra in (("png", {"dpi": dpi}), ("pdf", {"metadata": {"CreationDate": None}})):
         path = directory / f"{name}.{ext}"
         with atomic_path(path) as tmp:
             fig.savefig(tmp, format=ext, bbox_inches="tight" if tight else None, **extra)

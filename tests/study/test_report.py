@@ -313,3 +313,24 @@ def test_the_estimate_names_each_models_truth_and_prior_edge(tmp_path):
     assert flag_sentence(inside) == (
         "high: the truth lies inside its 68% intervals; true b outside the prior."
     )
+
+
+@pytest.mark.usefixtures("stats")
+def test_timings_survive_a_rerun_from_the_task_records(tmp_path):
+    """A rerun that redid nothing shows each stage's time from the run that made it."""
+    rerun = {
+        **MANIFEST,
+        "stages": {"simulate": {"seconds": 0.0, "tasks": 2, "ran": 0}},
+        "outputs": {
+            # two files of one task count once; a table without a task record, not at all
+            "snapshots/high_r0.h5": {"task": "simulate/high/r0", "seconds": 16.99},
+            "snapshots/high_r0.json": {"task": "simulate/high/r0", "seconds": 16.99},
+            "snapshots/low_r0.h5": {"task": "simulate/low/r0", "seconds": 11.22},
+            "tables/bias.csv": {"made_from": ["slice_results.csv"]},
+        },
+    }
+    text = report.render(cfg.preset("tiny"), rerun, collected(tmp_path))
+    timing = text[text.index("<summary>Timing") :]
+    row = re.search(r"<tr><td class=\"text\">simulate</td>(.*?)</tr>", timing).group(1)
+    cells = re.findall(r"<td>(.*?)</td>", row)
+    assert cells == ["&ndash;", "0", "2", "28.2"]  # this run: none; when made: 16.99 + 11.22

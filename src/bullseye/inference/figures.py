@@ -183,7 +183,9 @@ def coverage_figure(coverage):
     return fig
 
 
-def write_figure(fig, directory, name):
-    """``name``.png and .pdf in ``directory`` (atomic); returns the paths. Laid out by
-    ``tight_layout`` already, so not cropped again (half the drawing of a save)."""
-    return save(fig, directory, name, tight=False)
+def write_figure(fig, directory, name, dpi=110):
+    """``name``.png and .pdf in ``directory`` (atomic); returns the paths. Laid out
+    already, so not cropped again (half the drawing of a save); the PNG at ``dpi``
+    (110: a screen's, for the report; the PDF is the print copy), which halves its
+    pixels against the study's 150 dpi and with them most of its drawing."""
+    return save(fig, directory, name, tight=False, dpi=dpi)

@@ -461,7 +461,8 @@ def _timing_section(manifest):
     stage_rows = [
         {
             "stage": name,
-            "seconds, this run": info.get("seconds"),
+            # a stage with nothing to redo took no time worth a zero in the table
+            "seconds, this run": info.get("seconds") if info.get("ran", 1) else None,
             "tasks run": info.get("ran", ""),
             "of": info.get("tasks", ""),
             "seconds when made": round(made[name], 2) if name in made else None,
