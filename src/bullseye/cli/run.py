@@ -48,7 +48,7 @@ def register(subparsers):
     p.add_argument(
         "--no-estimate",
         action="store_true",
-        help="skip the Omega_0 estimate with the shipped calibration (docs/estimate.md)",
+        help="skip the Omega_m estimate with the shipped calibration (docs/estimate.md)",
     )
     p.set_defaults(handler=handle)
 
