@@ -399,17 +399,10 @@ def estimate(
     rows, figure_paths, posteriors = [], [], []
     output = Path(output or base / "estimate" / "estimate.csv")
     for dataset in datasets:
-        known = b if b is not None else dataset.b
         posteriors.append({} if figures else None)
-        rows += estimate_rows(
-            calibrated,
-            dataset.values,
-            dataset.label,
-            known,
-            priors,
-            posteriors=posteriors[-1],
-            truth=dataset.truth,
-        )
+        known = b if b is not None else dataset.b
+        data = (calibrated, dataset.values, dataset.label, known, priors)
+        rows += estimate_rows(*data, posteriors=posteriors[-1], truth=dataset.truth)
     if figures:
         figure_paths = _figures(calibrated, calibration, datasets, posteriors, output.parent)
     output.parent.mkdir(parents=True, exist_ok=True)
