@@ -327,6 +327,7 @@ def test_timings_survive_a_rerun_from_the_task_records(tmp_path):
             "snapshots/high_r0.json": {"task": "simulate/high/r0", "seconds": 16.99},
             "snapshots/low_r0.h5": {"task": "simulate/low/r0", "seconds": 11.22},
             "tables/bias.csv": {"made_from": ["slice_results.csv"]},
+            "snapshots/given.h5": {"task": "snapshots/given", "seconds": None},  # a user's
         },
     }
     text = report.render(cfg.preset("tiny"), rerun, collected(tmp_path))

@@ -446,7 +446,7 @@ def _made_seconds(manifest):
     counts once)."""
     tasks = {}
     for record in manifest.get("outputs", {}).values():
-        if "task" in record and "seconds" in record:
+        if "task" in record and record.get("seconds") is not None:  # a user's file: none
             tasks[record["task"]] = record["seconds"]
     made = {}
     for task, seconds in tasks.items():
