@@ -138,6 +138,8 @@ def command_line(name, args):
 
 
 def run(args):
+    from pathlib import Path
+
     from ..survey.pipeline import run as run_survey
     from ..survey.pipeline import summary
 
@@ -166,4 +168,6 @@ def run(args):
         command=command_line("survey", args),
     )
     print("\n".join(summary(manifest, args.out)))
+    if not args.no_report:
+        print(f"report: {Path(args.out) / 'report.html'}")  # the last line names the report
     return 0
