@@ -37,7 +37,8 @@ def _digest(tasks):
 
 def test_the_old_form_keeps_every_task_key_of_the_shipped_presets_and_examples():
     # Digests of every (task name, key) of each plan, made with the code before the
-    # tracer kinds (commit d694edc): equal digests mean no run directory reruns.
+    # tracer kinds (commit d694edc): equal digests mean no run directory reruns. quick's
+    # was remade once, on purpose, when its low model became flat (issue 24).
     want = json.loads((Path(__file__).parent / "data" / "task_key_digests.json").read_text())
     got = {f"preset:{name}": _digest(pipeline.plan(cfg.preset(name))) for name in cfg.PRESETS}
     for name in want:
