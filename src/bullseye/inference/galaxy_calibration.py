@@ -1,0 +1,392 @@
+"""The galaxy calibration (0.9, issue 26): an emulator over independent boxes, as an object.
+
+A :class:`Calibration` holds, for one tracer family,
+
+- its data: the :class:`~.training.TrainingSet` rows (one per tracer draw of one box);
+- its model: a PCA compression of the summaries (:mod:`bullseye.stats.compression`), a
+  Gaussian process per compressed component over the family's parameters (omega_m,
+  sigma8 and, for HOD galaxies, the five HOD parameters with velocity biases: 7
+  dimensions; the Lagrangian tags' one threshold nu: 3), another for the effective bias
+  b = P_tm / P_mm, and the noise: box effect plus draw noise A + B / n_g
+  (:mod:`bullseye.stats.box_noise`), estimated from leave-box-out residuals;
+- its setup, and the check that data share it (:meth:`Calibration.check`);
+- its flat priors: the design's cosmology box and the family's tracer prior.
+
+The likelihood of compressed data y at parameters theta, of a data set of volume V
+(Mpc/h)^3, each box of the design having volume V0, is Gaussian with covariance
+
+    C(theta, n_g) = diag(V_emu(theta)) + (C_box + A + B / n_g) / (h V / V0),
+
+the emulator's own variance (which the data's volume does not shrink) plus the box's
+noise, scaled by the volume factor V / V0 and by the Hartlap factor h of the box count
+(the statistical part is a sample estimate from n_boxes boxes). n_g is observed (the
+data's density is matched by subsampling), so it sets the noise, not the mean.
+
+The file (HDF5, atomic): root attributes ``format`` (:data:`FORMAT`), ``format_version``
+(:data:`FORMAT_VERSION`), ``bullseye_version``, ``created_utc``; groups ``setup``,
+``prior``, ``training``, ``compression``, ``emulator/<component>`` (hyperparameters; the
+GPs are rebuilt from the training rows bit for bit), ``bias_emulator``, ``noise``,
+``leave_box_out``. Today's (0.8) calibration files are refused in one line.
+"""
+
+import json
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+
+import h5py
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from .._errors import BullseyeError
+from .._io import atomic_path, attribute_value
+from .._version import __version__
+from ..stats.box_noise import BoxNoise, fit_box_noise, hartlap_factor
+from ..stats.compression import Compression, fit_pca
+from ..stats.gaussian_process import GaussianProcess, fit_gaussian_process, leave_groups_out
+from . import training as training_module
+from .training import COSMOLOGY_PRIOR, FAMILIES, FAMILY_PARAMETERS, TRACER_PRIOR
+
+FORMAT = "bullseye-galaxy-calibration"
+FORMAT_VERSION = 1
+#: The 0.8 calibration's format, refused with what changed.
+OLD_FORMAT = "bullseye-calibration"
+
+
+@dataclass(frozen=True)
+class CalibrationSetup:
+    """What the data must share with the design.
+
+    Attributes
+    ----------
+    family : str
+        Tracer family (``hod`` or ``lagrangian``).
+    slicing_rule : str
+        The rule that sets the slicing from n_g (its name, not its values: the data's
+        slicing follows the same rule at the data's own n_g).
+    density_range : tuple of float
+        (lowest, highest) tracers per (Mpc/h)^3 of the design.
+    box_volume : float
+        Volume of one design box, (Mpc/h)^3.
+    spectrum : str
+        The linear spectrum's shape (e.g. ``camb-planck2018``, ``bbks-0.225``).
+    """
+
+    family: str
+    slicing_rule: str
+    density_range: tuple
+    box_volume: float
+    spectrum: str
+
+    def check(self, family, slicing_rule, number_density, spectrum=None):
+        """Raise :class:`BullseyeError` (one line) when data do not share this setup."""
+        if family != self.family:
+            raise BullseyeError(
+                f"setup: the data's tracers are {family!r}, the calibration's {self.family!r}"
+            )
+        if slicing_rule != self.slicing_rule:
+            raise BullseyeError(
+                f"setup: the data's slicing rule {slicing_rule!r} is not the calibration's "
+                f"{self.slicing_rule!r}"
+            )
+        if spectrum is not None and spectrum != self.spectrum:
+            raise BullseyeError(
+                f"setup: the data's spectrum {spectrum!r} is not the calibration's "
+                f"{self.spectrum!r}"
+            )
+        lo, hi = self.density_range
+        n_g = np.atleast_1d(np.asarray(number_density, dtype=np.float64))
+        if not np.all(np.isfinite(n_g)) or np.any(n_g < lo) or np.any(n_g > hi):
+            raise BullseyeError(
+                f"setup: n_g = {n_g.min():.3g}..{n_g.max():.3g} (h/Mpc)^3 lies outside the "
+                f"calibrated range {lo:.3g}..{hi:.3g}"
+            )
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The galaxy calibration of one tracer family (module docstring).
+
+    Attributes
+    ----------
+    setup : CalibrationSetup
+    training : TrainingSet
+        The family's rows of the design.
+    compression : Compression
+    emulators : tuple of GaussianProcess
+        One per compressed component, over the unit-cube parameters.
+    bias_emulator : GaussianProcess
+        b_eff (P_tm / P_mm, dimensionless) over the same inputs.
+    noise : BoxNoise
+    parameter_names : tuple of str
+        The inputs: omega_m, sigma8, the family's tracer parameters.
+    prior : dict
+        Flat prior bounds of each parameter (its units).
+    leave_box_out : dict
+        ``residual`` (n, k), ``variance`` (n, k) of the leave-box-out GP.
+    """
+
+    setup: CalibrationSetup
+    training: object
+    compression: Compression
+    emulators: tuple
+    bias_emulator: GaussianProcess
+    noise: BoxNoise
+    parameter_names: tuple
+    prior: dict
+    leave_box_out: dict = field(default_factory=dict)
+
+    @property
+    def bounds(self):
+        """(D, 2) prior bounds in the order of ``parameter_names``."""
+        return np.array([self.prior[n] for n in self.parameter_names], dtype=np.float64)
+
+    def to_unit(self, theta):
+        """Parameters (..., D) in the unit cube of the prior."""
+        b = self.bounds
+        return (np.asarray(theta) - b[:, 0]) / (b[:, 1] - b[:, 0])
+
+    def from_unit(self, unit):
+        """Parameters (..., D) from unit-cube coordinates."""
+        b = self.bounds
+        return b[:, 0] + np.asarray(unit) * (b[:, 1] - b[:, 0])
+
+    def check(self, family, slicing_rule, number_density, spectrum=None):
+        """The setup check (:meth:`CalibrationSetup.check`)."""
+        self.setup.check(family, slicing_rule, number_density, spectrum)
+
+    def predict(self, unit):
+        """Emulated mean (..., k) and its variance (..., k) at unit-cube parameters."""
+        flat = np.reshape(unit, (-1, len(self.parameter_names)))
+        parts = [gp.predict(flat) for gp in self.emulators]
+        shape = (*np.shape(unit)[:-1], len(parts))
+        return (
+            np.column_stack([p[0] for p in parts]).reshape(shape),
+            np.column_stack([p[1] for p in parts]).reshape(shape),
+        )
+
+    def statistical_covariance(self, number_density, volume_factor):
+        """(N, k, k) box-effect plus draw-noise covariance, Hartlap-inflated, of data sets."""
+        k = len(self.emulators)
+        h = hartlap_factor(self.noise.n_boxes, k)
+        stat = self.noise.box + self.noise.draw(number_density)
+        return stat / (h * np.asarray(volume_factor, dtype=np.float64)[..., None, None])
+
+    def log_likelihood(self, unit, data, number_density, volume_factor):
+        """Gaussian log likelihood of N data sets at (N, W, D) unit-cube parameters.
+
+        Parameters
+        ----------
+        unit : array, (N, W, D)
+        data : array, (N, k)
+            Compressed summaries of each data set.
+        number_density : array, (N,)
+            Tracers per (Mpc/h)^3 of each data set.
+        volume_factor : array, (N,)
+            Each data set's volume over one design box's (dimensionless).
+
+        Returns
+        -------
+        ndarray, (N, W)
+        """
+        mean, variance = self.predict(unit)
+        stat = self.statistical_covariance(number_density, volume_factor)
+        cov = stat[:, None] + variance[..., None] * np.eye(variance.shape[-1])
+        lower = np.linalg.cholesky(cov)
+        r = np.asarray(data)[:, None, :] - mean
+        white = np.linalg.solve(lower, r[..., None])[..., 0]
+        log_det = np.sum(np.log(np.diagonal(lower, axis1=-2, axis2=-1)), axis=-1)
+        return -0.5 * np.sum(white**2, axis=-1) - log_det
+
+    def log_posterior(self, unit, data, number_density, volume_factor):
+        """Log posterior under the flat priors (-inf outside the unit cube)."""
+        inside = np.all((unit >= 0.0) & (unit <= 1.0), axis=-1)
+        out = np.full(inside.shape, -np.inf)
+        if np.any(inside):
+            clipped = np.clip(unit, 0.0, 1.0)
+            value = self.log_likelihood(clipped, data, number_density, volume_factor)
+            out = np.where(inside, value, -np.inf)
+        return out
+
+    def effective_bias(self, unit):
+        """Emulated b_eff = P_tm / P_mm (dimensionless) at unit-cube parameters."""
+        flat = np.reshape(unit, (-1, len(self.parameter_names)))
+        return self.bias_emulator.predict(flat)[0].reshape(np.shape(unit)[:-1])
+
+    def draw_data(self, theta, number_density, volume_factor, seed):
+        """Compressed data drawn from the calibration's own model at (N, D) parameters.
+
+        Data set i uses the random stream ``(seed, i)``: its draw does not depend on the
+        others. The emulator's error is drawn too (it is part of the model's covariance).
+        """
+        unit = self.to_unit(np.atleast_2d(theta))
+        mean, variance = self.predict(unit)
+        cov = self.statistical_covariance(number_density, volume_factor)
+        cov = cov + variance[..., None] * np.eye(variance.shape[-1])
+        out = np.empty_like(mean)
+        for i in range(len(mean)):
+            rng = np.random.default_rng([seed, i])
+            out[i] = rng.multivariate_normal(mean[i], cov[i], method="cholesky")
+        return out
+
+
+def build_calibration(training, setup, seed, max_components=10):
+    """Fit the calibration of ``setup.family`` on a training set.
+
+    Parameters
+    ----------
+    training : TrainingSet
+    setup : CalibrationSetup
+    seed : int
+        Seeds the GP optimiser (every other step is deterministic).
+    max_components : int
+        At most this many compressed components.
+
+    Returns
+    -------
+    Calibration
+    """
+    rows = training.rows(np.asarray(training.family) == setup.family)
+    if len(rows.box) == 0:
+        raise BullseyeError(f"calibration: the training set has no {setup.family!r} rows")
+    names = ("omega_m", "sigma8", *FAMILY_PARAMETERS[setup.family])
+    prior = {**COSMOLOGY_PRIOR, **{n: TRACER_PRIOR[n] for n in FAMILY_PARAMETERS[setup.family]}}
+    b = np.array([prior[n] for n in names])
+    unit = (rows.parameters(setup.family) - b[:, 0]) / (b[:, 1] - b[:, 0])
+    compression = fit_pca(rows.values, max_components=max_components)
+    y = compression.apply(rows.values)
+    emulators = tuple(fit_gaussian_process(unit, y[:, j], seed) for j in range(y.shape[1]))
+    with threadpool_limits(1):
+        out = [leave_groups_out(gp, rows.box) for gp in emulators]
+    residual = y - np.column_stack([o[0] for o in out])
+    variance = np.column_stack([o[1] for o in out])
+    noise = fit_box_noise(residual, rows.box, rows.number_density, variance)
+    return Calibration(
+        setup=setup,
+        training=rows,
+        compression=compression,
+        emulators=emulators,
+        bias_emulator=fit_gaussian_process(unit, rows.b_eff, seed),
+        noise=noise,
+        parameter_names=names,
+        prior=prior,
+        leave_box_out={"residual": residual, "variance": variance},
+    )
+
+
+def leave_box_out_z(calibration):
+    """(n, k) leave-box-out residuals over their predicted sigma (one design box).
+
+    The predicted variance of a left-out draw is the leave-box-out GP's own variance plus
+    the box effect and the draw noise at the draw's n_g: unit variance if the error the
+    likelihood uses is honest.
+    """
+    lbo = calibration.leave_box_out
+    noise = calibration.noise
+    total = noise.box + noise.draw(calibration.training.number_density)
+    sigma2 = lbo["variance"] + np.diagonal(total, axis1=-2, axis2=-1)
+    return lbo["residual"] / np.sqrt(sigma2)
+
+
+# ------------------------------------------------------------------------------ the file
+
+
+def _write_process(group, gp):
+    for key in ("center", "scale", "amplitude", "noise"):
+        group.attrs[key] = float(getattr(gp, key))
+    group.attrs["units"] = "center, scale: the component's units; amplitude, noise: scale^2"
+    group.create_dataset("lengths", data=gp.lengths).attrs["units"] = "unit-cube lengths"
+    group.create_dataset("slope", data=gp.slope).attrs["units"] = "units per unit-cube length"
+
+
+def _read_process(group, x, y):
+    attrs = {k: float(group.attrs[k]) for k in ("center", "scale", "amplitude", "noise")}
+    arrays = {k: group[k][()] for k in ("lengths", "slope")}
+    return GaussianProcess(x, y, **arrays, **attrs)
+
+
+def write_calibration(path, calibration):
+    """Write ``calibration`` to ``path`` (HDF5, atomically; the module docstring's format)."""
+    path = Path(path)
+    c = calibration
+    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["format"] = FORMAT
+        f.attrs["format_version"] = FORMAT_VERSION
+        f.attrs["bullseye_version"] = __version__
+        f.attrs["created_utc"] = datetime.now(UTC).isoformat(timespec="seconds")
+        setup = f.create_group("setup")
+        setup.attrs["json"] = json.dumps(c.setup.__dict__, sort_keys=True)
+        setup.attrs["density_range_units"] = "tracers per (Mpc/h)^3"
+        setup.attrs["box_volume_units"] = "(Mpc/h)^3"
+        f.create_group("prior").attrs["json"] = json.dumps(c.prior, sort_keys=True)
+        f["prior"].attrs["parameter_names"] = list(c.parameter_names)
+        training_module.write_columns(f.create_group("training"), c.training)
+        group = f.create_group("compression")
+        for key, value in c.compression.to_arrays().items():
+            group.create_dataset(key, data=value, fletcher32=True)
+        group.attrs["units"] = "center, scale: the summaries' units; the rest dimensionless"
+        for j, gp in enumerate(c.emulators):
+            _write_process(f.create_group(f"emulator/{j}"), gp)
+        _write_process(f.create_group("bias_emulator"), c.bias_emulator)
+        group = f.create_group("noise")
+        for key, value in c.noise.to_arrays().items():
+            group.create_dataset(key, data=value)
+        group.attrs["units"] = "components^2; shot: components^2 tracers per (Mpc/h)^3"
+        group = f.create_group("leave_box_out")
+        for key, value in c.leave_box_out.items():
+            group.create_dataset(key, data=value, fletcher32=True)
+    return path
+
+
+def _refuse_other_formats(path, f):
+    kind = attribute_value(f.attrs.get("format", ""))
+    version = attribute_value(f.attrs.get("format_version", 0))
+    if kind == OLD_FORMAT:
+        raise BullseyeError(
+            f"{path}: a 0.8 calibration (common-seed grid of Lagrangian-tag nodes); 0.9 "
+            f"estimates galaxies with a {FORMAT} v{FORMAT_VERSION} file (independent boxes, "
+            "tracer draws, GP emulator, box-effect covariance): recalibrate"
+        )
+    if kind != FORMAT:
+        raise BullseyeError(f"{path}: not a bullseye galaxy calibration")
+    if version != FORMAT_VERSION:
+        raise BullseyeError(
+            f"{path}: galaxy calibration format v{version}; this bullseye reads v{FORMAT_VERSION}"
+        )
+
+
+def read_calibration(path):
+    """The :class:`Calibration` of a file of :func:`write_calibration`."""
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise BullseyeError(f"{path}: not a readable HDF5 file ({exc.strerror or exc})") from None
+    with f:
+        _refuse_other_formats(path, f)
+        setup = json.loads(attribute_value(f["setup"].attrs["json"]))
+        setup = CalibrationSetup(**{**setup, "density_range": tuple(setup["density_range"])})
+        if setup.family not in FAMILIES:
+            raise BullseyeError(f"{path}: unknown tracer family {setup.family!r}")
+        prior = {k: tuple(v) for k, v in json.loads(f["prior"].attrs["json"]).items()}
+        names = tuple(str(attribute_value(n)) for n in f["prior"].attrs["parameter_names"])
+        rows = training_module.read_columns(f["training"])
+        compression = Compression(**{k: v[()] for k, v in f["compression"].items()})
+        b = np.array([prior[n] for n in names])
+        unit = (rows.parameters(setup.family) - b[:, 0]) / (b[:, 1] - b[:, 0])
+        y = compression.apply(rows.values)
+        emulators = tuple(
+            _read_process(f[f"emulator/{j}"], unit, y[:, j]) for j in range(y.shape[1])
+        )
+        arrays = {k: v[()] for k, v in f["noise"].items()}
+        noise = BoxNoise(arrays["box"], arrays["floor"], arrays["shot"], int(arrays["n_boxes"]))
+        return Calibration(
+            setup=setup,
+            training=rows,
+            compression=compression,
+            emulators=emulators,
+            bias_emulator=_read_process(f["bias_emulator"], unit, rows.b_eff),
+            noise=noise,
+            parameter_names=names,
+            prior=prior,
+            leave_box_out={k: v[()] for k, v in f["leave_box_out"].items()},
+        )

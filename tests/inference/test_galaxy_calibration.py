@@ -1,0 +1,89 @@
+"""The Calibration object: its setup check, its leave-box-out error, its file, its table."""
+
+from importlib import resources
+
+import numpy as np
+import pytest
+from _galaxy import BOX_VOLUME, RULE, calibration
+
+from bullseye._errors import BullseyeError
+from bullseye.inference import galaxy_calibration as gc
+from bullseye.inference.galaxy_estimate import estimate, precision_table
+from bullseye.inference.training import synthetic_training_set
+
+
+def test_setup_check_refuses_in_one_line():
+    cal = calibration()
+    cal.check("hod", RULE, [3e-4, 9e-4])
+    cases = [
+        (("lagrangian", RULE, 5e-4), "tracers are 'lagrangian'"),
+        (("hod", "paths at fixed slicing", 5e-4), "slicing rule"),
+        (("hod", RULE, 1.5e-3), "outside the calibrated range"),
+        (("hod", RULE, np.nan), "outside the calibrated range"),
+    ]
+    for args, message in cases:
+        with pytest.raises(BullseyeError, match=message) as error:
+            cal.check(*args)
+        assert "\n" not in str(error.value)
+    with pytest.raises(BullseyeError, match="spectrum"):
+        cal.check("hod", RULE, 5e-4, spectrum="bbks-0.225")
+
+
+def test_leave_box_out_error_is_honest():
+    z = gc.leave_box_out_z(calibration())
+    # 40 boxes x 4 draws: the rms of each component's z to about +-0.1 (draws of a box are
+    # correlated, ~80 independent values); 0.75..1.3 is ~3 sigma
+    rms = np.sqrt(np.mean(z**2, axis=0))
+    assert np.all((rms > 0.75) & (rms < 1.3)), rms
+
+
+def test_emulator_error_is_honest_on_new_boxes():
+    # new boxes, new seeds: the residual of the compressed data from the emulator over the
+    # likelihood's sigma (emulator + box + draw noise) has unit rms
+    cal = calibration()
+    held = synthetic_training_set(80, 1, seed=21, first_box=5000)
+    mean, variance = cal.predict(cal.to_unit(held.parameters("hod")))
+    stat = cal.statistical_covariance(held.number_density, np.ones(80))
+    sigma = np.sqrt(variance + np.diagonal(stat, axis1=1, axis2=2))
+    rms = np.sqrt(np.mean(((cal.compression.apply(held.values) - mean) / sigma) ** 2, axis=0))
+    # 80 values per component: rms to +-0.08; the Hartlap inflation makes it ~0.92 at most
+    assert np.all((rms > 0.65) & (rms < 1.25)), rms
+
+
+def test_file_round_trip_predicts_the_same(tmp_path):
+    cal = calibration()
+    path = gc.write_calibration(tmp_path / "cal.h5", cal)
+    back = gc.read_calibration(path)
+    unit = np.random.default_rng(0).uniform(size=(2, 5, 7))
+    data = np.zeros((2, len(cal.emulators)))
+    args = (data, np.full(2, 5e-4), np.ones(2))
+    assert np.array_equal(back.log_likelihood(unit, *args), cal.log_likelihood(unit, *args))
+    assert np.array_equal(back.effective_bias(unit), cal.effective_bias(unit))
+    assert back.setup == cal.setup and back.parameter_names == cal.parameter_names
+
+
+def test_the_old_calibration_file_is_refused_in_one_line():
+    old = resources.files("bullseye") / "data" / "calibration_default.h5"
+    with pytest.raises(BullseyeError, match="a 0.8 calibration .* recalibrate") as error:
+        gc.read_calibration(old)
+    assert "\n" not in str(error.value)
+
+
+def test_bad_data_are_one_line():
+    cal = calibration()
+    with pytest.raises(BullseyeError, match="summary components"):
+        estimate(cal, np.zeros((1, 3)), [5e-4], [BOX_VOLUME], 0, "hod", RULE)
+    with pytest.raises(BullseyeError, match="volume factor"):
+        estimate(cal, np.zeros((1, 8)), [5e-4], [0.0], 0, "hod", RULE)
+
+
+def test_precision_table_shrinks_with_volume_to_the_emulator_floor():
+    cal = calibration()
+    truth = [0.4, 0.85, 13.5, 1.0, 0.4, 0.2, 1.0]
+    rows = precision_table(cal, truth, [3e-4], [BOX_VOLUME, 1e9], seed=2)
+    small, large = rows
+    # 1 (Gpc/h)^3 is 201 boxes: the statistical part shrinks 14-fold, the emulator's not,
+    # so the width shrinks, but by less than the volume's square root
+    for key in ("sigma_f", "sigma_f_sigma8", "sigma_omega_m"):
+        assert large[key] < small[key]
+        assert large[key] > small[key] / np.sqrt(201.0) / 1.5

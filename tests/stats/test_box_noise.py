@@ -1,0 +1,48 @@
+"""The random-effects decomposition recovers a known box effect and shot noise."""
+
+import numpy as np
+import pytest
+
+from bullseye._errors import BullseyeError
+from bullseye.stats.box_noise import fit_box_noise, hartlap_factor, nearest_psd
+
+
+def test_known_box_effect_and_shot_noise_are_recovered():
+    rng = np.random.default_rng(5)
+    boxes, m, k = 2000, 4, 2
+    box = np.array([[0.04, 0.01], [0.01, 0.02]])
+    floor, shot = np.diag([0.01, 0.02]), np.diag([2e-6, 1e-6])
+    n_g = rng.uniform(2e-4, 1e-3, (boxes, m))
+    effect = rng.multivariate_normal([0, 0], box, boxes)[:, None, :]
+    draw_sd = np.sqrt(np.diagonal(floor) + np.diagonal(shot) / n_g[..., None])
+    emulator = 0.005
+    r = effect + rng.normal(size=(boxes, m, k)) * draw_sd
+    r += rng.normal(0, np.sqrt(emulator), (boxes, m, k))
+    fit = fit_box_noise(
+        r.reshape(-1, k),
+        np.repeat(np.arange(boxes), m),
+        n_g.ravel(),
+        np.full((boxes * m, k), emulator),
+    )
+    # 2000 boxes: each variance to a few per cent (1 sigma); the tolerances are ~3 sigma
+    assert np.allclose(fit.box, box, rtol=0.15, atol=3e-3)
+    assert np.allclose(np.diag(fit.floor), np.diag(floor), rtol=0.15)
+    assert np.allclose(np.diag(fit.shot), np.diag(shot), rtol=0.25)
+    assert np.allclose(fit.draw(5e-4), floor + shot / 5e-4, rtol=0.15, atol=2e-3)
+
+
+def test_hartlap_factor_and_its_limit():
+    assert hartlap_factor(40, 5) == pytest.approx(33 / 39)
+    with pytest.raises(BullseyeError, match="cannot support"):
+        hartlap_factor(6, 5)
+
+
+def test_nearest_psd_clips_negative_eigenvalues():
+    m = nearest_psd(np.array([[1.0, 2.0], [2.0, 1.0]]))
+    assert np.linalg.eigvalsh(m).min() >= -1e-15
+    assert np.allclose(m, [[1.5, 1.5], [1.5, 1.5]])
+
+
+def test_too_few_draws_is_one_line():
+    with pytest.raises(BullseyeError, match="at least 3 boxes"):
+        fit_box_noise(np.zeros((3, 2)), [0, 1, 2], np.ones(3), np.zeros((3, 2)))

@@ -1,0 +1,65 @@
+"""The GP emulator: its error is honest on held-out points, and a leave-group-out refit
+equals a fit from scratch without the group (its brute-force twin)."""
+
+import numpy as np
+import pytest
+
+from bullseye._errors import BullseyeError
+from bullseye.stats.gaussian_process import (
+    GaussianProcess,
+    fit_gaussian_process,
+    leave_groups_out,
+)
+
+
+def _truth(x):
+    return np.sin(3 * x[:, 0]) + x[:, 1] ** 2 + 0.5 * x[:, 0] * x[:, 2]
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    rng = np.random.default_rng(2)
+    x = rng.uniform(size=(150, 7))
+    return fit_gaussian_process(x, _truth(x) + rng.normal(0, 0.05, 150), seed=0)
+
+
+def test_noise_level_and_relevance(fitted):
+    # the white noise is the data's (0.05^2, in units of the scale), to +-30% from 150 rows
+    assert 0.7 < np.sqrt(fitted.noise) * fitted.scale / 0.05 < 1.3
+    # inputs 3..6 do not enter: ARD gives them lengths far above the relevant ones
+    assert fitted.lengths[3:].min() > 3 * fitted.lengths[:3].max()
+
+
+def test_latent_error_is_honest(fitted):
+    x = np.random.default_rng(3).uniform(0.1, 0.9, size=(2000, 7))
+    mean, variance = fitted.predict(x)
+    z = (mean - _truth(x)) / np.sqrt(variance)
+    # unit variance if the error is honest; 0.5..2 allows the GP's hyperparameter
+    # uncertainty (the points are correlated, so the spread is no 2000-point spread)
+    assert 0.5 < np.sqrt(np.mean(z**2)) < 2.0
+
+
+def test_leave_groups_out_is_a_refit_without_the_group(fitted):
+    groups = np.repeat(np.arange(50), 3)
+    mean, variance = leave_groups_out(fitted, groups)
+    keep = groups != 7
+    twin = GaussianProcess(
+        fitted.x[keep],
+        fitted.y[keep],
+        fitted.center,
+        fitted.scale,
+        fitted.amplitude,
+        fitted.noise,
+        fitted.lengths,
+        fitted.slope,
+    )
+    m, v = twin.predict(fitted.x[~keep])
+    assert np.allclose(mean[~keep], m, rtol=0, atol=1e-12)
+    assert np.allclose(variance[~keep], v, rtol=0, atol=1e-12)
+    # a left-out row is predicted with more error than the same row in the fit
+    assert np.all(variance[~keep] > fitted.predict(fitted.x[~keep])[1])
+
+
+def test_bad_input_is_one_line():
+    with pytest.raises(BullseyeError, match="needs"):
+        fit_gaussian_process(np.ones((2, 3)), np.ones(2), seed=0)
