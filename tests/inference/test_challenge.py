@@ -42,7 +42,9 @@ def test_thirds_and_their_comparison():
 def test_median_width_against_half_the_prior():
     w = challenge.median_width(np.zeros(3), np.array([0.1, 0.2, 0.6]), prior_width=0.5)
     assert w["value"] == pytest.approx(0.2) and w["limit"] == 0.25
-    assert w["noise"] == pytest.approx(np.sqrt(np.pi / 2) * np.std([0.1, 0.2, 0.6], ddof=1) / 3)
+    assert w["noise"] == pytest.approx(
+        np.sqrt(np.pi / 2) * np.std([0.1, 0.2, 0.6], ddof=1) / np.sqrt(3)
+    )
     assert challenge.prior_width(np.linspace(0, 1, 10001)) == pytest.approx(0.68, abs=1e-4)
 
 

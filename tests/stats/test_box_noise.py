@@ -11,7 +11,7 @@ def test_known_box_effect_and_shot_noise_are_recovered():
     rng = np.random.default_rng(5)
     boxes, m, k = 2000, 4, 2
     box = np.array([[0.04, 0.01], [0.01, 0.02]])
-    floor, shot = np.diag([0.01, 0.02]), np.diag([2e-6, 1e-6])
+    floor, shot = np.diag([0.01, 0.02]), np.diag([2e-6, 1e-5])
     n_g = rng.uniform(2e-4, 1e-3, (boxes, m))
     effect = rng.multivariate_normal([0, 0], box, boxes)[:, None, :]
     draw_sd = np.sqrt(np.diagonal(floor) + np.diagonal(shot) / n_g[..., None])

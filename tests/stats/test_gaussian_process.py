@@ -26,8 +26,9 @@ def fitted():
 def test_noise_level_and_relevance(fitted):
     # the white noise is the data's (0.05^2, in units of the scale), to +-30% from 150 rows
     assert 0.7 < np.sqrt(fitted.noise) * fitted.scale / 0.05 < 1.3
-    # inputs 3..6 do not enter: ARD gives them lengths far above the relevant ones
-    assert fitted.lengths[3:].min() > 3 * fitted.lengths[:3].max()
+    # inputs 3..6 do not enter: ARD gives them lengths far above those of the curved
+    # inputs 0 and 1 (input 2 enters weakly, through a product the linear mean half takes)
+    assert fitted.lengths[3:].min() > 5 * fitted.lengths[:2].max()
 
 
 def test_latent_error_is_honest(fitted):

@@ -35,6 +35,8 @@ WALKERS = 24
 STEPS = 300
 START_DRAWS = 512
 KEPT = 800
+#: Moves of each annealing stage below the data's volume factor (:func:`_anneal`).
+ANNEAL_STEPS = 100
 #: The starting walkers' spread about the best draw, relative to the draws'.
 SHRINK = 0.05
 
@@ -116,6 +118,28 @@ def output_bounds(calibration):
     }
 
 
+def _anneal(calibration, start, data, density, volume, seed):
+    """Sample at volume factors rising tenfold per stage to each data set's own.
+
+    A large volume makes a posterior too narrow for walkers started among prior draws
+    to find; each stage starts from the last one's walkers, inside a posterior ten times
+    wider in variance. The last stage's :data:`STEPS` moves are the samples.
+    """
+    stage, x = 1.0, start
+    while True:
+        factor = np.minimum(volume, stage)
+        final = bool(np.all(factor == volume))
+
+        def log_prob(unit, factor=factor):
+            return calibration.log_posterior(unit, data, density, factor)
+
+        steps = STEPS if final else ANNEAL_STEPS
+        chains, acceptance = sample_ensemble(log_prob, x, steps, seed + 7919 * int(stage))
+        if final:
+            return chains, acceptance
+        x, stage = chains[:, -1], 10.0 * stage
+
+
 def estimate_compressed(calibration, data, number_density, volume_factor, seed):
     """Posteriors of N compressed data sets, sampled together.
 
@@ -142,14 +166,11 @@ def estimate_compressed(calibration, data, number_density, volume_factor, seed):
     if np.any(~np.isfinite(volume)) or np.any(volume <= 0):
         raise BullseyeError("estimate: the volume factor must be positive")
 
-    def log_prob(unit):
-        return calibration.log_posterior(unit, data, density, volume)
-
     # one thread: the batched linear algebra is small-matrix work, which BLAS threads
     # on a shared machine slow tenfold
     with threadpool_limits(1):
-        start = _starts(calibration, data, density, volume, seed)
-        chains, acceptance = sample_ensemble(log_prob, start, STEPS, seed)
+        start = _starts(calibration, data, density, np.minimum(volume, 1.0), seed)
+        chains, acceptance = _anneal(calibration, start, data, density, volume, seed)
     kept = chains[:, STEPS // 2 :].reshape(len(data), -1, chains.shape[-1])
     pick = np.linspace(0, kept.shape[1] - 1, KEPT).astype(int)
     outputs = outputs_of(calibration, kept[:, pick])
