@@ -52,3 +52,49 @@ def test_true_outputs():
     out = challenge.true_outputs([1.0], [0.8])
     # Einstein-de Sitter: f = 1 exactly, so f sigma8 = sigma8
     assert out["f"][0] == pytest.approx(1.0, abs=1e-6) and out["f_sigma8"][0] == pytest.approx(0.8)
+
+
+def _passing_row():
+    third = {"third": 0, "n": 20, "difference": 0.1, "noise": 0.3}
+    return {
+        "coverage68": {"value": 0.68, "band": (0.56, 0.80)},
+        "coverage95": {"value": 0.95},
+        "ranks": {"p": 0.5},
+        "mean_z": {"value": 0.05, "limit": 0.2},
+        "rms_z": {"value": 1.0, "band": (0.82, 1.18)},
+        "thirds_omega_m": [third] * 3,
+        "thirds_sigma8": [third] * 3,
+        "width": {"value": 0.02, "limit": 0.1},
+    }
+
+
+@pytest.mark.parametrize(
+    "key, field, value",
+    [
+        ("coverage68", "value", 0.85),
+        ("coverage68", "value", 0.50),
+        ("coverage95", "value", 0.85),
+        ("ranks", "p", 0.005),
+        ("mean_z", "value", -0.25),
+        ("rms_z", "value", 0.7),
+        ("rms_z", "value", 1.3),
+        ("width", "value", 0.2),
+    ],
+)
+def test_each_criterion_can_fail(key, field, value):
+    row = _passing_row()
+    assert challenge.passed(row)
+    row[key] = {**row[key], field: value}
+    assert not challenge.passed(row)
+
+
+def test_a_third_beyond_three_sigma_fails_and_conservative_accepts_only_wider():
+    row = _passing_row()
+    row["thirds_sigma8"] = [{"third": 2, "n": 20, "difference": 1.0, "noise": 0.3}]
+    assert not challenge.passed(row)
+    wide = _passing_row()
+    wide["coverage68"]["value"], wide["rms_z"]["value"] = 0.85, 0.7
+    assert challenge.passed(wide, conservative=True) and not challenge.passed(wide)
+    narrow = _passing_row()
+    narrow["rms_z"]["value"] = 1.3
+    assert not challenge.passed(narrow, conservative=True)

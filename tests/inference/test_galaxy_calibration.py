@@ -5,6 +5,7 @@ from importlib import resources
 import numpy as np
 import pytest
 from _galaxy import BOX_VOLUME, RULE, calibration
+from _galaxy import SETUP as SETUP_HOD
 
 from bullseye._errors import BullseyeError
 from bullseye.inference import galaxy_calibration as gc
@@ -87,3 +88,26 @@ def test_precision_table_shrinks_with_volume_to_the_emulator_floor():
     for key in ("sigma_f", "sigma_f_sigma8", "sigma_omega_m"):
         assert large[key] < small[key]
         assert large[key] > small[key] / np.sqrt(201.0) / 1.5
+
+
+def test_the_lagrangian_family_has_its_own_calibration():
+    setup = gc.CalibrationSetup("lagrangian", RULE, (2e-4, 1e-3), BOX_VOLUME, "synthetic")
+    ts = synthetic_training_set(12, 3, seed=5, family="lagrangian")
+    cal = gc.build_calibration(ts, setup, seed=0, max_components=3)
+    assert cal.parameter_names == ("omega_m", "sigma8", "nu")
+    with pytest.raises(BullseyeError, match="tracers are 'hod'"):
+        cal.check("hod", RULE, 5e-4)
+    with pytest.raises(BullseyeError, match="no 'hod' rows"):
+        gc.build_calibration(ts, SETUP_HOD, seed=0)
+
+
+def test_posterior_cdf_at_the_truth_of_one_box():
+    cal = calibration()
+    held = synthetic_training_set(1, 1, seed=31, first_box=7000)
+    (e,) = estimate(cal, held.values, held.number_density, [BOX_VOLUME], 4, "hod", RULE)
+    cdf = e.cdf("omega_m", held.omega_m[0])
+    lo, hi = e.marginals["omega_m"].interval(0.95)
+    # the CDF at the truth and the interval agree: inside the 95% interval iff in 2.5..97.5%
+    assert (lo <= held.omega_m[0] <= hi) == (0.025 <= cdf <= 0.975)
+    # and the truth is not in a far tail: beyond 0.001 / 0.999 once in 500 boxes
+    assert 0.001 < cdf < 0.999 and e.summary()["b_eff"]["std"] > 0

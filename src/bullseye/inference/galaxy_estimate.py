@@ -58,6 +58,10 @@ class Estimate:
     marginals: dict
     acceptance: float
 
+    def cdf(self, name, value):
+        """The marginal posterior CDF of output ``name`` at ``value`` (e.g. a known truth)."""
+        return self.marginals[name].cdf(value)
+
     def summary(self):
         """Per output: mean, std, 68% and 95% bounds, edge flag (the outputs' units)."""
         rows = {}
