@@ -1,6 +1,8 @@
 import errno
 import os
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
@@ -129,7 +131,9 @@ def test_dask_local_cluster_redoes_a_killed_workers_task(tmp_path):
     marker = str(tmp_path / "died")
     with make_executor(dask_local=2) as ex:
         assert "127.0.0.1" in ex.description
-        assert all(a.startswith("tcp://127.0.0.1:") for a in ex.client.scheduler_info()["workers"])
+        # TLS (issue 23): a plain tcp:// connection from another local user is refused.
+        assert ex.client.scheduler.address.startswith("tls://127.0.0.1:")
+        assert all(a.startswith("tls://127.0.0.1:") for a in ex.client.scheduler_info()["workers"])
         results = dict(ex.map_unordered(die_once, [(marker, i) for i in range(4)]))
         assert results == {i: i + 1 for i in range(4)}
         with pytest.raises(BullseyeError, match="three"):
@@ -141,3 +145,63 @@ def test_dask_local_cluster_redoes_a_killed_workers_task(tmp_path):
             list(ex.map_unordered(slow_unless_first, [(str(tmp_path), i) for i in range(6)]))
         assert markers(tmp_path, "started") == markers(tmp_path, "finished") == set("12345")
     assert os.path.exists(marker)
+
+
+def mark_then_sleep(marker, seconds):
+    """Leave ``marker`` (holding this worker's pid), sleep, then leave ``marker.after``."""
+    with open(marker, "w") as f:
+        f.write(str(os.getpid()))
+    time.sleep(seconds)
+    open(f"{marker}.after", "w").close()
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as f:  # a zombie is dead, waiting for its reaper
+        return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+
+
+# The parent: an executor with two workers, each given a task that marks its start, sleeps
+# 4 s, then marks its end (the write an orphan would make after its run died).
+_PARENT = """
+import sys, time
+from test_executor import mark_then_sleep
+from bullseye.study.executor import make_executor
+directory, kind = sys.argv[1], sys.argv[2]
+options = {"workers": 2} if kind == "pool" else {"dask_local": 2}
+with make_executor(**options) as ex:
+    list(ex.map_unordered(mark_then_sleep, [(f"{directory}/task{i}", 4) for i in range(2)]))
+"""
+
+
+@pytest.mark.parametrize("kind", ["pool", pytest.param("dask", marks=pytest.mark.slow)])
+def test_workers_end_when_their_parent_is_killed(tmp_path, kind):
+    # Issue 23: after a kill -9 of the run, its workers lived on (reparented to init), and the
+    # one mid-task went on writing into the run directory.
+    if kind == "dask":
+        pytest.importorskip("distributed")
+    if not sys.platform.startswith("linux"):
+        pytest.skip("reads /proc")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__), *sys.path])}
+    parent = subprocess.Popen(
+        [sys.executable, "-c", _PARENT, str(tmp_path), kind], env=env, stderr=subprocess.DEVNULL
+    )
+    markers = [tmp_path / f"task{i}" for i in range(2)]
+    deadline = time.monotonic() + 120
+    while not all(m.exists() and m.read_text() for m in markers):
+        assert parent.poll() is None and time.monotonic() < deadline, "the tasks never started"
+        time.sleep(0.05)
+    workers = [int(m.read_text()) for m in markers]
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    # Each worker was mid-task, 4 s from its last write. The parent-death signal ends a pool
+    # worker at once; a Dask worker's watchdog looks every 0.5 s: 3 s is ample for both.
+    deadline = time.monotonic() + 3
+    while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not any(_alive(pid) for pid in workers), "a worker outlived its parent"
+    time.sleep(4.5)  # past the end of the tasks: neither wrote its last file
+    assert not list(tmp_path.glob("*.after"))

@@ -14,6 +14,15 @@ that directory on a file system its workers share.
 - :class:`DaskExecutor` (``--scheduler ADDRESS`` or ``--dask-local N``): a
   ``distributed`` client. The scheduler re-runs the tasks of a worker that dies.
 
+Workers end with the run: a local pool's worker, and a ``--dask-local`` worker, kills
+itself when the process that started it dies (even by ``kill -9``), so no orphan goes
+on writing into the run directory (:func:`_end_with_parent`). A remote Dask worker
+cannot be tied to this process; the run's own process alone writes the ``.done``
+records (:func:`bullseye.study.rundir.write_record`), so an orphan's output is never
+taken as finished. ``--dask-local`` talks TLS with certificates made for the run
+(``distributed``'s ``Security.temporary()``), so that other users of a shared host
+cannot submit work to its scheduler.
+
 Results do not depend on the executor: every task is deterministic given its
 arguments, and the numerical kernels are bit-identical for any thread count.
 
@@ -28,9 +37,14 @@ resumes from what they finished.
 """
 
 import concurrent.futures
+import ctypes
 import logging
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from concurrent.futures.process import BrokenProcessPool
 
 from .._errors import BullseyeError, hide_hdf5_teardown_reports, os_error_message, system_error
@@ -47,6 +61,49 @@ def _set_threads(threads):
     except ImportError:  # pragma: no cover - numba is a dependency
         return
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+
+
+#: Linux's prctl option that sends a signal to a process when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+#: How often (s) a worker's watchdog checks that its parent is alive.
+WATCHDOG_SECONDS = 0.5
+
+
+def _parent_death_signal():
+    """Ask Linux to SIGKILL this process when its parent dies; False where it cannot."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        return libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def _watch_parent(parent_pid):
+    """Kill this process once its parent is no longer ``parent_pid`` (it died: reparented)."""
+    while os.getppid() == parent_pid:
+        time.sleep(WATCHDOG_SECONDS)
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _end_with_parent(parent_pid, watchdog=False):
+    """Make this worker end when ``parent_pid`` (the process that started it) dies.
+
+    Linux's ``PR_SET_PDEATHSIG`` SIGKILLs it at once (mid-task: no further write);
+    the signal is tied to the thread that started the worker, which lives as long as
+    the pool or cluster does. The parent may have died before the call, which the
+    signal does not catch: then the parent is no longer ``parent_pid``
+    (``getppid`` names the reaper) and the worker ends here. With ``watchdog`` (and
+    where the signal is not available) a daemon thread checks ``getppid`` every
+    :data:`WATCHDOG_SECONDS`.
+    """
+    armed = _parent_death_signal()
+    if os.getppid() != parent_pid:
+        os.kill(os.getpid(), signal.SIGKILL)
+    if watchdog or not armed:
+        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
 
 
 def _call(fn, args, threads):
@@ -126,7 +183,10 @@ class ProcessExecutor(Executor):
         if self._pool is not None:
             self._pool.shutdown(wait=False, cancel_futures=True)
         self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+            max_workers=self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_end_with_parent,
+            initargs=(os.getpid(),),
         )
         return self._pool
 
@@ -161,6 +221,23 @@ class ProcessExecutor(Executor):
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+
+
+def _end_with_parent_plugin(distributed, parent_pid):
+    """A Dask worker plugin: the worker ends when the run's process dies (a watchdog).
+
+    Only the watchdog: a worker is started from a thread of its nanny's, and
+    ``PR_SET_PDEATHSIG`` fires when that thread ends, not the process. (Defined here,
+    as ``distributed`` is optional; cloudpickle sends the class by value.)
+    """
+
+    class EndWithParent(distributed.WorkerPlugin):
+        def setup(self, worker):
+            if os.getppid() != parent_pid:
+                os.kill(os.getpid(), signal.SIGKILL)  # the run died before the plugin came
+            threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+
+    return EndWithParent()
 
 
 class DaskExecutor(Executor):
@@ -198,13 +275,20 @@ class DaskExecutor(Executor):
                 processes=True,
                 host="127.0.0.1",
                 dashboard_address="127.0.0.1:0",  # any free port, loopback only
+                # Loopback is open to every local user: TLS, with a certificate made for
+                # this cluster and known only to its processes, keeps them out.
+                security=distributed.Security.temporary(),
+                protocol="tls://",
                 # A task's error comes back through its future as one line; the worker's
                 # own "Compute Failed" report of it (level ERROR) is a multi-line duplicate.
                 silence_logs=logging.CRITICAL,
             )
             self.threads = threads or max(1, (os.cpu_count() or 1) // int(local_workers))
-            self.description = f"Dask LocalCluster, {local_workers} workers on 127.0.0.1"
+            self.description = f"Dask LocalCluster, {local_workers} workers on 127.0.0.1 (TLS)"
             self.client = distributed.Client(self._cluster)
+            # The nannies live in this process, so a worker's parent is this process.
+            plugin = _end_with_parent_plugin(distributed, os.getpid())
+            self.client.register_plugin(plugin, name="end-with-parent")
         else:
             self.threads = threads or 1
             try:
