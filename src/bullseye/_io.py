@@ -1,11 +1,17 @@
 """Atomic file output: write to a temporary name beside the target, then rename.
 
 A reader never sees a half-written file, and an interrupted write leaves only a
-temporary file that the next write of the same target replaces.
+temporary file, ``.<name>.<host>.<pid>.<token>.tmp``: the host and process that
+wrote it (so that its staleness is judged on the host that can see that process,
+:func:`temporary_is_stale`) and a random token (so that a reused pid or a second
+writer in one process never picks the same name).
 """
 
 import contextlib
 import os
+import re
+import secrets
+import socket
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +36,7 @@ def atomic_path(path):
         raise BullseyeError(f"cannot write {path}: directory {directory} does not exist")
     if not os.access(directory, os.W_OK):
         raise BullseyeError(f"cannot write {path}: directory {directory} is not writable")
-    tmp = directory / f".{path.name}.{os.getpid()}.tmp"
+    tmp = directory / temporary_name(path.name)
     try:
         yield tmp
         os.replace(tmp, path)
@@ -55,3 +61,65 @@ def attribute_value(value):
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+def host_name():
+    """This machine's name as temporaries and task records carry it (no dots: the short name)."""
+    return socket.gethostname().split(".")[0] or "localhost"
+
+
+def temporary_name(name):
+    """``.<name>.<host>.<pid>.<token>.tmp``: a temporary of ``name`` written by this process."""
+    return f".{name}.{host_name()}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+
+
+#: A temporary's name: ``.<name>.<host>.<pid>.<token>.tmp``, or before 0.9
+#: ``.<name>.<pid>.tmp`` (written on this host).
+_TEMPORARY = re.compile(
+    r"^\..+?(?:\.(?P<host>[A-Za-z0-9_-]+)\.(?P<pid>\d+)\.(?P<token>[0-9a-f]{8})"
+    r"|\.(?P<old_pid>\d+))\.tmp$"
+)
+
+
+def _process_start_time(pid):
+    """The Unix time (s) a live process started, from /proc; None where it cannot be read."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            # The name (field 2) is in parentheses and may hold spaces: split after it.
+            fields = f.read().rsplit(b")", 1)[1].split()
+        with open("/proc/stat", "rb") as f:
+            boot = next(int(line.split()[1]) for line in f if line.startswith(b"btime"))
+    except (OSError, StopIteration, IndexError, ValueError):
+        return None
+    return boot + int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22: starttime, ticks
+
+
+def temporary_is_stale(path):
+    """True for a temporary of a writer on this host that is gone (never for another host's).
+
+    Its writer is gone when no process has its pid, or when the process with that pid
+    started after the temporary was last written (the pid was reused: a writer touches
+    its temporary only while it runs). Another host's temporary is left alone: its
+    processes cannot be seen from here (a shared file system); that host's next run
+    judges it. Names that are no temporary of :func:`temporary_name` are never stale.
+    """
+    path = Path(path)
+    match = _TEMPORARY.match(path.name)
+    if match is None:
+        return False
+    if match["host"] is not None and match["host"] != host_name():
+        return False
+    pid = int(match["pid"] or match["old_pid"])
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        pass  # alive, another user's
+    started = _process_start_time(pid)
+    try:
+        written = path.stat().st_mtime
+    except FileNotFoundError:
+        return False  # its writer renamed or removed it meanwhile
+    # /proc's start time has clock-tick resolution and btime whole seconds: 1 s of slack.
+    return started is not None and started > written + 1.0

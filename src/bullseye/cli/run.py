@@ -71,9 +71,9 @@ def handle(args):
     check_out_dir(out_dir)  # before starting workers: nothing is written for a bad --out
     try:
         with make_executor(args.workers, args.scheduler, args.dask_local) as executor:
-            run(config, out_dir, executor=executor, quiet=args.quiet)
-            if not args.no_estimate:
-                _estimate(out_dir, executor, args.quiet)
+            # The estimate runs with the run directory still locked (run's ``then``).
+            then = None if args.no_estimate else lambda d: _estimate(d, executor, args.quiet)
+            run(config, out_dir, executor=executor, quiet=args.quiet, then=then)
     finally:
         # A worker that failed writing may still have been alive when the error was
         # reported; once the pool is shut down its temporaries are stale.

@@ -103,6 +103,7 @@ def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates
             for t in todo
         ]
         for done, (i, record) in enumerate(executor.map_unordered(rundir.execute_task, items), 1):
+            rundir.write_record(out_dir, todo[i], record)  # here, never in a worker
             records[todo[i].name] = record
             _say(
                 f"  [{done}/{len(todo)}] {todo[i].name}: {record['seconds']:.1f} s, "
@@ -143,6 +144,7 @@ def run(
     functions=None,
     collect=True,
     remake_intermediates=True,
+    then=None,
 ):
     """Run (or resume) a study into ``out_dir``.
 
@@ -163,6 +165,9 @@ def run(
     remake_intermediates : bool
         False: deleted intermediates all of whose readers are done stay deleted (module
         docstring); only without ``collect``.
+    then : callable or None
+        Called as ``then(out_dir)`` after the report, with the run directory still
+        locked (the CLI's estimate into the report).
 
     Returns
     -------
@@ -176,6 +181,17 @@ def run(
     _check_run_arguments(out_dir, collect, remake_intermediates)
     tasks = plan(config)  # may raise for unreadable snapshot files: before writing anything
     rundir.make_out_dir(out_dir)
+    with rundir.locked(out_dir):  # a second run on out_dir stops here, naming this one
+        manifest = _run_locked(
+            config, out_dir, tasks, executor, quiet, functions, collect, remake_intermediates
+        )
+        if then is not None:
+            then(out_dir)
+        return manifest
+
+
+def _run_locked(config, out_dir, tasks, executor, quiet, functions, collect, remake):
+    """:func:`run` once its run directory exists and is locked."""
     rundir.remove_stale_temporaries(out_dir)
     handler = rundir.setup_log(out_dir)
     started = datetime.now(UTC)
@@ -187,9 +203,7 @@ def run(
             f"on {executor.description}",
             quiet,
         )
-        timings, records = _run_stages(
-            out_dir, tasks, executor, functions, quiet, remake_intermediates
-        )
+        timings, records = _run_stages(out_dir, tasks, executor, functions, quiet, remake)
         rundir.remove_stale_temporaries(out_dir)  # of workers killed mid-write and replaced
         manifest = rundir.manifest(config, tasks, records, executor, started, timings)
         collected = None

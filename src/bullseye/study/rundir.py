@@ -17,7 +17,6 @@ import json
 import logging
 import os
 import platform
-import re
 import resource
 import sys
 import time
@@ -26,7 +25,7 @@ from importlib import metadata
 from pathlib import Path
 
 from .._errors import BullseyeError, os_error_message, system_error
-from .._io import atomic_path
+from .._io import atomic_path, host_name, temporary_is_stale, temporary_name
 from .._version import __version__
 from .stages import TASK_FUNCTIONS
 from .tasks import input_file, producer
@@ -65,15 +64,20 @@ def input_path(run_dir, tasks, reference):
 
 
 def execute_task(run_dir, task, input_paths, functions=None):
-    """Run one task: write its output atomically, then its ``.done`` record.
+    """Run one task: write its output atomically; return its record, not written here.
 
     A task function is called as ``fn(task, input_paths, out)``: ``out`` is the
     temporary path of its output, or for a task with ``files`` the dict part ->
     path of them, each of which it writes atomically; the index of those files
     is then written here. Runs in a worker; returns the record (a small JSON-able
-    dict). ``functions`` replaces :data:`~bullseye.study.stages.TASK_FUNCTIONS`
-    (for tests of the machinery). A system error (an :class:`OSError`, or h5py's
-    RuntimeError report of one: a full disk) becomes a one-line
+    dict, with the host and pid that ran the task), which the run's own process
+    writes (:func:`write_record`): a worker left running after its run died (a remote
+    Dask worker gets no parent-death signal) may still write an output, but never
+    the record that makes it count as finished (it removes the task's old record:
+    that can only make a task be redone). ``functions`` replaces
+    :data:`~bullseye.study.stages.TASK_FUNCTIONS` (for tests of the machinery). A
+    system error (an :class:`OSError`, or h5py's RuntimeError report of one: a full
+    disk) becomes a one-line
     :class:`BullseyeError` naming the task and the file; the temporary files are
     gone by then.
     """
@@ -133,10 +137,25 @@ def _execute_task(run_dir, task, input_paths, functions):
         "seconds": round(time.perf_counter() - start, 3),
         "peak_rss_mib": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1),
         "finished": datetime.now(UTC).isoformat(timespec="seconds"),
+        "host": host_name(),
+        "pid": os.getpid(),
     }
+    return record
+
+
+def write_record(run_dir, task, record):
+    """Write a finished task's ``.done`` record (the run's own process only, atomically).
+
+    Raises a one-line :class:`BullseyeError` when the task's output or files are
+    missing (a worker that reported a result must have renamed them into place).
+    """
+    output = Path(run_dir) / task.output
+    missing = [str(p) for p in [output, *(Path(run_dir) / f for f in task.files.values())]]
+    missing = [p for p in missing if not Path(p).exists()]
+    if missing:
+        raise BullseyeError(f"task {task.name}: finished without writing {', '.join(missing)}")
     with atomic_path(record_path(output)) as tmp:
         Path(tmp).write_text(json.dumps(record, indent=1, sort_keys=True))
-    return record
 
 
 def check_out_dir(out_dir):
@@ -160,31 +179,75 @@ def make_out_dir(out_dir):
     out_dir = Path(out_dir)
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
-        probe = out_dir / f".write-test.{os.getpid()}.tmp"
+        probe = out_dir / temporary_name("write-test")
         probe.write_bytes(b"")  # permission bits can lie (root, read-only mounts, /proc)
         probe.unlink()
     except OSError as exc:
         raise BullseyeError(f"--out: cannot write in {out_dir} ({exc.strerror})") from None
 
 
-_TMP = re.compile(r"^\..+\.(\d+)\.tmp$")
+#: The run directory's lock file (:func:`locked`).
+LOCK_NAME = ".lock"
+
+_held = {}  # resolved run directory -> [open lock file, depth]: POSIX locks are per process
+
+
+@contextlib.contextmanager
+def locked(run_dir):
+    """Hold the run directory's lock: one run at a time writes in it (docs/outputs.md).
+
+    The lock is a POSIX record lock (``fcntl.lockf``, which NFS passes to its lock
+    manager, unlike ``flock``) on ``.lock`` in the run directory, and the file holds
+    the holder's host, pid and start time. The kernel (or NFS's lock manager) drops it
+    when the holder dies, even by ``kill -9``, so a lock is never left stale. A second
+    run does not wait: it stops at once with one line naming the holder. Held again in
+    the same process (the CLI around a run and its estimate), it nests.
+
+    Raises
+    ------
+    BullseyeError
+        When another process holds it.
+    """
+    import fcntl
+
+    key = str(Path(run_dir).resolve())
+    if key in _held:
+        _held[key][1] += 1
+        try:
+            yield
+        finally:
+            _held[key][1] -= 1
+        return
+    path = Path(run_dir) / LOCK_NAME
+    handle = open(path, "a+")  # noqa: SIM115 - kept open for as long as the lock is held
+    try:
+        fcntl.lockf(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.seek(0)
+        holder = handle.read().strip() or "another process"
+        handle.close()
+        raise BullseyeError(
+            f"{run_dir} is in use by {holder}; wait for it to finish, or give another --out"
+        ) from None
+    handle.seek(0)
+    handle.truncate()
+    handle.write(
+        f"pid {os.getpid()} on {host_name()} "
+        f"(since {datetime.now(UTC).isoformat(timespec='seconds')})\n"
+    )
+    handle.flush()
+    _held[key] = [handle, 1]
+    try:
+        yield
+    finally:
+        del _held[key]
+        handle.close()  # releases the lock
 
 
 def remove_stale_temporaries(run_dir):
-    """Delete temporary files left by killed writers (their process is gone)."""
+    """Delete temporary files left by killed writers of this host (:func:`temporary_is_stale`)."""
     for path in Path(run_dir).rglob(".*.tmp"):
-        match = _TMP.match(path.name)
-        if not match:
-            continue
-        pid = int(match.group(1))
-        try:
-            os.kill(pid, 0)
-            alive = True
-        except ProcessLookupError:
-            alive = False
-        except PermissionError:
-            alive = True
-        if not alive:
+        if temporary_is_stale(path):
             with contextlib.suppress(OSError):
                 path.unlink()
 
