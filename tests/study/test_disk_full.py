@@ -401,3 +401,38 @@ def test_full_disk_on_dask_workers_is_one_line_and_the_rerun_resumes(tmp_path, m
     manifest = pipeline.run(TINY, out, quiet=True, functions=FAKE, collect=False)
     assert manifest["stages"]["simulate"]["ran"] == 0 and manifest["stages"]["slices"]["ran"] == 3
     assert task_outputs(out) == task_outputs(reference)
+
+
+# A command whose HDF5 file cannot be closed (a full disk), in a process of its own: h5py's
+# close fails with HDF5's report of ENOSPC, and an exit handler stands for the crash that
+# then comes in the interpreter's teardown (SIGSEGV, exit 139, in 12 of 16 real runs with
+# 4-26 KiB free: too rare to wait for, so it is injected).
+_CLOSE_FAILS_AT_EXIT = """
+import atexit, os, signal, sys
+import h5py
+from bullseye.cli import main
+
+def close_fails(self):
+    raise RuntimeError(
+        "Can't close file (file write failed: time = Fri Dec 25 03:00:00 2026, filename = "
+        f"'{self.filename}', file descriptor = 3, errno = 28, error message = "
+        "'No space left on device', buf = 0x1, total write size = 2048, bytes this sub-write "
+        "= 2048, bytes actually written = 18446744073709551615, offset = 0)"
+    )
+
+h5py.File.close = close_fails
+atexit.register(os.kill, os.getpid(), signal.SIGSEGV)
+sys.argv = ["bullseye", *sys.argv[1:]]
+sys.exit(main())
+"""
+
+
+def test_a_failed_hdf5_close_leaves_with_exit_2_not_a_teardown_crash(tmp_path):
+    snapshot = tmp_path / "box.h5"
+    argv = ["simulate", str(snapshot), "--n-side", "16", "--steps", "2", "--quiet"]
+    done = subprocess.run(
+        [sys.executable, "-c", _CLOSE_FAILS_AT_EXIT, *argv], capture_output=True, text=True
+    )
+    assert done.returncode == 2, (done.returncode, done.stderr)
+    assert done.stderr == f"bullseye simulate: error: {snapshot}: {NO_SPACE}\n"
+    assert not snapshot.exists() and not temporaries(tmp_path)
