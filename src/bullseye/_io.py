@@ -123,3 +123,67 @@ def temporary_is_stale(path):
         return False  # its writer renamed or removed it meanwhile
     # /proc's start time has clock-tick resolution and btime whole seconds: 1 s of slack.
     return started is not None and started > written + 1.0
+
+
+#: Bytes in one HDF5 chunk of a checksummed dataset: each chunk carries its own
+#: fletcher32 checksum, so a damaged chunk is found however large the dataset.
+CHUNK_BYTES = 1 << 20
+
+
+def checksummed(shape, dtype):
+    """``create_dataset`` options for a dataset stored with a fletcher32 checksum per chunk.
+
+    Parameters
+    ----------
+    shape : tuple of int
+        The dataset's shape.
+    dtype : numpy dtype
+        Its element type.
+
+    Returns
+    -------
+    dict
+        ``fletcher32`` and ``chunks`` (whole rows along the first axis, about
+        :data:`CHUNK_BYTES` a chunk); empty for a scalar, which HDF5 cannot chunk.
+    """
+    shape = tuple(int(n) for n in shape)
+    if not shape:
+        return {}
+    if 0 in shape:
+        return {"fletcher32": True}  # h5py picks the chunks of an empty dataset
+    row = int(np.dtype(dtype).itemsize * np.prod(shape[1:], dtype=np.int64))
+    rows = max(1, min(shape[0], CHUNK_BYTES // max(row, 1)))
+    return {"fletcher32": True, "chunks": (rows, *shape[1:])}
+
+
+def create_checked(group, name, data=None, *, shape=None, dtype=None):
+    """``group.create_dataset`` with a fletcher32 checksum (:func:`checksummed`)."""
+    if data is not None:
+        data = np.asarray(data) if dtype is None else np.asarray(data, dtype=dtype)
+        shape, dtype = data.shape, data.dtype
+    options = checksummed(shape, dtype)
+    return group.create_dataset(name, shape=shape, dtype=dtype, data=data, **options)
+
+
+def read_dataset(f, name, path):
+    """The whole dataset ``name`` of the open HDF5 file ``f``, read from ``path``.
+
+    A dataset HDF5 cannot read (its fletcher32 checksum does not match: the file was
+    damaged after it was written; or its chunk index is damaged) is a one-line
+    :class:`BullseyeError` naming the file and the dataset. A system error (a lost
+    mount: HDF5 quotes the errno) stays one. Files written without checksums (before
+    0.9) read as before: HDF5 checks nothing there.
+    """
+    dataset = f[name]
+    try:
+        return dataset[()]
+    except (OSError, RuntimeError) as exc:
+        error = system_error(exc)
+        if error is not None and error.errno is not None:
+            raise error from exc  # HDF5 quoted a failed system call: not the file's fault
+        reason = " ".join(str(exc).split())
+        name = dataset.name.lstrip("/")  # its full path in the file
+        raise BullseyeError(
+            f"{path}: dataset {name} is corrupt ({reason}): the file was damaged after it "
+            "was written; remake or copy it again"
+        ) from None

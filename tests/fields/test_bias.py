@@ -418,3 +418,18 @@ def test_a_bias_below_that_of_nu_zero_is_found_at_negative_nu():
     assert nu < 0
     b = measure_bias(snapshot, tag_particles(snapshot, nu=nu))["b_sigma8"]
     assert b == pytest.approx(target, abs=0.01)
+
+
+def test_a_damaged_tag_file_is_one_line_naming_the_dataset(tmp_path):
+    # Issue 23: tag files carry fletcher32 checksums; zeroed bytes are found, not read as tags.
+    from _damage import zero_dataset_bytes
+    from bullseye import BullseyeError
+    from bullseye.fields.bias import read_tags, write_tags
+
+    ids = np.arange(300_000, dtype=np.uint64)
+    path = tmp_path / "tags.h5"
+    write_tags(path, ids, ids % 3 == 0)
+    assert np.array_equal(read_tags(path, ids), ids % 3 == 0)
+    zero_dataset_bytes(path, "id", 100_000)
+    with pytest.raises(BullseyeError, match=r"tags.h5: dataset id is corrupt \(.*\): the file"):
+        read_tags(path, ids)

@@ -430,3 +430,15 @@ def test_slice_file_records_r0_below_one_cell_and_old_files_read_as_before(tmp_p
     old = read_slices(tmp_path / "s.h5")
     assert old.correlation_length_below_cell is None
     np.testing.assert_array_equal(old.correlation_length, s.correlation_length)
+
+
+def test_a_damaged_slice_file_is_one_line_naming_the_dataset(tmp_path):
+    # Issue 23: slice files carry fletcher32 checksums; zeroed slices are found, not measured.
+    from _damage import zero_dataset_bytes
+
+    mesh = np.random.default_rng(11).normal(scale=2.0, size=(64, 64, 64))
+    path = tmp_path / "s.h5"
+    write_slices(path, slices_from_mesh(mesh, 2.0, "real", "z", stride=2))
+    zero_dataset_bytes(path, "slices", 1000)
+    with pytest.raises(BullseyeError, match=r"s.h5: dataset slices is corrupt \(.*\): the file"):
+        read_slices(path)

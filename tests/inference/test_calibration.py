@@ -150,3 +150,18 @@ def test_nodes_from_a_study(tiny_study):
     assert [n.model for n in nodes] == ["high", "high_biased", "low"]
     assert nodes[1].nu == 1.0 and nodes[0].nu is None
     np.testing.assert_array_equal(nodes[1].seeds, summaries["high"].seeds)
+
+
+def test_a_damaged_calibration_is_one_line_naming_the_dataset(calibration, tmp_path):
+    # Issue 23: calibration datasets carry fletcher32 checksums.
+    import h5py
+    from _damage import zero_dataset_bytes
+
+    path = tmp_path / "cal.h5"
+    write_calibration(path, calibration)
+    name = calibration.nodes[0].model
+    with h5py.File(path) as f:
+        assert all(f[f"nodes/{node.model}/values"].fletcher32 for node in calibration.nodes)
+    zero_dataset_bytes(path, f"nodes/{name}/values", 8)
+    with pytest.raises(BullseyeError, match=rf"dataset nodes/{name}/values is corrupt"):
+        read_calibration(path)

@@ -110,3 +110,34 @@ def test_files_without_units_attributes_still_read(tmp_path):
     back = read_snapshot(path)
     for name in ("position", "velocity", "id", "delta_linear"):
         assert np.array_equal(getattr(back, name), getattr(snap, name))
+
+
+def test_zeroed_particle_data_is_one_line_naming_file_and_dataset(tmp_path):
+    # Issue 23: a snapshot with 400 kB zeroed in the middle of its particle data read as
+    # data. 40^3 particles hold 768 kB of positions; their fletcher32 checksums catch it.
+    from _damage import zero_dataset_bytes
+
+    path = tmp_path / "s.h5"
+    write_snapshot(path, _snapshot(n=40, box=100.0))
+    assert zero_dataset_bytes(path, "particles/position", 400_000) == 400_000
+    with pytest.raises(BullseyeError) as corrupt:
+        read_snapshot(path)
+    message = str(corrupt.value)
+    assert (
+        message.startswith(f"{path}: dataset particles/position is corrupt") and "\n" not in message
+    )
+
+
+def test_snapshots_written_without_checksums_still_read(tmp_path):
+    # Files of bullseye 0.8 and earlier: contiguous datasets, no filter.
+    snap = _snapshot()
+    path = tmp_path / "old.h5"
+    write_snapshot(path, snap)
+    with h5py.File(path, "r") as f, h5py.File(tmp_path / "plain.h5", "w") as g:
+        g.attrs.update(f.attrs)
+        for name in ("particles/position", "particles/velocity", "particles/id", "ic/delta_linear"):
+            g.create_dataset(name, data=f[name][...])
+        assert f["particles/position"].fletcher32 and not g["particles/position"].fletcher32
+    back = read_snapshot(tmp_path / "plain.h5")
+    for name in ("position", "velocity", "id", "delta_linear"):
+        assert np.array_equal(getattr(back, name), getattr(snap, name))

@@ -37,7 +37,7 @@ import scipy.optimize
 
 from .._errors import BullseyeError
 from .._fft import irfftn, rfftn, wavenumbers
-from .._io import atomic_path
+from .._io import atomic_path, create_checked, read_dataset
 from ..sim.cosmology import tophat_window
 
 #: The tagging kernels of :func:`tagging_field`; the first is the default.
@@ -462,8 +462,8 @@ def write_tags(path, ids, tags):
     if ids.shape != tags.shape or ids.ndim != 1:
         raise BullseyeError(f"ids {ids.shape} and tags {tags.shape} must be matching 1-D arrays")
     with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
-        f.create_dataset("id", data=ids)
-        f.create_dataset("tagged", data=tags)
+        create_checked(f, "id", ids)  # fletcher32 checksums, checked by read_tags
+        create_checked(f, "tagged", tags)
         f.attrs["description"] = "bullseye particle tags: tagged[i] belongs to particle id[i]"
 
 
@@ -486,8 +486,8 @@ def read_tags(path, ids):
     with f:
         if "id" not in f or "tagged" not in f:
             raise BullseyeError(f"{path}: a tag file needs datasets 'id' and 'tagged'")
-        file_ids = f["id"][...].astype(np.uint64)
-        file_tags = f["tagged"][...]
+        file_ids = read_dataset(f, "id", path).astype(np.uint64)
+        file_tags = read_dataset(f, "tagged", path)
     if file_ids.ndim != 1 or file_tags.shape != file_ids.shape:
         raise BullseyeError(
             f"{path}: id {file_ids.shape} and tagged {file_tags.shape} must be matching 1-D arrays"

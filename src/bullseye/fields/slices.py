@@ -13,7 +13,7 @@ import numpy as np
 
 from .._errors import BullseyeError
 from .._fft import irfftn, rfftn, wavenumbers
-from .._io import atomic_path, attribute_value
+from .._io import atomic_path, attribute_value, create_checked, read_dataset
 from .._version import __version__
 from .geometry import (
     Geometry,
@@ -545,11 +545,11 @@ def write_slices(path, sliceset):
             "plane_index": np.asarray(s.plane_index, dtype=np.int64),
         }
         for name, units in _DATASETS.items():
-            f.create_dataset(name, data=data[name]).attrs["units"] = units
+            create_checked(f, name, data[name]).attrs["units"] = units
         for name, meaning in _FLAGS.items():
             if getattr(s, name) is not None:
                 flag = np.asarray(getattr(s, name), dtype=bool)
-                f.create_dataset(name, data=flag).attrs["meaning"] = meaning
+                create_checked(f, name, flag).attrs["meaning"] = meaning
         if s.correlation_length_below_cell is not None:
             below = np.count_nonzero(s.correlation_length_below_cell)
             f.attrs["n_slices_r0_below_cell"] = int(below)
@@ -635,10 +635,12 @@ def read_slices(path):
         missing += [k for k in _ATTRIBUTES if k not in f.attrs]
         if missing:
             raise BullseyeError(f"{path}: not a slice file, missing {', '.join(missing)}")
-        data = {k: f[k][...] for k in _DATASETS}
+        data = {k: read_dataset(f, k, path) for k in _DATASETS}
         attrs = {k: attribute_value(f.attrs[k]) for k in _ATTRIBUTES}
         source = attribute_value(f.attrs.get("source", ""))
-        flags = {name: f[name][...].astype(bool) if name in f else None for name in _FLAGS}
+        flags = {
+            name: read_dataset(f, name, path).astype(bool) if name in f else None for name in _FLAGS
+        }
         geometry_attrs = {
             k: attribute_value(v) for k, v in f.attrs.items() if k.startswith("geometry")
         }

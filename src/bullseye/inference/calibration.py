@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import BullseyeError
-from .._io import atomic_path, attribute_value
+from .._io import atomic_path, attribute_value, create_checked, read_dataset
 from .._version import __version__
 from .setup import Setup
 
@@ -231,7 +231,7 @@ def _write_dict(group, data):
             if array.dtype.kind in "US":
                 group.attrs[key] = array.astype(str).tolist() if array.ndim else str(array)
             else:
-                group.create_dataset(key, data=array)
+                create_checked(group, key, array)  # fletcher32, checked on read
 
 
 def _write_setup(group, setup):
@@ -269,7 +269,7 @@ def _write_node(group, node, n_names):
         "tracer_density": np.asarray(node.tracer_density, dtype=np.float64),
     }
     for key, data in datasets.items():
-        group.create_dataset(key, data=data).attrs["units"] = NODE_UNITS[key]
+        create_checked(group, key, data).attrs["units"] = NODE_UNITS[key]
 
 
 def write_calibration(path, calibration):
@@ -313,13 +313,14 @@ def write_calibration(path, calibration):
 # --- reading -----------------------------------------------------------------------
 
 
-def _read_dict(group):
+def _read_dict(group, path):
     out = {k: attribute_value(v) for k, v in group.attrs.items()}
     for key, value in out.items():
         if isinstance(value, np.ndarray) and value.dtype.kind in "OSU":
             out[key] = [attribute_value(v) for v in value.tolist()]
     for key, item in group.items():
-        out[key] = _read_dict(item) if hasattr(item, "keys") else item[()]
+        is_group = hasattr(item, "keys")
+        out[key] = _read_dict(item, path) if is_group else read_dataset(group, key, path)
     return out
 
 
@@ -327,7 +328,7 @@ def _strings(values):
     return tuple(v.decode() if isinstance(v, bytes) else str(v) for v in values)
 
 
-def _read_node(name, g):
+def _read_node(name, g, path):
     nu = float(g.attrs["nu"])
     return Node(
         model=name,
@@ -336,11 +337,11 @@ def _read_node(name, g):
         sigma8=float(g.attrs["sigma8"]),
         nu=None if np.isnan(nu) else nu,
         background=str(attribute_value(g.attrs["background"])),
-        values=g["values"][()],
-        b=g["b"][()],
-        realizations=g["realization"][()],
-        seeds=g["seed"][()],
-        tracer_density=g["tracer_density"][()],
+        values=read_dataset(g, "values", path),
+        b=read_dataset(g, "b", path),
+        realizations=read_dataset(g, "realization", path),
+        seeds=read_dataset(g, "seed", path),
+        tracer_density=read_dataset(g, "tracer_density", path),
         role=str(attribute_value(g.attrs.get("role", "grid"))),
     )
 
@@ -371,12 +372,12 @@ def read_calibration(path):
                 f"{FORMAT_VERSION}"
             )
         try:
-            return _read(f)
+            return _read(f, path)
         except (KeyError, ValueError, TypeError) as exc:
             raise BullseyeError(f"{path}: damaged calibration file ({exc})") from None
 
 
-def _read(f):
+def _read(f, path):
     g = f["provenance"]
     json_keys = set(json.loads(attribute_value(g.attrs["json_keys"])))
     provenance = {}
@@ -389,8 +390,8 @@ def _read(f):
     names = _strings(f["summaries"].attrs["names"])
     units = _strings(f["summaries"].attrs["units"])
     order = _strings(f["nodes"].attrs["order"])
-    nodes = tuple(_read_node(name, f["nodes"][name]) for name in order)
-    emulator = _read_dict(f["emulator"]) if "emulator" in f else None
+    nodes = tuple(_read_node(name, f["nodes"][name], path) for name in order)
+    emulator = _read_dict(f["emulator"], path) if "emulator" in f else None
     precision = None
     if "precision" in f:
         precision = json.loads(attribute_value(f["precision"].attrs["json"]))

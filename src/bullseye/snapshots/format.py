@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 
 from .._errors import BullseyeError
-from .._io import atomic_path, attribute_value
+from .._io import atomic_path, attribute_value, create_checked, read_dataset
 from .._version import __version__
 from ..sim.snapshot import Snapshot, wrap_positions
 
@@ -50,7 +50,8 @@ def create_layout(
     Writes the root attributes and creates the particle datasets (with their
     unit attributes) for the caller to fill, whole or chunk by chunk (the
     importers stream particles this way). Returns the ``position``,
-    ``velocity`` and ``id`` datasets.
+    ``velocity`` and ``id`` datasets. Each is stored with a fletcher32 checksum per
+    chunk (since 0.9), which :func:`read_snapshot` checks.
     """
     f.attrs["box_size"] = float(box_size)
     f.attrs["scale_factor"] = float(scale_factor)
@@ -62,20 +63,18 @@ def create_layout(
     for key, value in attrs.items():
         f.attrs[key] = value
     g = f.create_group("particles")
-    position = g.create_dataset("position", shape=(n_particles, 3), dtype=np.float32)
+    position = create_checked(g, "position", shape=(n_particles, 3), dtype=np.float32)
     position.attrs["units"] = "Mpc/h, comoving"
-    velocity = g.create_dataset("velocity", shape=(n_particles, 3), dtype=np.float32)
+    velocity = create_checked(g, "velocity", shape=(n_particles, 3), dtype=np.float32)
     velocity.attrs["units"] = "km/s, peculiar (a dx/dt)"
-    ids = g.create_dataset("id", shape=(n_particles,), dtype=np.uint64)
+    ids = create_checked(g, "id", shape=(n_particles,), dtype=np.uint64)
     ids.attrs["units"] = ID_UNITS
     return position, velocity, ids
 
 
 def write_linear_field(f, delta_linear):
     """Store ``ic/delta_linear`` (float32, linear density contrast at a = 1)."""
-    d = f.create_group("ic").create_dataset(
-        "delta_linear", data=np.asarray(delta_linear, dtype=np.float32)
-    )
+    d = create_checked(f.create_group("ic"), "delta_linear", delta_linear, dtype=np.float32)
     d.attrs["units"] = "density contrast, linear theory at a = 1"
 
 
@@ -107,8 +106,9 @@ def read_snapshot(path, load_initial_conditions=True):
     """Read and validate a snapshot file.
 
     Raises :class:`BullseyeError` naming the file and the problem for a missing
-    file, a missing attribute or dataset, wrong shapes, NaNs, or positions
-    outside the box by more than float32 rounding.
+    file, a missing attribute or dataset, a dataset whose checksum does not match
+    (damaged after it was written; files without checksums read as before), wrong
+    shapes, NaNs, or positions outside the box by more than float32 rounding.
     """
     try:
         f = h5py.File(path, "r")
@@ -123,12 +123,12 @@ def read_snapshot(path, load_initial_conditions=True):
         for name in ("particles/position", "particles/velocity", "particles/id"):
             if name not in f:
                 raise BullseyeError(f"{path}: missing dataset {name}")
-        position = f["particles/position"][...].astype(np.float32, copy=False)
-        velocity = f["particles/velocity"][...].astype(np.float32, copy=False)
-        ids = f["particles/id"][...].astype(np.uint64, copy=False)
+        position = read_dataset(f, "particles/position", path).astype(np.float32, copy=False)
+        velocity = read_dataset(f, "particles/velocity", path).astype(np.float32, copy=False)
+        ids = read_dataset(f, "particles/id", path).astype(np.uint64, copy=False)
         delta = None
         if load_initial_conditions and "ic/delta_linear" in f:
-            delta = f["ic/delta_linear"][...].astype(np.float32, copy=False)
+            delta = read_dataset(f, "ic/delta_linear", path).astype(np.float32, copy=False)
         attrs = {k: attribute_value(v) for k, v in f.attrs.items()}
     n = len(ids)
     if position.shape != (n, 3) or velocity.shape != (n, 3) or ids.ndim != 1:
