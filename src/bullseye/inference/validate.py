@@ -24,6 +24,7 @@ its boxes are independent; every (box, b) pair is reported too.
 
 import json
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -186,7 +187,7 @@ def validate(calibration_path=None, config_path=None, out_dir=None, executor=Non
     calibration_path = Path(calibration_path or default_calibration_path())
     calibration = read_calibration(calibration_path)
     spec = grid_module.load_spec(config_path)
-    _check_declaration(spec, calibration)
+    _check_declaration(spec, calibration, config_path)
     config = grid_module.held_out_config(spec)
     out_dir = Path(out_dir or f"bullseye-validation-{config.hash()[:12]}")
     run(config, out_dir, executor=executor, quiet=quiet, collect=False)
@@ -239,10 +240,17 @@ def _jsonable(value):
     raise TypeError(type(value))
 
 
-def _check_declaration(spec, calibration):
+def _check_declaration(spec, calibration, config_path=None):
+    """One line unless the config declares the held-out boxes the calibration was frozen with."""
     declared = calibration.provenance.get("held_out")
     if not declared:
         raise BullseyeError("calibration: it records no held-out declaration; cannot validate")
+    if config_path is not None and "held_out" not in tomllib.loads(Path(config_path).read_text()):
+        # load_spec fills an absent table with defaults, which then "differ": say what it is.
+        raise BullseyeError(
+            f"{config_path}: no [held_out] table; validate with the calibration's own config, "
+            "which declares the held-out boxes it was frozen with"
+        )
     if dict(declared) != {**_held_out_dict(spec.held_out), "grid_seed_group": spec.grid.seed_group}:
         raise BullseyeError(
             "held_out: the config's [held_out] differs from the one the calibration was frozen "
