@@ -538,6 +538,18 @@ def bad_inputs(tmp_path):
     data = tmp_path / "fp" / "1" / "Velocity" / "000001"
     data.write_bytes(data.read_bytes()[:-12])
     cases.append(("bigfile truncated", tmp_path / "fp", "truncated file"))
+    # Issue 23: an object DTYPE gave numpy's traceback ("Cannot read into object array").
+    for name, dtype in (("object", "|O"), ("complex", "<c8"), ("text", "|S4")):
+        write_fastpm(tmp_path / f"fp-{name}", pos / 1000, vel, ids, FASTPM_HEADER)
+        block = tmp_path / f"fp-{name}" / "1" / "Position" / "header"
+        block.write_text(block.read_text().replace("DTYPE: <f4", f"DTYPE: {dtype}"))
+        cases.append((f"bigfile {name} dtype", tmp_path / f"fp-{name}", "not a plain number type"))
+    h5 = tmp_path / "strings.hdf5"
+    write_gadget_hdf5(h5, pos, vel, ids, time=0.5, box=BOX_KPC, omega0=0.3, omega_lambda=0.7, h=0.7)
+    with h5py.File(h5, "a") as f:
+        del f["PartType1/Coordinates"]
+        f["PartType1/Coordinates"] = np.array([["1.0"] * 3] * 50, dtype=h5py.string_dtype())
+    cases.append(("object dataset", h5, "/PartType1/Coordinates has data type '|O'"))
     return cases
 
 

@@ -32,6 +32,7 @@ from .common import (
     ForeignHeader,
     GivenHeader,
     check_cosmology,
+    check_dtype,
     check_finite,
     check_length_unit,
     length_unit_from_box,
@@ -68,6 +69,7 @@ class BigBlock:
             nfile = int(fields["NFILE"])
         except (KeyError, TypeError, ValueError):
             raise BullseyeError(f"{header}: malformed bigfile block header") from None
+        check_dtype(header, "DTYPE", self.dtype, kind="number")
         if len(self.file_sizes) != nfile:
             raise BullseyeError(f"{header}: NFILE is {nfile} but {len(self.file_sizes)} listed")
         self.size = sum(n for _, n in self.file_sizes)

@@ -257,6 +257,26 @@ def check_finite(path, name, values):
         raise BullseyeError(f"{path}: {name} contains NaN or infinite values")
 
 
+#: numpy kinds of the particle data a reader accepts: floats for positions, velocities
+#: and masses; integers for ids (:func:`check_dtype`).
+NUMBER_KINDS = {"float": "f", "integer": "iu", "number": "iuf"}
+
+
+def check_dtype(path, name, dtype, kind="float"):
+    """One-line error naming the file unless ``dtype`` is a plain number of ``kind``.
+
+    Object (variable-length), string, compound, complex and sub-array types, and any
+    kind outside :data:`NUMBER_KINDS` ``[kind]``, are refused before anything is read:
+    numpy cannot read raw bytes into an object array, and none of them is particle data.
+    """
+    dtype = np.dtype(dtype)
+    plain = dtype.fields is None and dtype.subdtype is None
+    if not plain or dtype.kind not in NUMBER_KINDS[kind]:
+        raise BullseyeError(
+            f"{path}: {name} has data type {dtype.str!r}, not a plain {kind} type bullseye can read"
+        )
+
+
 def check_cosmology(path, omega_m, omega_lambda, h, scale_factor):
     """Refuse headers whose background makes no sense (zero or negative values)."""
     for name, value in (("Omega_m", omega_m), ("h", h), ("scale factor", scale_factor)):

@@ -35,6 +35,7 @@ from .common import (
     MassCheck,
     check_consistent,
     check_cosmology,
+    check_dtype,
     check_finite,
     check_length_unit,
     length_unit_from_box,
@@ -310,6 +311,8 @@ class GadgetHDF5:
                     if name not in group:
                         raise BullseyeError(f"{path}: missing dataset /{self.group}/{name}")
                     dsets[name] = group[name]
+                    kind = "integer" if name == "ParticleIDs" else "float"
+                    check_dtype(path, f"/{self.group}/{name}", dsets[name].dtype, kind)
                     want = (count, 3) if name != "ParticleIDs" else (count,)
                     if dsets[name].shape != want:
                         raise BullseyeError(
@@ -317,6 +320,8 @@ class GadgetHDF5:
                             f"header says {want}"
                         )
                 mass = group["Masses"] if needs_mass and "Masses" in group else None
+                if mass is not None:
+                    check_dtype(path, f"/{self.group}/Masses", mass.dtype)
                 for lo in range(0, count, chunk):
                     hi = min(count, lo + chunk)
                     pos = dsets["Coordinates"][lo:hi]
