@@ -154,7 +154,6 @@ def test_nodes_from_a_study(tiny_study):
 
 def test_a_damaged_calibration_is_one_line_naming_the_dataset(calibration, tmp_path):
     # Issue 23: calibration datasets carry fletcher32 checksums.
-    import h5py
     from _damage import zero_dataset_bytes
 
     path = tmp_path / "cal.h5"
@@ -165,3 +164,22 @@ def test_a_damaged_calibration_is_one_line_naming_the_dataset(calibration, tmp_p
     zero_dataset_bytes(path, f"nodes/{name}/values", 8)
     with pytest.raises(BullseyeError, match=rf"dataset nodes/{name}/values is corrupt"):
         read_calibration(path)
+
+
+def test_the_shipped_calibration_carries_checksums_on_every_array():
+    # Rewritten in 0.9 with fletcher32 (docs/estimate.md: its arrays compared identical to
+    # the frozen file's, sha256 2ceb5fc0... before, 93ce85cd... after).
+    from bullseye.inference.calibrate import default_calibration_path
+
+    path = default_calibration_path()
+    assert file_hash(path).startswith("93ce85cd8abf16e2")
+    arrays = []
+
+    def collect(name, item):
+        if isinstance(item, h5py.Dataset) and item.shape:  # a scalar cannot be chunked
+            arrays.append(item.fletcher32)
+
+    with h5py.File(path) as f:
+        f.visititems(collect)
+    assert len(arrays) > 500 and all(arrays)
+    assert len(read_calibration(path).nodes) == 112

@@ -202,3 +202,39 @@ def test_an_anchor_set_joins_the_calibration_and_its_removed_slices_stay_removed
     for a, b in zip(again.nodes, calibration.nodes, strict=True):
         assert a.model == b.model
         np.testing.assert_array_equal(a.values, b.values)
+
+
+class _Killed(Exception):
+    """Stands for a kill while the figures are drawn."""
+
+
+def test_the_table_comes_before_the_figures_and_stale_temporaries_go(calibrated, tmp_path):
+    # Issue 23: figures were written before estimate.csv (a kill could leave figures without
+    # the table), and a killed estimate's temporaries stayed for good.
+    import subprocess
+    import sys
+
+    from bullseye._io import host_name
+    from bullseye.inference import estimate as estimate_module
+
+    root, _, path = calibrated
+    output = tmp_path / "estimate.csv"
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()
+    stale = tmp_path / f".posterior_om1p00_s1p00.png.{host_name()}.{dead}.0123abcd.tmp"
+    stale_before_0_9 = tmp_path / f".estimate.csv.{dead}.tmp"
+    someone_elses = tmp_path / f".notes.txt.{host_name()}.{dead}.0123abcd.tmp"
+    for p in (stale, stale_before_0_9, someone_elses):
+        p.write_bytes(b"half")
+
+    def killed(*args):
+        assert output.exists()  # the table is there before the first figure is begun
+        raise _Killed
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(estimate_module, "_figures", killed)
+        with pytest.raises(_Killed):
+            estimate(root / "grid", calibration=path, models=["om1p00_s1p00"], output=output)
+    assert not stale.exists() and not stale_before_0_9.exists()
+    assert someone_elses.exists()  # not an estimate's: left alone in the user's directory

@@ -283,7 +283,9 @@ def write_calibration(path, calibration):
     if len(set(names)) != len(names):
         raise BullseyeError("two calibration nodes have the same model name")
     provenance = dict(c.provenance)
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    # HDF5 1.10's file format: a chunked (checksummed) dataset's index is a few bytes, not
+    # the 1.8 format's B-tree of ~2 KB, which for hundreds of small arrays tripled the file.
+    with atomic_path(path) as tmp, h5py.File(tmp, "w", libver="v110") as f:
         f.attrs["format"] = FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
         for key in ("bullseye_version", "config_hash", "created_utc"):

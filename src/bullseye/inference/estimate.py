@@ -234,10 +234,16 @@ def snapshot_run(paths, calibration, work_dir=None, executor=None, quiet=True):
     from ..study import config as config_module
     from ..study.pipeline import run
     from .calibrate import study_data
+    from .setup import compare, setup_of
 
     data = study_data(calibration)
     data["models"] = [{"name": "data", "snapshots": [str(Path(p).resolve()) for p in paths]}]
     config = config_module.from_dict(data)
+    # What the snapshots' attributes tell (box, particles, steps, background) is checked
+    # before anything is written; the tracer density, once measured, by check_setup.
+    differences = compare(calibration.setup, setup_of(config, "data"), unknown="skip")
+    if differences:
+        raise BullseyeError(f"data: the calibration does not apply: {'; '.join(differences)}")
     work_dir = Path(work_dir or f"bullseye-estimate-{config.hash()[:12]}")
     run(config, work_dir, executor=executor, quiet=quiet, collect=False)
     return work_dir
@@ -358,19 +364,38 @@ def estimate(
         datasets = kept
     for dataset in datasets:
         check_setup(calibration, dataset)
-    rows, figure_paths = [], []
+    rows, figure_paths, posteriors = [], [], []
     output = Path(output or base / "estimate" / "estimate.csv")
     for dataset in datasets:
         known = b if b is not None else dataset.b
-        posteriors = {} if figures else None
+        posteriors.append({} if figures else None)
         rows += estimate_rows(
-            calibrated, dataset.values, dataset.label, known, priors, posteriors=posteriors
+            calibrated, dataset.values, dataset.label, known, priors, posteriors=posteriors[-1]
         )
-        if figures:
-            figure_paths += _figures(calibrated, calibration, dataset, posteriors, output.parent)
     output.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(output)
+    # The table first: a kill while the figures are drawn leaves the table, never figures
+    # without it (every file is written atomically).
     write_csv(output, COLUMNS, rows)
+    if figures:
+        for dataset, posterior in zip(datasets, posteriors, strict=True):
+            figure_paths += _figures(calibrated, calibration, dataset, posterior, output.parent)
     return Estimate(rows, output, figure_paths, refused)
+
+
+def _remove_stale_temporaries(output):
+    """Remove the temporaries that killed estimates left beside ``output`` (this host's).
+
+    Only those of an estimate's own files (the table, ``posterior_*`` and
+    ``calibration_*`` figures), judged by :func:`bullseye._io.temporary_is_stale`; the
+    directory may be the user's working directory, so nothing else is touched.
+    """
+    from .._io import temporary_is_stale
+
+    prefixes = (f".{output.name}.", ".posterior_", ".calibration_")
+    for path in output.parent.glob(".*.tmp"):
+        if path.name.startswith(prefixes) and temporary_is_stale(path):
+            path.unlink(missing_ok=True)
 
 
 def _figures(calibrated, calibration, dataset, posteriors, directory):
