@@ -16,8 +16,8 @@ that directory on a file system its workers share.
 
 Workers end with the run: a local pool's worker, and a ``--dask-local`` worker, kills
 itself when the process that started it dies (even by ``kill -9``), so no orphan goes
-on writing into the run directory (:func:`_end_with_parent`). A remote Dask worker
-cannot be tied to this process; the run's own process alone writes the ``.done``
+on writing into the run directory (:data:`_END_WITH_PARENT`, :func:`_watch_parent`). A
+remote Dask worker cannot be tied to this process; the run's own process alone writes the ``.done``
 records (:func:`bullseye.study.rundir.write_record`), so an orphan's output is never
 taken as finished. ``--dask-local`` talks TLS with certificates made for the run
 (``distributed``'s ``Security.temporary()``), so that other users of a shared host
@@ -37,12 +37,10 @@ resumes from what they finished.
 """
 
 import concurrent.futures
-import ctypes
 import logging
 import multiprocessing
 import os
 import signal
-import sys
 import threading
 import time
 from concurrent.futures.process import BrokenProcessPool
@@ -70,17 +68,6 @@ _PR_SET_PDEATHSIG = 1
 WATCHDOG_SECONDS = 0.5
 
 
-def _parent_death_signal():
-    """Ask Linux to SIGKILL this process when its parent dies; False where it cannot."""
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        return libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0
-    except (OSError, AttributeError):
-        return False
-
-
 def _watch_parent(parent_pid):
     """Kill this process once its parent is no longer ``parent_pid`` (it died: reparented)."""
     while os.getppid() == parent_pid:
@@ -88,22 +75,39 @@ def _watch_parent(parent_pid):
     os.kill(os.getpid(), signal.SIGKILL)
 
 
-def _end_with_parent(parent_pid, watchdog=False):
-    """Make this worker end when ``parent_pid`` (the process that started it) dies.
-
-    Linux's ``PR_SET_PDEATHSIG`` SIGKILLs it at once (mid-task: no further write);
-    the signal is tied to the thread that started the worker, which lives as long as
-    the pool or cluster does. The parent may have died before the call, which the
-    signal does not catch: then the parent is no longer ``parent_pid``
-    (``getppid`` names the reaper) and the worker ends here. With ``watchdog`` (and
-    where the signal is not available) a daemon thread checks ``getppid`` every
-    :data:`WATCHDOG_SECONDS`.
-    """
-    armed = _parent_death_signal()
-    if os.getppid() != parent_pid:
+#: A local pool worker's initializer, run by ``exec`` (a builtin, so unpickling it imports
+#: nothing): it runs before the worker first imports bullseye, which takes seconds on a
+#: busy machine, seconds in which the parent may die. Linux's ``PR_SET_PDEATHSIG``
+#: SIGKILLs the worker when its parent dies (mid-task: no further write). The signal is
+#: tied to the thread that started the worker, the pool's caller, which lives as long as
+#: the pool does. The parent may have died before the call, which the signal does not
+#: catch: then ``getppid`` names the reaper, not the parent, and the worker ends here.
+#: Where the signal is not available, a daemon thread checks ``getppid`` instead
+#: (:func:`_watch_parent`'s loop, written out: this runs before bullseye is importable).
+_END_WITH_PARENT = """
+import ctypes, os, signal, sys, threading, time
+parent, armed = {parent_pid}, False
+if sys.platform.startswith("linux"):
+    try:
+        armed = ctypes.CDLL(None).prctl({option}, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        pass
+if os.getppid() != parent:
+    os.kill(os.getpid(), signal.SIGKILL)
+if not armed:
+    def watch():
+        while os.getppid() == parent:
+            time.sleep({seconds})
         os.kill(os.getpid(), signal.SIGKILL)
-    if watchdog or not armed:
-        threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+    threading.Thread(target=watch, daemon=True).start()
+"""
+
+
+def _end_with_parent_code(parent_pid):
+    """The source of :data:`_END_WITH_PARENT` for a pool started by ``parent_pid``."""
+    return _END_WITH_PARENT.format(
+        parent_pid=int(parent_pid), option=_PR_SET_PDEATHSIG, seconds=WATCHDOG_SECONDS
+    )
 
 
 def _call(fn, args, threads):
@@ -185,8 +189,8 @@ class ProcessExecutor(Executor):
         self._pool = concurrent.futures.ProcessPoolExecutor(
             max_workers=self.workers,
             mp_context=multiprocessing.get_context("spawn"),
-            initializer=_end_with_parent,
-            initargs=(os.getpid(),),
+            initializer=exec,  # _END_WITH_PARENT: before the worker imports bullseye
+            initargs=(_end_with_parent_code(os.getpid()),),
         )
         return self._pool
 
