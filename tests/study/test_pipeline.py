@@ -495,6 +495,27 @@ def test_real_run_killed_at_three_points_resumes_to_the_same_results(tiny_run, t
     assert not list(out.rglob(".*.tmp"))
 
 
+@pytest.mark.slow
+def test_soak_five_kills_with_two_workers_leave_nothing_running(tiny_run, tmp_path):
+    # Issue 23, benchmarks/soak_kill.py's short form: 5 SIGKILLs of `bullseye run --workers 2`
+    # at seeded random times in its first 20 s (the tiny run takes 30-130 s on 2 cores), each
+    # resumed. No process of a killed run may outlive it by 3 s (the workers get SIGKILL from
+    # the kernel at once: 0.1-0.4 s measured on a loaded machine), and the resumed run's
+    # tables and per-slice table are byte for byte the uninterrupted run's.
+    sys.path.insert(0, str(Path(__file__).parents[2] / "benchmarks"))
+    from soak_kill import soak
+
+    reference, _ = tiny_run
+    result = soak(
+        "tiny", kills=5, workers=2, out=tmp_path / "soak", seed=23, earliest=1.0, latest=20.0,
+        grace=3.0, reference=reference, say=lambda line: None,
+    )  # fmt: skip
+    assert result["kills"] == 5
+    assert result["survivors"] == []
+    assert result["identical"], result["differing"]
+    assert not list((tmp_path / "soak").rglob(".*.tmp"))
+
+
 def test_slices_task_writes_what_separate_slice_ensemble_calls_write(tiny_run, tmp_path):
     # One slices task per model reads its snapshot once and shares the real-space mesh
     # (slices.slice_ensembles); its files must be byte for byte those of the per-(space,
