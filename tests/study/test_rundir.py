@@ -150,3 +150,15 @@ def test_records_of_a_pool_run_name_the_workers_and_are_written_by_the_run(tmp_p
     assert {r["host"] for r in records} == {host_name()}
     assert os.getpid() not in {r["pid"] for r in records}  # ran in the workers
     assert f"pid {os.getpid()} on {host_name()}" in (tmp_path / rundir.LOCK_NAME).read_text()
+
+
+def test_a_file_system_without_locks_runs_unlocked(tmp_path, monkeypatch):
+    import errno
+    import fcntl
+
+    def no_locks(*args):
+        raise OSError(errno.ENOLCK, "No locks available")
+
+    monkeypatch.setattr(fcntl, "lockf", no_locks)
+    with rundir.locked(tmp_path):
+        pass  # no error: as before 0.9

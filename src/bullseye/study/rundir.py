@@ -13,6 +13,7 @@ all its files exist.
 """
 
 import contextlib
+import errno
 import json
 import logging
 import os
@@ -201,7 +202,9 @@ def locked(run_dir):
     the holder's host, pid and start time. The kernel (or NFS's lock manager) drops it
     when the holder dies, even by ``kill -9``, so a lock is never left stale. A second
     run does not wait: it stops at once with one line naming the holder. Held again in
-    the same process (the CLI around a run and its estimate), it nests.
+    the same process, it nests (POSIX locks belong to the process: a second lock's
+    release would drop the first). On a file system without POSIX locks (ENOLCK) the
+    run goes on unlocked, with a warning in ``run.log``.
 
     Raises
     ------
@@ -222,7 +225,14 @@ def locked(run_dir):
     handle = open(path, "a+")  # noqa: SIM115 - kept open for as long as the lock is held
     try:
         fcntl.lockf(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
+    except OSError as exc:
+        if exc.errno not in (errno.EACCES, errno.EAGAIN):
+            # A file system without POSIX locks (ENOLCK: NFS without its lock manager):
+            # run unlocked, as before 0.9, rather than not at all; say so in run.log.
+            handle.close()
+            log.warning("%s: no lock (%s); make sure no other run uses it", run_dir, exc)
+            yield
+            return
         handle.seek(0)
         holder = handle.read().strip() or "another process"
         handle.close()
