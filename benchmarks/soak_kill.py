@@ -8,7 +8,9 @@ Usage::
 Runs ``bullseye run --preset P --workers W --out OUT --no-estimate --quiet`` again and
 again, each time SIGKILLing the run's own process at a random time (seeded: ``--seed``)
 drawn between ``--earliest`` and ``--latest`` seconds after its start, until ``--kills``
-kills have landed (a run that finishes before its kill time counts as none). After each
+kills have landed (a run that finishes before its kill time counts as none, and the window
+shrinks to 0.9 of that run's time: once every task is done, a resumed run only rebuilds the
+tables, figures and report, and the later kills land there). After each
 kill it checks that no process of the run is left alive within ``--grace`` seconds: every
 descendant seen while it ran (workers, Dask nannies, multiprocessing's resource tracker)
 must have ended. Then it lets a last run finish and compares ``tables/*.csv`` and
@@ -88,14 +90,18 @@ def command(preset, workers, out):
 
 
 def attempt(argv, kill_after, grace):
-    """Start the run, SIGKILL it after ``kill_after`` s; returns (killed, survivors, seen)."""
+    """Start the run, SIGKILL it after ``kill_after`` s; returns (finished, survivors, seen).
+
+    ``finished`` is the run's wall time (s) when it ended before the kill, else None.
+    """
     child = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    seen, deadline = set(), time.monotonic() + kill_after
+    start = time.monotonic()
+    seen, deadline = set(), start + kill_after
     while time.monotonic() < deadline and child.poll() is None:
         seen |= descendants(child.pid)
         time.sleep(0.02)
     if child.poll() is not None:
-        return False, set(), seen
+        return time.monotonic() - start, set(), seen
     seen |= descendants(child.pid)
     child.send_signal(signal.SIGKILL)
     child.wait()
@@ -104,7 +110,7 @@ def attempt(argv, kill_after, grace):
     end = time.monotonic() + grace
     while any(alive(p) for p in seen) and time.monotonic() < end:
         time.sleep(0.05)
-    return True, {p for p in seen if alive(p)}, seen
+    return None, {p for p in seen if alive(p)}, seen
 
 
 def soak(
@@ -145,8 +151,11 @@ def soak(
     while landed < kills and attempts < 3 * kills:
         attempts += 1
         after = rng.uniform(earliest, latest)
-        killed, left, seen = attempt(command(preset, workers, out), after, grace)
+        finished, left, seen = attempt(command(preset, workers, out), after, grace)
+        killed = finished is None
         landed += killed
+        if not killed:  # all done: later runs only rebuild the tables and figures, quickly
+            latest = max(earliest, 0.9 * finished)
         seen_total += len(seen)
         survivors += sorted(left)
         state = "killed" if killed else "finished first"

@@ -143,8 +143,9 @@ def checksummed(shape, dtype):
     Returns
     -------
     dict
-        ``fletcher32`` and ``chunks`` (whole rows along the first axis, about
-        :data:`CHUNK_BYTES` a chunk); empty for a scalar, which HDF5 cannot chunk.
+        ``fletcher32`` and ``chunks`` (whole rows along the first axis, in equal
+        chunks of at most about :data:`CHUNK_BYTES`); empty for a scalar, which HDF5
+        cannot chunk.
     """
     shape = tuple(int(n) for n in shape)
     if not shape:
@@ -152,7 +153,10 @@ def checksummed(shape, dtype):
     if 0 in shape:
         return {"fletcher32": True}  # h5py picks the chunks of an empty dataset
     row = int(np.dtype(dtype).itemsize * np.prod(shape[1:], dtype=np.int64))
-    rows = max(1, min(shape[0], CHUNK_BYTES // max(row, 1)))
+    # Equal chunks: HDF5 stores the last chunk whole, so rows of CHUNK_BYTES // row each
+    # would waste up to a chunk (110592 rows of 12 B took 2 MiB for 1.3 MB of data).
+    n_chunks = -(-shape[0] * row // CHUNK_BYTES)  # ceil
+    rows = max(1, -(-shape[0] // max(n_chunks, 1)))
     return {"fletcher32": True, "chunks": (rows, *shape[1:])}
 
 
