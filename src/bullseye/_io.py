@@ -125,6 +125,13 @@ def temporary_is_stale(path):
     return started is not None and started > written + 1.0
 
 
+#: ``h5py.File`` options of every HDF5 file bullseye writes: no chunk cache, so each chunk
+#: is filtered and written when the data are (a full disk fails that write), and none is
+#: left dirty for the close. With the cache, a close that failed left chunks that HDF5 then
+#: tried to flush as Python freed h5py's objects, and the process crashed (SIGSEGV, 3 of 3
+#: runs writing a 32^3 snapshot with 0.1-0.8 MB free; 0 of 3 without the cache).
+HDF5_WRITE = {"rdcc_nbytes": 0}
+
 #: Bytes in one HDF5 chunk of a checksummed dataset: each chunk carries its own
 #: fletcher32 checksum, so a damaged chunk is found however large the dataset.
 CHUNK_BYTES = 1 << 20

@@ -37,7 +37,7 @@ import scipy.optimize
 
 from .._errors import BullseyeError
 from .._fft import irfftn, rfftn, wavenumbers
-from .._io import atomic_path, create_checked, read_dataset
+from .._io import HDF5_WRITE, atomic_path, create_checked, read_dataset
 from ..sim.cosmology import tophat_window
 
 #: The tagging kernels of :func:`tagging_field`; the first is the default.
@@ -461,7 +461,7 @@ def write_tags(path, ids, tags):
     tags = np.asarray(tags, dtype=bool)
     if ids.shape != tags.shape or ids.ndim != 1:
         raise BullseyeError(f"ids {ids.shape} and tags {tags.shape} must be matching 1-D arrays")
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_path(path) as tmp, h5py.File(tmp, "w", **HDF5_WRITE) as f:
         create_checked(f, "id", ids)  # fletcher32 checksums, checked by read_tags
         create_checked(f, "tagged", tags)
         f.attrs["description"] = "bullseye particle tags: tagged[i] belongs to particle id[i]"

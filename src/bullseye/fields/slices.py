@@ -13,7 +13,7 @@ import numpy as np
 
 from .._errors import BullseyeError
 from .._fft import irfftn, rfftn, wavenumbers
-from .._io import atomic_path, attribute_value, create_checked, read_dataset
+from .._io import HDF5_WRITE, atomic_path, attribute_value, create_checked, read_dataset
 from .._version import __version__
 from .geometry import (
     Geometry,
@@ -537,7 +537,7 @@ _ATTRIBUTES = (
 def write_slices(path, sliceset):
     """Write a :class:`SliceSet` to HDF5 atomically (temporary name, then rename)."""
     s = sliceset
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_path(path) as tmp, h5py.File(tmp, "w", **HDF5_WRITE) as f:
         data = {
             "slices": np.asarray(s.slices, dtype=np.float32),
             "correlation_length": np.asarray(s.correlation_length, dtype=np.float64),

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import BullseyeError
-from .._io import atomic_path, attribute_value, create_checked, read_dataset
+from .._io import HDF5_WRITE, atomic_path, attribute_value, create_checked, read_dataset
 from .._version import __version__
 from .setup import Setup
 
@@ -285,7 +285,7 @@ def write_calibration(path, calibration):
     provenance = dict(c.provenance)
     # HDF5 1.10's file format: a chunked (checksummed) dataset's index is a few bytes, not
     # the 1.8 format's B-tree of ~2 KB, which for hundreds of small arrays tripled the file.
-    with atomic_path(path) as tmp, h5py.File(tmp, "w", libver="v110") as f:
+    with atomic_path(path) as tmp, h5py.File(tmp, "w", libver="v110", **HDF5_WRITE) as f:
         f.attrs["format"] = FORMAT
         f.attrs["format_version"] = FORMAT_VERSION
         for key in ("bullseye_version", "config_hash", "created_utc"):

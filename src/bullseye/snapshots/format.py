@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 
 from .._errors import BullseyeError
-from .._io import atomic_path, attribute_value, create_checked, read_dataset
+from .._io import HDF5_WRITE, atomic_path, attribute_value, create_checked, read_dataset
 from .._version import __version__
 from ..sim.snapshot import Snapshot, wrap_positions
 
@@ -83,7 +83,7 @@ def write_snapshot(path, snapshot):
     position = wrap_positions(
         np.asarray(snapshot.position, dtype=np.float32).copy(), snapshot.box_size
     )
-    with atomic_path(path) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_path(path) as tmp, h5py.File(tmp, "w", **HDF5_WRITE) as f:
         dpos, dvel, did = create_layout(
             f,
             box_size=snapshot.box_size,

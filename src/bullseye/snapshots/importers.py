@@ -31,7 +31,7 @@ import numpy as np
 
 from .. import _fft
 from .._errors import BullseyeError
-from .._io import atomic_path
+from .._io import HDF5_WRITE, atomic_path
 from ..sim.snapshot import Snapshot, wrap_positions
 from ._formats import common
 from ._formats.bigfile import FastPMBigFile, is_bigfile
@@ -357,7 +357,7 @@ def _write_output(reader, output, delta_linear, id_offset, chunk, progress):
     ``id_offset`` None records the offset the ids show (:func:`_lattice_offset`), if any.
     """
     head = reader.header
-    with atomic_path(output) as tmp, h5py.File(tmp, "w") as f:
+    with atomic_path(output) as tmp, h5py.File(tmp, "w", **HDF5_WRITE) as f:
         imported = (
             head.files[0] if len(head.files) == 1 else f"{head.files[0]} (+{len(head.files) - 1})"
         )
