@@ -136,12 +136,6 @@ def test_a_task_run_outside_the_run_writes_no_record(tmp_path):
     assert rundir.is_done(tmp_path, task)
 
 
-def test_a_record_is_refused_for_a_task_without_its_output(tmp_path):
-    task = Task("statistics", "statistics/x", "statistics/x.npz", {}, key="k1")
-    with pytest.raises(BullseyeError, match="finished without writing .*statistics/x.npz"):
-        rundir.write_record(tmp_path, task, {"key": "k1"})
-
-
 def test_records_of_a_pool_run_name_the_workers_and_are_written_by_the_run(tmp_path):
     with ProcessExecutor(2, threads=1) as executor:
         pipeline.run(TINY, tmp_path, executor=executor, quiet=True, functions=FAKE, collect=False)

@@ -147,15 +147,12 @@ def _execute_task(run_dir, task, input_paths, functions):
 def write_record(run_dir, task, record):
     """Write a finished task's ``.done`` record (the run's own process only, atomically).
 
-    Raises a one-line :class:`BullseyeError` when the task's output or files are
-    missing (a worker that reported a result must have renamed them into place).
+    The worker has checked that the task wrote its output and files; :func:`is_done`
+    checks again that they exist whenever the record is read. (Not here: on a file system
+    shared with remote Dask workers, a file another host just renamed may not be visible
+    here yet.)
     """
-    output = Path(run_dir) / task.output
-    missing = [str(p) for p in [output, *(Path(run_dir) / f for f in task.files.values())]]
-    missing = [p for p in missing if not Path(p).exists()]
-    if missing:
-        raise BullseyeError(f"task {task.name}: finished without writing {', '.join(missing)}")
-    with atomic_path(record_path(output)) as tmp:
+    with atomic_path(record_path(Path(run_dir) / task.output)) as tmp:
         Path(tmp).write_text(json.dumps(record, indent=1, sort_keys=True))
 
 
