@@ -286,3 +286,18 @@ def test_the_bias_of_a_tracer_set_is_that_of_the_same_particles_as_tags():
     every = measure_tracer_bias(snap, make_tracers(snap, "particles"), subtract_shot_noise=False)
     assert every["b_sigma8"] == pytest.approx(1.0, rel=1e-12)
     assert every["b_power"] == pytest.approx(1.0, rel=1e-12)
+
+
+def test_a_damaged_tag_file_is_one_line_naming_the_dataset(tmp_path):
+    # Issue 23: tag files carry fletcher32 checksums; zeroed bytes are found, not read as tags.
+    from _damage import zero_dataset_bytes
+    from bullseye import BullseyeError
+    from bullseye.fields.bias import read_tags, write_tags
+
+    ids = np.arange(300_000, dtype=np.uint64)
+    path = tmp_path / "tags.h5"
+    write_tags(path, ids, ids % 3 == 0)
+    assert np.array_equal(read_tags(path, ids), ids % 3 == 0)
+    zero_dataset_bytes(path, "id", 100_000)
+    with pytest.raises(BullseyeError, match=r"tags.h5: dataset id is corrupt \(.*\): the file"):
+        read_tags(path, ids)

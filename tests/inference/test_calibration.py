@@ -150,3 +150,36 @@ def test_nodes_from_a_study(tiny_study):
     assert [n.model for n in nodes] == ["high", "high_biased", "low"]
     assert nodes[1].nu == 1.0 and nodes[0].nu is None
     np.testing.assert_array_equal(nodes[1].seeds, summaries["high"].seeds)
+
+
+def test_a_damaged_calibration_is_one_line_naming_the_dataset(calibration, tmp_path):
+    # Issue 23: calibration datasets carry fletcher32 checksums.
+    from _damage import zero_dataset_bytes
+
+    path = tmp_path / "cal.h5"
+    write_calibration(path, calibration)
+    name = calibration.nodes[0].model
+    with h5py.File(path) as f:
+        assert all(f[f"nodes/{node.model}/values"].fletcher32 for node in calibration.nodes)
+    zero_dataset_bytes(path, f"nodes/{name}/values", 8)
+    with pytest.raises(BullseyeError, match=rf"dataset nodes/{name}/values is corrupt"):
+        read_calibration(path)
+
+
+def test_the_shipped_calibration_carries_checksums_on_every_array():
+    # Rewritten in 0.9 with fletcher32 (docs/estimate.md: its arrays compared identical to
+    # the frozen file's, sha256 2ceb5fc0... before, 93ce85cd... after).
+    from bullseye.inference.calibrate import default_calibration_path
+
+    path = default_calibration_path()
+    assert file_hash(path).startswith("93ce85cd8abf16e2")
+    arrays = []
+
+    def collect(name, item):
+        if isinstance(item, h5py.Dataset) and item.shape:  # a scalar cannot be chunked
+            arrays.append(item.fletcher32)
+
+    with h5py.File(path) as f:
+        f.visititems(collect)
+    assert len(arrays) > 500 and all(arrays)
+    assert len(read_calibration(path).nodes) == 112

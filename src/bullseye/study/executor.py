@@ -14,6 +14,15 @@ that directory on a file system its workers share.
 - :class:`DaskExecutor` (``--scheduler ADDRESS`` or ``--dask-local N``): a
   ``distributed`` client. The scheduler re-runs the tasks of a worker that dies.
 
+Workers end with the run: a local pool's worker, and a ``--dask-local`` worker, kills
+itself when the process that started it dies (even by ``kill -9``), so no orphan goes
+on writing into the run directory (:data:`_END_WITH_PARENT`, :func:`_watch_parent`). A
+remote Dask worker cannot be tied to this process; the run's own process alone writes the ``.done``
+records (:func:`bullseye.study.rundir.write_record`), so an orphan's output is never
+taken as finished. ``--dask-local`` talks TLS with certificates made for the run
+(``distributed``'s ``Security.temporary()``), so that other users of a shared host
+cannot submit work to its scheduler.
+
 Results do not depend on the executor: every task is deterministic given its
 arguments, and the numerical kernels are bit-identical for any thread count.
 
@@ -31,6 +40,9 @@ import concurrent.futures
 import logging
 import multiprocessing
 import os
+import signal
+import threading
+import time
 from concurrent.futures.process import BrokenProcessPool
 
 from .._errors import BullseyeError, hide_hdf5_teardown_reports, os_error_message, system_error
@@ -47,6 +59,55 @@ def _set_threads(threads):
     except ImportError:  # pragma: no cover - numba is a dependency
         return
     numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+
+
+#: Linux's prctl option that sends a signal to a process when its parent dies.
+_PR_SET_PDEATHSIG = 1
+
+#: How often (s) a worker's watchdog checks that its parent is alive.
+WATCHDOG_SECONDS = 0.5
+
+
+def _watch_parent(parent_pid):
+    """Kill this process once its parent is no longer ``parent_pid`` (it died: reparented)."""
+    while os.getppid() == parent_pid:
+        time.sleep(WATCHDOG_SECONDS)
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+#: A local pool worker's initializer, run by ``exec`` (a builtin, so unpickling it imports
+#: nothing): it runs before the worker first imports bullseye, which takes seconds on a
+#: busy machine, seconds in which the parent may die. Linux's ``PR_SET_PDEATHSIG``
+#: SIGKILLs the worker when its parent dies (mid-task: no further write). The signal is
+#: tied to the thread that started the worker, the pool's caller, which lives as long as
+#: the pool does. The parent may have died before the call, which the signal does not
+#: catch: then ``getppid`` names the reaper, not the parent, and the worker ends here.
+#: Where the signal is not available, a daemon thread checks ``getppid`` instead
+#: (:func:`_watch_parent`'s loop, written out: this runs before bullseye is importable).
+_END_WITH_PARENT = """
+import ctypes, os, signal, sys, threading, time
+parent, armed = {parent_pid}, False
+if sys.platform.startswith("linux"):
+    try:
+        armed = ctypes.CDLL(None).prctl({option}, signal.SIGKILL, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        pass
+if os.getppid() != parent:
+    os.kill(os.getpid(), signal.SIGKILL)
+if not armed:
+    def watch():
+        while os.getppid() == parent:
+            time.sleep({seconds})
+        os.kill(os.getpid(), signal.SIGKILL)
+    threading.Thread(target=watch, daemon=True).start()
+"""
+
+
+def _end_with_parent_code(parent_pid):
+    """The source of :data:`_END_WITH_PARENT` for a pool started by ``parent_pid``."""
+    return _END_WITH_PARENT.format(
+        parent_pid=int(parent_pid), option=_PR_SET_PDEATHSIG, seconds=WATCHDOG_SECONDS
+    )
 
 
 def _call(fn, args, threads):
@@ -126,7 +187,10 @@ class ProcessExecutor(Executor):
         if self._pool is not None:
             self._pool.shutdown(wait=False, cancel_futures=True)
         self._pool = concurrent.futures.ProcessPoolExecutor(
-            max_workers=self.workers, mp_context=multiprocessing.get_context("spawn")
+            max_workers=self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=exec,  # _END_WITH_PARENT: before the worker imports bullseye
+            initargs=(_end_with_parent_code(os.getpid()),),
         )
         return self._pool
 
@@ -161,6 +225,23 @@ class ProcessExecutor(Executor):
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+
+
+def _end_with_parent_plugin(distributed, parent_pid):
+    """A Dask worker plugin: the worker ends when the run's process dies (a watchdog).
+
+    Only the watchdog: a worker is started from a thread of its nanny's, and
+    ``PR_SET_PDEATHSIG`` fires when that thread ends, not the process. (Defined here,
+    as ``distributed`` is optional; cloudpickle sends the class by value.)
+    """
+
+    class EndWithParent(distributed.WorkerPlugin):
+        def setup(self, worker):
+            if os.getppid() != parent_pid:
+                os.kill(os.getpid(), signal.SIGKILL)  # the run died before the plugin came
+            threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+
+    return EndWithParent()
 
 
 class DaskExecutor(Executor):
@@ -198,13 +279,20 @@ class DaskExecutor(Executor):
                 processes=True,
                 host="127.0.0.1",
                 dashboard_address="127.0.0.1:0",  # any free port, loopback only
+                # Loopback is open to every local user: TLS, with a certificate made for
+                # this cluster and known only to its processes, keeps them out.
+                security=distributed.Security.temporary(),
+                protocol="tls://",
                 # A task's error comes back through its future as one line; the worker's
                 # own "Compute Failed" report of it (level ERROR) is a multi-line duplicate.
                 silence_logs=logging.CRITICAL,
             )
             self.threads = threads or max(1, (os.cpu_count() or 1) // int(local_workers))
-            self.description = f"Dask LocalCluster, {local_workers} workers on 127.0.0.1"
+            self.description = f"Dask LocalCluster, {local_workers} workers on 127.0.0.1 (TLS)"
             self.client = distributed.Client(self._cluster)
+            # The nannies live in this process, so a worker's parent is this process.
+            plugin = _end_with_parent_plugin(distributed, os.getpid())
+            self.client.register_plugin(plugin, name="end-with-parent")
         else:
             self.threads = threads or 1
             try:
