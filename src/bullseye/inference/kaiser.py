@@ -310,8 +310,8 @@ def run_missing(run_dir, tasks, names, executor=None):
         (str(run_dir), t, [rundir.input_path(run_dir, tasks, r) for r in t.inputs], None)
         for t in todo
     ]
-    for _ in executor.map_unordered(rundir.execute_task, items):
-        pass
+    for i, record in executor.map_unordered(rundir.execute_task, items):
+        rundir.write_record(run_dir, todo[i], record)  # here, never in a worker
     return [t.name for t in todo]
 
 
