@@ -141,9 +141,8 @@ def _estimate_tracers(label, kind, path, record, truth, calibration, calibrated,
     """The rows of one tracer snapshot (one per statistic set; one refused row if refused)."""
     from .estimate import snapshot_run
 
-    run_dir = snapshot_run(
-        [path], calibration, work_dir=work / f"{label}_{kind}", executor=executor
-    )
+    work_dir = work / f"{label}_{kind}"
+    run_dir = snapshot_run([path], calibration, work_dir, executor, tracer_kind=False)
     dataset = run_dir_datasets(run_dir, calibration, ["data"], executor, tracer_kind=False)[0]
     density = dataset.setup.tracer_density
     low, high = calibrated.ranges["b"]

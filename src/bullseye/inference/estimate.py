@@ -271,8 +271,12 @@ def _reordered(values, names, wanted):
     return out
 
 
-def snapshot_run(paths, calibration, work_dir=None, executor=None, quiet=True):
-    """Slice and measure snapshot files with the calibration's own settings; the run dir."""
+def snapshot_run(paths, calibration, work_dir=None, executor=None, quiet=True, tracer_kind=True):
+    """Slice and measure snapshot files with the calibration's own settings; the run dir.
+
+    ``tracer_kind`` False leaves the tracer kind out of the setup check (as
+    :func:`check_setup`'s: the robustness study estimates other kinds on purpose).
+    """
     from ..study import config as config_module
     from ..study.pipeline import run
     from .calibrate import study_data
@@ -283,7 +287,9 @@ def snapshot_run(paths, calibration, work_dir=None, executor=None, quiet=True):
     config = config_module.from_dict(data)
     # What the snapshots' attributes tell (box, particles, steps, background) is checked
     # before anything is written; the tracer density, once measured, by check_setup.
-    differences = compare(calibration.setup, setup_of(config, "data"), unknown="skip")
+    differences = compare(
+        calibration.setup, setup_of(config, "data"), unknown="skip", tracer_kind=tracer_kind
+    )
     if differences:
         raise BullseyeError(f"data: the calibration does not apply: {'; '.join(differences)}")
     work_dir = Path(work_dir or f"bullseye-estimate-{config.hash()[:12]}")

@@ -7,7 +7,7 @@ at once. Each walker set starts at the best of :data:`START_DRAWS` prior draws. 
 outputs are functions of the samples: Omega_m, sigma8, f = dlnD/dlna at a = 1 in a flat
 background (:func:`~.training.flat_growth_rate`), f sigma8, and b_eff = P_tm / P_mm of the
 sampled tracers (the calibration's bias emulator). Each is marginalised by a smooth
-density estimate (:mod:`bullseye.stats.marginals`), reflected at the bounds the prior
+density estimate (:mod:`bullseye.stats.sample_marginals`), reflected at the bounds the prior
 gives it, with 68% and 95% equal-tailed intervals and a prior-edge flag.
 """
 
@@ -18,7 +18,7 @@ from threadpoolctl import threadpool_limits
 
 from .._errors import BullseyeError
 from ..stats.ensemble_sampler import sample_ensemble
-from ..stats.marginals import marginal
+from ..stats.sample_marginals import marginal
 from .training import flat_growth_rate
 
 #: The reported outputs, their units.

@@ -3,7 +3,7 @@
 import numpy as np
 from scipy import stats
 
-from bullseye.stats.marginals import marginal
+from bullseye.stats.sample_marginals import marginal
 
 
 def test_normal_intervals_and_cdf():

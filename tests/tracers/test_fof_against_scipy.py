@@ -9,11 +9,11 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 import bullseye
-from bullseye.inference import bias_models
+from bullseye.tracers import fof_members
 
 
 def _scipy_fof_tracers(snapshot, min_group_size, linking_length=0.2):
-    """bias_models.fof_tracers as it was before the one FoF (0.8.0)."""
+    """fof_members.fof_tracers as it was before the one FoF (0.8.0)."""
     box = float(snapshot.box_size)
     position = np.asarray(snapshot.position, dtype=np.float64) % box
     position[position >= box] = 0.0
@@ -31,8 +31,8 @@ def snapshot():
     return bullseye.simulate(bullseye.PAPER_LOW, config)
 
 
-@pytest.mark.parametrize("min_group_size", [5, bias_models.MIN_GROUP_SIZE, 20])
+@pytest.mark.parametrize("min_group_size", [5, fof_members.MIN_GROUP_SIZE, 20])
 def test_fof_tracers_are_the_particles_of_the_groups_before(snapshot, min_group_size):
-    tags = bias_models.fof_tracers(snapshot, min_group_size)
+    tags = fof_members.fof_tracers(snapshot, min_group_size)
     assert 0 < tags.sum() < len(tags)  # a clustered box: some groups, not all particles
     np.testing.assert_array_equal(tags, _scipy_fof_tracers(snapshot, min_group_size))
