@@ -5,106 +5,109 @@ Effect" (arXiv:astro-ph/0305475): particle-mesh simulations, redshift-space
 slices, path-length and percolation statistics, and the tests between them.
 
 Units throughout: comoving Mpc/h, h/Mpc, peculiar km/s, a = 1 today.
+
+The public names below are imported on first use (PEP 562 module ``__getattr__``):
+``import bullseye`` and ``bullseye --help`` then load neither numba, scipy, h5py
+nor matplotlib, while ``bullseye.simulate`` and ``from bullseye import simulate``
+work as if every stage were imported here.
 """
+
+import importlib
 
 from ._errors import BullseyeError
 from ._version import __version__
-from .fields.bias import find_nu_for_bias, measure_bias, read_tags, tag_particles, write_tags
-from .fields.mesh import density_contrast, snapshot_mesh
-from .fields.multipoles import (
-    Multipoles,
-    kaiser_beta,
-    power_multipoles,
-    snapshot_multipoles,
-    write_multipoles,
-)
-from .fields.rsd import redshift_space, redshift_space_radial
-from .fields.slices import (
-    SliceSet,
-    correlation_length,
-    read_slices,
-    slice_ensemble,
-    slice_ensembles,
-    smooth,
-    write_slices,
-)
-from .inference.calibrate import calibrate
-from .inference.estimate import estimate
-from .inference.validate import validate
-from .sim.cosmology import PAPER_HIGH, PAPER_LOW, Cosmology
-from .sim.ic import InitialConditions, initial_conditions, linear_field
-from .sim.pm import SimulationConfig, simulate
-from .sim.snapshot import Snapshot
-from .snapshots.format import read_snapshot, write_snapshot
-from .snapshots.importers import import_snapshot, read_foreign
-from .stats.ensemble import (
-    block_median_error,
-    block_test,
-    ensemble_median,
-    ks_two_sample,
-    signed_rank,
-    wilcoxon_rank_sum,
-)
-from .stats.measure import measure_slices, path_length_ratios, spanning_difference
-from .stats.paths import mean_path_length, path_length_curve, path_lengths
-from .stats.percolation import clusters, spanning_filling_factor
-from .stats.thresholds import filling_factor_threshold, filling_factor_thresholds
 
-__all__ = [
-    "calibrate",
-    "estimate",
-    "validate",
-    "BullseyeError",
-    "Cosmology",
-    "InitialConditions",
-    "PAPER_HIGH",
-    "PAPER_LOW",
-    "Snapshot",
-    "__version__",
-    "block_median_error",
-    "block_test",
-    "clusters",
-    "ensemble_median",
-    "ks_two_sample",
-    "mean_path_length",
-    "measure_slices",
-    "path_length_curve",
-    "path_length_ratios",
-    "path_lengths",
-    "signed_rank",
-    "spanning_difference",
-    "spanning_filling_factor",
-    "wilcoxon_rank_sum",
-    "import_snapshot",
-    "initial_conditions",
-    "linear_field",
-    "read_foreign",
-    "read_snapshot",
-    "write_snapshot",
-    "SimulationConfig",
-    "simulate",
-    # redshift space, bias, meshes, slices, multipoles
-    "Multipoles",
-    "SliceSet",
-    "correlation_length",
-    "density_contrast",
-    "filling_factor_threshold",
-    "filling_factor_thresholds",
-    "find_nu_for_bias",
-    "kaiser_beta",
-    "measure_bias",
-    "power_multipoles",
-    "read_slices",
-    "read_tags",
-    "redshift_space",
-    "redshift_space_radial",
-    "slice_ensemble",
-    "slice_ensembles",
-    "smooth",
-    "snapshot_mesh",
-    "snapshot_multipoles",
-    "tag_particles",
-    "write_multipoles",
-    "write_slices",
-    "write_tags",
-]
+#: Each lazily exported name and the module (relative to this package) that defines it,
+#: in the order of the data flow.
+_EXPORTS = {
+    # 1 simulation
+    "Cosmology": ".sim.cosmology",
+    "PAPER_HIGH": ".sim.cosmology",
+    "PAPER_LOW": ".sim.cosmology",
+    "InitialConditions": ".sim.ic",
+    "initial_conditions": ".sim.ic",
+    "linear_field": ".sim.ic",
+    "SimulationConfig": ".sim.pm",
+    "simulate": ".sim.pm",
+    "Snapshot": ".sim.snapshot",
+    # 2 snapshots
+    "read_snapshot": ".snapshots.format",
+    "write_snapshot": ".snapshots.format",
+    "import_snapshot": ".snapshots.importers",
+    "read_foreign": ".snapshots.importers",
+    # 3 redshift space, bias, meshes, slices, multipoles
+    "find_nu_for_bias": ".fields.bias",
+    "measure_bias": ".fields.bias",
+    "read_tags": ".fields.bias",
+    "tag_particles": ".fields.bias",
+    "write_tags": ".fields.bias",
+    "density_contrast": ".fields.mesh",
+    "snapshot_mesh": ".fields.mesh",
+    "Multipoles": ".fields.multipoles",
+    "kaiser_beta": ".fields.multipoles",
+    "power_multipoles": ".fields.multipoles",
+    "snapshot_multipoles": ".fields.multipoles",
+    "write_multipoles": ".fields.multipoles",
+    "redshift_space": ".fields.rsd",
+    "redshift_space_radial": ".fields.rsd",
+    "SliceSet": ".fields.slices",
+    "correlation_length": ".fields.slices",
+    "read_slices": ".fields.slices",
+    "slice_ensemble": ".fields.slices",
+    "slice_ensembles": ".fields.slices",
+    "smooth": ".fields.slices",
+    "write_slices": ".fields.slices",
+    # 4 statistics
+    "filling_factor_threshold": ".stats.thresholds",
+    "filling_factor_thresholds": ".stats.thresholds",
+    "mean_path_length": ".stats.paths",
+    "path_length_curve": ".stats.paths",
+    "path_lengths": ".stats.paths",
+    "clusters": ".stats.percolation",
+    "spanning_filling_factor": ".stats.percolation",
+    "measure_slices": ".stats.measure",
+    "path_length_ratios": ".stats.measure",
+    "spanning_difference": ".stats.measure",
+    "block_median_error": ".stats.ensemble",
+    "block_test": ".stats.ensemble",
+    "ensemble_median": ".stats.ensemble",
+    "ks_two_sample": ".stats.ensemble",
+    "signed_rank": ".stats.ensemble",
+    "wilcoxon_rank_sum": ".stats.ensemble",
+    # 7 inference
+    "calibrate": ".inference.calibrate",
+    "estimate": ".inference.estimate",
+    "validate": ".inference.validate",
+}
+
+#: The stage subpackages, importable as attributes (``bullseye.study``) as when every stage
+#: was imported here.
+_SUBPACKAGES = (
+    "sim",
+    "snapshots",
+    "tracers",
+    "fields",
+    "stats",
+    "survey",
+    "study",
+    "inference",
+    "cli",
+)
+
+__all__ = ["BullseyeError", "__version__", *_EXPORTS]
+
+
+def __getattr__(name):
+    """Import a public name's module on first use (PEP 562) and keep the name here."""
+    if name in _EXPORTS:
+        value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    elif name in _SUBPACKAGES:
+        value = importlib.import_module(f".{name}", __name__)
+    else:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__) | set(_SUBPACKAGES))

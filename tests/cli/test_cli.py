@@ -72,3 +72,25 @@ def test_import_note_when_an_option_replaces_a_header_value(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "note" in err[0] and "Omega0" in err[0] and "0.31" in err[0], err
     assert read_snapshot(out).omega_m == 0.31
+
+
+def test_parser_and_every_help_load_no_heavy_module():
+    """``bullseye --help`` and ``bullseye CMD --help`` (issue 24: under 0.5 s) build the whole
+    parser and print help without numba, scipy, matplotlib, h5py, astropy or dask: the
+    command modules import science code inside their handlers only. A test of behaviour
+    (what is imported), not of time, so that a loaded machine cannot fail it."""
+    probe = """
+import contextlib, io, sys
+from bullseye.cli import COMMANDS, build_parser
+parser = build_parser()
+names = [c.rstrip("_") for c in COMMANDS]
+for argv in [["--help"], *([name, "--help"] for name in names)]:
+    with contextlib.redirect_stdout(io.StringIO()) as text, contextlib.suppress(SystemExit):
+        parser.parse_args(argv)
+    assert "usage: bullseye" in text.getvalue(), argv
+heavy = ("numba", "scipy", "matplotlib", "h5py", "astropy", "dask", "distributed", "jax")
+print(" ".join(m for m in heavy if m in sys.modules))
+"""
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == []
