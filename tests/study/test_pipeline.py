@@ -853,3 +853,40 @@ def test_the_tiny_run_states_the_bias_verdict_of_its_own_setting(tiny_run):
     assert float(v["delta_omega_m"]) == pytest.approx(float(v["shift_at_b"]) / slope, rel=1e-9)
     assert (out / "figures/bias_sensitivity.png").stat().st_size > 0
     assert "Does bias change the answer?" in (out / "report.html").read_text()
+
+
+def test_rerun_with_nothing_to_do_keeps_the_tables_figures_and_report(tiny_run, tmp_path):
+    """Issue 24: the tables, figures and report are a task with a key (study.collect): a
+    rerun with the same key and every output present rewrites none of them, while a lost
+    figure (or a changed key) remakes them all, to the same bytes."""
+    import shutil
+
+    from bullseye.study import collect
+
+    reference, first = tiny_run
+    out = tmp_path / "run"
+    shutil.copytree(reference, out)
+    report = (out / "report.html").read_bytes()
+    figures = sorted((out / "figures").glob("*.png"))
+    stamps = {p: p.stat().st_mtime_ns for p in [out / "report.html", *figures]}
+    record = json.loads((out / collect.COLLECT_RECORD).read_text())
+    assert record["key"] == collect.collect_key(TINY, pipeline.plan(TINY))
+    again = pipeline.run(TINY, out, quiet=True)
+    assert again["stages"]["tables, figures"] == {"seconds": 0.0, "up_to_date": True}
+    assert not first["stages"]["tables, figures"]["up_to_date"]
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps  # nothing rewritten
+    # The manifest still lists every collected output with what it was made from.
+    collected = {k: v for k, v in first["outputs"].items() if "task" not in v}
+    assert collected and {k: again["outputs"][k] for k in collected} == collected
+    figures[0].unlink()
+    remade = pipeline.run(TINY, out, quiet=True)
+    assert not remade["stages"]["tables, figures"]["up_to_date"]
+    assert all(v["ran"] == 0 for k, v in remade["stages"].items() if k in pipeline.STAGES)
+    assert figures[0].exists() and science_outputs(out) == science_outputs(reference)
+    assert (out / "report.html").stat().st_mtime_ns != stamps[out / "report.html"]
+    assert (out / "report.html").read_bytes().count(b"<img") == report.count(b"<img")
+    # The key follows what the report shows (the study's name) and every task's key.
+    renamed = dataclasses.replace(TINY, name="renamed")
+    other = dataclasses.replace(TINY, seed=TINY.seed + 1)
+    keys = {collect.collect_key(c, pipeline.plan(c)) for c in (TINY, renamed, other)}
+    assert len(keys) == 3

@@ -86,18 +86,20 @@ def _estimate(out_dir, executor, quiet):
     import sys
 
     from ..inference.calibrate import default_calibration_path
-    from ..inference.report import estimate_into_report
+    from ..inference.run_estimate import estimate_run
 
     if not default_calibration_path().exists():
         return
     from .._errors import os_error_message, system_error
 
-    try:
-        refused = estimate_into_report(out_dir, executor=executor)
+    made = True
+    try:  # redone only when the run's outputs or the calibration changed
+        refused, made = estimate_run(out_dir, executor=executor)
     except (OSError, RuntimeError) as exc:
         if (error := system_error(exc)) is None:
             raise
         refused = os_error_message(error)  # the study's outputs stand; only this is lost
     if not quiet:
         line = f"estimate: not made: {refused}" if refused else "estimate: in the report"
+        line += "" if made else " (up to date)"
         print(line, file=sys.stderr, flush=True)

@@ -1,17 +1,80 @@
 """Collecting a run: the per-slice table, the tables and the figures, from the task outputs.
 
-They are rebuilt in the process that runs the study (they take seconds), each
-file written atomically; docs/outputs.md has their contracts.
+They are built in the process that runs the study, each file written atomically;
+docs/outputs.md has their contracts. Like a task, the collection has a key
+(:func:`collect_key`) and a record (``report.html.done``) written after the report: a rerun
+whose key matches, with every output still there, skips it (the figures alone take
+seconds).
 """
 
+import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import BullseyeError
+from .._io import atomic_path
+from .._version import __version__
 
 #: Leading columns of ``slice_results.csv``; the statistics' own columns follow.
 RESULT_KEYS = ("model", "space", "realization", "axis")
+
+#: The record of the collected outputs, beside the report it ends with.
+COLLECT_RECORD = "report.html.done"
+
+
+def collect_key(config, tasks):
+    """sha256 (hex) of what the per-slice table, tables, figures and report are made from.
+
+    The resolved config (its TOML, the name the report shows included), every task's key
+    (which chains through the tasks' parameters, inputs and numbers' versions) and the
+    bullseye version: the tables, figures and report are presentation, whose code changes
+    at every release, so a new release remakes them (seconds) but reruns no task.
+    """
+    from .config import to_toml
+
+    text = json.dumps(
+        {
+            "config": to_toml(config),
+            "tasks": {name: t.key for name, t in tasks.items()},
+            "bullseye_version": __version__,
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def collected_record(run_dir, key):
+    """The record of an earlier collection with ``key`` whose outputs all exist, or None.
+
+    The record holds the manifest's entries of those outputs (path -> what it was made
+    from), so that a rerun that skips the collection lists them all the same.
+    """
+    from .rundir import read_record
+
+    run_dir = Path(run_dir)
+    record = read_record(run_dir / COLLECT_RECORD)
+    if record is None or record.get("key") != key or not isinstance(record.get("outputs"), dict):
+        return None
+    paths = ["report.html", *record["outputs"]]
+    return record if all((run_dir / p).exists() for p in paths) else None
+
+
+def remove_collected_record(run_dir):
+    """Drop the record before the outputs are rewritten: a run stopped among them is redone."""
+    (Path(run_dir) / COLLECT_RECORD).unlink(missing_ok=True)
+
+
+def write_collected_record(run_dir, key, outputs, seconds):
+    """Write the collection's record (atomically), once ``report.html`` is written.
+
+    ``outputs`` are the manifest's entries of the collected files, ``seconds`` the wall
+    time of the collection.
+    """
+    record = {"key": key, "outputs": outputs, "seconds": seconds, "bullseye_version": __version__}
+    with atomic_path(Path(run_dir) / COLLECT_RECORD) as tmp:
+        Path(tmp).write_text(json.dumps(record, indent=1, sort_keys=True))
 
 
 def slice_results(run_dir, tasks):

@@ -30,7 +30,13 @@ from .._errors import BullseyeError
 from .._io import atomic_path
 from . import config as config_module
 from . import rundir
-from .collect import collect_outputs
+from .collect import (
+    collect_key,
+    collect_outputs,
+    collected_record,
+    remove_collected_record,
+    write_collected_record,
+)
 from .rundir import check_out_dir
 from .tasks import STAGES, plan, producer
 
@@ -117,6 +123,29 @@ def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates
     return timings, records
 
 
+def _collect(out_dir, config, tasks, records, manifest, quiet):
+    """The per-slice table, tables and figures (:func:`collect_outputs`), or None when an
+    earlier run's record of them has this run's key and they all exist (:mod:`.collect`).
+
+    Either way their entries go into the manifest; the collected dict also carries the key.
+    """
+    key = collect_key(config, tasks)
+    previous = collected_record(out_dir, key)
+    if previous is not None:
+        _say("tables, figures: up to date (report.html kept)", quiet)
+        manifest["outputs"].update(previous["outputs"])
+        manifest["stages"]["tables, figures"] = {"seconds": 0.0, "up_to_date": True}
+        return None
+    _say("tables, figures: writing the per-slice table, tables, figures, report", quiet)
+    t0 = time.perf_counter()
+    remove_collected_record(out_dir)
+    collected = collect_outputs(out_dir, config, tasks, records)
+    manifest["outputs"].update(collected["outputs"])
+    seconds = round(time.perf_counter() - t0, 2)
+    manifest["stages"]["tables, figures"] = {"seconds": seconds, "up_to_date": False}
+    return {**collected, "key": key}
+
+
 def _write_manifest_and_report(out_dir, config, manifest, collected, started, records):
     """Finish and write ``manifest.json``, then ``report.html`` when collected."""
     rundir.finish_manifest(manifest, started, records)
@@ -192,14 +221,11 @@ def run(
         )
         rundir.remove_stale_temporaries(out_dir)  # of workers killed mid-write and replaced
         manifest = rundir.manifest(config, tasks, records, executor, started, timings)
-        collected = None
-        if collect:
-            _say("tables, figures: writing the per-slice table, tables, figures, report", quiet)
-            t0 = time.perf_counter()
-            collected = collect_outputs(out_dir, config, tasks, records)
-            manifest["outputs"].update(collected["outputs"])
-            manifest["stages"]["tables, figures"] = {"seconds": round(time.perf_counter() - t0, 2)}
+        collected = _collect(out_dir, config, tasks, records, manifest, quiet) if collect else None
         _write_manifest_and_report(out_dir, config, manifest, collected, started, records)
+        if collected is not None:  # last: a run stopped before this remakes them
+            seconds = manifest["stages"]["tables, figures"]["seconds"]
+            write_collected_record(out_dir, collected["key"], collected["outputs"], seconds)
         report = out_dir / "report.html"
         summary = f"done in {manifest['wall_seconds']:.1f} s: " + (
             f"report {report}" if collect else f"outputs in {out_dir}"

@@ -1,0 +1,107 @@
+"""The estimate that ``bullseye run`` puts into its report, as a task with a key.
+
+Like the study's tasks (:mod:`bullseye.study.tasks`), the estimate of a run directory with
+the shipped calibration has a key: the sha256 of the key of the run's collected outputs
+(``report.html.done``, which chains through every task's key), the calibration file's bytes
+and the bullseye version. Its record, ``estimate/estimate.done``, written after the report's
+estimate section, holds the key, the sha256 of the report it left and the files it wrote; a
+rerun whose key matches, whose report is that report and whose files all exist skips the
+estimate (its figures alone take seconds). A report rewritten by the study (its section
+then empty) has another sha256, so the estimate is put back into it.
+"""
+
+import hashlib
+import json
+from pathlib import Path
+
+from .._io import atomic_path
+from .._version import __version__
+from ..study.collect import COLLECT_RECORD
+from ..study.rundir import read_record
+
+#: The estimate's record, in the run directory.
+ESTIMATE_RECORD = Path("estimate") / "estimate.done"
+
+
+def _sha256(path):
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def estimate_key(run_dir, calibration):
+    """sha256 (hex) of what the run's estimate is made from, or None without a record of
+    the run's collected outputs (nothing to key it by: the estimate is then always made)."""
+    from ..study._schema import file_hash
+
+    collected = read_record(Path(run_dir) / COLLECT_RECORD)
+    if collected is None or "key" not in collected:
+        return None
+    text = json.dumps(
+        {
+            "collected": collected["key"],
+            "calibration_sha256": file_hash(calibration),
+            "bullseye_version": __version__,
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _up_to_date(run_dir, key):
+    """The record of an estimate with ``key`` that is still in the report, or None."""
+    record = read_record(run_dir / ESTIMATE_RECORD)
+    report = run_dir / "report.html"
+    if key is None or record is None or record.get("key") != key or not report.exists():
+        return None
+    if not all((run_dir / p).exists() for p in record.get("files", [])):
+        return None
+    return record if record.get("report_sha256") == _sha256(report) else None
+
+
+def estimate_run(run_dir, calibration=None, executor=None):
+    """The calibration's estimate of a finished run, into its report, unless up to date.
+
+    Parameters
+    ----------
+    run_dir : path
+        A run directory whose ``report.html`` has been written.
+    calibration : path or None
+        Calibration file (default: the shipped one).
+    executor : Executor or None
+        Where the summaries of the run's boxes are measured.
+
+    Returns
+    -------
+    refused : str or None
+        The one line saying why the calibration does not apply, or None when estimated.
+    made : bool
+        False when an earlier run's estimate was up to date and kept.
+    """
+    from .calibrate import default_calibration_path
+    from .report import estimate_into_report
+
+    run_dir = Path(run_dir)
+    calibration = Path(calibration or default_calibration_path())
+    key = estimate_key(run_dir, calibration)
+    if (record := _up_to_date(run_dir, key)) is not None:
+        return record.get("refused"), False
+    (run_dir / ESTIMATE_RECORD).unlink(missing_ok=True)
+    refused = estimate_into_report(run_dir, calibration=calibration, executor=executor)
+    if key is not None and (run_dir / "report.html").exists():
+        directory = run_dir / ESTIMATE_RECORD.parent
+        files = sorted(
+            str(p.relative_to(run_dir))
+            for p in directory.glob("*")
+            if p.is_file() and p.name != ESTIMATE_RECORD.name and ".tmp" not in p.name
+        )
+        record = {
+            "key": key,
+            "report_sha256": _sha256(run_dir / "report.html"),
+            "refused": refused,
+            "files": files,
+            "bullseye_version": __version__,
+        }
+        directory.mkdir(parents=True, exist_ok=True)
+        with atomic_path(run_dir / ESTIMATE_RECORD) as tmp:
+            Path(tmp).write_text(json.dumps(record, indent=1, sort_keys=True))
+    return refused, True
