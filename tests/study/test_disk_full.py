@@ -256,12 +256,10 @@ def test_run_log_drops_the_lines_a_full_disk_refuses(tmp_path, capsys):
     assert "--- Logging error ---" in capsys.readouterr().err
 
 
-@pytest.fixture(scope="module")
-def tiny_reference(tmp_path_factory):
-    """An uninterrupted run of the tiny preset (the real science code, about 15 s)."""
-    out = tmp_path_factory.mktemp("tiny") / "run"
-    pipeline.run(TINY, out, quiet=True)
-    return out
+@pytest.fixture
+def tiny_reference(tiny_run):
+    """An uninterrupted run of the tiny preset (tests/conftest.py, shared: read only)."""
+    return tiny_run[0]
 
 
 def csv_tables(out):

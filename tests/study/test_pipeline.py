@@ -305,11 +305,7 @@ def statistics_outputs(out):
     return {k: v for k, v in science_outputs(out).items() if k.startswith("statistics/")}
 
 
-@pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("tiny") / "run"
-    manifest = pipeline.run(TINY, out, quiet=True)
-    return out, manifest
+# tiny_run: the session fixture of tests/conftest.py
 
 
 def _header(path):
