@@ -91,6 +91,10 @@ def _estimate(out_dir, executor, quiet):
     if not default_calibration_path().exists():
         return
     from .._errors import os_error_message, system_error
+    from ..study.kernels import compile_note
+
+    if not quiet and (note := compile_note(["estimate"])) is not None:
+        print(note, file=sys.stderr, flush=True)
 
     made = True
     try:  # redone only when the run's outputs or the calibration changed

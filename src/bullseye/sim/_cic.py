@@ -332,9 +332,12 @@ def _paint_lattice_spill(
             )
             _add8(out, s, t(1))
         return
+    # np.bool_, not a literal: numba compiles a callee once per literal argument value, and
+    # this kernel is the slowest of a cold run to compile (twice cost seconds; issue 24).
     _paint_lattice_chunk(
-        source, lattice_n, step, origin, inv_cell, start, stop, lo, hi, n, out, spill[:0], True
-    )
+        source, lattice_n, step, origin, inv_cell, start, stop, lo, hi, n, out, spill[:0],
+        np.bool_(True),
+    )  # fmt: skip
 
 
 @numba.njit(cache=True, parallel=True)
@@ -350,12 +353,12 @@ def _paint_lattice(
             c = 2 * t + parity
             skipped[c] = _paint_lattice_chunk(
                 source, lattice_n, step, origin, inv_cell, starts[c], starts[c + 1],
-                lo[c], hi[c], n, out, spill[c], False,
+                lo[c], hi[c], n, out, spill[c], np.bool_(False),
             )  # fmt: skip
     for c in range(n_paired, n_chunks):
         skipped[c] = _paint_lattice_chunk(
             source, lattice_n, step, origin, inv_cell, starts[c], starts[c + 1],
-            lo[c], hi[c], n, out, spill[c], False,
+            lo[c], hi[c], n, out, spill[c], np.bool_(False),
         )  # fmt: skip
     for c in range(n_chunks):
         if skipped[c]:

@@ -37,6 +37,7 @@ from .collect import (
     remove_collected_record,
     write_collected_record,
 )
+from .kernels import compile_note
 from .rundir import check_out_dir
 from .tasks import STAGES, plan, producer
 
@@ -104,6 +105,8 @@ def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates
             continue
         t0 = time.perf_counter()
         _say(f"{stage}: {len(todo)} of {total} tasks to run", quiet)
+        if todo and (note := compile_note([stage])) is not None:
+            _say(note, quiet)  # why a first run's first task is slow
         items = [
             (str(out_dir), t, [rundir.input_path(out_dir, tasks, r) for r in t.inputs], functions)
             for t in todo

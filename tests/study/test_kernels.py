@@ -1,0 +1,44 @@
+"""The numba kernels of a run and the line saying that they compile once (study/kernels.py)."""
+
+import os
+import subprocess
+import sys
+
+from bullseye.study import kernels, pipeline
+
+
+def test_every_listed_kernel_is_a_cached_numba_entry_point():
+    for stage, names in kernels.STAGE_KERNELS.items():
+        assert stage in (*pipeline.STAGES, "estimate"), stage
+        for name in names:
+            dispatcher = kernels._dispatcher(name)
+            assert type(dispatcher._cache).__name__ == "FunctionCache", name  # cache=True
+            # an inline="always" function has no machine code of its own to cache
+            assert dispatcher.targetoptions.get("inline", "never") != "always", name
+
+
+def test_an_empty_cache_is_announced_once_per_kernel(tmp_path):
+    probe = (
+        "from bullseye.study import kernels\n"
+        "print(len(kernels.cold_kernels(kernels.STAGE_KERNELS)))\n"
+        "print(kernels.compile_note(['simulate', 'statistics']))\n"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")}
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    count, note = out.stdout.splitlines()
+    unique = {k for names in kernels.STAGE_KERNELS.values() for k in names}
+    assert int(count) == len(unique)
+    n = len(kernels.STAGE_KERNELS["simulate"]) + len(kernels.STAGE_KERNELS["statistics"])
+    assert note == (
+        f"numba: compiling {n} kernels (simulate, statistics) on first use; this happens "
+        f"once: they are cached in {tmp_path / 'empty'} for every later run"
+    )
+
+
+def test_after_a_run_its_kernels_are_cached_and_nothing_is_announced(tiny_run):
+    # The tiny run (real tasks, this process's numba cache) called every kernel its stages
+    # list: none may stay cold, or every later run would repeat the line. The estimate's
+    # kernels are not the study's.
+    assert kernels.cold_kernels(pipeline.STAGES) == []
+    assert kernels.compile_note(pipeline.STAGES) is None
