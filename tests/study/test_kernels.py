@@ -42,3 +42,39 @@ def test_after_a_run_its_kernels_are_cached_and_nothing_is_announced(tiny_run):
     # kernels are not the study's.
     assert kernels.cold_kernels(pipeline.STAGES) == []
     assert kernels.compile_note(pipeline.STAGES) is None
+
+
+def _signatures(names):
+    return {name: list(kernels._dispatcher(name).signatures) for name in names}
+
+
+def test_compiling_ahead_gives_the_kernels_the_types_of_the_run(tiny_run):
+    # The tiny run's tasks compiled (or loaded) their kernels in this process; compiling
+    # ahead on the synthetic box must find every one of them already there: a new
+    # specialisation would be compiled in the second process for nothing.
+    names = [k for s in ("bias", "slices", "statistics") for k in kernels.STAGE_KERNELS[s]]
+    names.append(kernels.KICK)
+    before = _signatures(names)
+    assert all(before.values()), before
+    kernels.compile_ahead(tiny_run[0] / "config.toml")
+    assert _signatures(names) == before
+
+
+def test_compiling_ahead_fills_an_empty_cache(tiny_run, tmp_path):
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    config = tiny_run[0] / "config.toml"
+    probe = (
+        f"config = {str(config)!r}\n"
+        "from bullseye.study import kernels\n"
+        "process = kernels.start_compile_ahead(config, {'simulate', 'statistics'})\n"
+        "assert process.wait(timeout=600) == 0\n"
+        "print(kernels.cold_kernels(kernels.AHEAD), kernels.cold_kernels(['simulate']))\n"
+        "print(kernels.start_compile_ahead(config, {'simulate'}))\n"
+        "print(kernels.start_compile_ahead(config, {'statistics'}))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    cold_ahead, cold_simulate = out.stdout.splitlines()[0].split("] [")
+    assert cold_ahead == "[" and kernels.KICK not in cold_simulate
+    # Nothing left to compile ahead, or no simulation to compile it during: no process.
+    assert out.stdout.splitlines()[1:] == ["None", "None"]

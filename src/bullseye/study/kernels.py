@@ -92,3 +92,149 @@ def compile_note(stages):
         f"numba: compiling {len(cold)} kernels ({', '.join(where)}) on first use; this "
         f"happens once: they are cached in {cache_directory()} for every later run"
     )
+
+
+# --- compiling ahead, in a worker, while the first simulations run --------------------------
+
+
+def compile_ahead(config_path):
+    """Compile the kernels a study calls after its simulations, on a tiny synthetic box.
+
+    Run in a process of its own (:func:`start_compile_ahead`) while the first simulation
+    compiles and runs, on the core that the serial compile leaves idle: the PM kick, then
+    the bias, slices and statistics tasks of the study's own first tasks (their parameters,
+    so that the kernels get the argument types of the run) on a 24^3 box with random
+    displacements and linear density. The machine code lands in numba's cache, where the
+    run's tasks find it. Only the cache is written; the tiny outputs go with a temporary
+    directory, and a task that fails on the synthetic box (a bias search, say) only leaves
+    its kernels to the run.
+
+    Parameters
+    ----------
+    config_path : path
+        The run's resolved ``config.toml``.
+    """
+    import contextlib
+    import tempfile
+    from pathlib import Path
+
+    from . import stages
+    from .config import load
+    from .tasks import plan
+
+    tasks = plan(load(config_path))
+    first = {}
+    for t in tasks.values():
+        first.setdefault(t.kind, t)
+    _compile_kick()
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        snapshot = tmp / "snapshot.h5"
+        _write_tiny_snapshot(snapshot)
+        inputs = [str(snapshot)]
+        if "bias" in first:
+            with contextlib.suppress(Exception):
+                stages.bias(first["bias"], inputs, str(tmp / "tags.npz"))
+        if "slices" not in first:
+            return
+        task = first["slices"]
+        files = {part: str(tmp / f"slices_{i}.h5") for i, part in enumerate(task.files)}
+        with contextlib.suppress(Exception):
+            stages.slices(task, inputs, files)
+            statistics = next(t for t in tasks.values() if t.kind == "statistics")
+            part = statistics.inputs[0].partition(":")[2]
+            source = files.get(part, next(iter(files.values())))
+            stages.statistics(statistics, [source], str(tmp / "statistics.npz"))
+        with contextlib.suppress(Exception):
+            _compile_multipoles(snapshot)
+
+
+def _compile_multipoles(snapshot_path):
+    """The estimate's Kaiser multipoles of a snapshot's particles (float32 positions), as
+    :func:`bullseye.inference.kaiser.snapshot_kaiser_betas` measures them."""
+    from ..fields.mesh import density_contrast, mesh_size, space_positions
+    from ..fields.multipoles import power_multipoles
+    from ..snapshots.format import read_snapshot
+
+    snapshot = read_snapshot(snapshot_path, load_initial_conditions=False)
+    box = float(snapshot.box_size)
+    position = space_positions(snapshot, "redshift", "z")
+    delta = density_contrast(position, box, mesh_size(snapshot, None))
+    power_multipoles(delta, box, "z", n_particles=len(position), k_max=0.5)
+
+
+def _compile_kick():
+    """The PM's fused kick and drift (float32 meshes and particles, as the engine's)."""
+    import numpy as np
+
+    from ..sim import _cic
+
+    n = 2
+    force = tuple(np.zeros((n, n, n), np.float32) for _ in range(3))
+    particles = np.zeros((n**3, 3), np.float32)
+    _cic.kick_drift_lattice(force, particles, n, 10.0, particles.copy(), 0.0, 0.0)
+
+
+def _write_tiny_snapshot(path, n=24, seed=0):
+    """A 24^3 particle box of the paper's cell (1.333 Mpc/h) of random clumps, velocities
+    (km/s) and linear density: float32 as a PM run writes."""
+    import numpy as np
+
+    from ..sim.snapshot import Snapshot
+    from ..snapshots.format import write_snapshot
+
+    rng = np.random.default_rng(seed)
+    box = n * 4 / 3
+    # Clumps (100 centres, 1 Mpc/h wide): the smoothed slices need a density variance
+    # above 1 for their correlation length, as evolved structure has.
+    centres = rng.uniform(0, box, (100, 3))
+    scatter = rng.normal(0, 1.0, (n**3, 3))
+    position = np.mod(centres[rng.integers(0, 100, n**3)] + scatter, box).astype(np.float32)
+    snapshot = Snapshot(
+        box_size=box,
+        scale_factor=1.0,
+        omega_m=1.0,
+        omega_lambda=0.0,
+        h=0.5,
+        position=position,
+        velocity=rng.normal(0, 300, position.shape).astype(np.float32),
+        id=np.arange(n**3, dtype=np.uint64),
+        delta_linear=rng.normal(0, 1, (n, n, n)).astype(np.float32),
+        attrs={"n_side": n},
+    )
+    write_snapshot(path, snapshot)
+
+
+#: The stages whose kernels :func:`compile_ahead` compiles, and the PM kick of simulate: the
+#: simulation reaches it after its initial conditions and first paint have compiled.
+AHEAD = ("bias", "slices", "statistics", "estimate")
+KICK = "sim._cic:_kick_drift_lattice"
+
+
+def start_compile_ahead(config_path, stages):
+    """Start :func:`compile_ahead` in a process of its own when it has work, or None.
+
+    It has work when ``stages`` (those with tasks to run) include ``simulate`` (the
+    simulations leave time to compile in) and a kernel of :data:`AHEAD`, or the PM kick,
+    is not cached yet. Its output is discarded: it only fills numba's cache.
+    """
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    if "simulate" not in stages:
+        return None
+    ahead = set(cold_kernels(AHEAD)) | {KICK} & set(cold_kernels(["simulate"]))
+    if not ahead:
+        return None
+    code = f"from bullseye.study.kernels import compile_ahead; compile_ahead({str(config_path)!r})"
+    # This bullseye, wherever it was imported from (a checkout without an install, say).
+    package_root = str(Path(__file__).resolve().parents[2])
+    path = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH")) if p)
+    return subprocess.Popen(
+        [sys.executable, "-c", code],
+        env={**os.environ, "PYTHONPATH": path},
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )

@@ -37,7 +37,7 @@ from .collect import (
     remove_collected_record,
     write_collected_record,
 )
-from .kernels import compile_note
+from .kernels import compile_note, start_compile_ahead
 from .rundir import check_out_dir
 from .tasks import STAGES, plan, producer
 
@@ -79,7 +79,30 @@ def needed_tasks(out_dir, tasks, done=None):
 def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates=True):
     """Run every unfinished task, stage by stage; returns (per-stage timings, records).
 
-    Without ``remake_intermediates``, only the :func:`needed_tasks`."""
+    Without ``remake_intermediates``, only the :func:`needed_tasks`. With the real task
+    functions and uncompiled kernels, the later stages' kernels compile in a second
+    process while the simulations run (:func:`bullseye.study.kernels.start_compile_ahead`).
+    """
+    ahead = None
+    if functions is None:
+        pending = {t.kind for t in tasks.values() if not rundir.is_done(out_dir, t)}
+        ahead = start_compile_ahead(out_dir / "config.toml", pending)
+        if ahead is not None:
+            _say("numba: the later stages' kernels compile meanwhile in a second process", quiet)
+    try:
+        return _run_each_stage(
+            out_dir, tasks, executor, functions, quiet, remake_intermediates, ahead
+        )
+    finally:
+        if ahead is not None and ahead.poll() is None:
+            ahead.kill()  # a failed or interrupted run; numba renames its cache files whole
+        if ahead is not None:
+            ahead.wait()
+
+
+def _run_each_stage(out_dir, tasks, executor, functions, quiet, remake_intermediates, ahead):
+    """:func:`_run_stages` once the compile-ahead process (``ahead``, or None) is started;
+    each stage after the simulations waits for it, so no kernel compiles twice."""
     timings, records = {}, {}
     needed = finished = None
     if not remake_intermediates:  # every record read once, not once per question
@@ -105,6 +128,8 @@ def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates
             continue
         t0 = time.perf_counter()
         _say(f"{stage}: {len(todo)} of {total} tasks to run", quiet)
+        if todo and ahead is not None and stage != "simulate":
+            ahead.wait()
         if todo and (note := compile_note([stage])) is not None:
             _say(note, quiet)  # why a first run's first task is slow
         items = [
