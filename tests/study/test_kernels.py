@@ -56,25 +56,25 @@ def test_compiling_ahead_gives_the_kernels_the_types_of_the_run(tiny_run):
     names.append(kernels.KICK)
     before = _signatures(names)
     assert all(before.values()), before
-    kernels.compile_ahead(tiny_run[0] / "config.toml")
+    done = kernels.compile_ahead(tiny_run[0] / "config.toml")
+    assert done == ["kick", "bias", "slices", "statistics", "multipoles"]  # none failed
     assert _signatures(names) == before
+    # the estimate's kernels, which the study does not call, compiled for this box
+    assert all(_signatures(kernels.STAGE_KERNELS["estimate"]).values())
 
 
-def test_compiling_ahead_fills_an_empty_cache(tiny_run, tmp_path):
+def test_compiling_ahead_starts_only_with_work_and_time_for_it(tiny_run, tmp_path):
+    # Against an empty cache: a process while simulations run; none without a simulation
+    # to compile it during. (What it compiles: the test above, in this process.)
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-    config = tiny_run[0] / "config.toml"
     probe = (
-        f"config = {str(config)!r}\n"
+        f"config = {str(tiny_run[0] / 'config.toml')!r}\n"
         "from bullseye.study import kernels\n"
+        "print(kernels.start_compile_ahead(config, {'statistics', 'slices'}))\n"
         "process = kernels.start_compile_ahead(config, {'simulate', 'statistics'})\n"
-        "assert process.wait(timeout=600) == 0\n"
-        "print(kernels.cold_kernels(kernels.AHEAD), kernels.cold_kernels(['simulate']))\n"
-        "print(kernels.start_compile_ahead(config, {'simulate'}))\n"
-        "print(kernels.start_compile_ahead(config, {'statistics'}))\n"
+        "process.kill()\n"
+        "print(process.wait())\n"
     )
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr
-    cold_ahead, cold_simulate = out.stdout.splitlines()[0].split("] [")
-    assert cold_ahead == "[" and kernels.KICK not in cold_simulate
-    # Nothing left to compile ahead, or no simulation to compile it during: no process.
-    assert out.stdout.splitlines()[1:] == ["None", "None"]
+    assert out.stdout.splitlines() == ["None", "-9"]

@@ -102,19 +102,23 @@ def compile_ahead(config_path):
 
     Run in a process of its own (:func:`start_compile_ahead`) while the first simulation
     compiles and runs, on the core that the serial compile leaves idle: the PM kick, then
-    the bias, slices and statistics tasks of the study's own first tasks (their parameters,
-    so that the kernels get the argument types of the run) on a 24^3 box with random
-    displacements and linear density. The machine code lands in numba's cache, where the
-    run's tasks find it. Only the cache is written; the tiny outputs go with a temporary
-    directory, and a task that fails on the synthetic box (a bias search, say) only leaves
-    its kernels to the run.
+    the study's first bias, slices and statistics tasks (their parameters, so that the
+    kernels get the argument types of the run) and the estimate's multipoles, on a 24^3 box
+    of random clumps. The machine code lands in numba's cache, where the run's tasks find
+    it. Only the cache is written; the tiny outputs go with a temporary directory, and a
+    step that fails on the synthetic box only leaves its kernels to the run.
 
     Parameters
     ----------
     config_path : path
         The run's resolved ``config.toml``.
+
+    Returns
+    -------
+    list of str
+        The steps that ran through (``kick``, ``bias``, ``slices``, ``statistics``,
+        ``multipoles``).
     """
-    import contextlib
     import tempfile
     from pathlib import Path
 
@@ -126,27 +130,33 @@ def compile_ahead(config_path):
     first = {}
     for t in tasks.values():
         first.setdefault(t.kind, t)
-    _compile_kick()
+    done = []
+
+    def step(name, function, *args):
+        try:
+            function(*args)
+            done.append(name)
+        except Exception:  # the run meets, and reports, any real error
+            pass
+
+    step("kick", _compile_kick)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         snapshot = tmp / "snapshot.h5"
         _write_tiny_snapshot(snapshot)
-        inputs = [str(snapshot)]
         if "bias" in first:
-            with contextlib.suppress(Exception):
-                stages.bias(first["bias"], inputs, str(tmp / "tags.npz"))
-        if "slices" not in first:
-            return
-        task = first["slices"]
-        files = {part: str(tmp / f"slices_{i}.h5") for i, part in enumerate(task.files)}
-        with contextlib.suppress(Exception):
-            stages.slices(task, inputs, files)
-            statistics = next(t for t in tasks.values() if t.kind == "statistics")
-            part = statistics.inputs[0].partition(":")[2]
-            source = files.get(part, next(iter(files.values())))
-            stages.statistics(statistics, [source], str(tmp / "statistics.npz"))
-        with contextlib.suppress(Exception):
-            _compile_multipoles(snapshot)
+            step("bias", stages.bias, first["bias"], [str(snapshot)], str(tmp / "tags.npz"))
+        if "slices" in first:
+            task = first["slices"]
+            files = {part: str(tmp / f"slices_{i}.h5") for i, part in enumerate(task.files)}
+            step("slices", stages.slices, task, [str(snapshot)], files)
+            statistics = first.get("statistics")
+            part = statistics.inputs[0].partition(":")[2] if statistics else None
+            if part in files and Path(files[part]).exists():
+                source = [files[part]]
+                step("statistics", stages.statistics, statistics, source, str(tmp / "s.npz"))
+        step("multipoles", _compile_multipoles, snapshot)
+    return done
 
 
 def _compile_multipoles(snapshot_path):
