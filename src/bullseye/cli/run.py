@@ -86,14 +86,19 @@ def _estimate(out_dir, executor, quiet):
     import sys
 
     from ..inference.calibrate import default_calibration_path
-    from ..inference.report import estimate_into_report
+    from ..inference.run_estimate import estimate_run
 
     if not default_calibration_path().exists():
         return
     from .._errors import os_error_message, system_error
+    from ..study.kernels import compile_note
 
-    try:
-        refused = estimate_into_report(out_dir, executor=executor)
+    if not quiet and (note := compile_note(["estimate"])) is not None:
+        print(note, file=sys.stderr, flush=True)
+
+    made = True
+    try:  # redone only when the run's outputs or the calibration changed
+        refused, made = estimate_run(out_dir, executor=executor)
     except (OSError, RuntimeError) as exc:
         if (error := system_error(exc)) is None:
             raise
@@ -101,4 +106,5 @@ def _estimate(out_dir, executor, quiet):
     if not quiet:  # the last line names the report, as docs/cli.md says
         report = out_dir / "report.html"
         line = f"estimate: not made: {refused}; report: {report}" if refused else None
-        print(line or f"estimate: in the report {report}", file=sys.stderr, flush=True)
+        line = line or f"estimate: in the report{'' if made else ' (up to date)'} {report}"
+        print(line, file=sys.stderr, flush=True)

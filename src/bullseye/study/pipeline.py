@@ -30,7 +30,14 @@ from .._errors import BullseyeError
 from .._io import atomic_path
 from . import config as config_module
 from . import rundir
-from .collect import collect_outputs
+from .collect import (
+    collect_key,
+    collect_outputs,
+    collected_record,
+    remove_collected_record,
+    write_collected_record,
+)
+from .kernels import compile_note, start_compile_ahead
 from .rundir import check_out_dir
 from .tasks import STAGES, plan, producer
 
@@ -84,7 +91,30 @@ def needed_tasks(out_dir, tasks, done=None):
 def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates=True):
     """Run every unfinished task, stage by stage; returns (per-stage timings, records).
 
-    Without ``remake_intermediates``, only the :func:`needed_tasks`."""
+    Without ``remake_intermediates``, only the :func:`needed_tasks`. With the real task
+    functions and uncompiled kernels, the later stages' kernels compile in a second
+    process while the simulations run (:func:`bullseye.study.kernels.start_compile_ahead`).
+    """
+    ahead = None
+    if functions is None:
+        pending = {t.kind for t in tasks.values() if not rundir.is_done(out_dir, t)}
+        ahead = start_compile_ahead(out_dir / "config.toml", pending)
+        if ahead is not None:
+            _say("numba: the later stages' kernels compile meanwhile in a second process", quiet)
+    try:
+        return _run_each_stage(
+            out_dir, tasks, executor, functions, quiet, remake_intermediates, ahead
+        )
+    finally:
+        if ahead is not None and ahead.poll() is None:
+            ahead.kill()  # a failed or interrupted run; numba renames its cache files whole
+        if ahead is not None:
+            ahead.wait()
+
+
+def _run_each_stage(out_dir, tasks, executor, functions, quiet, remake_intermediates, ahead):
+    """:func:`_run_stages` once the compile-ahead process (``ahead``, or None) is started;
+    each stage after the simulations waits for it, so no kernel compiles twice."""
     timings, records = {}, {}
     needed = finished = None
     if not remake_intermediates:  # every record read once, not once per question
@@ -110,6 +140,10 @@ def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates
             continue
         t0 = time.perf_counter()
         _say(f"{stage}: {len(todo)} of {total} tasks to run", quiet)
+        if todo and ahead is not None and stage != "simulate":
+            ahead.wait()
+        if todo and (note := compile_note([stage])) is not None:
+            _say(note, quiet)  # why a first run's first task is slow
         items = [
             (str(out_dir), t, [rundir.input_path(out_dir, tasks, r) for r in t.inputs], functions)
             for t in todo
@@ -128,6 +162,29 @@ def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates
             "ran": len(todo),
         }
     return timings, records
+
+
+def _collect(out_dir, config, tasks, records, manifest, quiet):
+    """The per-slice table, tables and figures (:func:`collect_outputs`), or None when an
+    earlier run's record of them has this run's key and they all exist (:mod:`.collect`).
+
+    Either way their entries go into the manifest; the collected dict also carries the key.
+    """
+    key = collect_key(config, tasks)
+    previous = collected_record(out_dir, key)
+    if previous is not None:
+        _say("tables, figures: up to date (report.html kept)", quiet)
+        manifest["outputs"].update(previous["outputs"])
+        manifest["stages"]["tables, figures"] = {"seconds": 0.0, "up_to_date": True}
+        return None
+    _say("tables, figures: writing the per-slice table, tables, figures, report", quiet)
+    t0 = time.perf_counter()
+    remove_collected_record(out_dir)
+    collected = collect_outputs(out_dir, config, tasks, records)
+    manifest["outputs"].update(collected["outputs"])
+    seconds = round(time.perf_counter() - t0, 2)
+    manifest["stages"]["tables, figures"] = {"seconds": seconds, "up_to_date": False}
+    return {**collected, "key": key}
 
 
 def _write_manifest_and_report(out_dir, config, manifest, collected, started, records):
@@ -218,14 +275,11 @@ def _run_locked(config, out_dir, tasks, executor, quiet, functions, collect, rem
         timings, records = _run_stages(out_dir, tasks, executor, functions, quiet, remake)
         rundir.remove_stale_temporaries(out_dir)  # of workers killed mid-write and replaced
         manifest = rundir.manifest(config, tasks, records, executor, started, timings)
-        collected = None
-        if collect:
-            _say("tables, figures: writing the per-slice table, tables, figures, report", quiet)
-            t0 = time.perf_counter()
-            collected = collect_outputs(out_dir, config, tasks, records)
-            manifest["outputs"].update(collected["outputs"])
-            manifest["stages"]["tables, figures"] = {"seconds": round(time.perf_counter() - t0, 2)}
+        collected = _collect(out_dir, config, tasks, records, manifest, quiet) if collect else None
         _write_manifest_and_report(out_dir, config, manifest, collected, started, records)
+        if collected is not None:  # last: a run stopped before this remakes them
+            seconds = manifest["stages"]["tables, figures"]["seconds"]
+            write_collected_record(out_dir, collected["key"], collected["outputs"], seconds)
         report = out_dir / "report.html"
         summary = f"done in {manifest['wall_seconds']:.1f} s: " + (
             f"report {report}" if collect else f"outputs in {out_dir}"
