@@ -104,3 +104,20 @@ def test_the_cli_writes_the_same_hod_galaxies_as_python(box, tmp_path):
     want = make_tracers(snapshot, "hod", seed=3, number_density=5e-4, halos=halos, alpha=1.1)
     np.testing.assert_array_equal(got.position, want.position)
     assert got.provenance["log_m_min_used"] == want.provenance["log_m_min_used"]
+
+
+def test_an_assembly_biased_draw_solves_log_m_min_with_its_environment(box):
+    # the decorated HOD's mean density depends on the environment split; the solve must
+    # see it (it raised before: the environment was measured only after the solve)
+    snapshot, halos = box
+    n_g = 5e-4
+    drawn = make_tracers(
+        snapshot, "hod", seed=3, number_density=n_g, halos=halos, a_cen=0.5, a_sat=0.5
+    )
+    params = hod.HODParameters(
+        **{**hod_kind.HOD_DEFAULTS, "a_cen": 0.5, "a_sat": 0.5},
+    )
+    params = dataclasses.replace(params, log_m_min=drawn.provenance["log_m_min_used"])
+    environment = hod.halo_environment(snapshot, halos)
+    # brentq's 1e-10 dex on log M_min: the density is met far below 1e-6
+    assert hod.expected_number_density(halos, params, environment) == pytest.approx(n_g, rel=1e-6)

@@ -46,12 +46,12 @@ def _make(snapshot, rng, halos, number_density, **params):
         halos = find_halos(snapshot, **halo_parameters(params))
     if len(halos.mass) == 0:
         raise BullseyeError("hod tracers: the snapshot has no halo above the minimum membership")
-    if number_density is not None:
-        log_m_min = float(solve_log_m_min(halos, occupation, number_density))
-        occupation = dataclasses.replace(occupation, log_m_min=log_m_min)
     environment = None
-    if occupation.a_cen or occupation.a_sat:
+    if occupation.a_cen or occupation.a_sat:  # before the solve: it moves the mean density
         environment = halo_environment(snapshot, halos)
+    if number_density is not None:
+        log_m_min = float(solve_log_m_min(halos, occupation, number_density, environment))
+        occupation = dataclasses.replace(occupation, log_m_min=log_m_min)
     galaxies = populate(halos, occupation, rng, environment=environment)
     return galaxies, {"log_m_min_used": float(occupation.log_m_min), "n_halos": len(halos.mass)}
 
