@@ -18,7 +18,8 @@ tracers of a registered kind, ``[models.tracers]``) and writes, beside its other
 A model of tracers pairs with another of the same kind, parameters and n_g drawn from a
 model of another Omega_m: that is a density pair (and, for ``hod``, the fiducial). A
 ``hod`` model of the same parent and n_g without such a partner is a variant of the
-fiducial. The run's own ``high`` and ``low`` (all particles) are the dense limit.
+fiducial. The run's own ``high`` and ``low`` (all particles) are the dense limit; views of
+them at another slicing (``view_of``, ``slicing``) pair likewise, per slicing.
 
 Run: python benchmarks/density_study.py RUN_DIR
 """
@@ -26,11 +27,13 @@ Run: python benchmarks/density_study.py RUN_DIR
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from bullseye.fields.box_multipoles import read_box_multipoles
 from bullseye.study.bias_models import omega_m
 from bullseye.study.collect import slice_results
 from bullseye.study.config import load
-from bullseye.study.rundir import read_record, record_path
+from bullseye.study.rundir import is_done, read_record, record_path
 from bullseye.study.table_formats import markdown, write_table
 from bullseye.study.tasks import plan
 from bullseye.study.tracer_studies import (
@@ -45,7 +48,14 @@ from bullseye.study.tracer_studies import (
     kaiser_shift_rows,
 )
 
-EXTRA_DENSITY_COLUMNS = ("kind", "n_g", "n_g_measured", "thickness_cells", "extra_smoothing_mpc_h")
+EXTRA_DENSITY_COLUMNS = (
+    "kind",
+    "n_g",
+    "n_g_measured",
+    "thickness_cells",
+    "extra_smoothing_mpc_h",
+    "smoothing_mpc_h",
+)
 
 
 def _key(model):
@@ -60,6 +70,18 @@ def study_models(config):
     top, bottom = max(simulated, key=omega_m), min(simulated, key=omega_m)
     pairs = [("particles", None, DensityPair("all particles", top.name, bottom.name,
                                              omega_m(top), omega_m(bottom)))]  # fmt: skip
+    views = {}
+    for m in config.models:  # all the particles, sliced otherwise
+        if m.source == "view" and m.root.source == "simulate":
+            s = config.slices_of(m.name)
+            views.setdefault((s.smoothing_fraction, s.thickness), []).append(m)
+    for (fraction, thickness), group in views.items():
+        hi, lo = max(group, key=omega_m), min(group, key=omega_m)
+        label = f"all particles, lambda = {fraction:g} r0, {thickness} cells"
+        if omega_m(hi) != omega_m(lo):
+            pairs.append(
+                ("particles", None, DensityPair(label, hi.name, lo.name, omega_m(hi), omega_m(lo)))
+            )
     by_key = {}
     for m in config.models:
         if m.source == "tracers":
@@ -104,12 +126,14 @@ def density_table(results, pairs, tasks, run_dir):
         measured.setdefault(name.split("/")[1], []).append(result["number_density"])
     rows = []
     for kind, n_g, pair in pairs:
+        mine = results["model"] == pair.high
         extra = {
             "kind": kind,
             "n_g": n_g,
             "n_g_measured": _mean(measured.get(pair.high, [])),
             "thickness_cells": slicing[pair.high]["thickness"],
             "extra_smoothing_mpc_h": slicing[pair.high].get("extra_smoothing", 0.0),
+            "smoothing_mpc_h": float(np.median(results["smoothing_length_mpc_h"][mine])),
         }
         rows += [{**extra, **row} for row in density_rows(results, [pair])]
     return rows
@@ -137,7 +161,8 @@ def kaiser_values(run_dir, tasks):
 def main(run_dir):
     run_dir = Path(run_dir)
     config = load(run_dir / "config.toml")
-    tasks = plan(config)
+    # the finished tasks only, so that a run still going (or cut short) reads as far as it got
+    tasks = {name: t for name, t in plan(config).items() if is_done(run_dir, t)}
     results = slice_results(run_dir, tasks)
     pairs, variants, references = study_models(config)
     tables = run_dir / "tables"
@@ -159,7 +184,7 @@ def main(run_dir):
 def _print_summary(density, shifts, kaiser, f_values, beta_values):
     keep = ("label", "statistic", "phi", "high_median", "low_median", "one_box_sigma",
             "lever_arm", "lever_arm_error", "lever_over_one_box", "omega_m_one_box",
-            "thickness_cells", "extra_smoothing_mpc_h", "n_g_measured", "m")  # fmt: skip
+            "thickness_cells", "smoothing_mpc_h", "n_g_measured", "m")  # fmt: skip
     print(markdown(keep, [r for r in density if r["phi"] in (0.1, 0.15)]))
     keep = ("variant", "statistic", "phi", "shift", "shift_error", "slope", "delta_omega_m",
             "delta_omega_m_error", "two_sigma_factor", "m", "verdict")  # fmt: skip
