@@ -213,3 +213,30 @@ def test_kaiser_shift_rows():
     assert row["shift"] == pytest.approx(0.03, abs=1e-12)
     assert row["delta_omega_m"] == pytest.approx(0.03 / (0.45 / 0.66), rel=1e-12)
     assert row["error_method"] == "student_t" and row["m"] == 3
+
+
+def test_the_density_study_example_plans_paired_slicings():
+    """examples/density_study.toml: every HOD variant is sliced as its fiducial (the same
+    n_g, so the same slicing rule), and each n_g's high and low models alike, so the
+    analysis compares like with like."""
+    from pathlib import Path
+
+    from bullseye.study.config import load
+    from bullseye.study.tasks import plan
+
+    config = load(Path(__file__).parents[2] / "examples" / "density_study.toml")
+    assert config.realizations == 12
+    slicing = {
+        t.params["model"]: (t.params["thickness"], t.params.get("extra_smoothing", 0.0))
+        for t in plan(config).values()
+        if t.kind == "slices" and t.params["realization"] == 0
+    }
+    for name in slicing:
+        if name.startswith("high_hod_n") and name.count("_") > 2:
+            fiducial = "_".join(name.split("_")[:3])
+            assert slicing[name] == slicing[fiducial], name
+        fiducial_hod = name.startswith("high_hod_n") and name.count("_") == 2
+        if name.startswith("high_n") or fiducial_hod:
+            assert slicing[name] == slicing["low" + name[4:]], name
+    # the sparsest tracers get the rule's thick, wide slices (docs/science.md sec. 3.5)
+    assert slicing["high_n3em4"][0] > 6 and slicing["high_n3em4"][1] > 12

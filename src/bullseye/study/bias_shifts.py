@@ -355,7 +355,7 @@ def two_sigma_factor(method, dof):
 
     2 for the bootstrap; for Student t the quantile of the t distribution with
     ``dof`` degrees of freedom at the normal 2 sigma probability (0.97725): 4.53
-    for 3 realizations, 2.87 for 4. NaN when there is no error.
+    for 3 paired realizations (2 dof), 3.31 for 4. NaN when there is no error.
     """
     if method == "bootstrap":
         return 2.0
