@@ -21,10 +21,14 @@ model of another Omega_m: that is a density pair (and, for ``hod``, the fiducial
 fiducial. The run's own ``high`` and ``low`` (all particles) are the dense limit; views of
 them at another slicing (``view_of``, ``slicing``) pair likewise, per slicing.
 
-Run: python benchmarks/density_study.py RUN_DIR
+``--pair HIGH:LOW`` (repeatable) adds a pair of two models the rule above does not pair,
+e.g. a low-Omega_m HOD with its masses moved to the same halo memberships as the high one's;
+when HIGH is a fiducial, its variants are also judged against that second lever arm (rows
+with that ``low_model``).
+
+Run: python benchmarks/density_study.py RUN_DIR [--pair HIGH:LOW ...]
 """
 
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -158,24 +162,47 @@ def kaiser_values(run_dir, tasks):
     return f_values, beta_values
 
 
-def main(run_dir):
+def extra_pairs(config, specs):
+    """Density pairs named on the command line, ``HIGH:LOW`` (models of the run)."""
+    pairs = []
+    for spec in specs:
+        high, _, low = spec.partition(":")
+        a, b = config.model(high), config.model(low)
+        kind = a.tracers.kind if a.source == "tracers" else "particles"
+        n_g = a.tracers.number_density if a.source == "tracers" else None
+        pairs.append((kind, n_g, DensityPair(f"{high} - {low}", high, low, omega_m(a), omega_m(b))))
+    return pairs
+
+
+def main(run_dir, pair_specs=()):
     run_dir = Path(run_dir)
     config = load(run_dir / "config.toml")
     # the finished tasks only, so that a run still going (or cut short) reads as far as it got
     tasks = {name: t for name, t in plan(config).items() if is_done(run_dir, t)}
     results = slice_results(run_dir, tasks)
     pairs, variants, references = study_models(config)
+    extra = extra_pairs(config, pair_specs)
     tables = run_dir / "tables"
     tables.mkdir(exist_ok=True)
-    density = density_table(results, pairs, tasks, run_dir)
+    density = density_table(results, pairs + extra, tasks, run_dir)
     columns = EXTRA_DENSITY_COLUMNS + DENSITY_COLUMNS
     write_table(tables, "density_study", columns, density, "The statistic against n_g")
-    shifts = galaxy_shift_rows(results, variants, references)
+    # a --pair whose high model is a fiducial is a second lever arm for its variants
+    lever_arms = [references]
+    lever_arms += [
+        {p.high: Reference(p.high, p.low, p.omega_high, p.omega_low)}
+        for _, _, p in extra
+        if p.high in references
+    ]
+    f_values, beta_values = kaiser_values(run_dir, tasks)
+    shifts, kaiser = [], []
+    for refs in lever_arms:
+        mine = [v for v in variants if v.parent in refs]
+        shifts += galaxy_shift_rows(results, mine, refs)
+        kaiser += kaiser_shift_rows(f_values, mine, refs)
+        kaiser += kaiser_shift_rows(beta_values, mine, refs, quantity="beta")
     caption = "HOD variants against their fiducial galaxies, in Omega_m"
     write_table(tables, "galaxy_bias_study", SHIFT_COLUMNS, shifts, caption)
-    f_values, beta_values = kaiser_values(run_dir, tasks)
-    kaiser = kaiser_shift_rows(f_values, variants, references)
-    kaiser += kaiser_shift_rows(beta_values, variants, references, quantity="beta")
     caption = "HOD variants' Kaiser f = beta b_cross and beta, in Omega_m"
     write_table(tables, "galaxy_kaiser_f", SHIFT_COLUMNS, kaiser, caption)
     _print_summary(density, shifts, kaiser, f_values, beta_values)
@@ -186,8 +213,8 @@ def _print_summary(density, shifts, kaiser, f_values, beta_values):
             "lever_arm", "lever_arm_error", "lever_over_one_box", "omega_m_one_box",
             "thickness_cells", "smoothing_mpc_h", "n_g_measured", "m")  # fmt: skip
     print(markdown(keep, [r for r in density if r["phi"] in (0.1, 0.15)]))
-    keep = ("variant", "statistic", "phi", "shift", "shift_error", "slope", "delta_omega_m",
-            "delta_omega_m_error", "two_sigma_factor", "m", "verdict")  # fmt: skip
+    keep = ("variant", "low_model", "statistic", "phi", "shift", "shift_error", "slope",
+            "delta_omega_m", "delta_omega_m_error", "two_sigma_factor", "m", "verdict")  # fmt: skip
     print(markdown(keep, [r for r in shifts if r["phi"] in (0.1, 0.15)]))
     print(markdown(keep, kaiser))
     for model in sorted(f_values):
@@ -197,6 +224,11 @@ def _print_summary(density, shifts, kaiser, f_values, beta_values):
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
-        sys.exit("usage: python benchmarks/density_study.py RUN_DIR")
-    main(sys.argv[1])
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir")
+    parser.add_argument("--pair", action="append", default=[], metavar="HIGH:LOW",
+                        help="also a density pair of these two models")  # fmt: skip
+    args = parser.parse_args()
+    main(args.run_dir, args.pair)
