@@ -86,7 +86,7 @@ def install_fake_halo_modules(monkeypatch, n_halos=40, galaxies_per_halo=1, call
             columns = {k: f[k][...] for k in f}
             return FakeHalos(**columns, box_size=float(f.attrs["box_size"]))
 
-    def solve_log_m_min(halos, params, number_density):
+    def solve_log_m_min(halos, params, number_density, environment=None):
         return 12.0 + number_density * 1e3
 
     def halo_environment(snapshot, halos, radius=5.0):
