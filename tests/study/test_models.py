@@ -13,6 +13,7 @@ from bullseye.study.models import (
     parse_comparisons,
     parse_models,
     provenance,
+    validate_models,
 )
 
 
@@ -358,3 +359,27 @@ def test_cli_tagging_options_agree_with_the_config_tag():
     assert actions["tagging"].default == Tag(Model("high")).kernel == "cic"
     assert actions["smoothing_radius"].default is None  # None: PAPER_TAGGING_RADIUS
     assert Tag(Model("high"), kernel="gaussian").radius == PAPER_TAGGING_RADIUS
+
+
+def test_camb_planck18_model_takes_the_tables_flat_planck_background():
+    (model,) = parse_models([{"name": "lcdm", "omega_m": 0.3, "spectrum": "camb_planck18"}])
+    cosmology = model.cosmology()
+    assert cosmology.spectrum == "camb_planck18"
+    assert (cosmology.h, cosmology.n_s, cosmology.omega_k) == (0.6766, 0.9665, 0.0)
+    # written back with everything it used, it reads back equal (same task keys)
+    (again,) = parse_models([model.to_dict()])
+    assert again == model
+
+
+@pytest.mark.parametrize(
+    "extra, words",
+    [
+        ({"gamma": 0.2}, "only the bbks spectrum has a shape"),
+        ({"spectrum_file": "p.txt"}, "camb_planck18 spectrum reads no file"),
+        ({"h": 0.7}, "tabulated at h = 0.6766"),
+    ],
+)
+def test_camb_planck18_model_refuses_what_the_table_lacks(extra, words):
+    item = {"name": "lcdm", "omega_m": 0.3, "spectrum": "camb_planck18", **extra}
+    with pytest.raises(BullseyeError, match=words):
+        validate_models(parse_models([item]))

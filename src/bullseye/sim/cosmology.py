@@ -20,6 +20,9 @@ Hubble rate in km/s per Mpc/h; the scale factor a is 1 today.
   (Bardeen, Bond, Kaiser & Szalay 1986, ApJ 304, 15, eq. G3) of shape
   q = k / gamma, gamma in h/Mpc (the paper's Gamma*h = 0.15 in 1/Mpc is
   gamma = 0.225 h/Mpc for h = 2/3), or a tabulated P(k) or T(k).
+  Or ``spectrum="camb_planck18"``: camb's Lambda-CDM T(k) for Planck 2018
+  parameters apart from Omega_m (Planck Collaboration 2020, A&A 641, A6), from a
+  shipped table (:mod:`bullseye.sim.camb_table`); :func:`planck18` makes one.
   A is fixed so that the linear top-hat sigma(8 Mpc/h) at a = 1 is sigma8.
 """
 
@@ -31,6 +34,10 @@ import numpy as np
 from scipy.integrate import simpson, solve_ivp
 
 from .._errors import BullseyeError
+from . import camb_table
+
+#: Transfer functions by name: the BBKS fit, or camb's Planck 2018 table.
+SPECTRA = ("bbks", "camb_planck18")
 
 #: Growth is tabulated for a in [A_MIN, A_MAX]; below A_MIN it is Einstein-de
 #: Sitter (D proportional to a), which every model with omega_m > 0 approaches.
@@ -167,6 +174,11 @@ class Cosmology:
         What the file's second column is. For ``"power"`` the table is the
         whole spectral shape (``n_s`` and ``gamma`` are not used); for
         ``"transfer"``, P = A k^n_s T(k)^2.
+    spectrum : {"bbks", "camb_planck18"}
+        The transfer function when no file is given: BBKS of shape ``gamma``, or camb's
+        for Planck 2018 parameters at this ``omega_m`` (interpolated from the shipped
+        table, :mod:`bullseye.sim.camb_table`). ``camb_planck18`` needs the table's
+        flat background and its h = 0.6766, n_s = 0.9665: :func:`planck18` sets them.
     """
 
     omega_m: float = 1.0
@@ -177,6 +189,7 @@ class Cosmology:
     n_s: float = 1.0
     power_spectrum_file: str | Path | None = None
     power_spectrum_kind: str = "power"
+    spectrum: str = "bbks"
     # Derived tables (growth solution, spectrum amplitude), filled lazily.
     _cache: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -202,8 +215,36 @@ class Cosmology:
                 f"omega_m = {self.omega_m}, omega_lambda = {self.omega_lambda}: "
                 f"H^2 becomes non-positive for some a in (0, {A_MAX}] (a bouncing universe)"
             )
+        if self.spectrum not in SPECTRA:
+            raise BullseyeError(
+                f"spectrum must be one of {', '.join(SPECTRA)}, got {self.spectrum!r}"
+            )
+        if self.spectrum == "camb_planck18":
+            self._check_camb()
         if self.power_spectrum_file is not None:
             self._cache["table"] = _read_table(self.power_spectrum_file, self.power_spectrum_kind)
+
+    def _check_camb(self):
+        """The camb table holds for its own flat Planck 2018 background only."""
+        if self.power_spectrum_file is not None:
+            raise BullseyeError("spectrum camb_planck18 takes no power_spectrum_file")
+        fixed = {"h": camb_table.PLANCK18_H, "n_s": camb_table.PLANCK18_N_S}
+        for name, value in fixed.items():
+            if abs(getattr(self, name) - value) > 1e-9:
+                raise BullseyeError(
+                    f"spectrum camb_planck18 is tabulated at {name} = {value}, got "
+                    f"{getattr(self, name):g}: use bullseye.sim.cosmology.planck18(omega_m, sigma8)"
+                )
+        if abs(self.omega_k) > 1e-9:
+            raise BullseyeError(
+                f"spectrum camb_planck18 is flat: omega_lambda must be 1 - omega_m = "
+                f"{1 - self.omega_m:g}, got {self.omega_lambda:g}"
+            )
+        lo, hi = camb_table.table_range()
+        if not lo <= self.omega_m <= hi:
+            raise BullseyeError(
+                f"omega_m = {self.omega_m:g}: the camb_planck18 table covers [{lo:g}, {hi:g}]"
+            )
 
     # ------------------------------------------------------------------ background
 
@@ -327,9 +368,12 @@ class Cosmology:
     # -------------------------------------------------------------------- spectrum
 
     def transfer(self, k):
-        """Transfer function T(k), k in h/Mpc: BBKS with q = k / gamma, or the
-        tabulated T(k) of a ``"transfer"`` file."""
+        """Transfer function T(k), k in h/Mpc: BBKS with q = k / gamma, camb's
+        Planck 2018 table at ``omega_m``, or the tabulated T(k) of a ``"transfer"`` file."""
         k = np.asarray(k, dtype=np.float64)
+        if self.spectrum == "camb_planck18":
+            out = camb_table.camb_transfer(self.omega_m, np.maximum(k, 1e-300))
+            return out if out.ndim else float(out)
         if self.power_spectrum_file is None:
             return bbks_transfer(k / self.gamma)
         if self.power_spectrum_kind != "transfer":
@@ -409,7 +453,9 @@ class Cosmology:
     def summary(self):
         """One line describing the model, with the shape in both unit systems."""
         spectrum = (
-            f"BBKS gamma = {self.gamma:g} h/Mpc (Gamma*h = {self.gamma * self.h:g} 1/Mpc), "
+            f"camb Planck 2018 transfer (table), n_s = {self.n_s:g}"
+            if self.spectrum == "camb_planck18"
+            else f"BBKS gamma = {self.gamma:g} h/Mpc (Gamma*h = {self.gamma * self.h:g} 1/Mpc), "
             f"n_s = {self.n_s:g}"
             if self.power_spectrum_file is None
             else f"{self.power_spectrum_kind} table {self.power_spectrum_file}"
@@ -436,6 +482,30 @@ def _scalar_or_array(x):
 PAPER_HIGH = Cosmology(omega_m=1.0)
 #: The paper's low-density model: open, omega_m = 0.34, omega_lambda = 0.
 PAPER_LOW = Cosmology(omega_m=0.34)
+
+
+def planck18(omega_m, sigma8):
+    """A flat Lambda-CDM :class:`Cosmology` with camb's Planck 2018 spectrum.
+
+    Planck 2018 parameters (h = 0.6766, n_s = 0.9665, omega_b h^2 = 0.02242; Planck
+    Collaboration 2020, A&A 641, A6) apart from ``omega_m`` and ``sigma8``, as the galaxy
+    calibration's design uses (issue 26).
+
+    Parameters
+    ----------
+    omega_m : float
+        Matter density today (omega_lambda = 1 - omega_m), in the table's range.
+    sigma8 : float
+        Linear rms in top-hat spheres of 8 Mpc/h at a = 1.
+    """
+    return Cosmology(
+        omega_m=omega_m,
+        omega_lambda=1.0 - float(omega_m),
+        h=camb_table.PLANCK18_H,
+        sigma8=sigma8,
+        n_s=camb_table.PLANCK18_N_S,
+        spectrum="camb_planck18",
+    )
 
 
 def growth_rates_today(omega_m, omega_lambda):

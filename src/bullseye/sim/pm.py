@@ -367,7 +367,11 @@ def integrate(engine, cosmology, scale_factors, progress=None):
 
 def _run_attributes(cosmology, config):
     """The snapshot's record of the run: spectrum (gamma in h/Mpc) and settings."""
+    # A non-BBKS spectrum is named, so that snapshot.cosmology() rebuilds it; BBKS runs
+    # keep the attributes they always had.
+    spectrum = {} if cosmology.spectrum == "bbks" else {"spectrum": str(cosmology.spectrum)}
     return {
+        **spectrum,
         "sigma8": float(cosmology.sigma8),
         "gamma": float(cosmology.gamma),
         "n_s": float(cosmology.n_s),

@@ -58,7 +58,10 @@ class Snapshot:
         """
         from .cosmology import Cosmology
 
-        extra = {k: self.attrs[k] for k in ("sigma8", "gamma", "n_s") if k in self.attrs}
+        keys = ("sigma8", "gamma", "n_s", "spectrum")
+        extra = {k: self.attrs[k] for k in keys if k in self.attrs}
+        if "spectrum" in extra:
+            extra["spectrum"] = str(extra["spectrum"])
         return Cosmology(omega_m=self.omega_m, omega_lambda=self.omega_lambda, h=self.h, **extra)
 
 

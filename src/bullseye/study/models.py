@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 from .._errors import BullseyeError
 from ..fields.bias import PAPER_TAGGING_RADIUS, TAGGING_KERNELS
+from ..sim.camb_table import PLANCK18_H, PLANCK18_N_S
 from ..sim.cosmology import Cosmology
 from . import _schema
 from .comparisons import Comparison
@@ -40,8 +41,9 @@ from .tracer_models import Tracers, parse_tracers
 
 #: Linear spectra of a simulated model (:class:`bullseye.sim.cosmology.Cosmology`): BBKS
 #: with shape ``gamma`` (h/Mpc) and index ``n_s``; a tabulated P(k); a tabulated T(k) with
-#: P = A k^n_s T^2. Every one is normalised to ``sigma8``.
-SPECTRA = ("bbks", "power_table", "transfer_table")
+#: P = A k^n_s T^2; camb's Planck 2018 T(k) (flat, h and n_s Planck's unless given, which
+#: the table refuses). Every one is normalised to ``sigma8``.
+SPECTRA = ("bbks", "power_table", "transfer_table", "camb_planck18")
 SPACES = ("real", "redshift")
 
 #: Per-slice statistics a comparison can test (columns of ``slice_results.csv``), and
@@ -230,6 +232,8 @@ class Model:
         }
         if self.spectrum == "bbks":
             return {**params, "gamma": self.gamma, "n_s": self.n_s}
+        if self.spectrum == "camb_planck18":
+            return {**params, "n_s": self.n_s, "spectrum": self.spectrum}
         kind = "power" if self.spectrum == "power_table" else "transfer"
         params["power_spectrum_file"] = self.spectrum_file
         params["power_spectrum_kind"] = kind
@@ -422,9 +426,15 @@ def _own_particles(key, name, item, base_dir):
         raise BullseyeError(f"{key}.gamma: only the bbks spectrum has a shape parameter")
     if spectrum == "power_table" and "n_s" in item:
         raise BullseyeError(f"{key}.n_s: a power_table is the whole spectral shape")
-    if spectrum == "bbks" and "spectrum_file" in item:
-        raise BullseyeError(f"{key}.spectrum_file: the bbks spectrum reads no file")
-    if spectrum != "bbks":
+    if spectrum in ("bbks", "camb_planck18") and "spectrum_file" in item:
+        raise BullseyeError(f"{key}.spectrum_file: the {spectrum} spectrum reads no file")
+    if spectrum == "camb_planck18":
+        # The table's own flat Planck 2018 background, unless the config says otherwise
+        # (then Cosmology refuses it in one line).
+        values.setdefault("omega_lambda", 1.0 - values["omega_m"])
+        values.setdefault("h", PLANCK18_H)
+        values.setdefault("n_s", PLANCK18_N_S)
+    elif spectrum != "bbks":
         if "spectrum_file" not in item:
             raise BullseyeError(f"{key}.spectrum_file: a {spectrum} spectrum needs its file")
         values["spectrum_file"] = _schema.resolve_file(
