@@ -16,7 +16,9 @@ Kinds:
 - ``fof``: the member particles of friends-of-friends groups (:mod:`.fof_members`);
 - ``particles``: every particle (:mod:`.particles`);
 - ``hod``: galaxies in FoF halos by an occupation model (:mod:`.hod_kind`), registered
-  once :mod:`bullseye.tracers.halos` and :mod:`bullseye.tracers.hod` exist.
+  once :mod:`bullseye.tracers.halos` and :mod:`bullseye.tracers.hod` exist;
+- ``hod_scaled``: the same with M_0 and M_1 tied to M_min (:mod:`.hod_scaled`; the galaxy
+  calibration's design, issue 26).
 
 Number density: ``number_density`` n_g, in (h/Mpc)^3. A selecting kind keeps exactly
 round(n_g V) of its selected particles, drawn without replacement by the seeded
@@ -28,7 +30,7 @@ import numpy as np
 
 from .._errors import BullseyeError
 from .._version import __version__
-from . import density, fof_members, hod_kind, lagrangian, particles
+from . import density, fof_members, hod_kind, hod_scaled, lagrangian, particles
 from .kind import TracerKind  # noqa: F401  (the type of every entry)
 from .tracer_set import TracerSet
 
@@ -172,5 +174,5 @@ def make_tracers(snapshot, kind, seed=0, number_density=None, halos=None, **para
                      provenance)  # fmt: skip
 
 
-for _module in (lagrangian, density, fof_members, particles, hod_kind):
+for _module in (lagrangian, density, fof_members, particles, hod_kind, hod_scaled):
     register(_module.KIND)
