@@ -29,6 +29,7 @@ COMMANDS = [
     "mock",
     "survey",
     "calibrate",
+    "design",
     "estimate",
 ]
 
