@@ -109,3 +109,17 @@ def test_unknown_spectrum_is_one_line():
 def test_bbks_default_is_untouched():
     assert Cosmology().spectrum == "bbks"
     assert Cosmology().transfer(0.1) == pytest.approx(bbks_transfer(0.1 / 0.225))
+
+
+def test_a_simulated_snapshot_remembers_its_camb_spectrum():
+    from bullseye.sim.pm import SimulationConfig, simulate
+
+    cosmology = planck18(0.3, 0.8)
+    snapshot = simulate(cosmology, SimulationConfig(n_side=8, box_size=32.0, steps=2))
+    assert snapshot.attrs["spectrum"] == "camb_planck18"
+    again = snapshot.cosmology()
+    assert again.spectrum == "camb_planck18" and again.sigma8 == 0.8
+    assert again.linear_power(0.1) == pytest.approx(cosmology.linear_power(0.1), rel=1e-12)
+    # a BBKS run keeps the attributes it always had
+    bbks = simulate(Cosmology(), SimulationConfig(n_side=8, box_size=32.0, steps=2))
+    assert "spectrum" not in bbks.attrs
