@@ -107,3 +107,22 @@ def test_unfinished_run_and_bad_role_are_one_line(tmp_path):
         design_run.design_study(TINY, "training")
     with pytest.raises(BullseyeError, match="not finished"):
         design_run.training_columns(TINY, tmp_path, "design", design.design_boxes(TINY))
+
+
+def test_the_same_design_on_bbks_for_the_paper_presets():
+    spec = design.DesignSpec(n_boxes=2, spectrum="bbks")
+    boxes = design.design_boxes(spec)
+    assert boxes == design.design_boxes(design.DesignSpec(n_boxes=2))  # the same points
+    config = design_run.design_study(spec, "design", boxes)
+    cosmology = config.model(boxes[0].label).cosmology()
+    assert (cosmology.spectrum, cosmology.gamma, cosmology.omega_k) == ("bbks", 0.225, 0.0)
+
+
+def test_covariance_rows_are_one_per_realization_and_draw():
+    spec = design.DesignSpec(covariance_seeds=3)
+    (first, _) = design.covariance_boxes(spec)
+    config = design_run.design_study(spec, "covariance", (first,))
+    assert config.realizations_of(first.label) == 3
+    seeds = {config.seed_for(first.label, r) for r in range(3)}
+    assert len(seeds) == 3  # 30 seeds at the real size: each realization its own
+    assert [d.number_density for d in first.draws] == [3e-4, 1e-3]
