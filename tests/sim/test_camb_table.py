@@ -40,6 +40,7 @@ def test_table_matches_camb_at_its_midpoints_to_its_stated_error():
     assert worst > 0  # the midpoints are not nodes: the check compares something
 
 
+@pytest.mark.slow  # one camb run, 6-10 s on 2 cores
 @pytest.mark.skipif(importlib.util.find_spec("camb") is None, reason="camb not installed")
 def test_table_matches_a_fresh_camb_run_off_its_grid():
     # A point neither a node nor a midpoint; a cubic spline's error between nodes is at
