@@ -36,6 +36,7 @@ COMMANDS = [
     "mock",
     "survey",
     "calibrate",
+    "design",
     "estimate",
 ]
 
