@@ -214,7 +214,8 @@ def training_columns(spec, run_dir, role="design", boxes=None):
 
 
 def write_training(path, columns):
-    """Write the columns as a TrainingSet file (HDF5, :mod:`.training`), atomically."""
+    """Write the columns as a TrainingSet file (HDF5, :mod:`.training`), atomically (its
+    tracer columns are the design's :data:`.design.DRAW_COLUMNS`)."""
 
     from .training import TrainingSet, write_training_set
 

@@ -29,23 +29,29 @@ from scipy.interpolate import CubicSpline
 from .._errors import BullseyeError
 from .._io import atomic_path, attribute_value
 from .._version import __version__
-from .design import DRAW_COLUMNS, HOD_PRIOR, LAGRANGIAN_PRIOR
 from .posterior import growth_rate
 
 FORMAT = "bullseye-training-set"
 FORMAT_VERSION = 1
 FAMILIES = ("hod", "lagrangian")
 
-#: Tracer parameters of each family, in the column order of ``tracer_params``: those the
-#: declared design draws (:mod:`.design`, ``HOD_PRIOR`` and ``LAGRANGIAN_PRIOR``): the HOD
-#: of Zheng et al. (2007) with M_0 and M_1 as offsets from M_min (dex) and velocity biases
-#: (central alpha_c, satellite alpha_s, in units of sigma_vir; Guo et al. 2015), or the
-#: Lagrangian tags' threshold nu (sigma of the linear density); then log M_min (log10
-#: Msun/h), which each draw solves for its n_g and so is observed, not a parameter.
-TRACER_NAMES = DRAW_COLUMNS
-FAMILY_PARAMETERS = {"hod": tuple(sorted(HOD_PRIOR)), "lagrangian": tuple(LAGRANGIAN_PRIOR)}
-#: The flat tracer prior of each parameter (offsets in dex, the rest dimensionless).
-TRACER_PRIOR = {**HOD_PRIOR, **LAGRANGIAN_PRIOR}
+#: Tracer parameters of each family, in the column order of ``tracer_params`` (of the
+#: synthetic sets the machinery is tested on; the declared design's draws have their own
+#: columns, :data:`bullseye.inference.design.DRAW_COLUMNS`, with M_0 and M_1 as offsets
+#: from M_min: the two are joined when the design's boxes are fitted, issue 26): the HOD of
+#: Zheng et al. (2007) with velocity biases (central alpha_c, satellite alpha_s; Guo et al.
+#: 2015), or the Lagrangian tags' threshold nu (sigma of the linear density).
+TRACER_NAMES = ("log_m1", "alpha", "sigma_log_m", "alpha_c", "alpha_s", "nu")
+FAMILY_PARAMETERS = {"hod": TRACER_NAMES[:5], "lagrangian": TRACER_NAMES[5:]}
+#: The flat tracer prior of each parameter (log_m1 in log10 Msun/h, the rest dimensionless).
+TRACER_PRIOR = {
+    "log_m1": (13.0, 14.0),
+    "alpha": (0.7, 1.3),
+    "sigma_log_m": (0.2, 0.6),
+    "alpha_c": (0.0, 0.4),
+    "alpha_s": (0.7, 1.3),
+    "nu": (0.5, 2.0),
+}
 #: The flat cosmology prior of the design (issue 26).
 COSMOLOGY_PRIOR = {"omega_m": (0.15, 1.0), "sigma8": (0.6, 1.1)}
 #: The tracer densities of the design, (h/Mpc)^3.
@@ -57,8 +63,7 @@ COLUMN_UNITS = {
     "omega_m": "dimensionless, a = 1",
     "sigma8": "linear rms of the mass in 8 Mpc/h top-hat spheres, a = 1",
     "family": "tracer family: hod or lagrangian",
-    "tracer_params": "offsets in dex, log_m_min in log10 Msun/h, others dimensionless; "
-    "NaN: not of the family",
+    "tracer_params": "log_m1 in log10 Msun/h, others dimensionless; NaN: not of the family",
     "number_density": "tracers per (Mpc/h)^3",
     "b_eff": "dimensionless: P_tm / P_mm of the draw's tracers",
 }
