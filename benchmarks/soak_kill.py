@@ -8,9 +8,9 @@ Usage::
 Runs ``bullseye run --preset P --workers W --out OUT --no-estimate --quiet`` again and
 again, each time SIGKILLing the run's own process at a random time (seeded: ``--seed``)
 drawn between ``--earliest`` and ``--latest`` seconds after its start, until ``--kills``
-kills have landed (a run that finishes before its kill time counts as none, and the window
-shrinks to 0.9 of that run's time: once every task is done, a resumed run only rebuilds the
-tables, figures and report, and the later kills land there). After each
+kills have landed (a run that finishes before its kill time counts as none: the run directory
+is removed, since a finished run leaves nothing to resume, and the window shrinks to 0.9 of
+the time of a run from nothing). After each
 kill it checks that no process of the run is left alive within ``--grace`` seconds: every
 descendant seen while it ran (workers, Dask nannies, multiprocessing's resource tracker)
 must have ended. Then it lets a last run finish and compares ``tables/*.csv`` and
@@ -148,14 +148,20 @@ def soak(
     latest = latest or 60.0
     rng = random.Random(seed)
     landed, attempts, survivors, seen_total = 0, 0, [], 0
+    fresh = not Path(out).exists()
     while landed < kills and attempts < 3 * kills:
         attempts += 1
         after = rng.uniform(earliest, latest)
         finished, left, seen = attempt(command(preset, workers, out), after, grace)
         killed = finished is None
         landed += killed
-        if not killed:  # all done: later runs only rebuild the tables and figures, quickly
-            latest = max(earliest, 0.9 * finished)
+        if not killed:
+            # All done: a rerun would have nothing left to resume (it takes a moment), so
+            # start again from nothing, with kill times inside a whole run's time.
+            if fresh:
+                latest = max(earliest, 0.9 * finished)
+            shutil.rmtree(out, ignore_errors=True)
+        fresh = not killed
         seen_total += len(seen)
         survivors += sorted(left)
         state = "killed" if killed else "finished first"

@@ -16,7 +16,7 @@ that directory on a file system its workers share.
 
 Workers end with the run: a local pool's worker, and a ``--dask-local`` worker, kills
 itself when the process that started it dies (even by ``kill -9``), so no orphan goes
-on writing into the run directory (:data:`_END_WITH_PARENT`, :func:`_watch_parent`). A
+on writing into the run directory (:data:`_END_WITH_PARENT`, :func:`_watch_process`). A
 remote Dask worker cannot be tied to this process; the run's own process alone writes the ``.done``
 records (:func:`bullseye.study.rundir.write_record`), so an orphan's output is never
 taken as finished. ``--dask-local`` talks TLS with certificates made for the run
@@ -68,9 +68,21 @@ _PR_SET_PDEATHSIG = 1
 WATCHDOG_SECONDS = 0.5
 
 
-def _watch_parent(parent_pid):
-    """Kill this process once its parent is no longer ``parent_pid`` (it died: reparented)."""
-    while os.getppid() == parent_pid:
+def _process_alive(pid):
+    """True while process ``pid`` exists on this host (signal 0 checks, sends nothing)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # pragma: no cover - alive, another user's (a reused pid)
+        return True
+    return True
+
+
+def _watch_process(pid):
+    """Kill this process once process ``pid`` (the run's) has ended; at once if it had
+    ended before the watch began."""
+    while _process_alive(pid):
         time.sleep(WATCHDOG_SECONDS)
     os.kill(os.getpid(), signal.SIGKILL)
 
@@ -83,7 +95,7 @@ def _watch_parent(parent_pid):
 #: the pool does. The parent may have died before the call, which the signal does not
 #: catch: then ``getppid`` names the reaper, not the parent, and the worker ends here.
 #: Where the signal is not available, a daemon thread checks ``getppid`` instead
-#: (:func:`_watch_parent`'s loop, written out: this runs before bullseye is importable).
+#: (a ``getppid`` loop written out: this runs before bullseye is importable).
 _END_WITH_PARENT = """
 import ctypes, os, signal, sys, threading, time
 parent, armed = {parent_pid}, False
@@ -228,7 +240,8 @@ class ProcessExecutor(Executor):
 
 
 def _end_with_parent_plugin(distributed, parent_pid):
-    """A Dask worker plugin: the worker ends when the run's process dies (a watchdog).
+    """A Dask worker plugin: the worker ends when the run's process dies (a watchdog on
+    its liveness, every :data:`WATCHDOG_SECONDS`).
 
     Only the watchdog: a worker is started from a thread of its nanny's, and
     ``PR_SET_PDEATHSIG`` fires when that thread ends, not the process. (Defined here,
@@ -237,9 +250,9 @@ def _end_with_parent_plugin(distributed, parent_pid):
 
     class EndWithParent(distributed.WorkerPlugin):
         def setup(self, worker):
-            if os.getppid() != parent_pid:
-                os.kill(os.getpid(), signal.SIGKILL)  # the run died before the plugin came
-            threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+            # The run's process by its liveness, not as this worker's parent: where the
+            # workers are started from (a nanny's thread, a forkserver) is Dask's choice.
+            threading.Thread(target=_watch_process, args=(parent_pid,), daemon=True).start()
 
     return EndWithParent()
 
