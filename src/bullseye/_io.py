@@ -198,3 +198,18 @@ def read_dataset(f, name, path):
             f"{path}: dataset {name} is corrupt ({reason}): the file was damaged after it "
             "was written; remake or copy it again"
         ) from None
+
+
+def open_hdf5(path, what="an HDF5 file"):
+    """Open ``path`` for reading with h5py, or raise a one-line :class:`BullseyeError`:
+    ``"PATH: no such file"``, or ``"PATH: not WHAT (reason)"`` for a file h5py cannot
+    open (``what`` names the kind of file the caller wanted, e.g. ``"an HDF5 snapshot"``)."""
+    import h5py
+
+    try:
+        return h5py.File(path, "r")
+    except FileNotFoundError:
+        raise BullseyeError(f"{path}: no such file") from None
+    except OSError as exc:
+        reason = " ".join(str(exc).split())  # one line, whatever h5py's message holds
+        raise BullseyeError(f"{path}: not {what} ({reason})") from None

@@ -24,7 +24,7 @@ import numpy as np
 import scipy.optimize
 
 from .._errors import BullseyeError
-from .._io import HDF5_WRITE, atomic_path, create_checked, read_dataset
+from .._io import HDF5_WRITE, atomic_path, create_checked, open_hdf5, read_dataset
 from ..sim.cosmology import tophat_window
 from ..tracers.lagrangian import (  # noqa: F401  (re-exported: the names users know)
     PAPER_TAGGING_RADIUS,
@@ -478,13 +478,7 @@ def read_tags(path, ids):
     (len(ids),) bool
         In the order of ``ids``.
     """
-    try:
-        f = h5py.File(path, "r")
-    except FileNotFoundError:
-        raise BullseyeError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise BullseyeError(f"{path}: not an HDF5 tag file ({exc})") from None
-    with f:
+    with open_hdf5(path, "an HDF5 tag file") as f:
         if "id" not in f or "tagged" not in f:
             raise BullseyeError(f"{path}: a tag file needs datasets 'id' and 'tagged'")
         file_ids = read_dataset(f, "id", path).astype(np.uint64)

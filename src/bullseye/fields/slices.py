@@ -13,7 +13,7 @@ import numpy as np
 
 from .._errors import BullseyeError
 from .._fft import irfftn, rfftn, wavenumbers
-from .._io import HDF5_WRITE, atomic_path, attribute_value, create_checked, read_dataset
+from .._io import HDF5_WRITE, atomic_path, attribute_value, create_checked, open_hdf5, read_dataset
 from .._version import __version__
 from .geometry import (
     Geometry,
@@ -638,13 +638,7 @@ def read_slices(path):
     real-space planes of bullseye 0.4 and earlier, named as such). The format is unchanged:
     redshift-space files and real-space files along x of earlier versions read as before.
     """
-    try:
-        f = h5py.File(path, "r")
-    except FileNotFoundError:
-        raise BullseyeError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise BullseyeError(f"{path}: not an HDF5 slice file ({exc})") from None
-    with f:
+    with open_hdf5(path, "an HDF5 slice file") as f:
         missing = [k for k in _DATASETS if k not in f]
         missing += [k for k in _ATTRIBUTES if k not in f.attrs]
         if missing:

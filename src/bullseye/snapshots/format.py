@@ -8,7 +8,7 @@ import h5py
 import numpy as np
 
 from .._errors import BullseyeError
-from .._io import HDF5_WRITE, atomic_path, attribute_value, create_checked, read_dataset
+from .._io import HDF5_WRITE, atomic_path, attribute_value, create_checked, open_hdf5, read_dataset
 from .._version import __version__
 from ..sim.snapshot import Snapshot, wrap_positions
 
@@ -110,13 +110,7 @@ def read_snapshot(path, load_initial_conditions=True):
     (damaged after it was written; files without checksums read as before), wrong
     shapes, NaNs, or positions outside the box by more than float32 rounding.
     """
-    try:
-        f = h5py.File(path, "r")
-    except FileNotFoundError:
-        raise BullseyeError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise BullseyeError(f"{path}: not an HDF5 snapshot ({exc})") from None
-    with f:
+    with open_hdf5(path, "an HDF5 snapshot") as f:
         missing = [k for k in REQUIRED_ATTRIBUTES if k not in f.attrs]
         if missing:
             raise BullseyeError(f"{path}: missing root attribute(s) {', '.join(missing)}")

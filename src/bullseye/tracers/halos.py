@@ -15,7 +15,7 @@ import h5py
 import numpy as np
 
 from .._errors import BullseyeError
-from .._io import atomic_path, attribute_value
+from .._io import atomic_path, attribute_value, open_hdf5
 from .._version import __version__
 from ._fof import fof_labels
 from .profiles import mean_matter_density, r200m
@@ -250,13 +250,7 @@ def read_halos(path):
     Raises :class:`BullseyeError` (one line, naming the file) for a missing file, a file
     that is not a halo catalogue, or a missing or inconsistent column.
     """
-    try:
-        f = h5py.File(path, "r")
-    except FileNotFoundError:
-        raise BullseyeError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise BullseyeError(f"{path}: not an HDF5 file ({' '.join(str(exc).split())})") from None
-    with f:
+    with open_hdf5(path) as f:
         if attribute_value(f.attrs.get("format")) != FORMAT or "halos" not in f:
             raise BullseyeError(f"{path}: not a bullseye halo catalogue")
         missing = [name for name in COLUMNS if name not in f["halos"]]

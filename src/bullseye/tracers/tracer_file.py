@@ -17,7 +17,7 @@ import h5py
 import numpy as np
 
 from .._errors import BullseyeError
-from .._io import atomic_path, attribute_value
+from .._io import atomic_path, attribute_value, open_hdf5
 from ..sim.snapshot import Snapshot
 from ..snapshots.format import read_snapshot
 from .tracer_set import TracerSet
@@ -97,13 +97,7 @@ def write_tracers(path, tracers):
 
 def read_tracers(path):
     """The :class:`TracerSet` of a tracer file (:func:`write_tracers`); one-line errors."""
-    try:
-        f = h5py.File(path, "r")
-    except FileNotFoundError:
-        raise BullseyeError(f"{path}: no such file") from None
-    except OSError as exc:
-        raise BullseyeError(f"{path}: not an HDF5 tracer file ({exc})") from None
-    with f:
+    with open_hdf5(path, "an HDF5 tracer file") as f:
         if attribute_value(f.attrs.get("format", "")) != FORMAT or "tracers" not in f:
             raise BullseyeError(f"{path}: not a bullseye tracer file (format {FORMAT!r})")
         g = f["tracers"]
