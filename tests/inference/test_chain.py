@@ -109,11 +109,14 @@ def test_a_mismatched_setup_is_refused_in_one_line(calibrated, tmp_path, capsys)
     run2 = tmp_path / "other"
     assert main(["run", "--config", str(other), "--out", str(run2), "--quiet"]) == 0
     capsys.readouterr()
+    # the run's own estimate (the shipped calibration's, a keyed task) may leave its record
+    before = sorted(p.relative_to(run2) for p in run2.rglob("*"))
     status = main(["estimate", str(run2), "--calibration", str(path)])
     err = capsys.readouterr().err.strip()
     assert status == 2 and len(err.splitlines()) == 1
     assert "box side: data 80 Mpc/h, calibration 64 Mpc/h" in err, err
-    assert not (run2 / "estimate").exists()
+    assert sorted(p.relative_to(run2) for p in run2.rglob("*")) == before  # nothing written
+    assert not (run2 / "estimate" / "estimate.csv").exists()
 
 
 @pytest.mark.parametrize(
