@@ -87,3 +87,12 @@ def test_modules_and_functions_stay_short():
             if length > MAX_FUNCTION_LINES and not _is_numba_kernel(node):
                 long.append(f"{path.relative_to(PACKAGE)}: {node.name} is {length} lines")
     assert not long, "\n".join(long)
+
+
+def test_test_modules_have_unique_basenames():
+    # The rootdir import mode imports each test module by its basename: a second
+    # tests/*/test_pipeline.py shadowed the first in a long-lived xdist worker, so the
+    # subprocesses and pool workers that import it by name got the wrong module (workers
+    # "died 3 times", a Dask run hung).
+    names = [p.name for p in (PACKAGE.parents[1] / "tests").rglob("test_*.py")]
+    assert sorted({n for n in names if names.count(n) > 1}) == []

@@ -666,40 +666,29 @@ def _slices_but_die_once(marker, task, inputs, files):
     os.kill(os.getpid(), signal.SIGKILL)
 
 
-def run_dask_dying_once(out, marker):
-    """The tiny study on a 2-worker local Dask cluster whose first slices task kills its
-    worker (run in a fresh interpreter by the test below)."""
+@pytest.mark.slow
+def test_dask_local_cluster_gives_the_same_results_after_a_worker_dies(tiny_run, tmp_path):
+    pytest.importorskip("distributed")
     import functools
 
     from bullseye.study.executor import DaskExecutor
 
-    functions = {**stages.TASK_FUNCTIONS, "slices": functools.partial(_slices_but_die_once, marker)}
-    with DaskExecutor(local_workers=2) as executor:
-        assert "127.0.0.1" in executor.description
-        pipeline.run(TINY, out, executor=executor, quiet=True, functions=functions, collect=False)
-
-
-_DASK_CHILD = """
-import sys
-sys.path.insert(0, {tests!r})
-import test_pipeline
-test_pipeline.run_dask_dying_once({out!r}, {marker!r})
-"""
-
-
-@pytest.mark.slow
-def test_dask_local_cluster_gives_the_same_results_after_a_worker_dies(tiny_run, tmp_path):
-    pytest.importorskip("distributed")
     reference, _ = tiny_run
     marker = tmp_path / "died"
-    # A fresh interpreter: in a long-lived test process (an xdist worker after hundreds of
-    # tests) the local cluster's restarted worker was seen never to come back, which hung
-    # the suite; 10-25 s here, so 600 s means a hang, reported as one.
-    code = _DASK_CHILD.format(
-        tests=str(Path(__file__).parent), out=str(tmp_path / "dask"), marker=str(marker)
-    )
-    child = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=600)
-    assert child.returncode == 0, child.stderr.decode()[-2000:]
+    functions = {
+        **stages.TASK_FUNCTIONS,
+        "slices": functools.partial(_slices_but_die_once, str(marker)),
+    }
+    with DaskExecutor(local_workers=2) as executor:
+        assert "127.0.0.1" in executor.description
+        pipeline.run(
+            TINY,
+            tmp_path / "dask",
+            executor=executor,
+            quiet=True,
+            functions=functions,
+            collect=False,
+        )
     assert marker.exists()  # a worker really died, and its task was redone
     got = science_outputs(tmp_path / "dask")
     assert set(got) == {k for k in science_outputs(reference) if k.endswith((".h5", ".npz"))}
