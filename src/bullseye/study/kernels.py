@@ -11,6 +11,8 @@ run says why, and that it happens once.
 import importlib
 import os
 
+from .executor import _end_with_parent_code
+
 #: Stage -> the kernels (``module:function`` of ``bullseye``) its tasks call from Python;
 #: the kernels those call are compiled with them. The estimate's Kaiser multipoles last.
 STAGE_KERNELS = {
@@ -237,7 +239,11 @@ def start_compile_ahead(config_path, stages):
     ahead = set(cold_kernels(AHEAD)) | {KICK} & set(cold_kernels(["simulate"]))
     if not ahead:
         return None
-    code = f"from bullseye.study.kernels import compile_ahead; compile_ahead({str(config_path)!r})"
+    # It ends with this process, as a pool worker does (issue 23: nothing of a killed run
+    # is left running): the same prctl / getppid guard, before anything is imported.
+    code = _end_with_parent_code(os.getpid()) + (
+        f"from bullseye.study.kernels import compile_ahead; compile_ahead({str(config_path)!r})"
+    )
     # This bullseye, wherever it was imported from (a checkout without an install, say).
     package_root = str(Path(__file__).resolve().parents[2])
     path = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH")) if p)
