@@ -67,7 +67,7 @@ def main(number_density=1e-3):
     planes = np.asarray(sliceset.slices, dtype=np.float64)
 
     def floor():
-        return _fft.irfftn(_fft.rfftn(planes, axes=(1, 2)), planes.shape, axes=(1, 2))
+        return _fft.irfftn(_fft.rfftn(planes, axes=(1, 2)), planes.shape[1:], axes=(1, 2))
 
     t_floor, _ = _best(floor)
     print(f"tracers: {tracers.n_tracers} at n_g = {number_density:g} (h/Mpc)^3")
