@@ -31,3 +31,20 @@ def lattice_snapshot(delta_linear, box, displacement_scale=0.0, order=None):
         delta_linear=delta_linear.astype(np.float32),
         attrs={"n_side": n},
     )
+
+
+def points_snapshot(position, box, n_side=16):
+    """A snapshot of particles at given positions (Mpc/h), at rest, ids in order; ``n_side``
+    sets the mesh the density-based code paints on."""
+    n = len(position)
+    return Snapshot(
+        box_size=box,
+        scale_factor=1.0,
+        omega_m=0.3,
+        omega_lambda=0.7,
+        h=0.7,
+        position=np.asarray(position).astype(np.float32),
+        velocity=np.zeros((n, 3), np.float32),
+        id=np.arange(n, dtype=np.uint64),
+        attrs={"n_side": n_side},
+    )

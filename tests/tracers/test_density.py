@@ -4,31 +4,16 @@ smoothed final density; the smoothed density keeps the mean."""
 import numpy as np
 import pytest
 
+from _snapshots import points_snapshot
 from bullseye import BullseyeError
-from bullseye.sim.snapshot import Snapshot
 from bullseye.tracers import density, make_tracers
-
-
-def _snapshot(position, box):
-    n = len(position)
-    return Snapshot(
-        box_size=box,
-        scale_factor=1.0,
-        omega_m=0.3,
-        omega_lambda=0.7,
-        h=0.7,
-        position=position.astype(np.float32),
-        velocity=np.zeros((n, 3), np.float32),
-        id=np.arange(n, dtype=np.uint64),
-        attrs={"n_side": 16},
-    )
 
 
 def test_the_density_threshold_keeps_the_fraction_of_densest_particles():
     rng = np.random.default_rng(7)
     box = 32.0
     clump = 8.0 + 1.0 * rng.standard_normal((500, 3))
-    snapshot = _snapshot(np.concatenate([clump, rng.uniform(0, box, (3596, 3))]) % box, box)
+    snapshot = points_snapshot(np.concatenate([clump, rng.uniform(0, box, (3596, 3))]) % box, box)
     contrast = density.particle_density(snapshot)
     for fraction in (0.05, 0.1, 0.3):
         tags = density.density_tracers(snapshot, fraction)
@@ -42,7 +27,7 @@ def test_the_density_threshold_keeps_the_fraction_of_densest_particles():
 
 def test_the_smoothed_density_conserves_the_mean():
     rng = np.random.default_rng(9)
-    snapshot = _snapshot(rng.uniform(0, 32.0, (4096, 3)), 32.0)
+    snapshot = points_snapshot(rng.uniform(0, 32.0, (4096, 3)), 32.0)
     # the CIC readout of a smoothed mesh of zero mean averages to about zero over
     # uniformly placed particles (their own shot noise aside)
     assert abs(density.particle_density(snapshot).mean()) < 0.05
@@ -52,7 +37,7 @@ def test_a_threshold_keeps_the_particles_above_it_and_refuses_a_contrast_below_m
     rng = np.random.default_rng(7)
     box = 32.0
     clump = 8.0 + 1.0 * rng.standard_normal((500, 3))
-    snapshot = _snapshot(np.concatenate([clump, rng.uniform(0, box, (3596, 3))]) % box, box)
+    snapshot = points_snapshot(np.concatenate([clump, rng.uniform(0, box, (3596, 3))]) % box, box)
     contrast = density.particle_density(snapshot)
     tracers = make_tracers(snapshot, "density", threshold=2.0)
     np.testing.assert_array_equal(tracers.position, snapshot.position[contrast > 2.0])

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 from scipy.sparse.csgraph import connected_components
 
+from _snapshots import points_snapshot
 from bullseye import BullseyeError
-from bullseye.sim.snapshot import Snapshot
 from bullseye.tracers import fof_members, make_tracers
 
 
@@ -40,27 +40,12 @@ def test_fof_groups_match_a_brute_force_twin_across_the_periodic_boundary():
     assert len(set(labels[:40].tolist())) < 5
 
 
-def _snapshot(position, box):
-    n = len(position)
-    return Snapshot(
-        box_size=box,
-        scale_factor=1.0,
-        omega_m=0.3,
-        omega_lambda=0.7,
-        h=0.7,
-        position=position.astype(np.float32),
-        velocity=np.zeros((n, 3), np.float32),
-        id=np.arange(n, dtype=np.uint64),
-        attrs={"n_side": 16},
-    )
-
-
 def test_fof_tracers_keep_the_groups_above_the_size():
     rng = np.random.default_rng(5)
     box = 32.0
     clump = 16.0 + 0.05 * rng.standard_normal((30, 3))  # one tight group of 30
     lattice = (np.indices((16, 16, 16)).reshape(3, -1).T + 0.5) * 2.0  # spacing 2 > 0.2 * 2
-    snapshot = _snapshot(np.concatenate([clump, lattice]) % box, box)
+    snapshot = points_snapshot(np.concatenate([clump, lattice]) % box, box)
     tags = fof_members.fof_tracers(snapshot, min_group_size=20)
     assert tags[:30].all() and not tags[30:].any()
     assert not fof_members.fof_tracers(snapshot, min_group_size=31).any()
@@ -70,7 +55,7 @@ def test_the_kind_keeps_the_member_particles_and_refuses_a_bad_linking_length():
     rng = np.random.default_rng(5)
     clump = 16.0 + 0.05 * rng.standard_normal((30, 3))
     lattice = (np.indices((16, 16, 16)).reshape(3, -1).T + 0.5) * 2.0
-    snapshot = _snapshot(np.concatenate([clump, lattice]) % 32.0, 32.0)
+    snapshot = points_snapshot(np.concatenate([clump, lattice]) % 32.0, 32.0)
     tracers = make_tracers(snapshot, "fof", min_group_size=20)
     np.testing.assert_array_equal(tracers.position, snapshot.position[:30])
     with pytest.raises(BullseyeError, match="linking length"):
