@@ -7,7 +7,7 @@ from scipy.sparse.csgraph import connected_components
 
 from _snapshots import points_snapshot
 from bullseye import BullseyeError
-from bullseye.tracers import fof_members, make_tracers
+from bullseye.tracers import fof_members, halos, make_tracers
 
 
 def _brute_force_labels(position, box_size, linking_length):
@@ -32,11 +32,11 @@ def test_fof_groups_match_a_brute_force_twin_across_the_periodic_boundary():
     clumps = [c + 0.3 * rng.standard_normal((40, 3)) for c in centres]
     position = np.concatenate([*clumps, rng.uniform(0, box, (300, 3))]) % box
     for linking in (0.2, 0.5, 0.9):
-        fast = fof_members.fof_labels(position, box, linking)
+        fast = halos.fof_labels(position, box, linking)
         slow = _brute_force_labels(position, box, linking)
         assert _same_partition(fast, slow), linking
     # a clump cut by a face is one group only with the periodic wrap
-    labels = fof_members.fof_labels(position, box, 0.5)
+    labels = halos.fof_labels(position, box, 0.5)
     assert len(set(labels[:40].tolist())) < 5
 
 

@@ -10,7 +10,7 @@ halos of the galaxies.
 """
 
 from .._errors import BullseyeError
-from .halos import find_halos, fof_labels  # noqa: F401  (fof_labels: its old home)
+from .halos import find_halos
 from .kind import TracerKind
 
 #: Linking length of the groups, in units of the mean interparticle spacing.
