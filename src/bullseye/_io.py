@@ -94,6 +94,18 @@ def _process_start_time(pid):
     return boot + int(fields[19]) / os.sysconf("SC_CLK_TCK")  # field 22: starttime, ticks
 
 
+def process_alive(pid):
+    """True while a process ``pid`` exists on this host (signal 0 checks, sends nothing;
+    another user's process counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def temporary_is_stale(path):
     """True for a temporary of a writer on this host that is gone (never for another host's).
 
@@ -110,12 +122,8 @@ def temporary_is_stale(path):
     if match["host"] is not None and match["host"] != host_name():
         return False
     pid = int(match["pid"] or match["old_pid"])
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
+    if not process_alive(pid):
         return True
-    except PermissionError:
-        pass  # alive, another user's
     started = _process_start_time(pid)
     try:
         written = path.stat().st_mtime

@@ -46,6 +46,7 @@ import time
 from concurrent.futures.process import BrokenProcessPool
 
 from .._errors import BullseyeError, hide_hdf5_teardown_reports, os_error_message, system_error
+from .._io import process_alive
 
 
 def _set_threads(threads):
@@ -68,21 +69,10 @@ _PR_SET_PDEATHSIG = 1
 WATCHDOG_SECONDS = 0.5
 
 
-def _process_alive(pid):
-    """True while process ``pid`` exists on this host (signal 0 checks, sends nothing)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:  # pragma: no cover - alive, another user's (a reused pid)
-        return True
-    return True
-
-
 def _watch_process(pid):
     """Kill this process once process ``pid`` (the run's) has ended; at once if it had
     ended before the watch began."""
-    while _process_alive(pid):
+    while process_alive(pid):
         time.sleep(WATCHDOG_SECONDS)
     os.kill(os.getpid(), signal.SIGKILL)
 
