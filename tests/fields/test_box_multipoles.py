@@ -65,3 +65,24 @@ def test_cross_bias_of_all_particles_is_one_and_of_a_random_subset_near_one(snap
 def test_an_empty_tracer_set_is_one_line(snapshot):
     with pytest.raises(BullseyeError, match="no particle is tagged"):
         box_multipoles(snapshot, np.zeros(snapshot.n_particles, dtype=bool))
+
+
+def test_drawn_tracers_cross_bias_is_that_of_the_same_particles_as_tags(snapshot):
+    # A draw written as its own snapshot (as a tracer file reads back) against its parent:
+    # the same particles as a tag subset give b_cross to the last bit, and all the
+    # particles, drawn, are the matter itself (b = 1)
+    import dataclasses
+
+    from bullseye.fields.box_multipoles import drawn_cross_bias
+
+    rng = np.random.default_rng(3)
+    tags = rng.random(snapshot.n_particles) < 0.2
+    drawn = dataclasses.replace(
+        snapshot,
+        position=snapshot.position[tags],
+        velocity=snapshot.velocity[tags],
+        id=snapshot.id[tags],
+    )  # its mesh is the parent's (drawn_cross_bias paints both on the parent's cells)
+    assert drawn_cross_bias(snapshot, drawn) == tracer_cross_bias(snapshot, tags)
+    b, _ = drawn_cross_bias(snapshot, dataclasses.replace(snapshot))
+    assert b == pytest.approx(1.0, rel=1e-12)
