@@ -64,3 +64,112 @@ def test_leave_groups_out_is_a_refit_without_the_group(fitted):
 def test_bad_input_is_one_line():
     with pytest.raises(BullseyeError, match="needs"):
         fit_gaussian_process(np.ones((2, 3)), np.ones(2), seed=0)
+
+
+# ------------------------------------------------------------------ the group effect
+
+
+def _problem(n_groups=12, per_group=3, d=2, seed=4):
+    from bullseye.stats.gaussian_process import _Problem
+
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(size=(n_groups * per_group, d))
+    g = np.repeat(np.arange(n_groups), per_group)
+    shot = rng.uniform(0.5, 2.0, len(x))
+    return x, g, shot, _Problem(
+        squares=(x[None] - x[:, None]).transpose(2, 0, 1) ** 2,
+        y=rng.normal(size=len(x)),
+        same_group=(g[:, None] == g[None, :]).astype(float),
+        shot=shot,
+        extra=("group_variance", "noise", "shot_noise"),
+    )
+
+
+def test_marginal_likelihood_and_gradient_against_brute_force():
+    from scipy.stats import multivariate_normal
+
+    x, g, shot, problem = _problem()
+    theta = np.log([0.7, 0.3, 0.8, 0.2, 0.05, 0.03])
+    value, grad = problem.negative_log_likelihood(theta)
+    # the twin: the covariance written out entry by entry
+    a, l1, l2, c, w0, w1 = np.exp(theta)
+    k = np.empty((len(x), len(x)))
+    for i in range(len(x)):
+        for j in range(len(x)):
+            r2 = ((x[i, 0] - x[j, 0]) / l1) ** 2 + ((x[i, 1] - x[j, 1]) / l2) ** 2
+            k[i, j] = a * np.exp(-0.5 * r2) + c * (g[i] == g[j]) + (i == j) * (w0 + w1 * shot[i])
+    assert np.isclose(value, -multivariate_normal(np.zeros(len(x)), k).logpdf(problem.y), rtol=1e-10)
+    step = 1e-6
+    numeric = [
+        (problem.negative_log_likelihood(theta + step * e)[0]
+         - problem.negative_log_likelihood(theta - step * e)[0]) / (2 * step)
+        for e in np.eye(len(theta))
+    ]
+    assert np.allclose(grad, numeric, rtol=1e-5, atol=1e-7)
+
+
+@pytest.fixture(scope="module")
+def grouped():
+    """200 boxes of 4 draws: a smooth mean, a box effect of sd 0.1 shared by the box's
+    draws, and draw noise of sd 0.05 (x 1/sqrt(n)-like weights q in [0.5, 2])."""
+    rng = np.random.default_rng(5)
+    boxes = np.repeat(np.arange(200), 4)
+    cosmology = rng.uniform(size=(200, 2))[boxes]
+    x = np.column_stack([cosmology, rng.uniform(size=(800, 2))])
+    q = rng.uniform(0.5, 2.0, 800)
+    y = (
+        np.sin(3 * x[:, 0]) + x[:, 1] ** 2 + 0.3 * x[:, 2]
+        + rng.normal(0, 0.1, 200)[boxes]
+        + rng.normal(0, 0.05 * np.sqrt(q))
+    )
+    return x, y, boxes, q
+
+
+def test_group_effect_and_shot_noise_are_recovered(grouped):
+    x, y, boxes, q = grouped
+    gp = fit_gaussian_process(x, y, seed=0, groups=boxes, shot=q)
+    s2 = gp.scale**2
+    # the box effect 0.1^2 and the draw noise 0.05^2 q (no floor), to +-25% from 200 boxes
+    assert 0.75 < gp.group_variance * s2 / 0.01 < 1.25
+    assert 0.75 < gp.shot_noise * s2 / 0.0025 < 1.25
+    assert gp.noise * s2 < 0.2 * 0.0025
+    # leave-box-out residuals over latent + box + draw variance have unit rms (+-10%)
+    mean, latent = leave_groups_out(gp, boxes)
+    z = (y - mean) / np.sqrt(latent + s2 * (gp.group_variance + gp.noise + gp.shot_noise * q))
+    assert 0.9 < np.sqrt(np.mean(z**2)) < 1.1
+
+
+def test_white_noise_alone_puts_the_box_effect_into_the_latent_error(grouped):
+    """The failure the group term fixes: the white-noise kernel on the same rows has a
+    latent error at new boxes several times the grouped fit's."""
+    x, y, boxes, q = grouped
+    new = np.random.default_rng(6).uniform(0.1, 0.9, size=(500, 4))
+    white = fit_gaussian_process(x, y, seed=0).predict(new)[1]
+    with_groups = fit_gaussian_process(x, y, seed=0, groups=boxes, shot=q).predict(new)[1]
+    assert np.median(white) > 2.0 * np.median(with_groups)
+
+
+def test_leave_groups_out_carries_the_groups(grouped):
+    x, y, boxes, q = grouped
+    gp = fit_gaussian_process(x[:200], y[:200], seed=0, groups=boxes[:200], shot=q[:200])
+    mean, variance = leave_groups_out(gp, boxes[:200])
+    keep = boxes[:200] != 3
+    twin = fit_gaussian_process  # the same hyperparameters, rows of box 3 removed by hand
+    del twin
+    from bullseye.stats.gaussian_process import GaussianProcess as GP
+
+    refit = GP(
+        gp.x[keep], gp.y[keep], gp.center, gp.scale, gp.amplitude, gp.noise, gp.lengths,
+        gp.slope, gp.group_variance, gp.shot_noise, gp.groups[keep], gp.shot[keep],
+    )
+    m, v = refit.predict(gp.x[~keep])
+    assert np.allclose(mean[~keep], m, rtol=0, atol=1e-12)
+    assert np.allclose(variance[~keep], v, rtol=0, atol=1e-12)
+
+
+def test_bad_groups_and_shot_weights_are_one_line():
+    x = np.random.default_rng(0).uniform(size=(10, 2))
+    with pytest.raises(BullseyeError, match="one group per row"):
+        fit_gaussian_process(x, np.ones(10), seed=0, groups=np.arange(9))
+    with pytest.raises(BullseyeError, match="shot weight"):
+        fit_gaussian_process(x, np.ones(10), seed=0, shot=-np.ones(10))

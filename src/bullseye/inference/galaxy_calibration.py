@@ -4,7 +4,10 @@ A :class:`Calibration` holds, for one tracer family,
 
 - its data: the :class:`~.training.TrainingSet` rows (one per tracer draw of one box);
 - its model: a PCA compression of the summaries (:mod:`bullseye.stats.compression`), a
-  Gaussian process per compressed component over the family's parameters (omega_m,
+  Gaussian process per compressed component (:mod:`bullseye.stats.gaussian_process`: an
+  ARD kernel plus a random effect shared by a box's draws and a draw noise growing with
+  1 / n_g, so that the box's noise is not taken for structure of the mean) over the
+  family's parameters (omega_m,
   sigma8 and, for HOD galaxies, the five HOD parameters with velocity biases: 7
   dimensions; the Lagrangian tags' one threshold nu: 3), another for the effective bias
   b = P_tm / P_mm, and the noise: box effect plus draw noise A + B / n_g
@@ -48,7 +51,10 @@ from . import training as training_module
 from .training import COSMOLOGY_PRIOR, FAMILIES
 
 FORMAT = "bullseye-galaxy-calibration"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions this code reads: v1 (0.9.0) has a white-noise kernel, which v2 reads as a
+#: group effect and shot noise of 0 (the same GP).
+READABLE_VERSIONS = (1, 2)
 #: The 0.8 calibration's format, refused with what changed.
 OLD_FORMAT = "bullseye-calibration"
 
@@ -271,6 +277,13 @@ def _training_inputs(rows, names, prior, setup, observed_density):
     return with_density(unit, rows.number_density, setup.density_range)
 
 
+def shot_weights(number_density):
+    """The rows' shot weights q = (1 / n_g) / mean(1 / n_g) (dimensionless; n_g in tracers
+    per (Mpc/h)^3): the GP's draw noise is noise + shot_noise * q."""
+    s = 1.0 / np.asarray(number_density, dtype=np.float64)
+    return s / np.mean(s)
+
+
 def build_calibration(training, setup, family, seed, max_components=10, compression=None):
     """Fit the calibration of ``setup.family`` on a training set.
 
@@ -303,7 +316,11 @@ def build_calibration(training, setup, family, seed, max_components=10, compress
     if compression is None:
         compression = fit_pca(rows.values, max_components=max_components)
     y = compression.apply(rows.values)
-    emulators = tuple(fit_gaussian_process(unit, y[:, j], seed) for j in range(y.shape[1]))
+    groups, shot = rows.box, shot_weights(rows.number_density)
+    emulators = tuple(
+        fit_gaussian_process(unit, y[:, j], seed, groups=groups, shot=shot)
+        for j in range(y.shape[1])
+    )
     with threadpool_limits(1):
         out = [leave_groups_out(gp, rows.box) for gp in emulators]
     residual = y - np.column_stack([o[0] for o in out])
@@ -316,7 +333,7 @@ def build_calibration(training, setup, family, seed, max_components=10, compress
         training=rows,
         compression=compression,
         emulators=emulators,
-        bias_emulator=fit_gaussian_process(unit, rows.b_eff, seed),
+        bias_emulator=fit_gaussian_process(unit, rows.b_eff, seed, groups=groups, shot=shot),
         noise=noise,
         parameter_names=names,
         prior=prior,
@@ -342,18 +359,36 @@ def leave_box_out_z(calibration):
 # ------------------------------------------------------------------------------ the file
 
 
+#: A process's scalar hyperparameters in the file; format v1 has the first four only (a
+#: white-noise kernel: group_variance and shot_noise 0).
+PROCESS_ATTRIBUTES = ("center", "scale", "amplitude", "noise", "group_variance", "shot_noise")
+
+
 def _write_process(group, gp):
-    for key in ("center", "scale", "amplitude", "noise"):
+    for key in PROCESS_ATTRIBUTES:
         group.attrs[key] = float(getattr(gp, key))
-    group.attrs["units"] = "center, scale: the component's units; amplitude, noise: scale^2"
+    group.attrs["units"] = (
+        "center, scale: the component's units; amplitude, noise, group_variance (the box's "
+        "random effect), shot_noise (times q = (1/n_g) / mean(1/n_g) of the training rows): "
+        "scale^2"
+    )
     group.create_dataset("lengths", data=gp.lengths).attrs["units"] = "unit-cube lengths"
     group.create_dataset("slope", data=gp.slope).attrs["units"] = "units per unit-cube length"
 
 
-def _read_process(group, x, y):
-    attrs = {k: float(group.attrs[k]) for k in ("center", "scale", "amplitude", "noise")}
+def _read_process(group, x, y, groups, shot):
+    attrs = {k: float(group.attrs.get(k, 0.0)) for k in PROCESS_ATTRIBUTES}
     arrays = {k: group[k][()] for k in ("lengths", "slope")}
-    return GaussianProcess(x, y, **arrays, **attrs)
+    grouped = attrs["group_variance"] > 0.0
+    weighted = attrs["shot_noise"] > 0.0
+    return GaussianProcess(
+        x,
+        y,
+        **arrays,
+        **attrs,
+        groups=groups if grouped else None,
+        shot=shot if weighted else None,
+    )
 
 
 def write_calibration_group(group, calibration):
@@ -414,9 +449,10 @@ def refuse_other_formats(path, f):
         )
     if kind != FORMAT:
         raise BullseyeError(f"{path}: not a bullseye galaxy calibration")
-    if version != FORMAT_VERSION:
+    if version not in READABLE_VERSIONS:
         raise BullseyeError(
-            f"{path}: galaxy calibration format v{version}; this bullseye reads v{FORMAT_VERSION}"
+            f"{path}: galaxy calibration format v{version}; this bullseye reads "
+            + " and ".join(f"v{v}" for v in READABLE_VERSIONS)
         )
 
 
@@ -433,7 +469,10 @@ def read_calibration_group(f):
     compression = Compression(**{k: v[()] for k, v in f["compression"].items()})
     unit = _training_inputs(rows, names, prior, setup, observed)
     y = compression.apply(rows.values)
-    emulators = tuple(_read_process(f[f"emulator/{j}"], unit, y[:, j]) for j in range(y.shape[1]))
+    groups, shot = rows.box, shot_weights(rows.number_density)
+    emulators = tuple(
+        _read_process(f[f"emulator/{j}"], unit, y[:, j], groups, shot) for j in range(y.shape[1])
+    )
     arrays = {k: v[()] for k, v in f["noise"].items()}
     noise = BoxNoise(arrays["box"], arrays["floor"], arrays["shot"], int(arrays["n_boxes"]))
     return Calibration(
@@ -441,7 +480,7 @@ def read_calibration_group(f):
         training=rows,
         compression=compression,
         emulators=emulators,
-        bias_emulator=_read_process(f["bias_emulator"], unit, rows.b_eff),
+        bias_emulator=_read_process(f["bias_emulator"], unit, rows.b_eff, groups, shot),
         noise=noise,
         parameter_names=names,
         prior=prior,
