@@ -15,7 +15,7 @@ def _seeds(cal, scale, n=400, seed=3):
     theta = rows.parameters(SYNTHETIC_FAMILIES["hod"].parameters)[:1]
     n_g = np.full(n, float(np.mean(rows.number_density)))
     mean, _ = cal.predict(cal.to_unit(theta), n_g[:1])
-    cov = scale * (cal.noise.box + cal.noise.draw(n_g[0]))
+    cov = scale * cal.noise_covariance(cal.to_unit(theta), n_g[:1])[0]
     y = np.random.default_rng(seed).multivariate_normal(mean[0], cov, n)
     c = cal.compression
     raw = c.center + c.scale * (y @ c.components)  # apply() gives y back: orthonormal rows

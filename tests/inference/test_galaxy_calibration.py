@@ -43,8 +43,9 @@ def test_emulator_error_is_honest_on_new_boxes():
     # likelihood's sigma (emulator + box + draw noise) has unit rms
     cal = calibration()
     held = synthetic_training_set(80, 1, seed=21, first_box=5000)
-    mean, variance = cal.predict(cal.to_unit(held.parameters(SYNTHETIC_FAMILIES["hod"].parameters)))
-    stat = cal.statistical_covariance(held.number_density, np.ones(80))
+    unit = cal.to_unit(held.parameters(SYNTHETIC_FAMILIES["hod"].parameters))
+    mean, variance = cal.predict(unit)
+    stat = cal.statistical_covariance(unit, held.number_density, np.ones(80))
     sigma = np.sqrt(variance + np.diagonal(stat, axis1=1, axis2=2))
     rms = np.sqrt(np.mean(((cal.compression.apply(held.values) - mean) / sigma) ** 2, axis=0))
     # 80 values per component: rms to +-0.08; the Hartlap inflation makes it ~0.92 at most

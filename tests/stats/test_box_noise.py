@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from bullseye._errors import BullseyeError
-from bullseye.stats.box_noise import fit_box_noise, fit_total_noise, hartlap_factor, nearest_psd
+from bullseye.stats.box_noise import (
+    fit_box_noise,
+    fit_total_noise,
+    fit_varying_noise,
+    hartlap_factor,
+    nearest_psd,
+)
 
 
 def test_known_box_effect_and_shot_noise_are_recovered():
@@ -67,3 +73,39 @@ def test_one_draw_per_box_recovers_the_total_and_the_shot_noise():
     assert same.shot[0, 0] == 0 and same.floor[0, 0] == pytest.approx(np.mean(r[:, 0] ** 2))
     with pytest.raises(BullseyeError, match="one draw per box"):
         fit_total_noise(r[:4], np.array([0, 0, 1, 2]), n_g[:4], np.zeros((4, k)))
+
+
+def test_a_noise_that_varies_over_the_inputs_is_recovered():
+    """Residuals with log variances 1 + 2 x0 - x1 and 0 + 0.5 x1 and correlation 0.6, plus
+    an emulator variance of 0.3 known per row: the fit recovers the slopes to a few
+    hundredths and the correlation to +-0.05 from 3000 rows, and the z of the rows under
+    the fitted model have unit variance in each third of x0 (a constant model's would
+    range over a factor 2)."""
+    rng = np.random.default_rng(8)
+    n = 3000
+    x = rng.uniform(size=(n, 2))
+    truth = np.array([[1.0, 2.0, -1.0], [0.0, 0.0, 0.5]])
+    sd = np.sqrt(np.exp(truth[:, 0] + x @ truth[:, 1:].T))
+    r_corr = np.array([[1.0, 0.6], [0.6, 1.0]])
+    noise = rng.multivariate_normal(np.zeros(2), r_corr, n) * sd
+    v = np.full((n, 2), 0.3)
+    r = noise + rng.normal(size=(n, 2)) * np.sqrt(v)
+    fit = fit_varying_noise(r, x, v, np.arange(n))
+    assert np.allclose(fit.coefficients, truth, atol=0.12), fit.coefficients
+    assert abs(fit.correlation[0, 1] - 0.6) < 0.05
+    cov = fit.covariance(x)
+    assert np.allclose(cov[:, 0, 0], fit.variances(x)[:, 0])
+    z = r[:, 0] / np.sqrt(cov[:, 0, 0] + v[:, 0])
+    for third in range(3):
+        part = (x[:, 0] >= third / 3) & (x[:, 0] < (third + 1) / 3)
+        assert 0.85 < np.var(z[part]) < 1.15
+
+
+def test_a_varying_noise_needs_rows():
+    with pytest.raises(BullseyeError, match="cannot fit"):
+        fit_varying_noise(np.ones((2, 2)), np.ones((2, 3)), np.zeros((2, 2)), np.arange(2))
+    # too few rows for slopes: a constant variance, the mean square less the emulator's
+    r = np.random.default_rng(0).normal(size=(30, 1)) * 2.0
+    fit = fit_varying_noise(r, np.random.default_rng(1).uniform(size=(30, 3)), np.ones((30, 1)), np.arange(30))
+    assert np.all(fit.coefficients[:, 1:] == 0)
+    assert np.isclose(np.exp(fit.coefficients[0, 0]), np.mean(r**2) - 1.0, rtol=1e-4)

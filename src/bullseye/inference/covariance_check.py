@@ -27,14 +27,15 @@ def check_point(cal, rows):
         raise BullseyeError("covariance check: needs at least 3 seeds at a point")
     y = cal.compression.apply(rows.values)
     n_g = float(np.mean(rows.number_density))
-    model = cal.noise.box + cal.noise.draw(n_g)
-    sample = np.cov(y, rowvar=False, ddof=1)
+    theta = rows.parameters(cal.parameter_names[2:]).mean(axis=0, keepdims=True)
+    unit = cal.to_unit(theta)
+    model = cal.noise_covariance(unit, np.array([n_g]))[0]
+    sample = np.atleast_2d(np.cov(y, rowvar=False, ddof=1))
     k = y.shape[1]
     deviations = y - y.mean(axis=0)
     white = np.linalg.solve(np.linalg.cholesky(model), deviations.T)
     chi2 = float(np.sum(white**2) / ((n - 1) * k))
-    theta = rows.parameters(cal.parameter_names[2:]).mean(axis=0, keepdims=True)
-    mean, variance = cal.predict(cal.to_unit(theta), np.array([n_g]))
+    mean, variance = cal.predict(unit, np.array([n_g]))
     z = (y.mean(axis=0) - mean[0]) / np.sqrt(variance[0] + np.diag(model) / n)
     return {
         "omega_m": float(rows.omega_m[0]),

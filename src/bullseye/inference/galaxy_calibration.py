@@ -44,7 +44,14 @@ from threadpoolctl import threadpool_limits
 from .._errors import BullseyeError
 from .._io import atomic_path, attribute_value
 from .._version import __version__
-from ..stats.box_noise import BoxNoise, fit_box_noise, fit_total_noise, hartlap_factor
+from ..stats.box_noise import (
+    BoxNoise,
+    VaryingNoise,
+    fit_box_noise,
+    fit_total_noise,
+    fit_varying_noise,
+    hartlap_factor,
+)
 from ..stats.compression import Compression, fit_pca
 from ..stats.gaussian_process import GaussianProcess, fit_gaussian_process, leave_groups_out
 from . import training as training_module
@@ -124,6 +131,8 @@ class Calibration:
     bias_emulator : GaussianProcess
         b_eff (P_tm / P_mm, dimensionless) over the same inputs.
     noise : BoxNoise
+        The box effect and the draw noise, constant over the prior (their split; what
+        format v1 files use in the likelihood).
     parameter_names : tuple of str
         The inputs: omega_m, sigma8, the family's tracer parameters.
     prior : dict
@@ -133,6 +142,9 @@ class Calibration:
     observed_density : bool
         Whether the emulators take log10 n_g as a last input, observed (the data's own
         n_g), not sampled; unit-scaled over ``setup.density_range``.
+    noise_model : VaryingNoise, optional
+        The noise of one draw of one box over the emulators' inputs: what the likelihood
+        uses (None in format v1 files: ``noise`` then).
     """
 
     setup: CalibrationSetup
@@ -145,6 +157,7 @@ class Calibration:
     prior: dict
     leave_box_out: dict = field(default_factory=dict)
     observed_density: bool = False
+    noise_model: VaryingNoise | None = None
 
     @property
     def bounds(self):
@@ -185,12 +198,24 @@ class Calibration:
             np.column_stack([p[1] for p in parts]).reshape(shape),
         )
 
-    def statistical_covariance(self, number_density, volume_factor):
-        """(N, k, k) box-effect plus draw-noise covariance, Hartlap-inflated, of data sets."""
+    def noise_covariance(self, unit, number_density=None):
+        """(..., k, k) noise covariance of one draw of one box at unit-cube parameters
+        (..., D) and the data's n_g (tracers per (Mpc/h)^3), the components' units^2."""
+        if self.noise_model is None:
+            n_g = self.training.number_density.mean() if number_density is None else number_density
+            stat = self.noise.box + self.noise.draw(n_g)
+            return np.broadcast_to(stat, (*np.shape(unit)[:-1], *stat.shape[-2:]))
+        return self.noise_model.covariance(self.inputs(unit, number_density))
+
+    def statistical_covariance(self, unit, number_density, volume_factor):
+        """(N, W, k, k) noise covariance of N data sets at (N, W, D) unit-cube parameters,
+        over each set's volume factor, Hartlap-inflated."""
         k = len(self.emulators)
         h = hartlap_factor(self.noise.n_boxes, k)
-        stat = self.noise.box + self.noise.draw(number_density)
-        return stat / (h * np.asarray(volume_factor, dtype=np.float64)[..., None, None])
+        stat = self.noise_covariance(unit, number_density)
+        factor = np.asarray(volume_factor, dtype=np.float64)
+        factor = factor.reshape(factor.shape + (1,) * (stat.ndim - factor.ndim))
+        return stat / (h * factor)
 
     def log_likelihood(self, unit, data, number_density, volume_factor):
         """Gaussian log likelihood of N data sets at (N, W, D) unit-cube parameters.
@@ -210,8 +235,8 @@ class Calibration:
         ndarray, (N, W)
         """
         mean, variance = self.predict(unit, number_density)
-        stat = self.statistical_covariance(number_density, volume_factor)
-        cov = stat[:, None] + variance[..., None] * np.eye(variance.shape[-1])
+        stat = self.statistical_covariance(unit, number_density, volume_factor)
+        cov = stat + variance[..., None] * np.eye(variance.shape[-1])
         lower = np.linalg.cholesky(cov)
         r = np.asarray(data)[:, None, :] - mean
         white = np.linalg.solve(lower, r[..., None])[..., 0]
@@ -242,7 +267,7 @@ class Calibration:
         """
         unit = self.to_unit(np.atleast_2d(theta))
         mean, variance = self.predict(unit, number_density)
-        cov = self.statistical_covariance(number_density, volume_factor)
+        cov = self.statistical_covariance(unit, number_density, volume_factor)
         cov = cov + variance[..., None] * np.eye(variance.shape[-1])
         out = np.empty_like(mean)
         for i in range(len(mean)):
@@ -328,6 +353,7 @@ def build_calibration(training, setup, family, seed, max_components=10, compress
     single = len(np.unique(rows.box)) == len(rows.box)
     fit = fit_total_noise if single else fit_box_noise
     noise = fit(residual, rows.box, rows.number_density, variance)
+    noise_model = fit_varying_noise(residual, unit, variance, rows.box)
     return Calibration(
         setup=setup,
         training=rows,
@@ -339,6 +365,7 @@ def build_calibration(training, setup, family, seed, max_components=10, compress
         prior=prior,
         leave_box_out={"residual": residual, "variance": variance},
         observed_density=family.observed_density,
+        noise_model=noise_model,
     )
 
 
@@ -350,8 +377,9 @@ def leave_box_out_z(calibration):
     likelihood uses is honest.
     """
     lbo = calibration.leave_box_out
-    noise = calibration.noise
-    total = noise.box + noise.draw(calibration.training.number_density)
+    rows = calibration.training
+    unit = calibration.to_unit(rows.parameters(calibration.parameter_names[2:]))
+    total = calibration.noise_covariance(unit, rows.number_density)
     sigma2 = lbo["variance"] + np.diagonal(total, axis1=-2, axis2=-1)
     return lbo["residual"] / np.sqrt(sigma2)
 
@@ -413,6 +441,13 @@ def write_calibration_group(group, calibration):
     for key, value in c.noise.to_arrays().items():
         group.create_dataset(key, data=value)
     group.attrs["units"] = "components^2; shot: components^2 tracers per (Mpc/h)^3"
+    group = f.create_group("noise_model")
+    for key, value in c.noise_model.to_arrays().items():
+        group.create_dataset(key, data=value)
+    group.attrs["units"] = (
+        "coefficients: log(components^2) intercept and per unit-cube input; correlation: "
+        "dimensionless"
+    )
     group = f.create_group("leave_box_out")
     for key, value in c.leave_box_out.items():
         group.create_dataset(key, data=value, fletcher32=True)
@@ -475,6 +510,10 @@ def read_calibration_group(f):
     )
     arrays = {k: v[()] for k, v in f["noise"].items()}
     noise = BoxNoise(arrays["box"], arrays["floor"], arrays["shot"], int(arrays["n_boxes"]))
+    noise_model = None
+    if "noise_model" in f:
+        a = {k: v[()] for k, v in f["noise_model"].items()}
+        noise_model = VaryingNoise(a["coefficients"], a["correlation"], int(a["n_boxes"]))
     return Calibration(
         setup=setup,
         training=rows,
@@ -486,6 +525,7 @@ def read_calibration_group(f):
         prior=prior,
         leave_box_out={k: v[()] for k, v in f["leave_box_out"].items()},
         observed_density=observed,
+        noise_model=noise_model,
     )
 
 
