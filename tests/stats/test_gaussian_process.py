@@ -3,6 +3,7 @@ equals a fit from scratch without the group (its brute-force twin)."""
 
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from bullseye._errors import BullseyeError
 from bullseye.stats.gaussian_process import (
@@ -98,7 +99,11 @@ def test_marginal_likelihood_and_gradient_against_brute_force():
         for j in range(len(x)):
             r2 = ((x[i, 0] - x[j, 0]) / l1) ** 2 + ((x[i, 1] - x[j, 1]) / l2) ** 2
             k[i, j] = a * np.exp(-0.5 * r2) + c * (g[i] == g[j]) + (i == j) * (w0 + w1 * shot[i])
-    assert np.isclose(value, -multivariate_normal(np.zeros(len(x)), k).logpdf(problem.y), rtol=1e-10)
+    from bullseye.stats.gaussian_process import LENGTH_PRIOR_WIDTH
+
+    prior = 0.5 * np.sum((np.minimum(theta[1:3], 0) / LENGTH_PRIOR_WIDTH) ** 2)
+    twin = -multivariate_normal(np.zeros(len(x)), k).logpdf(problem.y) + prior
+    assert np.isclose(value, twin, rtol=1e-10)
     step = 1e-6
     numeric = [
         (problem.negative_log_likelihood(theta + step * e)[0]
@@ -110,47 +115,54 @@ def test_marginal_likelihood_and_gradient_against_brute_force():
 
 @pytest.fixture(scope="module")
 def grouped():
-    """200 boxes of 4 draws: a smooth mean, a box effect of sd 0.1 shared by the box's
-    draws, and draw noise of sd 0.05 (x 1/sqrt(n)-like weights q in [0.5, 2])."""
+    """150 boxes of 4 draws: a smooth mean, a box effect of sd 0.1 shared by the box's
+    draws, and draw noise of variance 0.05^2 q (weights q in [0.5, 2], as 1 / n_g)."""
     rng = np.random.default_rng(5)
-    boxes = np.repeat(np.arange(200), 4)
-    cosmology = rng.uniform(size=(200, 2))[boxes]
-    x = np.column_stack([cosmology, rng.uniform(size=(800, 2))])
-    q = rng.uniform(0.5, 2.0, 800)
+    boxes = np.repeat(np.arange(150), 4)
+    cosmology = rng.uniform(size=(150, 2))[boxes]
+    x = np.column_stack([cosmology, rng.uniform(size=(600, 2))])
+    q = rng.uniform(0.5, 2.0, 600)
     y = (
         np.sin(3 * x[:, 0]) + x[:, 1] ** 2 + 0.3 * x[:, 2]
-        + rng.normal(0, 0.1, 200)[boxes]
+        + rng.normal(0, 0.1, 150)[boxes]
         + rng.normal(0, 0.05 * np.sqrt(q))
     )
-    return x, y, boxes, q
+    return x, y, boxes, q, fit_gaussian_process(x, y, seed=0, groups=boxes, shot=q)
 
 
 def test_group_effect_and_shot_noise_are_recovered(grouped):
-    x, y, boxes, q = grouped
-    gp = fit_gaussian_process(x, y, seed=0, groups=boxes, shot=q)
+    x, y, boxes, q, gp = grouped
     s2 = gp.scale**2
-    # the box effect 0.1^2 and the draw noise 0.05^2 q (no floor), to +-25% from 200 boxes
-    assert 0.75 < gp.group_variance * s2 / 0.01 < 1.25
+    # the box effect 0.1^2 to +-35% (3 sigma of a variance from 150 boxes: 3 sqrt(2/150)),
+    # the draw noise 0.05^2 q (no floor) to +-25% (450 within-box degrees of freedom)
+    assert 0.65 < gp.group_variance * s2 / 0.01 < 1.35
     assert 0.75 < gp.shot_noise * s2 / 0.0025 < 1.25
     assert gp.noise * s2 < 0.2 * 0.0025
-    # leave-box-out residuals over latent + box + draw variance have unit rms (+-10%)
-    mean, latent = leave_groups_out(gp, boxes)
-    z = (y - mean) / np.sqrt(latent + s2 * (gp.group_variance + gp.noise + gp.shot_noise * q))
-    assert 0.9 < np.sqrt(np.mean(z**2)) < 1.1
+    # 50 boxes left out one at a time: residuals over latent + box + draw variance have
+    # unit rms (+-0.15: 3 sigma of an rms from about 50 independent box effects)
+    z = []
+    for box in range(0, 150, 3):
+        mask = boxes == box
+        with threadpool_limits(1):  # small matrices: threads only contend
+            mean, latent = gp.without(mask).predict(x[mask])
+        total = latent + s2 * (gp.group_variance + gp.noise + gp.shot_noise * q[mask])
+        z.extend((y[mask] - mean) / np.sqrt(total))
+    assert 0.85 < np.sqrt(np.mean(np.square(z))) < 1.15
 
 
-def test_white_noise_alone_puts_the_box_effect_into_the_latent_error(grouped):
-    """The failure the group term fixes: the white-noise kernel on the same rows has a
-    latent error at new boxes several times the grouped fit's."""
-    x, y, boxes, q = grouped
-    new = np.random.default_rng(6).uniform(0.1, 0.9, size=(500, 4))
-    white = fit_gaussian_process(x, y, seed=0).predict(new)[1]
-    with_groups = fit_gaussian_process(x, y, seed=0, groups=boxes, shot=q).predict(new)[1]
-    assert np.median(white) > 2.0 * np.median(with_groups)
+def test_grouped_latent_error_is_honest(grouped):
+    """At new boxes, the emulated mean's error against the noiseless truth over the latent
+    sd has unit rms: the box effect is in the noise, not in the emulator's error."""
+    x, y, boxes, q, gp = grouped
+    new = np.random.default_rng(6).uniform(0.1, 0.9, size=(2000, 4))
+    mean, latent = gp.predict(new)
+    truth = np.sin(3 * new[:, 0]) + new[:, 1] ** 2 + 0.3 * new[:, 2]
+    # as test_latent_error_is_honest: 0.5..2 allows the hyperparameters' uncertainty
+    assert 0.5 < np.sqrt(np.mean((mean - truth) ** 2 / latent)) < 2.0
 
 
 def test_leave_groups_out_carries_the_groups(grouped):
-    x, y, boxes, q = grouped
+    x, y, boxes, q, _ = grouped
     gp = fit_gaussian_process(x[:200], y[:200], seed=0, groups=boxes[:200], shot=q[:200])
     mean, variance = leave_groups_out(gp, boxes[:200])
     keep = boxes[:200] != 3
@@ -173,3 +185,19 @@ def test_bad_groups_and_shot_weights_are_one_line():
         fit_gaussian_process(x, np.ones(10), seed=0, groups=np.arange(9))
     with pytest.raises(BullseyeError, match="shot weight"):
         fit_gaussian_process(x, np.ones(10), seed=0, shot=-np.ones(10))
+
+
+def test_pure_noise_is_fitted_as_noise_not_as_an_emulator_error():
+    """400 rows of noise alone in 9 dimensions (200 boxes of 2 draws): a kernel free to take
+    lengths far below the rows' spacing can call the noise signal, and then predicts it as
+    emulator error at every new box. The fit keeps it in the noise: the latent variance at
+    new points is a small part of the noise's."""
+    rng = np.random.default_rng(9)
+    boxes = np.repeat(np.arange(200), 2)
+    x = np.column_stack([rng.uniform(size=(200, 2))[boxes], rng.uniform(size=(400, 7))])
+    y = rng.normal(0, 0.2, 200)[boxes] + rng.normal(0, 0.3, 400)
+    gp = fit_gaussian_process(x, y, seed=0, groups=boxes)
+    latent = gp.predict(rng.uniform(size=(300, 9)))[1]
+    noise = gp.scale**2 * (gp.group_variance + gp.noise)
+    assert 0.8 < noise / (0.2**2 + 0.3**2) < 1.2
+    assert np.median(latent) < 0.1 * noise

@@ -19,7 +19,8 @@ per box) the group term cannot be told from the white noise and is left out; wit
 weights the noise is the same for every row.
 
 The hyperparameters maximise the marginal likelihood (Rasmussen & Williams 2006, eqs. 2.30
-and 5.9: its analytic gradient), by L-BFGS-B in their logarithms within fixed bounds,
+and 5.9: its analytic gradient) times a log-normal prior on the lengths
+(:data:`LENGTH_PRIOR_WIDTH`), by L-BFGS-B in their logarithms within fixed bounds,
 from a fixed start and seeded random restarts. Prediction and the leave-box-out refits then
 use the closed forms with the hyperparameters fixed, so a refit without one box costs one
 Cholesky factorisation.
@@ -50,6 +51,18 @@ BOUNDS = {
     "noise": (1e-8, 1.0),
     "shot_noise": (1e-8, 1.0),
 }
+
+#: Width of the one-sided (half) log-normal prior on each length below 1, the prior's
+#: range: a length of 0.37 costs half a nat, 0.14 eight; longer lengths are free, so that
+#: ARD can still switch an input off. Lengths far below the rows' spacing (400 uniform rows
+#: in 9 dimensions have their nearest neighbour at a median 0.5, 200 in 3 at 0.1) make a
+#: signal kernel that decorrelates between all rows: white noise in disguise, which the
+#: marginal likelihood cannot tell from the noise, and which would return the noise as
+#: emulator error at every new box (docs/estimate.md, "Covariance check"). The prior
+#: decides where the likelihood is flat and yields where the data ask for short lengths
+#: (a penalised, MAP fit; cf. the boundary-avoiding length priors of Gelman et al. 2013,
+#: Bayesian Data Analysis, 3rd ed., sec. 21.1).
+LENGTH_PRIOR_WIDTH = 0.5
 
 
 @dataclass(frozen=True)
@@ -165,7 +178,8 @@ class _Problem:
         return np.exp(theta[0]), np.exp(theta[1 : 1 + d]), values
 
     def negative_log_likelihood(self, theta):
-        """-log p(y | theta) and its gradient in theta (Rasmussen & Williams eq. 5.9)."""
+        """-log p(y | theta) - log prior(lengths), and its gradient in theta (Rasmussen &
+        Williams eq. 5.9; the prior: :data:`LENGTH_PRIOR_WIDTH`)."""
         amplitude, lengths, extra = self.unpack(theta)
         n = len(self.y)
         exponent = np.tensordot(1.0 / lengths**2, self.squares, axes=1)
@@ -183,11 +197,16 @@ class _Problem:
         value = 0.5 * self.y @ alpha + np.sum(np.log(np.diag(factor[0]))) + 0.5 * n * np.log(
             2.0 * np.pi
         )
+        short = np.minimum(theta[1 : 1 + len(lengths)], 0.0)  # log lengths below 1
+        value += 0.5 * np.sum((short / LENGTH_PRIOR_WIDTH) ** 2)
         w = np.outer(alpha, alpha) - cho_solve(factor, np.eye(n))
         weighted = w * signal
         grad = [-0.5 * np.sum(weighted)]
         # d signal / d log length_d = signal * square_d / length_d^2
-        grad += list(-0.5 * (self.squares.reshape(len(lengths), -1) @ weighted.ravel()) / lengths**2)
+        grad += list(
+            -0.5 * (self.squares.reshape(len(lengths), -1) @ weighted.ravel()) / lengths**2
+            + short / LENGTH_PRIOR_WIDTH**2
+        )
         for name in self.extra:
             if name == "noise":
                 part = np.trace(w)
