@@ -3,11 +3,14 @@
 Usage::
 
     python benchmarks/galaxy_calibration_tables.py DIR [--figure docs/galaxy_coverage.png]
+        [--calibration FILE.h5]
 
 DIR is a design run directory after ``bullseye design calibrate``, ``challenge``,
 ``precision`` and ``covariance`` (their ``challenge.json``, ``precision.json``,
 ``covariance_check.json``). Prints markdown tables (the docs' numbers are these, not typed
-by hand) and, with ``--figure``, draws the challenge's coverage at every level.
+by hand) and, with ``--figure``, draws the challenge's coverage at every level. With
+``--calibration`` (default DIR/galaxy_calibration.h5, when present) it also tabulates each
+family's and set's GP and noise model (:func:`calibration_table`).
 """
 
 import argparse
@@ -77,6 +80,13 @@ def covariance_table(sets):
                 f"{r['number_density']:.1e} | {r['seeds']} | {r['chi2_per_dof']:.2f} "
                 f"({r['chi2_noise']:.2f}) | {ratios} ({r['variance_ratio_noise']:.2f}) | {zs} |"
             )
+    lines.append("")
+    for name, results in sets.items():
+        z = np.concatenate([r["mean_z"] for r in results])
+        lines.append(
+            f"- {name}: rms of the mean z (the emulator's error at 30 boxes' volume) "
+            f"{np.sqrt(np.mean(z**2)):.2f} over {len(z)} components and points"
+        )
     return "\n".join(lines)
 
 
@@ -94,11 +104,57 @@ def coverage_figure(results, path):
         print(write_figure(fig, Path(path).parent, name)[0])
 
 
+def calibration_table(path):
+    """Per family and set: rows, components, and medians over the components of
+
+    - the emulator's share of a one-box leave-box-out residual's variance, mean V over
+      mean (V + noise) (0: the noise dominates; 1: the emulator's error does);
+    - the box effect's share of the GP's noise, group_variance over group_variance + noise
+      + shot_noise mean(q) (the draws of a box share that part);
+    - the spread of the noise model's variance over the design rows, its 90th over its 10th
+      percentile (1 for a noise constant over the prior).
+    """
+    from bullseye.inference.galaxy_bundle import read_bundle
+    from bullseye.inference.galaxy_calibration import shot_weights
+
+    bundle = read_bundle(path)
+    lines = [
+        "| family | set | rows | components | emulator share of a box's residual variance "
+        "| box effect share of the GP noise | noise variance 90%/10% over the design |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for family, name in sorted(bundle.calibrations):
+        cal = bundle.get(family, name)
+        rows = cal.training
+        unit = cal.to_unit(rows.parameters(cal.parameter_names[2:]))
+        noise = np.diagonal(cal.noise_covariance(unit, rows.number_density), axis1=1, axis2=2)
+        v = cal.leave_box_out["variance"]
+        emulator = np.median(v.mean(axis=0) / (v + noise).mean(axis=0))
+        q = shot_weights(rows.number_density).mean()
+        box = np.median(
+            [
+                gp.group_variance / (gp.group_variance + gp.noise + gp.shot_noise * q)
+                for gp in cal.emulators
+            ]
+        )
+        spread = np.median(np.percentile(noise, 90, axis=0) / np.percentile(noise, 10, axis=0))
+        lines.append(
+            f"| {family} | {name} | {len(rows.box)} | {len(cal.emulators)} | {emulator:.2f} "
+            f"| {box:.2f} | {spread:.1f} |"
+        )
+    return "\n".join(lines)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("dir", type=Path)
     parser.add_argument("--figure", type=Path)
+    parser.add_argument("--calibration", type=Path)
     args = parser.parse_args()
+    calibration = args.calibration or args.dir / "galaxy_calibration.h5"
+    if calibration.exists():
+        print(f"\n### {calibration.name}\n")
+        print(calibration_table(calibration))
     for name, make in (
         ("challenge.json", lambda d: challenge_table(d["results"])),
         ("precision.json", lambda d: precision_table(d["rows"])),

@@ -37,6 +37,9 @@ Run::
 
 ``--simulate-only`` runs the study without estimating. Writes ``OUT/outside.json`` (the
 shifts, the reference's z and every box's posterior means and sds) and prints a table.
+``--export FILE.h5`` also writes every model's summary vectors (the rows a test estimates
+again: tests/data/galaxy_outside_camb.h5, checked against the docs' table by
+tests/inference/test_outside_models.py).
 """
 
 import argparse
@@ -44,6 +47,7 @@ import json
 import math
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from bullseye._errors import BullseyeError
@@ -132,6 +136,42 @@ def _b_cross(run_dir, tasks, name):
     """The measured b_cross = P_tm / P_mm of a model's draw (its multipoles file)."""
     with np.load(Path(run_dir) / tasks[f"multipoles/{name}/r0"].output) as f:
         return float(f["b_cross"])
+
+
+def model_rows(run_dir, config, bundle, n):
+    """Per model: the boxes' labels, truths, n_g and full summary vectors (bundle.names)."""
+    spec = spec_from_dict(bundle.design)
+    out = {}
+    for model in MODELS:
+        rows = {"label": [], "omega_m": [], "sigma8": [], "number_density": [], "values": []}
+        for label, omega_m, sigma8, _ in boxes(n):
+            d = model_data(run_dir, config, f"{label}_{model}", family="hod")
+            check_settings(d.settings, spec)
+            for key, value in (("label", label), ("omega_m", omega_m), ("sigma8", sigma8),
+                               ("number_density", d.number_density.mean()),
+                               ("values", d.values.mean(0))):  # fmt: skip
+                rows[key].append(value)
+        out[model] = {k: np.asarray(v) for k, v in rows.items()}
+    return out
+
+
+def export_rows(path, rows, bundle):
+    """Write :func:`model_rows` to HDF5 (atomically): a group per model."""
+    with atomic_path(Path(path)) as tmp, h5py.File(tmp, "w") as f:
+        f.attrs["made_by"] = "benchmarks/galaxy_models_outside.py --export"
+        f.attrs["bullseye_version"] = __version__
+        f.attrs["design_hash"] = bundle.design_hash
+        f.attrs["names"] = list(bundle.names)
+        f.attrs["units"] = (
+            "values: the bundle's summary columns (their units in the bundle); "
+            "number_density: (h/Mpc)^3; omega_m, sigma8 dimensionless"
+        )
+        for model, table in rows.items():
+            group = f.create_group(model)
+            group.attrs["kind"] = MODELS[model][0]
+            group.attrs["params"] = json.dumps(MODELS[model][1], sort_keys=True)
+            for key, value in table.items():
+                group.create_dataset(key, data=value.astype("S") if key == "label" else value)
 
 
 def posteriors(run_dir, config, bundle, n, seed=0):
@@ -249,6 +289,7 @@ def main(argv=None):
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0, help="the sampler's seed")
     parser.add_argument("--simulate-only", action="store_true")
+    parser.add_argument("--export", type=Path, help="write the models' summary vectors")
     args = parser.parse_args(argv)
     out = Path(args.out)
     config = study(args.boxes)
@@ -259,6 +300,8 @@ def main(argv=None):
     if not bundle_path.is_file():
         raise BullseyeError(f"{bundle_path}: no calibration bundle yet")
     bundle = read_bundle(bundle_path)
+    if args.export:
+        export_rows(args.export, model_rows(out, config, bundle, args.boxes), bundle)
     per_model = posteriors(out, config, bundle, args.boxes, args.seed)
     table = shifts(per_model)
     result = {

@@ -2,9 +2,10 @@
 
 The covariance role of the design (:mod:`.design`) puts ``covariance_seeds`` (30) boxes at
 each of two cosmologies, each box with HOD draws at the prior's centre at two n_g. Their
-scatter is the covariance of one box's summaries there, which the calibration models as
-C_box + A + B / n_g from leave-box-out residuals over the whole design
-(:mod:`bullseye.stats.box_noise`); their mean is what the emulator predicts. For each
+scatter is the covariance of one box's summaries there, which the calibration models from
+leave-box-out residuals over the whole design (:class:`bullseye.stats.box_noise.VaryingNoise`:
+log-linear variances over the parameters and n_g, a fixed correlation); their mean, over 30
+boxes' worth of volume, is what the emulator predicts, with its own error. For each
 (point, n_g), in the calibration's compressed components:
 
 - ``variance_ratio``: sample variance over modelled variance, per component; a sample of
