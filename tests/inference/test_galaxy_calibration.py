@@ -125,3 +125,27 @@ def test_the_observed_density_is_the_last_input_in_log_units():
     assert np.allclose(x[:, :, 2], np.array([0.0, 0.5, 1.0])[:, None])  # one n_g per data set
     with pytest.raises(BullseyeError, match="needs the data's n_g"):
         gc.with_density(unit, None, (lo, hi))
+
+
+def test_a_format_v1_calibration_uses_its_constant_noise_per_data_set():
+    """v1 files have no noise model: each data set's covariance is C_box + A + B / n_g at
+    its own n_g, the same for all its walkers (checked point by point)."""
+    import dataclasses
+
+    from scipy.stats import multivariate_normal
+
+    cal = dataclasses.replace(calibration(), noise_model=None)
+    rng = np.random.default_rng(4)
+    unit = rng.uniform(0.2, 0.8, size=(2, 3, 7))
+    data = rng.normal(size=(2, len(cal.emulators))) * 0.05
+    n_g, volume = np.array([3e-4, 9e-4]), np.array([1.0, 2.0])
+    got = cal.log_likelihood(unit, data, n_g, volume)
+    h = gc.hartlap_factor(cal.noise.n_boxes, len(cal.emulators))
+    for i in range(2):
+        stat = (cal.noise.box + cal.noise.draw(n_g[i])) / (h * volume[i])
+        for w in range(3):
+            mean, variance = cal.predict(unit[i, w][None])
+            cov = stat + np.diag(variance[0])
+            want = multivariate_normal(mean[0], cov).logpdf(data[i])
+            want += 0.5 * len(data[i]) * np.log(2 * np.pi)  # log_likelihood drops it
+            assert np.isclose(got[i, w], want, rtol=1e-10)

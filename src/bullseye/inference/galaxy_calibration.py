@@ -201,9 +201,11 @@ class Calibration:
     def noise_covariance(self, unit, number_density=None):
         """(..., k, k) noise covariance of one draw of one box at unit-cube parameters
         (..., D) and the data's n_g (tracers per (Mpc/h)^3), the components' units^2."""
-        if self.noise_model is None:
+        if self.noise_model is None:  # format v1: constant over the parameters
             n_g = self.training.number_density.mean() if number_density is None else number_density
-            stat = self.noise.box + self.noise.draw(n_g)
+            n_g = np.asarray(n_g, dtype=np.float64)
+            stat = self.noise.box + self.noise.draw(n_g)  # n_g.shape + (k, k)
+            stat = stat.reshape(n_g.shape + (1,) * (np.ndim(unit) - 1 - n_g.ndim) + stat.shape[-2:])
             return np.broadcast_to(stat, (*np.shape(unit)[:-1], *stat.shape[-2:]))
         return self.noise_model.covariance(self.inputs(unit, number_density))
 
