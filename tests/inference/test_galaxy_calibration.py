@@ -43,8 +43,9 @@ def test_emulator_error_is_honest_on_new_boxes():
     # likelihood's sigma (emulator + box + draw noise) has unit rms
     cal = calibration()
     held = synthetic_training_set(80, 1, seed=21, first_box=5000)
-    mean, variance = cal.predict(cal.to_unit(held.parameters(SYNTHETIC_FAMILIES["hod"].parameters)))
-    stat = cal.statistical_covariance(held.number_density, np.ones(80))
+    unit = cal.to_unit(held.parameters(SYNTHETIC_FAMILIES["hod"].parameters))
+    mean, variance = cal.predict(unit)
+    stat = cal.statistical_covariance(unit, held.number_density, np.ones(80))
     sigma = np.sqrt(variance + np.diagonal(stat, axis1=1, axis2=2))
     rms = np.sqrt(np.mean(((cal.compression.apply(held.values) - mean) / sigma) ** 2, axis=0))
     # 80 values per component: rms to +-0.08; the Hartlap inflation makes it ~0.92 at most
@@ -124,3 +125,27 @@ def test_the_observed_density_is_the_last_input_in_log_units():
     assert np.allclose(x[:, :, 2], np.array([0.0, 0.5, 1.0])[:, None])  # one n_g per data set
     with pytest.raises(BullseyeError, match="needs the data's n_g"):
         gc.with_density(unit, None, (lo, hi))
+
+
+def test_a_format_v1_calibration_uses_its_constant_noise_per_data_set():
+    """v1 files have no noise model: each data set's covariance is C_box + A + B / n_g at
+    its own n_g, the same for all its walkers (checked point by point)."""
+    import dataclasses
+
+    from scipy.stats import multivariate_normal
+
+    cal = dataclasses.replace(calibration(), noise_model=None)
+    rng = np.random.default_rng(4)
+    unit = rng.uniform(0.2, 0.8, size=(2, 3, 7))
+    data = rng.normal(size=(2, len(cal.emulators))) * 0.05
+    n_g, volume = np.array([3e-4, 9e-4]), np.array([1.0, 2.0])
+    got = cal.log_likelihood(unit, data, n_g, volume)
+    h = gc.hartlap_factor(cal.noise.n_boxes, len(cal.emulators))
+    for i in range(2):
+        stat = (cal.noise.box + cal.noise.draw(n_g[i])) / (h * volume[i])
+        for w in range(3):
+            mean, variance = cal.predict(unit[i, w][None])
+            cov = stat + np.diag(variance[0])
+            want = multivariate_normal(mean[0], cov).logpdf(data[i])
+            want += 0.5 * len(data[i]) * np.log(2 * np.pi)  # log_likelihood drops it
+            assert np.isclose(got[i, w], want, rtol=1e-10)

@@ -2,9 +2,10 @@
 
 The covariance role of the design (:mod:`.design`) puts ``covariance_seeds`` (30) boxes at
 each of two cosmologies, each box with HOD draws at the prior's centre at two n_g. Their
-scatter is the covariance of one box's summaries there, which the calibration models as
-C_box + A + B / n_g from leave-box-out residuals over the whole design
-(:mod:`bullseye.stats.box_noise`); their mean is what the emulator predicts. For each
+scatter is the covariance of one box's summaries there, which the calibration models from
+leave-box-out residuals over the whole design (:class:`bullseye.stats.box_noise.VaryingNoise`:
+log-linear variances over the parameters and n_g, a fixed correlation); their mean, over 30
+boxes' worth of volume, is what the emulator predicts, with its own error. For each
 (point, n_g), in the calibration's compressed components:
 
 - ``variance_ratio``: sample variance over modelled variance, per component; a sample of
@@ -27,14 +28,15 @@ def check_point(cal, rows):
         raise BullseyeError("covariance check: needs at least 3 seeds at a point")
     y = cal.compression.apply(rows.values)
     n_g = float(np.mean(rows.number_density))
-    model = cal.noise.box + cal.noise.draw(n_g)
-    sample = np.cov(y, rowvar=False, ddof=1)
+    theta = rows.parameters(cal.parameter_names[2:]).mean(axis=0, keepdims=True)
+    unit = cal.to_unit(theta)
+    model = cal.noise_covariance(unit, np.array([n_g]))[0]
+    sample = np.atleast_2d(np.cov(y, rowvar=False, ddof=1))
     k = y.shape[1]
     deviations = y - y.mean(axis=0)
     white = np.linalg.solve(np.linalg.cholesky(model), deviations.T)
     chi2 = float(np.sum(white**2) / ((n - 1) * k))
-    theta = rows.parameters(cal.parameter_names[2:]).mean(axis=0, keepdims=True)
-    mean, variance = cal.predict(cal.to_unit(theta), np.array([n_g]))
+    mean, variance = cal.predict(unit, np.array([n_g]))
     z = (y.mean(axis=0) - mean[0]) / np.sqrt(variance[0] + np.diag(model) / n)
     return {
         "omega_m": float(rows.omega_m[0]),

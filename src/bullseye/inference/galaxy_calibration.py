@@ -4,7 +4,10 @@ A :class:`Calibration` holds, for one tracer family,
 
 - its data: the :class:`~.training.TrainingSet` rows (one per tracer draw of one box);
 - its model: a PCA compression of the summaries (:mod:`bullseye.stats.compression`), a
-  Gaussian process per compressed component over the family's parameters (omega_m,
+  Gaussian process per compressed component (:mod:`bullseye.stats.gaussian_process`: an
+  ARD kernel plus a random effect shared by a box's draws and a draw noise growing with
+  1 / n_g, so that the box's noise is not taken for structure of the mean) over the
+  family's parameters (omega_m,
   sigma8 and, for HOD galaxies, the five HOD parameters with velocity biases: 7
   dimensions; the Lagrangian tags' one threshold nu: 3), another for the effective bias
   b = P_tm / P_mm, and the noise: box effect plus draw noise A + B / n_g
@@ -41,14 +44,24 @@ from threadpoolctl import threadpool_limits
 from .._errors import BullseyeError
 from .._io import atomic_path, attribute_value
 from .._version import __version__
-from ..stats.box_noise import BoxNoise, fit_box_noise, fit_total_noise, hartlap_factor
+from ..stats.box_noise import (
+    BoxNoise,
+    VaryingNoise,
+    fit_box_noise,
+    fit_total_noise,
+    fit_varying_noise,
+    hartlap_factor,
+)
 from ..stats.compression import Compression, fit_pca
 from ..stats.gaussian_process import GaussianProcess, fit_gaussian_process, leave_groups_out
 from . import training as training_module
 from .training import COSMOLOGY_PRIOR, FAMILIES
 
 FORMAT = "bullseye-galaxy-calibration"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions this code reads: v1 (0.9.0) has a white-noise kernel, which v2 reads as a
+#: group effect and shot noise of 0 (the same GP).
+READABLE_VERSIONS = (1, 2)
 #: The 0.8 calibration's format, refused with what changed.
 OLD_FORMAT = "bullseye-calibration"
 
@@ -118,6 +131,8 @@ class Calibration:
     bias_emulator : GaussianProcess
         b_eff (P_tm / P_mm, dimensionless) over the same inputs.
     noise : BoxNoise
+        The box effect and the draw noise, constant over the prior (their split; what
+        format v1 files use in the likelihood).
     parameter_names : tuple of str
         The inputs: omega_m, sigma8, the family's tracer parameters.
     prior : dict
@@ -127,6 +142,9 @@ class Calibration:
     observed_density : bool
         Whether the emulators take log10 n_g as a last input, observed (the data's own
         n_g), not sampled; unit-scaled over ``setup.density_range``.
+    noise_model : VaryingNoise, optional
+        The noise of one draw of one box over the emulators' inputs: what the likelihood
+        uses (None in format v1 files: ``noise`` then).
     """
 
     setup: CalibrationSetup
@@ -139,6 +157,7 @@ class Calibration:
     prior: dict
     leave_box_out: dict = field(default_factory=dict)
     observed_density: bool = False
+    noise_model: VaryingNoise | None = None
 
     @property
     def bounds(self):
@@ -179,12 +198,26 @@ class Calibration:
             np.column_stack([p[1] for p in parts]).reshape(shape),
         )
 
-    def statistical_covariance(self, number_density, volume_factor):
-        """(N, k, k) box-effect plus draw-noise covariance, Hartlap-inflated, of data sets."""
+    def noise_covariance(self, unit, number_density=None):
+        """(..., k, k) noise covariance of one draw of one box at unit-cube parameters
+        (..., D) and the data's n_g (tracers per (Mpc/h)^3), the components' units^2."""
+        if self.noise_model is None:  # format v1: constant over the parameters
+            n_g = self.training.number_density.mean() if number_density is None else number_density
+            n_g = np.asarray(n_g, dtype=np.float64)
+            stat = self.noise.box + self.noise.draw(n_g)  # n_g.shape + (k, k)
+            stat = stat.reshape(n_g.shape + (1,) * (np.ndim(unit) - 1 - n_g.ndim) + stat.shape[-2:])
+            return np.broadcast_to(stat, (*np.shape(unit)[:-1], *stat.shape[-2:]))
+        return self.noise_model.covariance(self.inputs(unit, number_density))
+
+    def statistical_covariance(self, unit, number_density, volume_factor):
+        """(N, W, k, k) noise covariance of N data sets at (N, W, D) unit-cube parameters,
+        over each set's volume factor, Hartlap-inflated."""
         k = len(self.emulators)
         h = hartlap_factor(self.noise.n_boxes, k)
-        stat = self.noise.box + self.noise.draw(number_density)
-        return stat / (h * np.asarray(volume_factor, dtype=np.float64)[..., None, None])
+        stat = self.noise_covariance(unit, number_density)
+        factor = np.asarray(volume_factor, dtype=np.float64)
+        factor = factor.reshape(factor.shape + (1,) * (stat.ndim - factor.ndim))
+        return stat / (h * factor)
 
     def log_likelihood(self, unit, data, number_density, volume_factor):
         """Gaussian log likelihood of N data sets at (N, W, D) unit-cube parameters.
@@ -204,8 +237,8 @@ class Calibration:
         ndarray, (N, W)
         """
         mean, variance = self.predict(unit, number_density)
-        stat = self.statistical_covariance(number_density, volume_factor)
-        cov = stat[:, None] + variance[..., None] * np.eye(variance.shape[-1])
+        stat = self.statistical_covariance(unit, number_density, volume_factor)
+        cov = stat + variance[..., None] * np.eye(variance.shape[-1])
         lower = np.linalg.cholesky(cov)
         r = np.asarray(data)[:, None, :] - mean
         white = np.linalg.solve(lower, r[..., None])[..., 0]
@@ -236,7 +269,7 @@ class Calibration:
         """
         unit = self.to_unit(np.atleast_2d(theta))
         mean, variance = self.predict(unit, number_density)
-        cov = self.statistical_covariance(number_density, volume_factor)
+        cov = self.statistical_covariance(unit, number_density, volume_factor)
         cov = cov + variance[..., None] * np.eye(variance.shape[-1])
         out = np.empty_like(mean)
         for i in range(len(mean)):
@@ -271,6 +304,13 @@ def _training_inputs(rows, names, prior, setup, observed_density):
     return with_density(unit, rows.number_density, setup.density_range)
 
 
+def shot_weights(number_density):
+    """The rows' shot weights q = (1 / n_g) / mean(1 / n_g) (dimensionless; n_g in tracers
+    per (Mpc/h)^3): the GP's draw noise is noise + shot_noise * q."""
+    s = 1.0 / np.asarray(number_density, dtype=np.float64)
+    return s / np.mean(s)
+
+
 def build_calibration(training, setup, family, seed, max_components=10, compression=None):
     """Fit the calibration of ``setup.family`` on a training set.
 
@@ -303,7 +343,11 @@ def build_calibration(training, setup, family, seed, max_components=10, compress
     if compression is None:
         compression = fit_pca(rows.values, max_components=max_components)
     y = compression.apply(rows.values)
-    emulators = tuple(fit_gaussian_process(unit, y[:, j], seed) for j in range(y.shape[1]))
+    groups, shot = rows.box, shot_weights(rows.number_density)
+    emulators = tuple(
+        fit_gaussian_process(unit, y[:, j], seed, groups=groups, shot=shot)
+        for j in range(y.shape[1])
+    )
     with threadpool_limits(1):
         out = [leave_groups_out(gp, rows.box) for gp in emulators]
     residual = y - np.column_stack([o[0] for o in out])
@@ -311,17 +355,19 @@ def build_calibration(training, setup, family, seed, max_components=10, compress
     single = len(np.unique(rows.box)) == len(rows.box)
     fit = fit_total_noise if single else fit_box_noise
     noise = fit(residual, rows.box, rows.number_density, variance)
+    noise_model = fit_varying_noise(residual, unit, variance, rows.box)
     return Calibration(
         setup=setup,
         training=rows,
         compression=compression,
         emulators=emulators,
-        bias_emulator=fit_gaussian_process(unit, rows.b_eff, seed),
+        bias_emulator=fit_gaussian_process(unit, rows.b_eff, seed, groups=groups, shot=shot),
         noise=noise,
         parameter_names=names,
         prior=prior,
         leave_box_out={"residual": residual, "variance": variance},
         observed_density=family.observed_density,
+        noise_model=noise_model,
     )
 
 
@@ -333,8 +379,9 @@ def leave_box_out_z(calibration):
     likelihood uses is honest.
     """
     lbo = calibration.leave_box_out
-    noise = calibration.noise
-    total = noise.box + noise.draw(calibration.training.number_density)
+    rows = calibration.training
+    unit = calibration.to_unit(rows.parameters(calibration.parameter_names[2:]))
+    total = calibration.noise_covariance(unit, rows.number_density)
     sigma2 = lbo["variance"] + np.diagonal(total, axis1=-2, axis2=-1)
     return lbo["residual"] / np.sqrt(sigma2)
 
@@ -342,18 +389,36 @@ def leave_box_out_z(calibration):
 # ------------------------------------------------------------------------------ the file
 
 
+#: A process's scalar hyperparameters in the file; format v1 has the first four only (a
+#: white-noise kernel: group_variance and shot_noise 0).
+PROCESS_ATTRIBUTES = ("center", "scale", "amplitude", "noise", "group_variance", "shot_noise")
+
+
 def _write_process(group, gp):
-    for key in ("center", "scale", "amplitude", "noise"):
+    for key in PROCESS_ATTRIBUTES:
         group.attrs[key] = float(getattr(gp, key))
-    group.attrs["units"] = "center, scale: the component's units; amplitude, noise: scale^2"
+    group.attrs["units"] = (
+        "center, scale: the component's units; amplitude, noise, group_variance (the box's "
+        "random effect), shot_noise (times q = (1/n_g) / mean(1/n_g) of the training rows): "
+        "scale^2"
+    )
     group.create_dataset("lengths", data=gp.lengths).attrs["units"] = "unit-cube lengths"
     group.create_dataset("slope", data=gp.slope).attrs["units"] = "units per unit-cube length"
 
 
-def _read_process(group, x, y):
-    attrs = {k: float(group.attrs[k]) for k in ("center", "scale", "amplitude", "noise")}
+def _read_process(group, x, y, groups, shot):
+    attrs = {k: float(group.attrs.get(k, 0.0)) for k in PROCESS_ATTRIBUTES}
     arrays = {k: group[k][()] for k in ("lengths", "slope")}
-    return GaussianProcess(x, y, **arrays, **attrs)
+    grouped = attrs["group_variance"] > 0.0
+    weighted = attrs["shot_noise"] > 0.0
+    return GaussianProcess(
+        x,
+        y,
+        **arrays,
+        **attrs,
+        groups=groups if grouped else None,
+        shot=shot if weighted else None,
+    )
 
 
 def write_calibration_group(group, calibration):
@@ -378,6 +443,13 @@ def write_calibration_group(group, calibration):
     for key, value in c.noise.to_arrays().items():
         group.create_dataset(key, data=value)
     group.attrs["units"] = "components^2; shot: components^2 tracers per (Mpc/h)^3"
+    group = f.create_group("noise_model")
+    for key, value in c.noise_model.to_arrays().items():
+        group.create_dataset(key, data=value)
+    group.attrs["units"] = (
+        "coefficients: log(components^2) intercept and per unit-cube input; correlation: "
+        "dimensionless"
+    )
     group = f.create_group("leave_box_out")
     for key, value in c.leave_box_out.items():
         group.create_dataset(key, data=value, fletcher32=True)
@@ -414,9 +486,10 @@ def refuse_other_formats(path, f):
         )
     if kind != FORMAT:
         raise BullseyeError(f"{path}: not a bullseye galaxy calibration")
-    if version != FORMAT_VERSION:
+    if version not in READABLE_VERSIONS:
         raise BullseyeError(
-            f"{path}: galaxy calibration format v{version}; this bullseye reads v{FORMAT_VERSION}"
+            f"{path}: galaxy calibration format v{version}; this bullseye reads "
+            + " and ".join(f"v{v}" for v in READABLE_VERSIONS)
         )
 
 
@@ -433,20 +506,28 @@ def read_calibration_group(f):
     compression = Compression(**{k: v[()] for k, v in f["compression"].items()})
     unit = _training_inputs(rows, names, prior, setup, observed)
     y = compression.apply(rows.values)
-    emulators = tuple(_read_process(f[f"emulator/{j}"], unit, y[:, j]) for j in range(y.shape[1]))
+    groups, shot = rows.box, shot_weights(rows.number_density)
+    emulators = tuple(
+        _read_process(f[f"emulator/{j}"], unit, y[:, j], groups, shot) for j in range(y.shape[1])
+    )
     arrays = {k: v[()] for k, v in f["noise"].items()}
     noise = BoxNoise(arrays["box"], arrays["floor"], arrays["shot"], int(arrays["n_boxes"]))
+    noise_model = None
+    if "noise_model" in f:
+        a = {k: v[()] for k, v in f["noise_model"].items()}
+        noise_model = VaryingNoise(a["coefficients"], a["correlation"], int(a["n_boxes"]))
     return Calibration(
         setup=setup,
         training=rows,
         compression=compression,
         emulators=emulators,
-        bias_emulator=_read_process(f["bias_emulator"], unit, rows.b_eff),
+        bias_emulator=_read_process(f["bias_emulator"], unit, rows.b_eff, groups, shot),
         noise=noise,
         parameter_names=names,
         prior=prior,
         leave_box_out={k: v[()] for k, v in f["leave_box_out"].items()},
         observed_density=observed,
+        noise_model=noise_model,
     )
 
 
