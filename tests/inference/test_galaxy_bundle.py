@@ -60,6 +60,19 @@ def test_the_file_gives_back_the_same_predictions(fitted):
             assert np.array_equal(a, b)
 
 
+def test_the_header_is_the_bundles_own_without_a_calibration():
+    shipped = resources.files("bullseye") / "data" / "galaxy_calibration_camb.h5"
+    full = galaxy_bundle.read_bundle(shipped, families=["matter"], sets=["delta_phi"])
+    header = galaxy_bundle.read_bundle_header(shipped)
+    assert header.calibrations == {} and list(full.calibrations) == [("matter", "delta_phi")]
+    assert header.design == full.design and header.design_hash == full.design_hash
+    assert header.names == full.names and header.precision == full.precision
+    assert header.precision["rows"]  # the shipped camb bundle carries its precision table
+    old = resources.files("bullseye") / "data" / "calibration_default.h5"
+    with pytest.raises(BullseyeError, match="a 0.8 calibration"):
+        galaxy_bundle.read_bundle_header(old)
+
+
 def test_other_files_are_refused_in_one_line(fitted, tmp_path):
     old = resources.files("bullseye") / "data" / "calibration_default.h5"
     with pytest.raises(BullseyeError, match="a 0.8 calibration") as error:

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .._errors import BullseyeError
 from .._io import atomic_path, attribute_value
@@ -198,22 +199,43 @@ def write_bundle(path, bundle):
     return path
 
 
+def _open_bundle(path):
+    """The open file of a bundle (one-line errors for anything else)."""
+    f = open_calibration_file(path)
+    if "design_hash" not in f.attrs:
+        f.close()
+        raise BullseyeError(f"{path}: a single calibration, not a bundle of the design")
+    return f
+
+
+def _bundle_of(f, calibrations):
+    return CalibrationBundle(
+        calibrations,
+        json.loads(attribute_value(f.attrs["design"])),
+        str(attribute_value(f.attrs["design_hash"])),
+        tuple(str(attribute_value(n)) for n in f.attrs["names"]),
+        json.loads(attribute_value(f.attrs.get("precision", "{}"))),
+    )
+
+
 def read_bundle(path, families=None, sets=None):
     """The :class:`CalibrationBundle` of a file of :func:`write_bundle`; with ``families``
     or ``sets``, only those calibrations (each one's GPs are rebuilt on reading)."""
-    with open_calibration_file(path) as f:
-        if "design_hash" not in f.attrs:
-            raise BullseyeError(f"{path}: a single calibration, not a bundle of the design")
+    # one BLAS thread: each GP's rebuild is a Cholesky of a few hundred rows, which
+    # OpenBLAS's threads on a shared machine slow tenfold (0.11 s against 2.6 s at load 3)
+    with _open_bundle(path) as f, threadpool_limits(1):
         calibrations = {
             (family, name): read_calibration_group(f[family][name])
             for family in f
             for name in f[family]
             if (families is None or family in families) and (sets is None or name in sets)
         }
-        return CalibrationBundle(
-            calibrations,
-            json.loads(attribute_value(f.attrs["design"])),
-            str(attribute_value(f.attrs["design_hash"])),
-            tuple(str(attribute_value(n)) for n in f.attrs["names"]),
-            json.loads(attribute_value(f.attrs.get("precision", "{}"))),
-        )
+        return _bundle_of(f, calibrations)
+
+
+def read_bundle_header(path):
+    """The bundle's design, hash, component names and precision table, with no
+    calibration (:attr:`CalibrationBundle.calibrations` empty): what the report and the
+    spectrum lookup need, without rebuilding a GP."""
+    with _open_bundle(path) as f:
+        return _bundle_of(f, {})

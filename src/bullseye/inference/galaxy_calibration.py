@@ -203,23 +203,44 @@ class Calibration:
         -------
         ndarray, (N, W)
         """
-        mean, variance = self.predict(unit, number_density)
-        stat = self.statistical_covariance(number_density, volume_factor)
-        cov = stat[:, None] + variance[..., None] * np.eye(variance.shape[-1])
+        unit = np.asarray(unit, dtype=np.float64)
+        n_sets, walkers = unit.shape[:2]
+        each = np.repeat(np.arange(n_sets), walkers)
+        value = self._log_likelihood_of(
+            unit.reshape(n_sets * walkers, -1), each, data, number_density, volume_factor
+        )
+        return value.reshape(n_sets, walkers)
+
+    def _log_likelihood_of(self, unit, each, data, number_density, volume_factor):
+        """The log likelihood at P points (P, D), point p of data set ``each[p]`` (the
+        rest as :meth:`log_likelihood` takes them, one per data set)."""
+        n_sets = len(data)
+        density = np.broadcast_to(np.asarray(number_density, dtype=np.float64), n_sets)
+        volume = np.broadcast_to(np.asarray(volume_factor, dtype=np.float64), n_sets)
+        mean, variance = self.predict(unit, density[each])
+        cov = self.statistical_covariance(density, volume)[each]
+        diagonal = np.einsum("pii->pi", cov)
+        diagonal += variance  # the emulator's own error, beside the data's noise
         lower = np.linalg.cholesky(cov)
-        r = np.asarray(data)[:, None, :] - mean
+        r = np.asarray(data, dtype=np.float64)[each] - mean
         white = np.linalg.solve(lower, r[..., None])[..., 0]
         log_det = np.sum(np.log(np.diagonal(lower, axis1=-2, axis2=-1)), axis=-1)
         return -0.5 * np.sum(white**2, axis=-1) - log_det
 
     def log_posterior(self, unit, data, number_density, volume_factor):
-        """Log posterior under the flat priors (-inf outside the unit cube)."""
+        """Log posterior under the flat priors (-inf outside the unit cube), of N data sets
+        at (N, W, D) unit-cube parameters (the arguments of :meth:`log_likelihood`).
+
+        The likelihood is evaluated at the points inside the cube only (a sampler's
+        Gaussian proposal puts a fifth to half of its draws outside near a prior edge)."""
+        unit = np.asarray(unit, dtype=np.float64)
         inside = np.all((unit >= 0.0) & (unit <= 1.0), axis=-1)
         out = np.full(inside.shape, -np.inf)
         if np.any(inside):
-            clipped = np.clip(unit, 0.0, 1.0)
-            value = self.log_likelihood(clipped, data, number_density, volume_factor)
-            out = np.where(inside, value, -np.inf)
+            each = np.nonzero(inside)[0]  # the data set of each point inside
+            out[inside] = self._log_likelihood_of(
+                unit[inside], each, data, number_density, volume_factor
+            )
         return out
 
     def effective_bias(self, unit, number_density=None):

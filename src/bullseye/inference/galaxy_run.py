@@ -24,7 +24,7 @@ from ..study import config as study_config
 from .challenge import true_outputs
 from .design import spec_from_dict, spectrum_label
 from .estimate import Estimate
-from .galaxy_bundle import read_bundle
+from .galaxy_bundle import read_bundle, read_bundle_header
 from .galaxy_data import check_settings, model_data
 from .galaxy_estimate import estimate
 from .training import flat_growth_rate
@@ -54,7 +54,7 @@ def bundles_for(calibration=None):
         if not bundles:
             raise BullseyeError("no galaxy calibration is installed (bullseye/data)")
         return bundles
-    bundle = read_bundle(calibration)
+    bundle = read_bundle_header(calibration)
     return {spectrum_label(bundle.design["spectrum"]): Path(calibration)}
 
 
@@ -237,11 +237,12 @@ def truth_check(rows, statistic_set="joint"):
     return out
 
 
-def estimate_run(run_dir, bundles=None, seed=0, figures=True, output=None, models=None):
+def estimate_run(run_dir, bundles=None, seed=0, figures=True, output=None, models=None, pdf=False):
     """The galaxy calibration's estimate of a finished run directory, as the report takes it.
 
     Writes ``estimate/estimate.csv`` (or ``output``) and, with ``figures``, the marginal
-    posteriors (``posterior.png``/``.pdf``) beside it.
+    posteriors (``posterior.png``, as the report embeds it; with ``pdf`` the print copy
+    ``posterior.pdf`` too) beside it.
 
     Returns
     -------
@@ -271,5 +272,7 @@ def estimate_run(run_dir, bundles=None, seed=0, figures=True, output=None, model
         truths = {}
         for row in rows:
             truths[row["data"]] = {o: row[f"truth_{o}"] for o in TRUTHS}
-        paths = write_figure(marginals_figure(estimates, truths), output.parent, "posterior")
+        formats = ("png", "pdf") if pdf else ("png",)
+        figure = marginals_figure(estimates, truths)
+        paths = write_figure(figure, output.parent, "posterior", formats=formats)
     return Estimate(rows, output, paths, refused)

@@ -71,11 +71,28 @@ class GaussianProcess:
     def predict(self, x):
         """Mean and latent variance of the component at (m, D) unit-cube inputs."""
         (lower, _), weights = self._factor
-        cross = self.covariance(x, self.x)
-        mean = self.center + x @ self.slope + self.scale * cross @ weights
-        v = solve_triangular(lower, cross.T, lower=True)
-        latent = np.maximum(self.amplitude - np.sum(v**2, axis=0), 0.0)
+        cross = self._cross_covariance(np.asarray(x, dtype=np.float64))
+        mean = self.center + x @ self.slope + self.scale * (cross @ weights)
+        # the cross covariance is not needed after this: solved in place, unchecked (the
+        # factor is finite by construction, the inputs by the caller's cube)
+        v = solve_triangular(lower, cross.T, lower=True, overwrite_b=True, check_finite=False)
+        v *= v
+        latent = np.maximum(self.amplitude - np.sum(v, axis=0), 0.0)
         return mean, self.scale**2 * latent
+
+    def _cross_covariance(self, x):
+        """:meth:`covariance` between (m, D) inputs and the training inputs, as one product
+        and in place: -|a - b|^2 / 2 = a.b - |a|^2 / 2 - |b|^2 / 2 from an (m, D + 2) by
+        (D + 2, n) matrix product (the estimate's sampler calls it for thousands of points
+        per stage; this is 2-3x :meth:`covariance`'s speed, equal to rounding)."""
+        a, b = x / self.lengths, self.x / self.lengths
+        left = np.column_stack([a, -0.5 * np.sum(a**2, axis=1), np.ones(len(a))])
+        right = np.column_stack([b, np.ones(len(b)), -0.5 * np.sum(b**2, axis=1)])
+        exponent = left @ right.T
+        np.minimum(exponent, 0.0, out=exponent)
+        np.exp(exponent, out=exponent)
+        exponent *= self.amplitude
+        return exponent
 
     def without(self, mask):
         """The same hyperparameters refitted on the rows where ``mask`` is false."""
