@@ -54,7 +54,7 @@ def register(subparsers):
     p.add_argument(
         "--pdf",
         action="store_true",
-        help="--legacy: the figures as PDF too (print copies; else PNG only, as the report embeds)",
+        help="the figures as PDF too (print copies; else PNG only, as the report embeds)",
     )
     p.add_argument("--workers", type=int, default=1, metavar="N", help="local worker processes")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -89,7 +89,12 @@ def handle(args):
         )
     bundles = bundles_for(args.calibration)
     result = estimate_run(
-        run_dir, bundles, figures=not args.no_figures, output=args.output, models=args.models
+        run_dir,
+        bundles,
+        figures=not args.no_figures,
+        output=args.output,
+        models=args.models,
+        pdf=args.pdf,
     )
     import sys
 

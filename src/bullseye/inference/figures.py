@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 
 from .._errors import BullseyeError  # noqa: E402
 from .._io import atomic_path  # noqa: E402
+from .marginals import marginal_density  # noqa: E402
 
 #: Labels of the summarised quantities.
 LABELS = {"f": "f", "f_sigma8": "f sigma8", "omega_m": "Omega_m", "b": "b"}
@@ -30,12 +31,8 @@ def posterior_figure(data_sets, background="flat"):
 
     Each marginal is the grid posterior's density carried onto the quantity by a change
     of variables (:func:`bullseye.inference.marginals.marginal_density`), not a histogram
-    of grid points, which saw-tooths. The data sets are stacked bands of one panel per
-    quantity (top: the first), each band's densities scaled together to its height, so
-    the statistic sets of a data set compare as in a panel of their own (dotted: b held
-    at its known value). Four panels for any number of data sets, each panel's lines one
-    collection, laid out by fixed margins: drawing is most of ``bullseye estimate``'s
-    figures' time, and axes, ticks and artists most of a drawing's (docs/benchmarks.md).
+    of grid points, which saw-tooths; drawn by :func:`band_figure` (dotted: b held at its
+    known value).
 
     Parameters
     ----------
@@ -46,29 +43,58 @@ def posterior_figure(data_sets, background="flat"):
     background : str
         ``flat`` or ``open``: the calibration's, how f follows from Omega_m.
     """
+    bands = []
+    for label, posteriors, truth in data_sets:
+        curves = {
+            quantity: [
+                (row, *marginal_density(posterior, quantity, background))
+                for row, (posterior, _) in posteriors.items()
+            ]
+            for quantity in LABELS
+        }
+        bands.append((label, curves, truth))
+    return band_figure(bands, LABELS, "posterior densities (dashed: the truth)")
+
+
+def band_figure(bands, panels, title):
+    """Marginal densities of several data sets: a panel per quantity, a band per data set.
+
+    The data sets are stacked bands of one panel per quantity (top: the first), each
+    band's densities scaled together to its height, so the statistic sets of a data set
+    compare as in a panel of their own. Four panels for any number of data sets, each
+    panel's lines one collection, laid out by fixed margins: drawing is most of
+    ``bullseye estimate``'s figures' time, and axes, ticks and artists most of a
+    drawing's (docs/benchmarks.md).
+
+    Parameters
+    ----------
+    bands : list of (str, dict, dict or None)
+        Per data set: its label; quantity -> list of (row label, x, density) (the
+        quantity's units and their inverse; an x of one point is a value held fixed,
+        drawn dotted); quantity -> true value (dashed; None: unknown).
+    panels : dict of str to str
+        The quantities drawn, in order, and their axis labels.
+    title : str
+    """
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
     from matplotlib.lines import Line2D
 
-    from .marginals import marginal_density
-
-    bands = max(1, len(data_sets))
-    fig, axes = plt.subplots(1, len(LABELS), figsize=(13.0, 1.9 * bands + 0.7), squeeze=False)
+    n_bands = max(1, len(bands))
+    fig, axes = plt.subplots(1, len(panels), figsize=(13.0, 1.9 * n_bands + 0.7), squeeze=False)
     axes = axes[0]
     height = _BAND_HEIGHT
-    legend = {}  # statistic set -> its line's colour and style in the last panel's (b's)
-    for ax, quantity in zip(axes, LABELS, strict=True):
+    legend = {}  # row label -> its line's colour and style in the last panel's
+    for ax, quantity in zip(axes, panels, strict=True):
         # every line of a panel in one collection: a line each is most of its drawing
         lines = []  # (points, colour, style, width)
-        for k, (_, posteriors, truth) in enumerate(data_sets):
-            base = bands - 1 - k  # the first data set on top
-            curves = []
-            for color, (row, (posterior, _)) in zip(_COLORS, posteriors.items(), strict=False):
-                x, density = marginal_density(posterior, quantity, background)
-                curves.append((color, row, x, density))
-            finite = [d.max() for _, _, x, d in curves if x.size > 1]
+        for k, (_, curves, truth) in enumerate(bands):
+            base = n_bands - 1 - k  # the first data set on top
+            drawn = list(zip(_COLORS, curves.get(quantity, []), strict=False))
+            finite = [d.max() for _, (_, x, d) in drawn if np.size(x) > 1]
             scale = height / max(finite) if finite and max(finite) > 0 else 1.0
-            for color, row, x, density in curves:
+            for color, (row, x, density) in drawn:
+                x = np.atleast_1d(x)
                 if x.size == 1:  # held fixed (b known)
                     style, points = ":", [(x[0], base), (x[0], base + height)]
                 else:
@@ -76,8 +102,8 @@ def posterior_figure(data_sets, background="flat"):
                 lines.append((points, color, style, 1.5))
                 if ax is axes[-1]:
                     legend.setdefault(row, (color, style))
-            if truth and truth.get(quantity) is not None:
-                at = truth[quantity]
+            at = (truth or {}).get(quantity)
+            if at is not None and np.isfinite(at):
                 lines.append(([(at, base), (at, base + height)], "grey", "--", 1.0))
         if lines:
             segments, colors, styles, widths = zip(*lines, strict=True)
@@ -85,20 +111,20 @@ def posterior_figure(data_sets, background="flat"):
                 LineCollection(segments, colors=colors, linestyles=styles, linewidths=widths)
             )
             ax.autoscale_view()
-        if bands > 1:  # the bands' separators, across the panel
-            separators = np.arange(1, bands) - 0.03
+        if n_bands > 1:  # the bands' separators, across the panel
+            separators = np.arange(1, n_bands) - 0.03
             ax.hlines(separators, 0, 1, transform=ax.get_yaxis_transform(), color="0.8", lw=0.8)
-        ax.set_xlabel(LABELS[quantity])
-        ax.set_ylim(-0.03, bands - 1 + height + 0.05)
+        ax.set_xlabel(panels[quantity])
+        ax.set_ylim(-0.03, n_bands - 1 + height + 0.05)
         ax.set_yticks([])
-    labels = [label for label, _, _ in data_sets]
-    axes[0].set_yticks([bands - 1 - k + height / 2 for k in range(len(labels))], labels)
+    labels = [label for label, _, _ in bands]
+    axes[0].set_yticks([n_bands - 1 - k + height / 2 for k in range(len(labels))], labels)
     axes[0].tick_params(axis="y", length=0, labelsize=9, labelrotation=90)
     handles = [Line2D([], [], color=c, linestyle=style) for c, style in legend.values()]
     axes[-1].legend(
         handles, legend, fontsize=7, frameon=False, loc="upper left", bbox_to_anchor=(1.0, 1.0)
     )
-    fig.suptitle("posterior densities (dashed: the truth)", fontsize=9)
+    fig.suptitle(title, fontsize=9)
     fig.subplots_adjust(left=0.04, right=0.88, bottom=0.55 / fig.get_figheight(), wspace=0.08)
     fig.subplots_adjust(top=1 - 0.35 / fig.get_figheight())
     return fig
