@@ -89,7 +89,10 @@ class GaussianProcess:
         left = np.column_stack([a, -0.5 * np.sum(a**2, axis=1), np.ones(len(a))])
         right = np.column_stack([b, np.ones(len(b)), -0.5 * np.sum(b**2, axis=1)])
         exponent = left @ right.T
-        np.minimum(exponent, 0.0, out=exponent)
+        # held above -700: exp(-700) = 1e-304 is as good as the 0 or subnormal it stands
+        # for beside terms of order 1, and numpy's exp takes its slow path below about
+        # -708 (4x the time: a fitted length at its 0.01 bound puts most entries there)
+        np.clip(exponent, -700.0, 0.0, out=exponent)
         np.exp(exponent, out=exponent)
         exponent *= self.amplitude
         return exponent
