@@ -18,8 +18,12 @@ import argparse
 import numpy as np
 
 from bullseye.inference import grid as grid_module
-from bullseye.inference.calibrate import default_calibration_path, grid_and_anchor, model_of
-from bullseye.inference.calibration import read_calibration
+from bullseye.inference.calibration import (
+    default_calibration_path,
+    grid_and_anchor,
+    model_of,
+    read_calibration,
+)
 from bullseye.inference.estimate import set_components
 from bullseye.inference.posterior import growth_rate, posterior_summary
 from bullseye.inference.summaries import study_summaries

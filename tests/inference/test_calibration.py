@@ -169,7 +169,7 @@ def test_a_damaged_calibration_is_one_line_naming_the_dataset(calibration, tmp_p
 def test_the_shipped_calibration_carries_checksums_on_every_array():
     # Rewritten in 0.9 with fletcher32 (docs/estimate.md: its arrays compared identical to
     # the frozen file's, sha256 2ceb5fc0... before, 93ce85cd... after).
-    from bullseye.inference.calibrate import default_calibration_path
+    from bullseye.inference.calibration import default_calibration_path
 
     path = default_calibration_path()
     assert file_hash(path).startswith("93ce85cd8abf16e2")

@@ -18,8 +18,7 @@ import pytest
 from _inference import TINY_GRID as CONFIG
 from bullseye import BullseyeError
 from bullseye.cli import main
-from bullseye.inference.calibrate import model_of
-from bullseye.inference.calibration import file_hash, read_calibration
+from bullseye.inference.calibration import file_hash, model_of, read_calibration
 from bullseye.inference.estimate import estimate
 from bullseye.inference.report import estimate_html, headline_rows
 from bullseye.inference.robustness import precision_answer, precision_rows

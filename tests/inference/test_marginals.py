@@ -5,8 +5,7 @@ density, and without the saw-tooth of histogrammed grid points; and the prior-ed
 import numpy as np
 import pytest
 
-from bullseye.inference.calibrate import default_calibration_path, model_of
-from bullseye.inference.calibration import read_calibration
+from bullseye.inference.calibration import default_calibration_path, model_of, read_calibration
 from bullseye.inference.estimate import set_components
 from bullseye.inference.marginals import (
     marginal_density,

@@ -7,8 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from bullseye.inference.calibrate import fit_model
-from bullseye.inference.calibration import Node
+from bullseye.inference.calibration import Node, fit_model
 from bullseye.inference.posterior import AnchoredEmulator, posterior_summary
 
 OMEGA_M = (0.2, 0.3, 0.5, 0.7, 1.0)

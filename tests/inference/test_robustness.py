@@ -52,7 +52,7 @@ def tiny_calibration(tiny_grid):
 
 @pytest.mark.slow
 def test_precision_shrinks_as_one_over_root_volume_until_the_emulator_floor(tiny_calibration):
-    from bullseye.inference.calibrate import model_of
+    from bullseye.inference.calibration import model_of
 
     _, calibration = tiny_calibration
     box = calibration.setup.box_size

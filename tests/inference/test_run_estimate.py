@@ -6,7 +6,7 @@ import shutil
 import h5py
 
 from bullseye.inference import run_estimate
-from bullseye.inference.calibrate import default_calibration_path
+from bullseye.inference.calibration import default_calibration_path
 from bullseye.study.collect import COLLECT_RECORD
 from bullseye.study.report import ESTIMATE_BEGIN, ESTIMATE_END
 

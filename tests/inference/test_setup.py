@@ -118,8 +118,7 @@ def test_a_grid_of_tags_and_all_particles_records_lagrangian_and_refuses_a_mix()
 
 
 def test_the_shipped_calibration_predates_the_kind_and_is_read_as_lagrangian():
-    from bullseye.inference.calibrate import default_calibration_path
-    from bullseye.inference.calibration import read_calibration
+    from bullseye.inference.calibration import default_calibration_path, read_calibration
 
     shipped = read_calibration(default_calibration_path()).setup
     assert shipped.tracer_kind is None
@@ -151,3 +150,29 @@ def test_estimate_refuses_a_run_directorys_model_of_another_kind_before_measurin
     assert str(info.value) == (
         "dense: the calibration does not apply: tracer kind: data density, calibration lagrangian"
     )
+
+
+@pytest.mark.parametrize("spectrum", ["camb_planck18", "bbks"])
+def test_a_snapshot_reads_as_the_spectrum_it_was_simulated_with(tmp_path, spectrum):
+    # bullseye's runs write gamma and n_s whatever the spectrum, and the spectrum only when
+    # it is not BBKS's: a gamma beside spectrum = camb_planck18 is no BBKS shape
+    import h5py
+
+    base = config_module.preset("tiny")
+    simulated = {"name": "sim", "omega_m": 0.3, "omega_lambda": 0.7, "spectrum": spectrum}
+    config = config_module.from_dict({"models": [simulated]}, base=base)
+    sim, own = config.simulation, config.model("sim").particles
+    path = tmp_path / "snapshot.h5"
+    with h5py.File(path, "w") as f:
+        f.attrs.update(
+            {"box_size": sim.box_size, "n_side": sim.n_side, "steps": sim.steps}
+            | {"a_start": sim.a_start, "omega_m": 0.3, "omega_lambda": 0.7}
+            | {"gamma": own.gamma, "n_s": own.n_s}
+            | ({} if spectrum == "bbks" else {"spectrum": spectrum})
+        )
+    snapshot = {"name": "data", "snapshots": [str(path)]}
+    config = config_module.from_dict({"models": [simulated, snapshot]}, base=base)
+    read, made = setup_of(config, "data"), setup_of(config, "sim")
+    assert read.spectrum == made.spectrum == spectrum
+    assert read.gamma == made.gamma == (own.gamma if spectrum == "bbks" else None)
+    assert compare(made, read, unknown="skip", tracer_kind=False) == []

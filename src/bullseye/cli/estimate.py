@@ -1,9 +1,11 @@
 """``bullseye estimate``: f, f sigma8, Omega_m and b of a data set (docs/estimate.md)."""
 
+import argparse
+import sys
+from pathlib import Path
+
 
 def _prior(text):
-    import argparse
-
     try:
         name, bounds = text.split("=")
         low, high = (float(v) for v in bounds.split(","))
@@ -64,10 +66,10 @@ def register(subparsers):
 def handle(args):
     if args.legacy:
         return handle_legacy(args)
-    from pathlib import Path
-
+    # the estimators are imported by the handlers only: `bullseye --help` and every other
+    # command's parser stay clear of them (start-up time, tests/cli's heavy-module test)
     from .._errors import BullseyeError
-    from ..inference.estimate import format_rows
+    from ..inference.estimate_result import format_rows
     from ..inference.galaxy_run import bundles_for, estimate_run
     from ..inference.report import (
         estimate_html,
@@ -96,8 +98,6 @@ def handle(args):
         models=args.models,
         pdf=args.pdf,
     )
-    import sys
-
     for line in result.refused:
         print(f"bullseye estimate: not estimated: {line}", file=sys.stderr)
     print(format_rows(result.rows))
@@ -115,7 +115,8 @@ def handle(args):
 def handle_legacy(args):
     """The 0.8 estimator (``--legacy``): run directories, snapshots or slice files with a
     grid calibration of Lagrangian tags."""
-    from ..inference.estimate import estimate, format_rows
+    from ..inference.estimate import estimate
+    from ..inference.estimate_result import format_rows
     from ..study.executor import make_executor
 
     with make_executor(args.workers, None, None) as executor:
@@ -131,15 +132,11 @@ def handle_legacy(args):
             quiet=args.quiet,
             pdf=args.pdf,
         )
-    import sys
-
     for line in result.refused:
         print(f"bullseye estimate: not estimated: {line}", file=sys.stderr)
     print(format_rows(result.rows))
     print(f"wrote {result.output}")
     if len(args.inputs) == 1:
-        from pathlib import Path
-
         from ..inference.report import estimate_html, insert_estimate_section
 
         run_dir = Path(args.inputs[0])

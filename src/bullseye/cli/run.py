@@ -85,7 +85,7 @@ def _estimate(out_dir, executor, quiet):
     """The shipped calibration's estimate into the report, or the line saying why not."""
     import sys
 
-    from ..inference.calibrate import default_calibration_path
+    from ..inference.calibration import default_calibration_path
     from ..inference.run_estimate import estimate_run
 
     if not default_calibration_path().exists():

@@ -22,9 +22,13 @@ from .._errors import BullseyeError
 from .._io import atomic_path
 from ..fields.bias import measure_tracer_bias
 from ..snapshots.format import read_snapshot, write_snapshot
+from ..study import config as config_module
+from ..study import rundir
+from ..study.tasks import plan
 from ..tracers.fof_members import MIN_GROUP_SIZE
 from ..tracers.registry import make_tracers
-from .estimate import check_setup, estimate_rows, run_dir_datasets
+from .calibration import as_calibration, model_of
+from .estimate import check_setup, estimate_rows, run_dir_datasets, snapshot_run
 from .posterior import growth_rate
 
 #: Columns of the per-box rows and of the summary of :func:`alternative_bias_shifts`.
@@ -75,9 +79,6 @@ def box_snapshots(run_dir, config, boxes=None):
 
     Default: realization 0 of every simulated model (one box per held-out node).
     """
-    from ..study import rundir
-    from ..study.tasks import plan
-
     tasks = plan(config)
     if boxes is None:
         boxes = [(m.name, 0) for m in config.models if m.source == "simulate"]
@@ -139,8 +140,6 @@ def _shift_row(base, row, truth):
 
 def _estimate_tracers(label, kind, path, record, truth, calibration, calibrated, work, executor):
     """The rows of one tracer snapshot (one per statistic set; one refused row if refused)."""
-    from .estimate import snapshot_run
-
     work_dir = work / f"{label}_{kind}"
     run_dir = snapshot_run([path], calibration, work_dir, executor, tracer_kind=False)
     dataset = run_dir_datasets(run_dir, calibration, ["data"], executor, tracer_kind=False)[0]
@@ -240,12 +239,9 @@ def alternative_bias_shifts(
         :data:`SHIFT_COLUMNS` (shifts dimensionless; z in units of the estimate's
         half 68% width).
     """
-    from ..study import config as config_module
-    from .calibrate import model_of
-
     run_dir = Path(held_out_run_dir)
     config = config or config_module.load(run_dir / "config.toml")
-    calibration = _calibration(calibration)
+    calibration = as_calibration(calibration)
     calibrated = model_of(calibration)
     work = Path(out_dir or run_dir / "robustness" / "alternative_bias")
     (work / "tracers").mkdir(parents=True, exist_ok=True)
@@ -258,9 +254,3 @@ def alternative_bias_shifts(
             )
             rows += [{**r, "min_group_size": int(min_group_size)} for r in new]
     return {"boxes": rows, "summary": shift_summary(rows)}
-
-
-def _calibration(calibration):
-    from .calibration import Calibration, read_calibration
-
-    return calibration if isinstance(calibration, Calibration) else read_calibration(calibration)

@@ -18,17 +18,16 @@ import numpy as np
 from .._errors import BullseyeError
 from ..study.pipeline import run
 from . import grid as grid_module
-from .posterior import PARAMETERS, CalibratedModel, node_means
-
-#: The calibration shipped with the package (made by ``bullseye calibrate``).
-DEFAULT_CALIBRATION = "calibration_default.h5"
-
-
-def default_calibration_path():
-    """Path of the shipped calibration file (``bullseye/data/calibration_default.h5``)."""
-    from importlib import resources
-
-    return Path(str(resources.files("bullseye").joinpath("data", DEFAULT_CALIBRATION)))
+from .calibration import (
+    Calibration,
+    fit_model,
+    nodes_from_summaries,
+    provenance_of,
+    write_calibration,
+)
+from .robustness import precision_answer, precision_rows
+from .setup import common_tracer_kind, compare, setup_of
+from .summaries import study_summaries, summary_units
 
 
 def _say(message, quiet):
@@ -36,47 +35,8 @@ def _say(message, quiet):
         print(message, file=sys.stderr, flush=True)
 
 
-def grid_and_anchor(nodes):
-    """The grid's nodes and the anchor's (role ``anchor``), each in their order."""
-    return (
-        [n for n in nodes if n.role != "anchor"],
-        [n for n in nodes if n.role == "anchor"],
-    )
-
-
-def node_parameters(nodes):
-    """(n, 3): Omega_m, sigma8 of the mass and mean measured b of each node."""
-    return np.array([[n.omega_m, n.sigma8, float(np.nanmean(n.b))] for n in nodes])
-
-
-def node_arrays(nodes):
-    """Node parameters (n, 3), mean summaries (n, d) and their standard errors (n, d)."""
-    means, errors, _ = node_means([n.values for n in nodes])
-    return node_parameters(nodes), means, errors
-
-
-def fit_model(names, nodes, background, emulator=None):
-    """The :class:`~bullseye.inference.posterior.CalibratedModel` of calibration nodes
-    (the grid's; anchored to the anchor's when there are any)."""
-    grid, anchor = grid_and_anchor(nodes)
-    anchors = None
-    if anchor:
-        boxes = [tuple(sorted(np.asarray(n.seeds).tolist())) for n in anchor]
-        anchors = (node_parameters(anchor), [n.values for n in anchor], boxes)
-    return CalibratedModel.from_nodes(
-        names,
-        node_parameters(grid),
-        [n.values for n in grid],
-        background,
-        emulator=emulator,
-        anchors=anchors,
-    )
-
-
 def calibration_setup(config, summaries):
     """The setup of the grid (every node's, checked equal), with the tracer-density range."""
-    from .setup import common_tracer_kind, compare, setup_of
-
     setups = [setup_of(config, name) for name in summaries]
     for other in setups[1:]:
         # the kinds are checked together below: tags and all particles are one family
@@ -114,10 +74,6 @@ def calibrate(
     Path
         The calibration file.
     """
-    from .calibration import Calibration, nodes_from_summaries, provenance_of, write_calibration
-    from .robustness import precision_answer, precision_rows
-    from .summaries import study_summaries, summary_units
-
     spec = grid_module.load_spec(config_path)
     config = grid_module.calibration_config(spec)
     out_dir = Path(out_dir or f"bullseye-calibration-{config.hash()[:12]}")
@@ -164,12 +120,6 @@ def anchor_set_nodes(spec, anchor_set, out_dir, setup, executor=None, quiet=Fals
     run directory): they are not remade (``remake_intermediates=False``). Its setup must
     be the grid's (``setup``), tracer density aside.
     """
-    import dataclasses
-
-    from .calibration import nodes_from_summaries
-    from .setup import compare, setup_of
-    from .summaries import study_summaries
-
     config = grid_module.anchor_set_config(spec, anchor_set)
     directory = grid_module.anchor_set_dir(out_dir, anchor_set)
     _say(f"calibrate: anchor set {anchor_set.seed_group} in {directory}", quiet)
@@ -198,35 +148,4 @@ def anchor_set_nodes(spec, anchor_set, out_dir, setup, executor=None, quiet=Fals
     )
 
 
-def model_of(calibration):
-    """The fitted model of a calibration (its stored emulator; refitted when absent)."""
-    from ..stats.emulator import Emulator
-
-    emulator = Emulator.from_arrays(calibration.emulator) if calibration.emulator else None
-    return fit_model(
-        calibration.names, calibration.nodes, calibration.nodes[0].background, emulator=emulator
-    )
-
-
-def study_data(calibration):
-    """The calibration config's study part (a dict for ``config.from_dict``): the settings
-    data must be sliced and measured with."""
-    import tomllib
-
-    data = tomllib.loads(calibration.provenance["config_toml"])
-    for table in ("grid", "anchor", "anchor_sets", "held_out"):
-        data.pop(table, None)
-    return data
-
-
-__all__ = [
-    "PARAMETERS",
-    "anchor_set_nodes",
-    "calibrate",
-    "default_calibration_path",
-    "fit_model",
-    "grid_and_anchor",
-    "model_of",
-    "node_arrays",
-    "study_data",
-]
+__all__ = ["anchor_set_nodes", "calibrate", "calibration_setup"]

@@ -17,22 +17,34 @@ One HDF5 file (docs/estimate.md), written atomically:
   ``realization`` (m,), ``seed`` (m,), ``tracer_density`` (m,), each with ``units``;
 - ``emulator/`` (optional): a dict of arrays and strings (nested dicts as groups).
 
-Values read back bit for bit (floats are stored as float64).
+Values read back bit for bit (floats are stored as float64). What a calibration gives
+the estimator is here too: its fitted model (:func:`model_of`), its nodes' arrays
+(:func:`node_arrays`) and the study settings data must be measured with
+(:func:`study_data`); the shipped file is :func:`default_calibration_path`.
 """
 
 import dataclasses
 import hashlib
 import json
+import tomllib
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
+from importlib import resources
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from .._errors import BullseyeError
 from .._io import HDF5_WRITE, atomic_path, attribute_value, create_checked, read_dataset
 from .._version import __version__
+from ..stats.emulator import Emulator
+from .grid import DEFAULT_CONFIG
+from .posterior import CalibratedModel, node_means
 from .setup import Setup
+
+#: The calibration shipped with the package (made by ``bullseye calibrate``).
+DEFAULT_CALIBRATION = "calibration_default.h5"
 
 #: The root ``format`` attribute of a calibration file, and its version.
 FORMAT = "bullseye-calibration"
@@ -164,10 +176,6 @@ def provenance_of(spec, config, created=None, **extra):
     **extra
         Further JSON-able entries.
     """
-    from importlib import resources
-
-    from .grid import DEFAULT_CONFIG
-
     if spec.source == f"bullseye/data/{DEFAULT_CONFIG}":
         text = resources.files("bullseye").joinpath("data", DEFAULT_CONFIG).read_text()
     else:
@@ -275,8 +283,6 @@ def _write_node(group, node, n_names):
 
 def write_calibration(path, calibration):
     """Write a :class:`Calibration` to ``path`` (HDF5, atomically)."""
-    import h5py
-
     c = calibration
     if len(c.names) != len(c.units):
         raise BullseyeError(f"{len(c.names)} summary names but {len(c.units)} units")
@@ -356,8 +362,6 @@ def read_calibration(path):
     -------
     Calibration
     """
-    import h5py
-
     try:
         f = h5py.File(path, "r")
     except FileNotFoundError:
@@ -399,3 +403,70 @@ def _read(f, path):
     if "precision" in f:
         precision = json.loads(attribute_value(f["precision"].attrs["json"]))
     return Calibration(provenance, setup, names, units, nodes, emulator, precision)
+
+
+def as_calibration(calibration):
+    """``calibration`` itself, or the :class:`Calibration` read from that path."""
+    return calibration if isinstance(calibration, Calibration) else read_calibration(calibration)
+
+
+def default_calibration_path():
+    """Path of the shipped calibration file (``bullseye/data/calibration_default.h5``)."""
+    return Path(str(resources.files("bullseye").joinpath("data", DEFAULT_CALIBRATION)))
+
+
+# --- the calibration's model and data ------------------------------------------------------
+
+
+def grid_and_anchor(nodes):
+    """The grid's nodes and the anchor's (role ``anchor``), each in their order."""
+    return (
+        [n for n in nodes if n.role != "anchor"],
+        [n for n in nodes if n.role == "anchor"],
+    )
+
+
+def node_parameters(nodes):
+    """(n, 3): Omega_m, sigma8 of the mass and mean measured b of each node."""
+    return np.array([[n.omega_m, n.sigma8, float(np.nanmean(n.b))] for n in nodes])
+
+
+def node_arrays(nodes):
+    """Node parameters (n, 3), mean summaries (n, d) and their standard errors (n, d)."""
+    means, errors, _ = node_means([n.values for n in nodes])
+    return node_parameters(nodes), means, errors
+
+
+def fit_model(names, nodes, background, emulator=None):
+    """The :class:`~bullseye.inference.posterior.CalibratedModel` of calibration nodes
+    (the grid's; anchored to the anchor's when there are any)."""
+    grid, anchor = grid_and_anchor(nodes)
+    anchors = None
+    if anchor:
+        boxes = [tuple(sorted(np.asarray(n.seeds).tolist())) for n in anchor]
+        anchors = (node_parameters(anchor), [n.values for n in anchor], boxes)
+    return CalibratedModel.from_nodes(
+        names,
+        node_parameters(grid),
+        [n.values for n in grid],
+        background,
+        emulator=emulator,
+        anchors=anchors,
+    )
+
+
+def model_of(calibration):
+    """The fitted model of a calibration (its stored emulator; refitted when absent)."""
+    emulator = Emulator.from_arrays(calibration.emulator) if calibration.emulator else None
+    return fit_model(
+        calibration.names, calibration.nodes, calibration.nodes[0].background, emulator=emulator
+    )
+
+
+def study_data(calibration):
+    """The calibration config's study part (a dict for ``config.from_dict``): the settings
+    data must be sliced and measured with."""
+    data = tomllib.loads(calibration.provenance["config_toml"])
+    for table in ("grid", "anchor", "anchor_sets", "held_out"):
+        data.pop(table, None)
+    return data

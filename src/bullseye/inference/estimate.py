@@ -12,16 +12,32 @@ jointly: one row each in ``estimate.csv``.
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
+import h5py
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .._errors import BullseyeError
+from .._io import temporary_is_stale
+from ..sim.cosmology import growth_rates_today
+from ..study import config as config_module
+from ..study.pipeline import run
 from ..study.table_formats import write_csv
+from .calibration import (
+    default_calibration_path,
+    grid_and_anchor,
+    model_of,
+    node_arrays,
+    read_calibration,
+    study_data,
+)
+from .estimate_result import Estimate
 from .marginals import posterior_edges, truth_edges
 from .posterior import QUANTITIES, posterior_summary
+from .setup import compare, setup_of, setup_of_slices
+from .summaries import slice_summaries, study_summaries
 
 #: (statistic set, b known) of the rows of an estimate, in order.
 ESTIMATES = (
@@ -186,21 +202,6 @@ class DataSet:
     unknown: str = "refuse"
 
 
-@dataclass(frozen=True)
-class Estimate:
-    """What :func:`estimate` returns: the rows of ``estimate.csv``, where it went, its
-    figures, the one-line reasons of the run's models the calibration does not apply
-    to (estimated are the others), and the calibration's precision table
-    (:attr:`bullseye.inference.calibration.Calibration.precision`, None without one), for
-    the report's section."""
-
-    rows: list
-    output: Path
-    figures: list = field(default_factory=list)
-    refused: list = field(default_factory=list)
-    precision: dict | None = None
-
-
 def _is_run_dir(path):
     return path.is_dir() and (path / "config.toml").exists()
 
@@ -216,10 +217,6 @@ def run_dir_datasets(
     ``refused`` (a list) and the others are measured. ``tracer_kind`` False leaves the
     kind out (:func:`.setup.compare`).
     """
-    from ..study import config as config_module
-    from .setup import compare, setup_of
-    from .summaries import study_summaries
-
     config = config_module.load(run_dir / "config.toml")
     known = [m.name for m in config.models]
     for name in models or ():
@@ -245,7 +242,7 @@ def run_dir_datasets(
         if model.name not in names:
             continue
         s = summaries[model.name]
-        values = _reordered(s.values, s.names, calibration.names)
+        values = reordered(s.values, s.names, calibration.names)
         b = float(np.mean(s.b)) if s.b is not None and len(s.b) else None
         parent = model if model.tag is None else model.tag.of
         truth = None
@@ -258,8 +255,6 @@ def run_dir_datasets(
 
 def _truth(model, b):
     """The true quantities of a simulated model: f of its own background at a = 1."""
-    from ..sim.cosmology import growth_rates_today
-
     f = float(growth_rates_today([model.omega_m], [model.omega_lambda])[0])
     return {
         "f": f,
@@ -270,7 +265,8 @@ def _truth(model, b):
     }
 
 
-def _reordered(values, names, wanted):
+def reordered(values, names, wanted):
+    """``values`` (m, len(names)) as columns of ``wanted`` (NaN where absent)."""
     values = np.atleast_2d(np.asarray(values, dtype=np.float64))
     out = np.full((values.shape[0], len(wanted)), math.nan)
     for j, name in enumerate(wanted):
@@ -285,11 +281,6 @@ def snapshot_run(paths, calibration, work_dir=None, executor=None, quiet=True, t
     ``tracer_kind`` False leaves the tracer kind out of the setup check (as
     :func:`check_setup`'s: the robustness study estimates other kinds on purpose).
     """
-    from ..study import config as config_module
-    from ..study.pipeline import run
-    from .calibrate import study_data
-    from .setup import compare, setup_of
-
     data = study_data(calibration)
     data["models"] = [{"name": "data", "snapshots": [str(Path(p).resolve()) for p in paths]}]
     config = config_module.from_dict(data)
@@ -317,13 +308,10 @@ def load_datasets(inputs, calibration, models=None, executor=None, quiet=True, r
     if any(p.is_dir() for p in paths):
         raise BullseyeError(f"{paths[0]}: not a run directory (it has no config.toml)")
     if _are_slice_files(paths):
-        from .setup import setup_of_slices
-        from .summaries import slice_summaries
-
         setup = calibration.setup
         phis, stride = setup.filling_factors, setup.path_stride
         s = slice_summaries([str(p) for p in paths], filling_factors=phis, path_stride=stride)
-        values = _reordered(s.values, s.names, calibration.names)
+        values = reordered(s.values, s.names, calibration.names)
         slices_setup = setup_of_slices([str(p) for p in paths], stride, phis)
         return [DataSet("slices", values, None, slices_setup, unknown="skip")], paths[0].parent
     run_dir = snapshot_run(paths, calibration, executor=executor, quiet=quiet)
@@ -332,8 +320,6 @@ def load_datasets(inputs, calibration, models=None, executor=None, quiet=True, r
 
 def _are_slice_files(paths):
     """True when every file is a slice set of ``bullseye slices`` (else: snapshots)."""
-    import h5py
-
     kinds = []
     for p in paths:
         try:
@@ -351,8 +337,6 @@ def check_setup(calibration, dataset, tracer_kind=True):
 
     ``tracer_kind`` False leaves the tracer kind out (:func:`.setup.compare`).
     """
-    from .setup import compare
-
     differences = compare(
         calibration.setup, dataset.setup, unknown=dataset.unknown, tracer_kind=tracer_kind
     )
@@ -405,9 +389,6 @@ def estimate(
     -------
     Estimate
     """
-    from .calibrate import default_calibration_path, model_of
-    from .calibration import read_calibration
-
     if isinstance(inputs, str | Path):
         inputs = [inputs]
     calibration = read_calibration(calibration or default_calibration_path())
@@ -462,8 +443,6 @@ def _remove_stale_temporaries(output):
     ``calibration*`` figures), judged by :func:`bullseye._io.temporary_is_stale`; the
     directory may be the user's working directory, so nothing else is touched.
     """
-    from .._io import temporary_is_stale
-
     prefixes = (f".{output.name}.", ".posterior", ".calibration")
     for path in output.parent.glob(".*.tmp"):
         if path.name.startswith(prefixes) and temporary_is_stale(path):
@@ -478,7 +457,8 @@ def _figures(calibrated, calibration, datasets, posteriors, directory, formats):
     """The posterior figure (the rows' own posteriors) and the calibration figure, each
     one file for every data set (:data:`FIGURES`) in each of ``formats``; a file of an
     earlier estimate in a format not asked for is removed (it would show that one)."""
-    from .calibrate import grid_and_anchor, node_arrays
+    # matplotlib only when drawing: --no-figures, the validation's and robustness
+    # studies' estimates and the tests never import it (start-up time, issue 24)
     from .figures import calibration_figure, posterior_figure, write_figure
 
     for name in FIGURES:
@@ -500,19 +480,3 @@ def _figures(calibrated, calibration, datasets, posteriors, directory, formats):
     sigma8 = (datasets[0].truth or {}).get("sigma8") or float(np.median(params[:, 1]))
     figure = calibration_figure(calibrated, params, means, errors, bands, sigma8)
     return paths + write_figure(figure, directory, "calibration_curves", formats=formats)
-
-
-def format_rows(rows):
-    """The rows as an aligned text table: f and f sigma8 with their 68% intervals."""
-    lines = [f"{'data':<22} {'statistics':<18} {'f (68%)':<24} {'f sigma8 (68%)':<24} Omega_m"]
-    for r in rows:
-        label = r["statistics"] + (" (b known)" if r["b_known"] else "")
-
-        def interval(q, r=r):
-            return f"{r[q + '_median']:.3f} [{r[q + '_lo68']:.3f}, {r[q + '_hi68']:.3f}]"
-
-        lines.append(
-            f"{r['data']:<22} {label:<18} {interval('f'):<24} {interval('f_sigma8'):<24} "
-            f"{interval('omega_m')}"
-        )
-    return "\n".join(lines)

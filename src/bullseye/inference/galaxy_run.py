@@ -23,7 +23,7 @@ from ..fields.slicing_rule import rule_name
 from ..study import config as study_config
 from .challenge import true_outputs
 from .design import spec_from_dict, spectrum_label
-from .estimate import Estimate
+from .estimate_result import Estimate
 from .galaxy_bundle import read_bundle, read_bundle_header
 from .galaxy_data import check_settings, model_data
 from .galaxy_estimate import estimate
@@ -246,7 +246,7 @@ def estimate_run(run_dir, bundles=None, seed=0, figures=True, output=None, model
 
     Returns
     -------
-    bullseye.inference.estimate.Estimate
+    bullseye.inference.estimate_result.Estimate
         rows, the table's path, the figures, the refusals.
     """
     # matplotlib only when drawing (bullseye estimate --no-figures, the tests)

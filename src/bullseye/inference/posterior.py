@@ -15,6 +15,7 @@ The growth rate is the linear f = dlnD/dlna at a = 1 of the calibration's backgr
 :class:`bullseye.sim.cosmology.Cosmology`; f sigma8 multiplies it by the mass's sigma8.
 """
 
+import hashlib
 import math
 import weakref
 from dataclasses import dataclass
@@ -334,8 +335,6 @@ _LEVELS = weakref.WeakKeyDictionary()
 
 def _cached(store, emulator, method):
     """``method`` (params -> array) remembered per parameter chunk in ``store[emulator]``."""
-    import hashlib
-
     cache = store.setdefault(emulator, {})
 
     def call(params):

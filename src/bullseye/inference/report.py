@@ -11,10 +11,12 @@ import html
 import math
 from pathlib import Path
 
+from .._errors import BullseyeError
 from .._io import atomic_path
 from .._outputs import details, figure_html, scroll
 from ..study.report import DETAIL_BEGIN, DETAIL_END, ESTIMATE_BEGIN, ESTIMATE_END
 from .galaxy_bundle import SET_DESCRIPTIONS, read_bundle_header
+from .galaxy_run import bundles_for, estimate_run
 
 _TITLE = "<h3>f, f sigma8 and Omega_m from the Bull's Eye (docs/estimate.md)</h3>"
 #: Between the section's headline (the first screen) and its detail (folded, lower down).
@@ -142,7 +144,7 @@ def _every_row_table(result):
 
 
 def estimate_html(result, run_dir, calibration_path, precision=None):
-    """The section of an :class:`~bullseye.inference.estimate.Estimate` (with the
+    """The section of an :class:`~bullseye.inference.estimate_result.Estimate` (with the
     calibration's ``precision`` table when given): each model's headline estimate beside
     its truth and one sentence on it, then, folded, every statistic set, the figures
     (embedded) and the calibration's precision."""
@@ -265,9 +267,6 @@ def estimate_into_report(run_dir, calibration=None, executor=None):
     line, or None when the estimate was made. ``executor`` is unused (the summaries are
     the study's own).
     """
-    from .._errors import BullseyeError
-    from .galaxy_run import bundles_for, estimate_run
-
     run_dir = Path(run_dir)
     try:
         bundles = bundles_for(calibration)

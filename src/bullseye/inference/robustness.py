@@ -22,13 +22,18 @@ Three studies of a frozen calibration, each written as a CSV by :func:`robustnes
 
 import dataclasses
 import math
+import sys
+import tomllib
 from pathlib import Path
 
 import numpy as np
 
 from .._errors import BullseyeError
 from .._io import atomic_path
+from ..study import config as config_module
+from ..study.pipeline import run
 from ..study.table_formats import write_csv
+from . import grid as grid_module
 from .bias_models import (
     BOX_COLUMNS,
     SHIFT_COLUMNS,
@@ -37,8 +42,11 @@ from .bias_models import (
     box_snapshots,
     mean_and_error,
 )
-from .estimate import ESTIMATES, check_setup, estimate_rows, set_components
+from .calibration import as_calibration, default_calibration_path, model_of, study_data
+from .estimate import ESTIMATES, DataSet, check_setup, estimate_rows, reordered, set_components
 from .posterior import GRID_POINTS, PARAMETERS, posterior_summary
+from .setup import setup_of
+from .summaries import study_summaries
 
 #: The volumes of the precision table, (Mpc/h)^3.
 PRECISION_VOLUMES = {"paper: 3 boxes of 341.333 Mpc/h": 3 * 341.333**3, "1 (Gpc/h)^3": 1e9}
@@ -221,19 +229,11 @@ def precision_table(calibration, fiducial=None, volumes=None, output=None):
         ``rows`` (dicts of :data:`PRECISION_COLUMNS`; sigmas dimensionless) and
         ``answer`` (:func:`precision_answer`).
     """
-    from .calibrate import model_of
-
-    calibration = _calibration(calibration)
+    calibration = as_calibration(calibration)
     rows = precision_rows(model_of(calibration), calibration.setup.box_size, fiducial, volumes)
     if output is not None:
         write_csv(output, PRECISION_COLUMNS, rows)
     return {"rows": rows, "answer": precision_answer(rows)}
-
-
-def _calibration(calibration):
-    from .calibration import Calibration, read_calibration
-
-    return calibration if isinstance(calibration, Calibration) else read_calibration(calibration)
 
 
 # --- sensitivity to what the calibration fixes --------------------------------------------
@@ -319,17 +319,13 @@ def _per_box_estimates(calibration, calibrated, run_dir, config, models, bypass,
     one quantity ``bypass`` taken as the calibration's (all else is still refused: such a
     model is left out and its refusal returned).
     """
-    from .estimate import DataSet
-    from .setup import setup_of
-    from .summaries import study_summaries
-
     summaries = study_summaries(run_dir, config, models=models, executor=executor)
     out, refusals = {}, []
     for name in models:
         s = summaries[name]
         setup = setup_of(config, name).with_tracer_density(s.tracer_density)
         setup = dataclasses.replace(setup, **{bypass: getattr(calibration.setup, bypass)})
-        values = _reordered(s.values, s.names, calibration.names)
+        values = reordered(s.values, s.names, calibration.names)
         try:
             check_setup(calibration, DataSet(name, values, None, setup))
         except BullseyeError as exc:
@@ -344,16 +340,8 @@ def _per_box_estimates(calibration, calibrated, run_dir, config, models, bypass,
     return out, refusals
 
 
-def _reordered(values, names, wanted):
-    from .estimate import _reordered as reordered
-
-    return reordered(values, names, wanted)
-
-
 def _grid_table(calibration):
     """The calibration config's ``[grid]`` table (kernel, nu, background)."""
-    import tomllib
-
     return tomllib.loads(calibration.provenance["config_toml"]).get("grid", {})
 
 
@@ -368,9 +356,6 @@ def smoothing_study(calibration, boxes, fractions=SMOOTHING_FRACTIONS, nu=1.0):
     particles), with a view per smoothing fraction. Returns (RunConfig, {fraction:
     [view names]}).
     """
-    from ..study import config as config_module
-    from .calibrate import study_data
-
     kernel = _grid_table(calibration).get("kernel", "cic")
     data = study_data(calibration)
     models, views = [], {x: [] for x in fractions}
@@ -393,9 +378,6 @@ def gamma_study(calibration, gammas=GAMMAS, node=None, realizations=6):
 
     Returns (RunConfig, {gamma: tagged model name}).
     """
-    from ..study import config as config_module
-    from .calibrate import study_data
-
     node = {**GAMMA_NODE, **(node or {})}
     grid = _grid_table(calibration)
     flat = grid.get("background", "flat") == "flat"
@@ -464,13 +446,9 @@ def sensitivity(
     list of dict
         Rows of :data:`SENSITIVITY_COLUMNS`.
     """
-    from ..study import config as config_module
-    from ..study.pipeline import run
-    from .calibrate import model_of
-
     run_dir = Path(run_dir)
     config = config or config_module.load(run_dir / "config.toml")
-    calibration = _calibration(calibration)
+    calibration = as_calibration(calibration)
     calibrated = model_of(calibration)
     work = Path(out_dir or run_dir / "robustness" / "sensitivity")
     boxes = [(label, path) for label, _, _, path in box_snapshots(run_dir, config)][:n_boxes]
@@ -503,8 +481,6 @@ def _write(path, columns, rows):
 
 def held_out_dir(config_path=None, out_dir=None):
     """The run directory :func:`bullseye.inference.validate.validate` uses for its boxes."""
-    from . import grid as grid_module
-
     if out_dir is not None:
         return Path(out_dir)
     config = grid_module.held_out_config(grid_module.load_spec(config_path))
@@ -520,24 +496,23 @@ def robustness(calibration_path, held_out_run_dir, config=None, executor=None, q
     dict
         ``precision`` (with ``answer``), ``alternative_bias``, ``sensitivity``.
     """
-    from .calibrate import _say as say
-
     run_dir = Path(held_out_run_dir)
     directory = run_dir / "validation"
     directory.mkdir(parents=True, exist_ok=True)
-    if calibration_path is None:
-        from .calibrate import default_calibration_path
-
-        calibration_path = default_calibration_path()
-    calibration = _calibration(calibration_path)
+    calibration = as_calibration(calibration_path or default_calibration_path())
     precision = precision_table(calibration, output=directory / "precision.csv")
     with atomic_path(directory / "precision.txt") as tmp:
         Path(tmp).write_text("\n".join(precision["answer"]) + "\n")
-    say("robustness: precision table written", quiet)
+    _say("robustness: precision table written", quiet)
     shifts = alternative_bias_shifts(run_dir, config, calibration, executor=executor)
     _write(directory / "alternative_bias_boxes.csv", BOX_COLUMNS, shifts["boxes"])
     _write(directory / "alternative_bias.csv", SHIFT_COLUMNS, shifts["summary"])
-    say("robustness: alternative bias written", quiet)
+    _say("robustness: alternative bias written", quiet)
     rows = sensitivity(calibration, run_dir, config, executor=executor, quiet=quiet)
     _write(directory / "sensitivity.csv", SENSITIVITY_COLUMNS, rows)
     return {"precision": precision, "alternative_bias": shifts, "sensitivity": rows}
+
+
+def _say(message, quiet):
+    if not quiet:
+        print(message, file=sys.stderr, flush=True)

@@ -16,6 +16,7 @@ from pathlib import Path
 
 from .._io import atomic_path
 from .._version import __version__
+from ..study._schema import file_hash
 from ..study.collect import COLLECT_RECORD
 from ..study.rundir import read_record
 
@@ -30,6 +31,8 @@ def _sha256(path):
 
 def calibration_files(calibration=None):
     """The calibration files an estimate reads: the one given, or every shipped bundle."""
+    # lazy, as the report's import below: a rerun whose estimate is up to date skips it
+    # without importing the estimator (about a second; issue 24's rerun target)
     from .galaxy_run import shipped_bundles
 
     if calibration is not None:
@@ -41,8 +44,6 @@ def estimate_key(run_dir, calibration=None):
     """sha256 (hex) of what the run's estimate is made from, or None without a record of
     the run's collected outputs (nothing to key it by: the estimate is then always made).
     ``calibration``: a bundle file, or None for the shipped ones."""
-    from ..study._schema import file_hash
-
     collected = read_record(Path(run_dir) / COLLECT_RECORD)
     if collected is None or "key" not in collected:
         return None
@@ -87,7 +88,7 @@ def estimate_run(run_dir, calibration=None, executor=None):
     made : bool
         False when an earlier run's estimate was up to date and kept.
     """
-    from .report import estimate_into_report
+    from .report import estimate_into_report  # lazy: see calibration_files
 
     run_dir = Path(run_dir)
     key = estimate_key(run_dir, calibration)

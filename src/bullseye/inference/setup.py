@@ -12,7 +12,12 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
+import h5py
+
 from .._errors import BullseyeError
+from .._io import attribute_value
+from ..fields.slices import read_slices
+from .summaries import summary_filling_factors
 
 #: Relative tolerance of float comparisons.
 RTOL = 1e-6
@@ -127,10 +132,6 @@ def background_of(omega_m, omega_lambda):
 
 def _snapshot_attributes(path):
     """Root attributes of a snapshot file (no particles read)."""
-    import h5py
-
-    from .._io import attribute_value
-
     try:
         with h5py.File(path, "r") as f:
             return {k: attribute_value(v) for k, v in f.attrs.items()}
@@ -153,8 +154,6 @@ def setup_of(config, model, tracer_density=None):
     -------
     Setup
     """
-    from .summaries import summary_filling_factors
-
     m = config.model(model)
     own = m.particles
     sl = config.slices_of(model)
@@ -171,9 +170,12 @@ def setup_of(config, model, tracer_density=None):
         n_side = int(attrs["n_side"]) if "n_side" in attrs else None
         steps = int(attrs["steps"]) if "steps" in attrs else None
         a_start = float(attrs["a_start"]) if "a_start" in attrs else None
-        spectrum = "bbks" if "gamma" in attrs else None
-        gamma = float(attrs["gamma"]) if "gamma" in attrs else None
-        n_s = float(attrs["n_s"]) if "n_s" in attrs else None
+        # bullseye's runs write gamma and n_s always and the spectrum only when it is not
+        # BBKS's (sim.pm): a gamma beside spectrum = camb_planck18 is no BBKS shape
+        spectrum = attrs.get("spectrum", "bbks" if "gamma" in attrs else None)
+        spectrum = None if spectrum is None else str(spectrum)
+        gamma = float(attrs["gamma"]) if spectrum == "bbks" and "gamma" in attrs else None
+        n_s = float(attrs["n_s"]) if "n_s" in attrs and spectrum != "power_table" else None
         background = background_of(float(attrs["omega_m"]), float(attrs["omega_lambda"]))
     cell = sl.cell_size if sl.cell_size is not None else box / (n_side or 1)
     if sl.cell_size is None and n_side is None:
@@ -219,8 +221,6 @@ def setup_of_slices(paths, path_stride=None, filling_factors=(0.05, 0.1, 0.15, 0
 
     One-line error naming the file whose slicing differs from the first's.
     """
-    from ..fields.slices import read_slices
-
     first, axes = None, []
     for path in paths:
         s = read_slices(path)

@@ -23,7 +23,15 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import BullseyeError
-from .kaiser import K_MAX
+from ..fields.slices import read_slices
+from ..stats import registry
+from ..stats.measure import measure_slices
+from ..stats.realizations import realization_medians
+from ..study import rundir
+from ..study.collect import slice_results
+from ..study.samples import one_per_slice, select
+from ..study.tasks import plan
+from .kaiser import K_MAX, study_kaiser_betas
 
 #: The path ratios, per filling factor.
 RATIOS = ("void_ratio", "structure_ratio")
@@ -177,9 +185,6 @@ def realization_values(results, model, names, realizations, space="redshift"):
     (m, len(names)) float
         NaN where a realization has no finite value.
     """
-    from ..stats.realizations import realization_medians
-    from ..study.samples import one_per_slice, select
-
     out = np.full((len(realizations), len(names)), np.nan)
     rows = select(results, model=model, space=space)
     if not rows.any():
@@ -207,8 +212,6 @@ def realization_values(results, model, names, realizations, space="redshift"):
 def _bias_of(run_dir, tasks, model, r):
     """(b, nu) of one realization of a tagged model from its bias task's record, or of a
     model of tracers from its tracers task's (nu NaN unless a lagrangian kind's)."""
-    from ..study import rundir
-
     stage = "tracers" if model.root.source == "tracers" else "bias"
     task = tasks.get(f"{stage}/{model.root.name}/r{r}")
     if task is None:
@@ -229,9 +232,6 @@ def study_results(run_dir, config, tasks, models, space="redshift"):
     """The per-slice table of ``models`` in ``space`` from the finished statistics tasks,
     in memory (:func:`bullseye.study.collect.slice_results`; no ``slice_results.csv``),
     or None when none is finished."""
-    from ..study import rundir
-    from ..study.collect import slice_results
-
     wanted = {config.model(m).name for m in models}
     chosen = {
         name: t
@@ -277,9 +277,6 @@ def study_summaries(
     dict
         Model name -> :class:`ModelSummaries`, in the config's order.
     """
-    from ..study.tasks import plan
-    from .kaiser import study_kaiser_betas
-
     models = list(config.model_names if models is None else models)
     for name in models:
         if name not in config.model_names:
@@ -326,10 +323,6 @@ def study_summaries(
 
 def _slice_columns(path, filling_factors, path_stride, threads):
     """(set, per-slice statistic columns) of one slice file (redshift space only)."""
-    from ..fields.slices import read_slices
-    from ..stats import registry
-    from ..stats.measure import measure_slices
-
     sliceset = read_slices(path)
     if sliceset.space != "redshift":
         raise BullseyeError(

@@ -179,8 +179,7 @@ def validate(calibration_path=None, config_path=None, out_dir=None, executor=Non
     dict
         ``validation.json``'s content: calibration hash, counts and the joint verdicts.
     """
-    from .calibrate import default_calibration_path, model_of
-    from .calibration import file_hash, read_calibration
+    from .calibration import default_calibration_path, file_hash, model_of, read_calibration
     from .figures import coverage_figure, write_figure
     from .summaries import study_summaries
 
