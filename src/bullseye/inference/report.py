@@ -16,7 +16,6 @@ from .._io import atomic_path
 from .._outputs import details, figure_html, scroll
 from ..study.report import DETAIL_BEGIN, DETAIL_END, ESTIMATE_BEGIN, ESTIMATE_END
 from .galaxy_bundle import SET_DESCRIPTIONS, read_bundle_header
-from .galaxy_run import bundles_for, estimate_run
 
 _TITLE = "<h3>f, f sigma8 and Omega_m from the Bull's Eye (docs/estimate.md)</h3>"
 #: Between the section's headline (the first screen) and its detail (folded, lower down).
@@ -267,6 +266,10 @@ def estimate_into_report(run_dir, calibration=None, executor=None):
     line, or None when the estimate was made. ``executor`` is unused (the summaries are
     the study's own).
     """
+    # lazy for start-up time: the 0.8 estimate writes its section with this module and
+    # never needs the galaxy estimator (scipy.stats behind it: 0.2-0.3 s)
+    from .galaxy_run import bundles_for, estimate_run
+
     run_dir = Path(run_dir)
     try:
         bundles = bundles_for(calibration)
