@@ -124,3 +124,26 @@ def test_the_observed_density_is_the_last_input_in_log_units():
     assert np.allclose(x[:, :, 2], np.array([0.0, 0.5, 1.0])[:, None])  # one n_g per data set
     with pytest.raises(BullseyeError, match="needs the data's n_g"):
         gc.with_density(unit, None, (lo, hi))
+
+
+def test_the_log_posterior_is_a_gaussian_per_point_and_minus_infinity_outside_the_cube():
+    # brute-force twin of log_likelihood / log_posterior: one multivariate normal per point,
+    # covariance C(theta, n_g) of the module docstring, built point by point
+    cal = calibration()
+    rng = np.random.default_rng(5)
+    unit = rng.uniform(-0.2, 1.2, size=(2, 30, len(cal.parameter_names)))
+    data = rng.normal(size=(2, len(cal.emulators)))
+    density, volume = np.array([3e-4, 8e-4]), np.array([1.0, 4.0])
+    got = cal.log_posterior(unit, data, density, volume)
+    inside = np.all((unit >= 0) & (unit <= 1), axis=-1)
+    assert 0 < inside.sum() < inside.size and np.all(got[~inside] == -np.inf)
+    for n, w in zip(*np.nonzero(inside), strict=True):
+        mean, variance = cal.predict(unit[n, w][None], density[n : n + 1])
+        stat = cal.statistical_covariance(density[n : n + 1], volume[n : n + 1])[0]
+        cov = stat + np.diag(variance[0])
+        r = data[n] - mean[0]
+        expected = -0.5 * r @ np.linalg.solve(cov, r) - 0.5 * np.linalg.slogdet(cov)[1]
+        assert got[n, w] == pytest.approx(expected, rel=1e-10, abs=1e-10)
+    # the likelihood itself at the clipped points is the same where they are inside
+    full = cal.log_likelihood(np.clip(unit, 0, 1), data, density, volume)
+    assert np.allclose(full[inside], got[inside], rtol=1e-10, atol=0)  # products of other shapes

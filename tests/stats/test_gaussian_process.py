@@ -64,3 +64,34 @@ def test_leave_groups_out_is_a_refit_without_the_group(fitted):
 def test_bad_input_is_one_line():
     with pytest.raises(BullseyeError, match="needs"):
         fit_gaussian_process(np.ones((2, 3)), np.ones(2), seed=0)
+
+
+@pytest.mark.parametrize("lengths", [None, 0.01])
+def test_predict_is_the_closed_form_of_a_dense_solve(fitted, lengths):
+    # the brute-force twin of predict: mean = m(x) + k*^T K^-1 (y - m) and latent variance
+    # amplitude - k*^T K^-1 k* (Rasmussen & Williams 2006, eqs. 2.25-2.26) by a dense
+    # solve, with the kernel's exponent taken as written; lengths at the fit's lower bound
+    # put most cross-covariance entries below exp(-700), which predict holds at 1e-304
+    gp = fitted
+    if lengths is not None:
+        gp = GaussianProcess(
+            gp.x, gp.y, gp.center, gp.scale, gp.amplitude, gp.noise,
+            np.full_like(gp.lengths, lengths), gp.slope,
+        )  # fmt: skip
+    x = np.random.default_rng(4).uniform(size=(300, gp.x.shape[1]))
+
+    def kernel(a, b):
+        d = (a[:, None, :] - b[None, :, :]) / gp.lengths
+        return gp.amplitude * np.exp(-0.5 * np.sum(d**2, axis=-1))
+
+    k = kernel(gp.x, gp.x) + gp.noise * np.eye(len(gp.x))
+    cross = kernel(x, gp.x)
+    residual = (gp.y - gp.center - gp.x @ gp.slope) / gp.scale
+    mean = gp.center + x @ gp.slope + gp.scale * cross @ np.linalg.solve(k, residual)
+    latent = gp.amplitude - np.einsum("mi,im->m", cross, np.linalg.solve(k, cross.T))
+    got_mean, got_variance = gp.predict(x)
+    # the two differ by the rounding of their solves only
+    assert np.allclose(got_mean, mean, rtol=1e-10, atol=1e-10 * gp.scale)
+    assert np.allclose(got_variance, gp.scale**2 * np.maximum(latent, 0.0), rtol=1e-8, atol=1e-12)
+    if lengths is not None:  # far from every row: the linear mean and the prior's variance
+        assert np.mean(cross < np.exp(-700.0)) > 0.5
