@@ -18,8 +18,12 @@ all estimated by the shipped calibration). Each repeat runs, one after the other
   section (RUN_DIR/report.html is rewritten, as the command does).
 
 Interleaving them puts both under the same load, so on a shared machine their ratio is
-the number to compare. Prints the best wall time of each (seconds), their ratio, and the
-CPU seconds of the best (the children's user + system). The target of issue 24 is
+the number to compare. Both run with Python's bytecode cache on, as an installed package
+(or any checkout after its first command) has it: ``PYTHONDONTWRITEBYTECODE`` is dropped
+for them, so the warm-up run writes bullseye's ``__pycache__`` (git ignores it; compiling
+its modules from source costs about 0.1-0.2 s a command, which matplotlib's cached
+bytecode does not pay in the floor). Prints the best wall time of each (seconds), their
+ratio, and the CPU seconds of the best (the children's user + system). The target of issue 24 is
 under 2 s for the estimate on a quiet machine (docs/benchmarks.md).
 """
 
@@ -59,6 +63,7 @@ def main():
     parser.add_argument("--galaxy", action="store_true", help="the galaxy calibration's estimate")
     args = parser.parse_args()
     env = dict(os.environ)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     src = Path(__file__).resolve().parents[1] / "src"
     env["PYTHONPATH"] = os.pathsep.join([str(src), env.get("PYTHONPATH", "")])
     with tempfile.TemporaryDirectory() as tmp:

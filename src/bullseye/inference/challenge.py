@@ -20,7 +20,6 @@ carries its own noise, so that a pass or a failure can be read against it:
 """
 
 import numpy as np
-from scipy import stats
 
 from .training import flat_growth_rate
 
@@ -67,6 +66,10 @@ def sbc_ranks(samples, truth):
 
 def rank_uniformity(ranks, n_samples, bins=RANK_BINS):
     """Chi-square p value of the rank histogram against uniform on 0..n_samples."""
+    # lazy for start-up time: `bullseye estimate` imports this module for true_outputs
+    # alone, and scipy.stats costs it 0.2-0.3 s
+    from scipy import stats
+
     edges = np.linspace(-0.5, n_samples + 0.5, bins + 1)
     counts, _ = np.histogram(ranks, edges)
     expected = len(ranks) * np.diff(edges) / (n_samples + 1)
