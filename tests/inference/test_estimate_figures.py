@@ -1,4 +1,5 @@
-"""The estimators' band figure: a panel per quantity, a band per data set, one collection."""
+"""The estimators' band figure (inference/figures.py; tests/study/test_figures.py has the
+study's): a panel per quantity, a band per data set, one collection."""
 
 import numpy as np
 import pytest
