@@ -38,3 +38,11 @@ def test_each_panel_holds_every_data_sets_curves_in_one_scaled_band():
         assert np.array_equal(fixed, [[0.3, 0.0], [0.3, _BAND_HEIGHT]])
     assert [t.get_text() for t in axes[0].get_yticklabels()] == ["high", "low"]
     assert [t.get_text() for t in axes[-1].get_legend().get_texts()] == ["bullseye", "joint"]
+
+
+def test_one_data_set_of_one_set_with_its_truth_draws():
+    # two lines in a panel: matplotlib reads a tuple of two styles as one dash pattern
+    x = np.linspace(0.0, 1.0, 20)
+    fig = band_figure([("m", {"f": [("joint", x, x * (1 - x))]}, {"f": 0.5})], {"f": "f"}, "t")
+    (_, curve), (_, truth) = fig.axes[0].collections[0].get_linestyles()
+    assert curve is None and truth is not None  # the curve solid, the truth dashed

@@ -101,6 +101,20 @@ def test_a_studys_models_are_estimated_with_their_familys_calibration(fitted, tm
     assert header == galaxy_run.csv_columns()
 
 
+def test_a_runs_estimate_writes_its_figure_and_removes_an_earlier_estimates_pdf(fitted, tmp_path):
+    run_dir, boxes, _, _, file = fitted
+    output = tmp_path / "estimate" / "estimate.csv"
+    args = {"models": [boxes[0].label], "output": output, "sets": ("bullseye",)}
+    bundles = {"camb_planck18": file}
+    result = galaxy_run.estimate_run(run_dir, bundles, pdf=True, **args)
+    assert [p.name for p in result.figures] == ["posterior.png", "posterior.pdf"]
+    assert (output.parent / "posterior.pdf").read_bytes().startswith(b"%PDF")
+    result = galaxy_run.estimate_run(run_dir, bundles, **args)
+    assert [p.name for p in result.figures] == ["posterior.png"]
+    assert sorted(p.name for p in output.parent.iterdir()) == ["estimate.csv", "posterior.png"]
+    assert [r["data"] for r in result.rows] == [boxes[0].label]
+
+
 def test_every_component_has_one_kind_and_every_set_its_components():
     names = design_run.summary_names()
     kinds = [galaxy_bundle.component_kind(n) for n in names]

@@ -107,8 +107,10 @@ def band_figure(bands, panels, title):
                 lines.append(([(at, base), (at, base + height)], "grey", "--", 1.0))
         if lines:
             segments, colors, styles, widths = zip(*lines, strict=True)
+            # styles as a list: matplotlib reads a tuple of two as one dash pattern
+            # (offset, sequence) and fails on ("-", "--")
             ax.add_collection(
-                LineCollection(segments, colors=colors, linestyles=styles, linewidths=widths)
+                LineCollection(segments, colors=colors, linestyles=list(styles), linewidths=widths)
             )
             ax.autoscale_view()
         if n_bands > 1:  # the bands' separators, across the panel

@@ -237,12 +237,15 @@ def truth_check(rows, statistic_set="joint"):
     return out
 
 
-def estimate_run(run_dir, bundles=None, seed=0, figures=True, output=None, models=None, pdf=False):
+def estimate_run(
+    run_dir, bundles=None, seed=0, figures=True, output=None, models=None, pdf=False, sets=RUN_SETS
+):
     """The galaxy calibration's estimate of a finished run directory, as the report takes it.
 
     Writes ``estimate/estimate.csv`` (or ``output``) and, with ``figures``, the marginal
     posteriors (``posterior.png``, as the report embeds it; with ``pdf`` the print copy
-    ``posterior.pdf`` too) beside it.
+    ``posterior.pdf`` too, else an earlier estimate's is removed) beside it, of the
+    statistic sets ``sets``.
 
     Returns
     -------
@@ -261,7 +264,9 @@ def estimate_run(run_dir, bundles=None, seed=0, figures=True, output=None, model
         unknown = [m for m in models if m not in config.model_names]
         if unknown:
             raise BullseyeError(f"models: {unknown[0]!r} is not a model of the study")
-    rows, refused, estimates = estimate_study(run_dir, config, bundles, seed=seed, models=models)
+    rows, refused, estimates = estimate_study(
+        run_dir, config, bundles, sets=sets, seed=seed, models=models
+    )
     if not rows:
         raise BullseyeError(refused[0] if refused else f"{run_dir}: no model to estimate")
     output = Path(output or run_dir / "estimate" / "estimate.csv")
@@ -273,6 +278,8 @@ def estimate_run(run_dir, bundles=None, seed=0, figures=True, output=None, model
         for row in rows:
             truths[row["data"]] = {o: row[f"truth_{o}"] for o in TRUTHS}
         formats = ("png", "pdf") if pdf else ("png",)
+        for ext in {"png", "pdf"} - set(formats):  # an earlier estimate's: it would show that one
+            (output.parent / f"posterior.{ext}").unlink(missing_ok=True)
         figure = marginals_figure(estimates, truths)
         paths = write_figure(figure, output.parent, "posterior", formats=formats)
     return Estimate(rows, output, paths, refused)
