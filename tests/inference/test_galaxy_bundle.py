@@ -60,6 +60,19 @@ def test_the_file_gives_back_the_same_predictions(fitted):
             assert np.array_equal(a, b)
 
 
+def test_the_header_is_the_bundles_own_without_a_calibration():
+    shipped = resources.files("bullseye") / "data" / "galaxy_calibration_camb.h5"
+    full = galaxy_bundle.read_bundle(shipped, families=["matter"], sets=["delta_phi"])
+    header = galaxy_bundle.read_bundle_header(shipped)
+    assert header.calibrations == {} and list(full.calibrations) == [("matter", "delta_phi")]
+    assert header.design == full.design and header.design_hash == full.design_hash
+    assert header.names == full.names and header.precision == full.precision
+    assert header.precision["rows"]  # the shipped camb bundle carries its precision table
+    old = resources.files("bullseye") / "data" / "calibration_default.h5"
+    with pytest.raises(BullseyeError, match="a 0.8 calibration"):
+        galaxy_bundle.read_bundle_header(old)
+
+
 def test_other_files_are_refused_in_one_line(fitted, tmp_path):
     old = resources.files("bullseye") / "data" / "calibration_default.h5"
     with pytest.raises(BullseyeError, match="a 0.8 calibration") as error:
@@ -86,6 +99,20 @@ def test_a_studys_models_are_estimated_with_their_familys_calibration(fitted, tm
     path = galaxy_run.write_estimate_csv(tmp_path / "estimate.csv", rows)
     header = path.read_text().splitlines()[1].split(",")
     assert header == galaxy_run.csv_columns()
+
+
+def test_a_runs_estimate_writes_its_figure_and_removes_an_earlier_estimates_pdf(fitted, tmp_path):
+    run_dir, boxes, _, _, file = fitted
+    output = tmp_path / "estimate" / "estimate.csv"
+    args = {"models": [boxes[0].label], "output": output, "sets": ("bullseye",)}
+    bundles = {"camb_planck18": file}
+    result = galaxy_run.estimate_run(run_dir, bundles, pdf=True, **args)
+    assert [p.name for p in result.figures] == ["posterior.png", "posterior.pdf"]
+    assert (output.parent / "posterior.pdf").read_bytes().startswith(b"%PDF")
+    result = galaxy_run.estimate_run(run_dir, bundles, **args)
+    assert [p.name for p in result.figures] == ["posterior.png"]
+    assert sorted(p.name for p in output.parent.iterdir()) == ["estimate.csv", "posterior.png"]
+    assert [r["data"] for r in result.rows] == [boxes[0].label]
 
 
 def test_every_component_has_one_kind_and_every_set_its_components():

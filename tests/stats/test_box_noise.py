@@ -106,6 +106,8 @@ def test_a_varying_noise_needs_rows():
         fit_varying_noise(np.ones((2, 2)), np.ones((2, 3)), np.zeros((2, 2)), np.arange(2))
     # too few rows for slopes: a constant variance, the mean square less the emulator's
     r = np.random.default_rng(0).normal(size=(30, 1)) * 2.0
-    fit = fit_varying_noise(r, np.random.default_rng(1).uniform(size=(30, 3)), np.ones((30, 1)), np.arange(30))
+    fit = fit_varying_noise(
+        r, np.random.default_rng(1).uniform(size=(30, 3)), np.ones((30, 1)), np.arange(30)
+    )
     assert np.all(fit.coefficients[:, 1:] == 0)
     assert np.isclose(np.exp(fit.coefficients[0, 0]), np.mean(r**2) - 1.0, rtol=1e-4)

@@ -77,12 +77,17 @@ def _problem(n_groups=12, per_group=3, d=2, seed=4):
     x = rng.uniform(size=(n_groups * per_group, d))
     g = np.repeat(np.arange(n_groups), per_group)
     shot = rng.uniform(0.5, 2.0, len(x))
-    return x, g, shot, _Problem(
-        squares=(x[None] - x[:, None]).transpose(2, 0, 1) ** 2,
-        y=rng.normal(size=len(x)),
-        same_group=(g[:, None] == g[None, :]).astype(float),
-        shot=shot,
-        extra=("group_variance", "noise", "shot_noise"),
+    return (
+        x,
+        g,
+        shot,
+        _Problem(
+            squares=(x[None] - x[:, None]).transpose(2, 0, 1) ** 2,
+            y=rng.normal(size=len(x)),
+            same_group=(g[:, None] == g[None, :]).astype(float),
+            shot=shot,
+            extra=("group_variance", "noise", "shot_noise"),
+        ),
     )
 
 
@@ -106,8 +111,11 @@ def test_marginal_likelihood_and_gradient_against_brute_force():
     assert np.isclose(value, twin, rtol=1e-10)
     step = 1e-6
     numeric = [
-        (problem.negative_log_likelihood(theta + step * e)[0]
-         - problem.negative_log_likelihood(theta - step * e)[0]) / (2 * step)
+        (
+            problem.negative_log_likelihood(theta + step * e)[0]
+            - problem.negative_log_likelihood(theta - step * e)[0]
+        )
+        / (2 * step)
         for e in np.eye(len(theta))
     ]
     assert np.allclose(grad, numeric, rtol=1e-5, atol=1e-7)
@@ -123,7 +131,9 @@ def grouped():
     x = np.column_stack([cosmology, rng.uniform(size=(600, 2))])
     q = rng.uniform(0.5, 2.0, 600)
     y = (
-        np.sin(3 * x[:, 0]) + x[:, 1] ** 2 + 0.3 * x[:, 2]
+        np.sin(3 * x[:, 0])
+        + x[:, 1] ** 2
+        + 0.3 * x[:, 2]
         + rng.normal(0, 0.1, 150)[boxes]
         + rng.normal(0, 0.05 * np.sqrt(q))
     )
@@ -171,8 +181,18 @@ def test_leave_groups_out_carries_the_groups(grouped):
     from bullseye.stats.gaussian_process import GaussianProcess as GP
 
     refit = GP(
-        gp.x[keep], gp.y[keep], gp.center, gp.scale, gp.amplitude, gp.noise, gp.lengths,
-        gp.slope, gp.group_variance, gp.shot_noise, gp.groups[keep], gp.shot[keep],
+        gp.x[keep],
+        gp.y[keep],
+        gp.center,
+        gp.scale,
+        gp.amplitude,
+        gp.noise,
+        gp.lengths,
+        gp.slope,
+        gp.group_variance,
+        gp.shot_noise,
+        gp.groups[keep],
+        gp.shot[keep],
     )
     m, v = refit.predict(gp.x[~keep])
     assert np.allclose(mean[~keep], m, rtol=0, atol=1e-12)
@@ -201,3 +221,34 @@ def test_pure_noise_is_fitted_as_noise_not_as_an_emulator_error():
     noise = gp.scale**2 * (gp.group_variance + gp.noise)
     assert 0.8 < noise / (0.2**2 + 0.3**2) < 1.2
     assert np.median(latent) < 0.1 * noise
+
+
+@pytest.mark.parametrize("lengths", [None, 0.01])
+def test_predict_is_the_closed_form_of_a_dense_solve(fitted, lengths):
+    # the brute-force twin of predict: mean = m(x) + k*^T K^-1 (y - m) and latent variance
+    # amplitude - k*^T K^-1 k* (Rasmussen & Williams 2006, eqs. 2.25-2.26) by a dense
+    # solve, with the kernel's exponent taken as written; lengths at the fit's lower bound
+    # put most cross-covariance entries below exp(-700), which predict holds at 1e-304
+    gp = fitted
+    if lengths is not None:
+        gp = GaussianProcess(
+            gp.x, gp.y, gp.center, gp.scale, gp.amplitude, gp.noise,
+            np.full_like(gp.lengths, lengths), gp.slope,
+        )  # fmt: skip
+    x = np.random.default_rng(4).uniform(size=(300, gp.x.shape[1]))
+
+    def kernel(a, b):
+        d = (a[:, None, :] - b[None, :, :]) / gp.lengths
+        return gp.amplitude * np.exp(-0.5 * np.sum(d**2, axis=-1))
+
+    k = kernel(gp.x, gp.x) + gp.noise * np.eye(len(gp.x))
+    cross = kernel(x, gp.x)
+    residual = (gp.y - gp.center - gp.x @ gp.slope) / gp.scale
+    mean = gp.center + x @ gp.slope + gp.scale * cross @ np.linalg.solve(k, residual)
+    latent = gp.amplitude - np.einsum("mi,im->m", cross, np.linalg.solve(k, cross.T))
+    got_mean, got_variance = gp.predict(x)
+    # the two differ by the rounding of their solves only
+    assert np.allclose(got_mean, mean, rtol=1e-10, atol=1e-10 * gp.scale)
+    assert np.allclose(got_variance, gp.scale**2 * np.maximum(latent, 0.0), rtol=1e-8, atol=1e-12)
+    if lengths is not None:  # far from every row: the linear mean and the prior's variance
+        assert np.mean(cross < np.exp(-700.0)) > 0.5

@@ -1,9 +1,11 @@
 """``bullseye estimate``: f, f sigma8, Omega_m and b of a data set (docs/estimate.md)."""
 
+import argparse
+import sys
+from pathlib import Path
+
 
 def _prior(text):
-    import argparse
-
     try:
         name, bounds = text.split("=")
         low, high = (float(v) for v in bounds.split(","))
@@ -54,7 +56,7 @@ def register(subparsers):
     p.add_argument(
         "--pdf",
         action="store_true",
-        help="--legacy: the figures as PDF too (print copies; else PNG only, as the report embeds)",
+        help="the figures as PDF too (print copies; else PNG only, as the report embeds)",
     )
     p.add_argument("--workers", type=int, default=1, metavar="N", help="local worker processes")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -64,10 +66,10 @@ def register(subparsers):
 def handle(args):
     if args.legacy:
         return handle_legacy(args)
-    from pathlib import Path
-
+    # the estimators are imported by the handlers only: `bullseye --help` and every other
+    # command's parser stay clear of them (start-up time, tests/cli's heavy-module test)
     from .._errors import BullseyeError
-    from ..inference.estimate import format_rows
+    from ..inference.estimate_result import format_rows
     from ..inference.galaxy_run import bundles_for, estimate_run
     from ..inference.report import (
         estimate_html,
@@ -89,10 +91,13 @@ def handle(args):
         )
     bundles = bundles_for(args.calibration)
     result = estimate_run(
-        run_dir, bundles, figures=not args.no_figures, output=args.output, models=args.models
+        run_dir,
+        bundles,
+        figures=not args.no_figures,
+        output=args.output,
+        models=args.models,
+        pdf=args.pdf,
     )
-    import sys
-
     for line in result.refused:
         print(f"bullseye estimate: not estimated: {line}", file=sys.stderr)
     print(format_rows(result.rows))
@@ -110,7 +115,8 @@ def handle(args):
 def handle_legacy(args):
     """The 0.8 estimator (``--legacy``): run directories, snapshots or slice files with a
     grid calibration of Lagrangian tags."""
-    from ..inference.estimate import estimate, format_rows
+    from ..inference.estimate import estimate
+    from ..inference.estimate_result import format_rows
     from ..study.executor import make_executor
 
     with make_executor(args.workers, None, None) as executor:
@@ -126,15 +132,11 @@ def handle_legacy(args):
             quiet=args.quiet,
             pdf=args.pdf,
         )
-    import sys
-
     for line in result.refused:
         print(f"bullseye estimate: not estimated: {line}", file=sys.stderr)
     print(format_rows(result.rows))
     print(f"wrote {result.output}")
     if len(args.inputs) == 1:
-        from pathlib import Path
-
         from ..inference.report import estimate_html, insert_estimate_section
 
         run_dir = Path(args.inputs[0])

@@ -23,8 +23,8 @@ from ..fields.slicing_rule import rule_name
 from ..study import config as study_config
 from .challenge import true_outputs
 from .design import spec_from_dict, spectrum_label
-from .estimate import Estimate
-from .galaxy_bundle import read_bundle
+from .estimate_result import Estimate
+from .galaxy_bundle import read_bundle, read_bundle_header
 from .galaxy_data import check_settings, model_data
 from .galaxy_estimate import estimate
 from .training import flat_growth_rate
@@ -54,7 +54,7 @@ def bundles_for(calibration=None):
         if not bundles:
             raise BullseyeError("no galaxy calibration is installed (bullseye/data)")
         return bundles
-    bundle = read_bundle(calibration)
+    bundle = read_bundle_header(calibration)
     return {spectrum_label(bundle.design["spectrum"]): Path(calibration)}
 
 
@@ -237,15 +237,19 @@ def truth_check(rows, statistic_set="joint"):
     return out
 
 
-def estimate_run(run_dir, bundles=None, seed=0, figures=True, output=None, models=None):
+def estimate_run(
+    run_dir, bundles=None, seed=0, figures=True, output=None, models=None, pdf=False, sets=RUN_SETS
+):
     """The galaxy calibration's estimate of a finished run directory, as the report takes it.
 
     Writes ``estimate/estimate.csv`` (or ``output``) and, with ``figures``, the marginal
-    posteriors (``posterior.png``/``.pdf``) beside it.
+    posteriors (``posterior.png``, as the report embeds it; with ``pdf`` the print copy
+    ``posterior.pdf`` too, else an earlier estimate's is removed) beside it, of the
+    statistic sets ``sets``.
 
     Returns
     -------
-    bullseye.inference.estimate.Estimate
+    bullseye.inference.estimate_result.Estimate
         rows, the table's path, the figures, the refusals.
     """
     # matplotlib only when drawing (bullseye estimate --no-figures, the tests)
@@ -260,7 +264,9 @@ def estimate_run(run_dir, bundles=None, seed=0, figures=True, output=None, model
         unknown = [m for m in models if m not in config.model_names]
         if unknown:
             raise BullseyeError(f"models: {unknown[0]!r} is not a model of the study")
-    rows, refused, estimates = estimate_study(run_dir, config, bundles, seed=seed, models=models)
+    rows, refused, estimates = estimate_study(
+        run_dir, config, bundles, sets=sets, seed=seed, models=models
+    )
     if not rows:
         raise BullseyeError(refused[0] if refused else f"{run_dir}: no model to estimate")
     output = Path(output or run_dir / "estimate" / "estimate.csv")
@@ -271,5 +277,9 @@ def estimate_run(run_dir, bundles=None, seed=0, figures=True, output=None, model
         truths = {}
         for row in rows:
             truths[row["data"]] = {o: row[f"truth_{o}"] for o in TRUTHS}
-        paths = write_figure(marginals_figure(estimates, truths), output.parent, "posterior")
+        formats = ("png", "pdf") if pdf else ("png",)
+        for ext in {"png", "pdf"} - set(formats):  # an earlier estimate's: it would show that one
+            (output.parent / f"posterior.{ext}").unlink(missing_ok=True)
+        figure = marginals_figure(estimates, truths)
+        paths = write_figure(figure, output.parent, "posterior", formats=formats)
     return Estimate(rows, output, paths, refused)

@@ -11,10 +11,11 @@ import html
 import math
 from pathlib import Path
 
+from .._errors import BullseyeError
 from .._io import atomic_path
 from .._outputs import details, figure_html, scroll
 from ..study.report import DETAIL_BEGIN, DETAIL_END, ESTIMATE_BEGIN, ESTIMATE_END
-from .galaxy_bundle import SET_DESCRIPTIONS
+from .galaxy_bundle import SET_DESCRIPTIONS, read_bundle_header
 
 _TITLE = "<h3>f, f sigma8 and Omega_m from the Bull's Eye (docs/estimate.md)</h3>"
 #: Between the section's headline (the first screen) and its detail (folded, lower down).
@@ -142,7 +143,7 @@ def _every_row_table(result):
 
 
 def estimate_html(result, run_dir, calibration_path, precision=None):
-    """The section of an :class:`~bullseye.inference.estimate.Estimate` (with the
+    """The section of an :class:`~bullseye.inference.estimate_result.Estimate` (with the
     calibration's ``precision`` table when given): each model's headline estimate beside
     its truth and one sentence on it, then, folded, every statistic set, the figures
     (embedded) and the calibration's precision."""
@@ -249,10 +250,8 @@ def used_bundles(bundles, rows):
 def galaxy_precision(used, bundles):
     """The precision table of the first bundle used that has one, else of any bundle (the
     BBKS twin has only the dense families, so its reports show the camb design's, named)."""
-    from .galaxy_bundle import read_bundle
-
     for path in [*used, *bundles.values()]:
-        precision = read_bundle(path).precision
+        precision = read_bundle_header(path).precision
         if precision:
             return {**precision, "source": Path(path).name}
     return {}
@@ -267,7 +266,8 @@ def estimate_into_report(run_dir, calibration=None, executor=None):
     line, or None when the estimate was made. ``executor`` is unused (the summaries are
     the study's own).
     """
-    from .._errors import BullseyeError
+    # lazy for start-up time: the 0.8 estimate writes its section with this module and
+    # never needs the galaxy estimator (scipy.stats behind it: 0.2-0.3 s)
     from .galaxy_run import bundles_for, estimate_run
 
     run_dir = Path(run_dir)

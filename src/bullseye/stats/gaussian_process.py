@@ -135,11 +135,31 @@ class GaussianProcess:
         """Mean and latent variance of the component at (m, D) unit-cube inputs of boxes
         the GP has not seen (the component's units and their square)."""
         (lower, _), weights = self._factor
-        cross = self.covariance(x, self.x)
-        mean = self.center + x @ self.slope + self.scale * cross @ weights
-        v = solve_triangular(lower, cross.T, lower=True)
-        latent = np.maximum(self.amplitude - np.sum(v**2, axis=0), 0.0)
+        cross = self._cross_covariance(np.asarray(x, dtype=np.float64))
+        mean = self.center + x @ self.slope + self.scale * (cross @ weights)
+        # the cross covariance is not needed after this: solved in place, unchecked (the
+        # factor is finite by construction, the inputs by the caller's cube)
+        v = solve_triangular(lower, cross.T, lower=True, overwrite_b=True, check_finite=False)
+        v *= v
+        latent = np.maximum(self.amplitude - np.sum(v, axis=0), 0.0)
         return mean, self.scale**2 * latent
+
+    def _cross_covariance(self, x):
+        """:meth:`covariance` between (m, D) inputs and the training inputs, as one product
+        and in place: -|a - b|^2 / 2 = a.b - |a|^2 / 2 - |b|^2 / 2 from an (m, D + 2) by
+        (D + 2, n) matrix product (the estimate's sampler calls it for thousands of points
+        per stage; this is 2-3x :meth:`covariance`'s speed, equal to rounding)."""
+        a, b = x / self.lengths, self.x / self.lengths
+        left = np.column_stack([a, -0.5 * np.sum(a**2, axis=1), np.ones(len(a))])
+        right = np.column_stack([b, np.ones(len(b)), -0.5 * np.sum(b**2, axis=1)])
+        exponent = left @ right.T
+        # held above -700: exp(-700) = 1e-304 is as good as the 0 or subnormal it stands
+        # for beside terms of order 1, and numpy's exp takes its slow path below about
+        # -708 (4x the time: a fitted length at its 0.01 bound puts most entries there)
+        np.clip(exponent, -700.0, 0.0, out=exponent)
+        np.exp(exponent, out=exponent)
+        exponent *= self.amplitude
+        return exponent
 
     def without(self, mask):
         """The same hyperparameters refitted on the rows where ``mask`` is false."""
@@ -194,8 +214,10 @@ class _Problem:
         except np.linalg.LinAlgError:
             return np.inf, np.zeros_like(theta)
         alpha = cho_solve(factor, self.y)
-        value = 0.5 * self.y @ alpha + np.sum(np.log(np.diag(factor[0]))) + 0.5 * n * np.log(
-            2.0 * np.pi
+        value = (
+            0.5 * self.y @ alpha
+            + np.sum(np.log(np.diag(factor[0])))
+            + 0.5 * n * np.log(2.0 * np.pi)
         )
         short = np.minimum(theta[1 : 1 + len(lengths)], 0.0)  # log lengths below 1
         value += 0.5 * np.sum((short / LENGTH_PRIOR_WIDTH) ** 2)
@@ -277,7 +299,9 @@ def fit_gaussian_process(x, y, seed, restarts=0, groups=None, shot=None):
     scale = float(np.std(y - design @ coefficients, ddof=1)) or 1.0
     grouped = groups is not None and len(np.unique(groups)) < len(groups)
     varies = shot is not None and np.ptp(shot) > 1e-3 * np.mean(shot)
-    extra = (("group_variance",) if grouped else ()) + ("noise",) + (("shot_noise",) if varies else ())
+    extra = (
+        (("group_variance",) if grouped else ()) + ("noise",) + (("shot_noise",) if varies else ())
+    )
     g = np.asarray(groups) if grouped else None
     problem = _Problem(
         squares=(x[None, :, :] - x[:, None, :]).transpose(2, 0, 1) ** 2,
