@@ -290,6 +290,9 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0, help="the sampler's seed")
     parser.add_argument("--simulate-only", action="store_true")
     parser.add_argument("--export", type=Path, help="write the models' summary vectors")
+    parser.add_argument(
+        "--summary", type=Path, help="write the shifts alone (data/galaxy_outside_camb.json)"
+    )
     args = parser.parse_args(argv)
     out = Path(args.out)
     config = study(args.boxes)
@@ -322,6 +325,29 @@ def main(argv=None):
         Path(tmp).write_text(json.dumps(result, indent=1))
     print(markdown_table(table))
     print(f"wrote {path}")
+    if args.summary:
+        write_summary(args.summary, result)
+
+
+def write_summary(path, result):
+    """The shifts of :func:`shifts` without the boxes: what the estimate's report states
+    (:func:`bullseye.inference.report.outside_html`), shipped beside the bundle."""
+    keep = {
+        model: {
+            name: {o: {k: entry[o][k] for k in ("mean_shift", "shift_se")} for o in OUTPUTS}
+            for name, entry in sets.items()
+        }
+        for model, sets in result["shifts"].items()
+        if model != "reference"
+    }
+    summary = {k: result[k] for k in ("made_by", "bullseye_version", "n_boxes", "pass_sigma")}
+    summary.update(
+        models={k: result["models"][k] for k in keep},
+        units="shifts in posterior sds of one box (mean over the boxes, its standard error)",
+        shifts=keep,
+    )
+    with atomic_path(Path(path)) as tmp:
+        Path(tmp).write_text(json.dumps(summary, indent=1, sort_keys=True))
 
 
 if __name__ == "__main__":

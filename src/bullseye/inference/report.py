@@ -8,7 +8,9 @@ apply to this run.
 """
 
 import html
+import json
 import math
+from importlib import resources
 from pathlib import Path
 
 from .._errors import BullseyeError
@@ -205,7 +207,41 @@ def precision_html(precision):
     rows += [f"<p>{html.escape(line)}</p>" for line in precision["answer"]]
     if precision.get("source"):
         rows.append(f"<p>From <code>{html.escape(precision['source'])}</code>.</p>")
+    rows.append(outside_html())
     return "\n".join(rows)
+
+
+#: The shifts of galaxy models outside the calibration (benchmarks/galaxy_models_outside.py
+#: ``--summary``; docs/estimate.md, "Validation 3"), shipped beside the camb bundle.
+OUTSIDE_SHIFTS = "galaxy_outside_camb.json"
+
+
+def outside_html(path=None):
+    """The report's lines on galaxy models outside the calibration: each model's shift of
+    f sigma8, f and Omega_m against the reference HOD per statistic set, in posterior sds
+    of one box, and whether it passes |shift| <= the stated bound; empty without the file."""
+    path = Path(path) if path else resources.files("bullseye") / "data" / OUTSIDE_SHIFTS
+    if not path.is_file():
+        return ""
+    summary = json.loads(path.read_text())
+    bound = summary["pass_sigma"]
+    lines = [
+        f"<p>Galaxy models outside the calibration ({summary['n_boxes']} boxes it never saw, "
+        f"each model against the reference HOD of the same box; shifts in posterior sds of "
+        f"one box, passing at |shift| &lt;= {bound}):</p>",
+        "<ul>",
+    ]
+    for model, sets in summary["shifts"].items():
+        for name, entry in sets.items():
+            cells = ", ".join(
+                f"{q} {entry[q]['mean_shift']:+.2f} &plusmn; {entry[q]['shift_se']:.2f}"
+                for q in ("f_sigma8", "f", "omega_m")
+            )
+            fails = any(abs(entry[q]["mean_shift"]) > bound for q in entry)
+            verdict = "fails" if fails else "passes"
+            lines.append(f"<li>{html.escape(model)}, {html.escape(name)}: {cells}: {verdict}</li>")
+    lines.append("</ul>")
+    return "\n".join(lines)
 
 
 def refusal_html(message):
