@@ -11,8 +11,10 @@ from scipy.spatial.transform import Rotation
 
 from bullseye import BullseyeError
 from bullseye._fft import irfftn, rfftn, wavenumbers
+from bullseye.survey.catalog import SurveyCatalog
 from bullseye.survey.footprint import Footprint
-from bullseye.survey.multipoles import survey_multipoles
+from bullseye.survey.multipoles import catalog_multipoles, survey_multipoles
+from bullseye.survey.sky import radec_from_cartesian
 
 
 #: The Gaussian field's spectrum: a power law with a Gaussian cut-off, (Mpc/h)^3, k in h/Mpc;
@@ -155,7 +157,7 @@ def test_kaiser_field_seen_from_far_away():
     """A Gaussian field with the Kaiser distortion (1 + beta mu^2)^2 along z, Poisson galaxies
     filling the periodic box, uniform randoms, the observer 1e5 Mpc/h away along -z (local
     lines of sight within 1.6e-3 rad of z) and the mesh the box itself (a trivial window):
-    P0 and P2 against their exact expectation, the mode sum of (2l + 1) L_l(mu)
+    P0, P2 and P4 against their exact expectation, the mode sum of (2l + 1) L_l(mu)
     (1 + beta mu^2)^2 P(k) T(k) over each bin's modes (T the window of galaxies uniform in
     the field's cells), chi^2 with the Gaussian variance of each mode; the mode-weighted
     P2 / P0 against the Kaiser ratio; and the local-LOS estimator equal to the fixed-axis one
@@ -166,6 +168,7 @@ def test_kaiser_field_seen_from_far_away():
     observer = np.array([BOX / 2, BOX / 2, -1e5])
     edges = np.arange(0.01, 0.26, 0.02)
     options = dict(n_mesh=64, box_size=BOX, box_origin=-observer, k_edges=edges, fkp_power=0)
+    options.update(hexadecapole=True)
     local = survey_multipoles(positions - observer, randoms - observer, DENSITY, DENSITY, **options)
     fixed = survey_multipoles(
         positions - observer,
@@ -179,8 +182,10 @@ def test_kaiser_field_seen_from_far_away():
     k, mu2, weight, window = _mesh_modes(64)
     spectrum = _power(k) * (1 + BETA * mu2) ** 2 * window
     which = np.digitize(k, edges) - 1
-    for ell, measured, reference in ((0, local.p0, fixed.p0), (2, local.p2, fixed.p2)):
-        legendre = np.ones_like(k) if ell == 0 else 1.5 * mu2 - 0.5
+    legendres = {0: np.ones_like(k), 2: 1.5 * mu2 - 0.5, 4: (35 * mu2**2 - 30 * mu2 + 3) / 8}
+    for ell in (0, 2, 4):
+        legendre = legendres[ell]
+        measured, reference = getattr(local, f"p{ell}"), getattr(fixed, f"p{ell}")
         model, sigma = np.zeros(len(edges) - 1), np.zeros(len(edges) - 1)
         for b in range(len(edges) - 1):
             m = (which == b) & (k > 0)
@@ -312,3 +317,27 @@ def test_bad_input_is_one_line(change, message):
     with pytest.raises(BullseyeError, match=message) as caught:
         survey_multipoles(n_mesh=arguments.pop("n_mesh", 16), **arguments)
     assert "\n" not in str(caught.value)
+
+
+def test_catalog_multipoles_reads_n_of_r_from_the_catalogue():
+    """A volume-limited Poisson catalogue in a cap: n(r) from the catalogue's own shells
+    (shell_density) is its constant n to the Poisson error of the shells, so the
+    normalisation and P0, P2 equal those of the true n to 2%, and P0 is still zero within
+    its error."""
+    rng = np.random.default_rng(4)
+    cap, near, far, n = Footprint(dec_min=0.0), 10.0, 200.0, 1e-3
+    volume = cap.solid_angle() * (far**3 - near**3) / 3
+    position = cap.random_positions(rng.poisson(n * volume), far, rng, near)
+    ra, dec, distance = radec_from_cartesian(position)
+    weight = np.ones(len(ra))
+    catalog = SurveyCatalog(ra, dec, np.zeros(len(ra)), distance, position, weight, 0.3)
+    randoms = cap.random_positions(10 * len(ra), far, rng, near)
+    options = dict(n_mesh=32, k_edges=np.arange(0.02, 0.3, 0.04))
+    measured = catalog_multipoles(
+        catalog, randoms, cap, max_distance=far, min_distance=near, **options
+    )
+    true = survey_multipoles(position, randoms, n, n, **options)
+    assert measured.normalisation == pytest.approx(true.normalisation, rel=0.02)
+    np.testing.assert_allclose(measured.p0, true.p0, atol=0.02 * true.p0_error.max())
+    np.testing.assert_allclose(measured.p2, true.p2, atol=0.02 * true.p2_error.max())
+    assert np.all(np.abs(measured.p0) < 3.5 * measured.p0_error)

@@ -302,34 +302,41 @@ def _field_transforms(mesh, origin, side, modes, ells, fixed):
             out[ell] = mu**ell * a0  # (k_hat . e)^l A_0: the plane-parallel powers
         return out
     x, inverse = _cell_directions(mesh.shape[0], side, origin)
+    hat = [mesh * (xi * inverse) for xi in x]  # x_hat_i F, full meshes
     if 2 in ells:
         a2 = np.zeros_like(a0)
         for (i, j), m in _PAIRS:
-            part = rfftn(mesh * (x[i] * x[j] * inverse**2))
-            a2 += (m * modes.unit[i] * modes.unit[j]) * part
+            part = rfftn(hat[i] * (x[j] * inverse))
+            part *= m * modes.unit[i] * modes.unit[j]
+            a2 += part
         out[2] = a2
     if 4 in ells:
         a4 = np.zeros_like(a0)
         for (i, j, l, q), m in _QUADS:
-            part = rfftn(mesh * (x[i] * x[j] * x[l] * x[q] * inverse**4))
-            a4 += (m * modes.unit[i] * modes.unit[j] * modes.unit[l] * modes.unit[q]) * part
+            part = rfftn(hat[i] * (x[j] * x[l] * x[q] * inverse**3))
+            part *= m * modes.unit[i] * modes.unit[j] * modes.unit[l] * modes.unit[q]
+            a4 += part
         out[4] = a4
     return out
 
 
-def _direction_moments(points, weight2, fixed):
-    """sum_p w_p^2 of 1, x_hat_i x_hat_j and x_hat_i x_hat_j x_hat_l x_hat_m (per
-    :data:`_PAIRS` and :data:`_QUADS`) over all points: the self-pair (shot-noise) terms."""
+def _direction_moments(points, weight2, fixed, hexadecapole):
+    """sum_p w_p^2 of 1, x_hat_i x_hat_j and (with ``hexadecapole``) x_hat_i x_hat_j x_hat_l
+    x_hat_m (per :data:`_PAIRS` and :data:`_QUADS`) over all points: the self-pair
+    (shot-noise) terms."""
     if fixed is not None:
         hat = np.broadcast_to(fixed, points.shape)
     else:
         r = np.sqrt(np.einsum("ij,ij->i", points, points))
         hat = np.divide(points, r[:, None], out=np.zeros_like(points), where=r[:, None] > 0)
-    second = {ij: float(np.sum(weight2 * hat[:, ij[0]] * hat[:, ij[1]])) for ij, _ in _PAIRS}
-    fourth = {
-        q: float(np.sum(weight2 * hat[:, q[0]] * hat[:, q[1]] * hat[:, q[2]] * hat[:, q[3]]))
-        for q, _ in _QUADS
-    }
+    weighted = [weight2 * hat[:, i] for i in range(3)]
+    second = {(i, j): float(weighted[i] @ hat[:, j]) for (i, j), _ in _PAIRS}
+    fourth = {}
+    if hexadecapole:
+        fourth = {
+            q: float(weighted[q[0]] @ (hat[:, q[1]] * hat[:, q[2]] * hat[:, q[3]]))
+            for q, _ in _QUADS
+        }
     return float(np.sum(weight2)), second, fourth
 
 
@@ -471,7 +478,7 @@ def survey_multipoles(
     for ell in ells:
         transforms[ell] /= modes.window
 
-    moments = _direction_moments(points, weight2, fixed)
+    moments = _direction_moments(points, weight2, fixed, hexadecapole)
     f0 = transforms[0]
     legendre_fields = {0: f0}
     if 2 in ells:
@@ -523,11 +530,11 @@ def survey_multipoles(
 
 def _gaussian_errors(p0, n_modes, volume, alpha, n_r, w_r, norm):
     """FKP's Gaussian error of P0 per bin, (Mpc/h)^3 (module docstring): the randoms stand
-    for the integral, int f n d^3x ~ alpha sum_r f(x_r)."""
+    for the integral, int f n d^3x ~ alpha sum_r f(x_r), expanded in powers of P0."""
     power = np.maximum(np.nan_to_num(p0), 0.0)
-    integral = alpha * np.sum(
-        (n_r**3 * w_r**4)[None, :] * (power[:, None] + (1.0 + alpha) / n_r[None, :]) ** 2, axis=1
-    )
+    noise = 1.0 + alpha  # the galaxies' and the randoms' Poisson noise, in units of 1 / n
+    sums = [np.sum(n_r ** (3 - m) * w_r**4) for m in range(3)]
+    integral = alpha * (power**2 * sums[0] + 2 * noise * power * sums[1] + noise**2 * sums[2])
     return np.sqrt(volume / n_modes * integral) / norm
 
 
