@@ -110,9 +110,10 @@ def test_fft_estimator_against_direct_sums():
     """The FFT estimator (CIC, window divided out, interlaced, x_hat of the cells) against its
     brute-force twin: F_l(k) = sum_p w_p L_l(k_hat . x_hat_p) e^{-i k.x_p} summed directly
     over every point at every mesh mode of the low bins, each point's own line of sight,
-    for a clustered cap seen from nearby. Agreement: P0 to 1e-3 (the residual aliases of
-    interlaced CIC at k H / 2 < 0.2), P2 to 5e-3 of P0 (x_hat of a cell, not of the galaxy:
-    an angle of up to H / 2r, H = 4.7 Mpc/h, r >= 40 Mpc/h)."""
+    for a clustered cap seen from nearby, shot noise (the self-pairs) subtracted alike.
+    Agreement: P0 to 1e-3 (the residual aliases of interlaced CIC at k H / 2 < 0.2), P2 and
+    P4 to 5e-3 of P0 (x_hat of a cell, not of the galaxy: an angle of up to H / 2r,
+    H = 4.7 Mpc/h, r >= 40 Mpc/h)."""
     delta, _ = _gaussian_field(5)
     x = _poisson_galaxies(delta, 6)[0] - BOX / 2
     r = np.linalg.norm(x, axis=1)
@@ -120,7 +121,9 @@ def test_fft_estimator_against_direct_sums():
     rng = np.random.default_rng(8)
     randoms = Footprint(dec_min=20.0).random_positions(5 * len(galaxies), 150.0, rng, 40.0)
     edges = np.array([0.015, 0.035, 0.055, 0.075])
-    poles = survey_multipoles(galaxies, randoms, DENSITY, DENSITY, n_mesh=64, k_edges=edges)
+    poles = survey_multipoles(
+        galaxies, randoms, DENSITY, DENSITY, n_mesh=64, k_edges=edges, hexadecapole=True
+    )
 
     points = np.concatenate([galaxies, randoms])
     weight = 1.0 / (1.0 + DENSITY * 1e4)  # the default P_FKP, one density: one weight
@@ -141,16 +144,20 @@ def test_fft_estimator_against_direct_sums():
             (np.linalg.norm(k, axis=1) >= edges[b]) & (np.linalg.norm(k, axis=1) < edges[b + 1])
         ]
         assert len(modes) == 2 * poles.n_modes[b]  # k and -k: one independent mode
-        p0 = p2 = 0.0
+        p0 = p2 = p4 = 0.0
         for kv in modes:
             phase = np.exp(-1j * (points @ kv))
-            legendre = 1.5 * (hat @ kv / np.linalg.norm(kv)) ** 2 - 0.5
-            f0, f2 = np.sum(w * phase), np.sum(w * legendre * phase)
+            mu2 = (hat @ kv / np.linalg.norm(kv)) ** 2
+            l2, l4 = 1.5 * mu2 - 0.5, (35 * mu2**2 - 30 * mu2 + 3) / 8
+            f0 = np.sum(w * phase)
             p0 += (abs(f0) ** 2 - np.sum(w**2)) / norm
-            p2 += 5 * ((f2 * np.conj(f0)).real - np.sum(w**2 * legendre)) / norm
-        p0, p2 = p0 / len(modes), p2 / len(modes)
+            # the self-pairs of each point: sum_p w_p^2 L_l(k_hat . x_hat_p), the shot noise
+            p2 += 5 * ((np.sum(w * l2 * phase) * np.conj(f0)).real - np.sum(w**2 * l2)) / norm
+            p4 += 9 * ((np.sum(w * l4 * phase) * np.conj(f0)).real - np.sum(w**2 * l4)) / norm
+        p0, p2, p4 = p0 / len(modes), p2 / len(modes), p4 / len(modes)
         assert poles.p0[b] == pytest.approx(p0, rel=1e-3)
         assert abs(poles.p2[b] - p2) < 5e-3 * p0
+        assert abs(poles.p4[b] - p4) < 5e-3 * p0
 
 
 def test_kaiser_field_seen_from_far_away():

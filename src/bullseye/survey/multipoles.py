@@ -33,8 +33,10 @@ The estimator (all positions in the observer frame, comoving Mpc/h, observer at 
   aliases: prod_i [1 - (2/3) s_i^2] without interlacing (Jing 2005, eq. 20), s_i =
   sin(k_i H / 2), and [prod_i (1 - (2/3) s_i^2) + prod_i c_i (5 + c_i^2) / 6] / 2 with it,
   c_i = cos(k_i H / 2) (the odd-image sum, sum_n (-1)^n sinc^4(x + pi n) =
-  cos x (5 + cos^2 x) / 6). N_0 is S C / W^2, S at low k; N_2 and N_4 vanish in a bin whose
-  modes sample k_hat evenly, and are taken off as measured.
+  cos x (5 + cos^2 x) / 6). N_0 is S C / W^2, S at low k. Averaged over a bin, N_2 is zero
+  to rounding (a |k| bin of the mesh is a cube-symmetric set of modes, and no l = 2 function
+  is cube-symmetric); N_4 is not (the lowest shells of a narrow survey: 0.4 P0 in the
+  tests), and both are taken off mode by mode.
 - Errors: Gaussian, from the FKP variance (FKP eq. 2.4.6): for the monopole
   sigma_0^2 = (V_mesh / N_modes) alpha sum_r n_r^3 w_r^4 (P0 + (1 + alpha) / n_r)^2 / I22^2,
   P0 the bin's own (at least 0), (1 + alpha) the randoms' own noise, N_modes the bin's
