@@ -328,9 +328,10 @@ def test_bad_input_is_one_line(change, message):
 
 def test_catalog_multipoles_reads_n_of_r_from_the_catalogue():
     """A volume-limited Poisson catalogue in a cap: n(r) from the catalogue's own shells
-    (shell_density) is its constant n to the Poisson error of the shells, so the
-    normalisation and P0, P2 equal those of the true n to 2%, and P0 is still zero within
-    its error."""
+    (shell_density) is its constant n to the Poisson error of the shells (about 1% from the
+    ~10^4 galaxies within a 25 Mpc/h smoothing length), so the normalisation is that of the
+    true n to 2% (measured 1.4%) and P0, P2 are those of the true n to 2% of their errors;
+    P0 is still zero within its error."""
     rng = np.random.default_rng(4)
     cap, near, far, n = Footprint(dec_min=0.0), 10.0, 200.0, 1e-3
     volume = cap.solid_angle() * (far**3 - near**3) / 3

@@ -35,8 +35,8 @@ The estimator (all positions in the observer frame, comoving Mpc/h, observer at 
   c_i = cos(k_i H / 2) (the odd-image sum, sum_n (-1)^n sinc^4(x + pi n) =
   cos x (5 + cos^2 x) / 6). N_0 is S C / W^2, S at low k. Averaged over a bin, N_2 is zero
   to rounding (a |k| bin of the mesh is a cube-symmetric set of modes, and no l = 2 function
-  is cube-symmetric); N_4 is not (the lowest shells of a narrow survey: 0.4 P0 in the
-  tests), and both are taken off mode by mode.
+  is cube-symmetric); N_4 is not (in the lowest shells of a narrow survey: 2% of P0 in the
+  lowest bin of the tests' cap), and both are taken off mode by mode.
 - Errors: Gaussian, from the FKP variance (FKP eq. 2.4.6): for the monopole
   sigma_0^2 = (V_mesh / N_modes) alpha sum_r n_r^3 w_r^4 (P0 + (1 + alpha) / n_r)^2 / I22^2,
   P0 the bin's own (at least 0), (1 + alpha) the randoms' own noise, N_modes the bin's
