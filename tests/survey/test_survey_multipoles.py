@@ -132,18 +132,14 @@ def test_fft_estimator_against_direct_sums():
     norm = alpha * len(randoms) * DENSITY * weight**2
     assert poles.normalisation == pytest.approx(norm, rel=1e-12)
     hat = points / np.linalg.norm(points, axis=1)[:, None]
-    m = np.arange(-5, 6)
-    k = (
-        np.stack(np.meshgrid(m, m, m, indexing="ij"), -1).reshape(-1, 3)
-        * 2
-        * np.pi
-        / poles.box_size
-    )
+    m = np.stack(np.meshgrid(*[np.arange(-5, 6)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    # one of each pair k, -k (the first non-zero integer positive): F(-k) = F(k)*
+    first = np.take_along_axis(m, np.argmax(m != 0, axis=1)[:, None], axis=1)[:, 0]
+    k = m[first > 0] * 2 * np.pi / poles.box_size
     for b in range(len(edges) - 1):
-        modes = k[
-            (np.linalg.norm(k, axis=1) >= edges[b]) & (np.linalg.norm(k, axis=1) < edges[b + 1])
-        ]
-        assert len(modes) == 2 * poles.n_modes[b]  # k and -k: one independent mode
+        size = np.linalg.norm(k, axis=1)
+        modes = k[(size >= edges[b]) & (size < edges[b + 1])]
+        assert len(modes) == poles.n_modes[b]  # each independent mode once
         p0 = p2 = p4 = 0.0
         for kv in modes:
             phase = np.exp(-1j * (points @ kv))

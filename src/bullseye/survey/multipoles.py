@@ -3,14 +3,14 @@ with the local line of sight (docs/survey.md "P0 and P2 in survey geometry").
 
 The estimator (all positions in the observer frame, comoving Mpc/h, observer at the origin):
 
-- FKP field (Feldman, Kaiser & Peacock 1994, eq. 2.1.3):
+- FKP field (Feldman, Kaiser & Peacock 1994, ApJ 426, 23):
   F(x) = sum_g w_g delta_D(x - x_g) - alpha sum_r w_r delta_D(x - x_r), with FKP weights
-  w = w_sys / (1 + n(x) P_FKP) (eq. 2.3.4) and alpha = sum_g w_g / sum_r w_r (weights
+  w = w_sys / (1 + n(x) P_FKP) and alpha = sum_g w_g / sum_r w_r (weights
   included, so that F has no mean: its k = 0 mode is zero).
 - Normalisation I22 = alpha sum_r n_r w_r^2 ~ int n^2 w^2 d^3x, in (h/Mpc)^3; shot noise
-  S = (sum_g w_g^2 + alpha^2 sum_r w_r^2) / I22, in (Mpc/h)^3 (FKP eq. 2.1.10).
+  S = (sum_g w_g^2 + alpha^2 sum_r w_r^2) / I22, in (Mpc/h)^3.
 - Multipoles with the line of sight x_hat of each point of the field (Yamamoto et al. 2006,
-  PASJ 58, 93, eq. 16, the line of sight at one member of each pair):
+  PASJ 58, 93; the line of sight at one member of each pair):
   P_l(k) = (2l + 1) / I22 < Re[F_l(k) F_0*(k)] > - N_l(k), the mean over the modes of a
   |k| bin, F_l(k) = int F(x) L_l(k_hat . x_hat) e^{-i k.x} d^3x. Expanding L_l in powers of
   k_hat . x_hat (Bianchi et al. 2015, MNRAS 453, L11; Scoccimarro 2015, PRD 92, 083532):
@@ -37,7 +37,7 @@ The estimator (all positions in the observer frame, comoving Mpc/h, observer at 
   to rounding (a |k| bin of the mesh is a cube-symmetric set of modes, and no l = 2 function
   is cube-symmetric); N_4 is not (in the lowest shells of a narrow survey: 2% of P0 in the
   lowest bin of the tests' cap), and both are taken off mode by mode.
-- Errors: Gaussian, from the FKP variance (FKP eq. 2.4.6): for the monopole
+- Errors: Gaussian, from the FKP variance: for the monopole
   sigma_0^2 = (V_mesh / N_modes) alpha sum_r n_r^3 w_r^4 (P0 + (1 + alpha) / n_r)^2 / I22^2,
   P0 the bin's own (at least 0), (1 + alpha) the randoms' own noise, N_modes the bin's
   independent mesh modes; for l > 0 the plane-parallel value for an isotropic P,
@@ -100,7 +100,7 @@ class SurveyMultipoles:
         Mean |k| of each bin's modes, h/Mpc.
     p0, p2, p4 : (n_bins,) float
         Monopole, quadrupole, hexadecapole, (Mpc/h)^3, shot noise subtracted; ``p4`` NaN
-        unless asked for.
+        unless asked for; NaN in a bin that holds no mode.
     p0_error, p2_error, p4_error : (n_bins,) float
         Gaussian errors (module docstring), (Mpc/h)^3.
     n_modes : (n_bins,) float
@@ -190,7 +190,7 @@ def _per_point(value, n, what, positive):
     bad = ~np.isfinite(v) | ((v <= 0) if positive else (v < 0))
     if bad.any():
         need = "positive" if positive else "non-negative"
-        raise BullseyeError(f"{what}: {np.count_nonzero(bad)} values not finite and {need}")
+        raise BullseyeError(f"{what}: {np.count_nonzero(bad)} values are not finite and {need}")
     return v
 
 
@@ -240,19 +240,14 @@ _QUADS = [
 ]
 
 
-def _legendre(ell, mu):
-    if ell == 0:
-        return np.ones_like(mu)
-    if ell == 2:
-        return 1.5 * mu**2 - 0.5
-    return (35.0 * mu**4 - 30.0 * mu**2 + 3.0) / 8.0
-
-
 class _Modes:
     """k_hat components, |k|, window and noise shape of the rfft half mesh, as broadcastable
     (n, 1, 1), (1, n, 1), (1, 1, n/2+1) pieces or full arrays."""
 
     def __init__(self, n, side, interlacing):
+        if int(n) != n or n < 8 or n % 2:
+            raise BullseyeError(f"n_mesh must be an even number of cells >= 8, got {n}")
+        n = int(n)
         cell = side / n
         k_full = wavenumbers(n, side)
         k_half = wavenumbers(n, side, real=True)
@@ -408,8 +403,7 @@ def survey_multipoles(
         The mesh cube instead, Mpc/h (origin: its observer-frame corner; default centred on
         the data); every point must lie inside.
     k_edges : array, optional
-        Bin edges, h/Mpc; default bins of max(0.01 h/Mpc, 2 pi / box_size) up to the
-        Nyquist wavenumber.
+        Bin edges, h/Mpc; default bins of max(0.01 h/Mpc, 2 pi / box_size) to Nyquist.
     interlacing : bool
         Average in a mesh shifted by half a cell (aliasing suppressed).
     hexadecapole : bool
@@ -424,12 +418,69 @@ def survey_multipoles(
     Raises
     ------
     BullseyeError
-        One line: no galaxies or no randoms, positions not (N, 3) or not finite, a density
-        that is not positive, a negative weight, a box that does not hold the points, bad
-        bins or options.
+        One line: no galaxies or randoms, positions not (N, 3) or not finite, a density not
+        positive, a negative weight, a box that misses points, bad bins or options.
     """
-    gal = _points(galaxies, "galaxies")
-    ran = _points(randoms, "randoms")
+    gal, ran = _points(galaxies, "galaxies"), _points(randoms, "randoms")
+    field = _fkp_field(
+        gal, ran, galaxy_density, random_density, galaxy_weight, random_weight, fkp_power
+    )
+    fixed = _unit_vector(line_of_sight)
+    origin, side = _mesh_box(field["points"], padding, box_origin, box_size)
+    edges = _bins(k_edges, np.pi * n_mesh / side, 2 * np.pi / side)
+    modes = _Modes(n_mesh, side, interlacing)
+    fields = _legendre_fields(field, origin, side, modes, hexadecapole, fixed, interlacing)
+    moments = _direction_moments(field["points"], field["weight2"], fixed, hexadecapole)
+    return SurveyMultipoles(
+        **_binned_poles(fields, modes, moments, edges, field, side**3),
+        normalisation=field["norm"],
+        shot_noise=float(field["weight2"].sum() / field["norm"]),
+        alpha=field["alpha"],
+        fkp_power=float(fkp_power),
+        box_origin=np.asarray(origin, dtype=np.float64),
+        box_size=float(side),
+        n_mesh=modes.k.shape[0],
+        interlacing=bool(interlacing),
+        line_of_sight=fixed,
+        n_galaxies=len(gal),
+        n_randoms=len(ran),
+    )
+
+
+def _binned_poles(fields, modes, moments, edges, field, volume):
+    """The bins' columns of :class:`SurveyMultipoles`: ``k``, ``k_mean``, ``p0``, ``p2``,
+    ``p4`` (NaN where not measured), their Gaussian errors and ``n_modes``; the shot noise
+    taken off mode by mode, each mode weighted as one independent mode."""
+    which = np.digitize(modes.k, edges) - 1
+    inside = (which >= 0) & (which < len(edges) - 1) & (modes.weight > 0)
+    index, weight, n_bins = which[inside], modes.weight[inside], len(edges) - 1
+    n_modes = np.bincount(index, weight, n_bins)
+    poles = {ell: np.full(n_bins, np.nan) for ell in (0, 2, 4)}
+    with np.errstate(invalid="ignore", divide="ignore"):
+        k_mean = np.bincount(index, weight * modes.k[inside], n_bins) / n_modes
+        for ell in fields:
+            cross = (fields[ell] * np.conj(fields[0])).real
+            noise = _noise_legendre(modes, moments, ell) * modes.noise_shape
+            per_mode = (2 * ell + 1) * (cross - noise) / field["norm"]
+            poles[ell] = np.bincount(index, weight * per_mode[inside], n_bins) / n_modes
+        error = _gaussian_errors(poles[0], n_modes, volume, field)
+    return {
+        "k": 0.5 * (edges[1:] + edges[:-1]),
+        "k_mean": k_mean,
+        "p0": poles[0],
+        "p2": poles[2],
+        "p4": poles[4],
+        "p0_error": error,
+        "p2_error": np.sqrt(5.0) * error,
+        "p4_error": np.sqrt(9.0) * error if 4 in fields else np.full(n_bins, np.nan),
+        "n_modes": n_modes,
+    }
+
+
+def _fkp_field(gal, ran, galaxy_density, random_density, galaxy_weight, random_weight, power):
+    """The points of the FKP field and their weights: ``points`` (galaxies then randoms,
+    Mpc/h), ``weights`` (w_g, then -alpha w_r), ``weight2`` (w_g^2, alpha^2 w_r^2),
+    ``alpha``, ``norm`` (I22, (h/Mpc)^3), and the randoms' ``n_r`` ((h/Mpc)^3) and ``w_r``."""
     n_g = _per_point(galaxy_density, len(gal), "galaxy number density", positive=True)
     n_r = _per_point(random_density, len(ran), "random number density", positive=True)
     w_g = _per_point(
@@ -438,37 +489,39 @@ def survey_multipoles(
     w_r = _per_point(
         1.0 if random_weight is None else random_weight, len(ran), "random weight", False
     )
-    if not (np.isfinite(fkp_power) and fkp_power >= 0):
-        raise BullseyeError(f"fkp_power must be a non-negative power in (Mpc/h)^3, got {fkp_power}")
-    if int(n_mesh) != n_mesh or n_mesh < 8 or n_mesh % 2:
-        raise BullseyeError(f"n_mesh must be an even number of cells >= 8, got {n_mesh}")
-    n_mesh = int(n_mesh)
-    w_g = w_g / (1.0 + n_g * fkp_power)
-    w_r = w_r / (1.0 + n_r * fkp_power)
+    if not (np.isfinite(power) and power >= 0):
+        raise BullseyeError(f"fkp_power must be a non-negative power in (Mpc/h)^3, got {power}")
+    w_g = w_g / (1.0 + n_g * power)
+    w_r = w_r / (1.0 + n_r * power)
     if not (w_g.sum() > 0 and w_r.sum() > 0):
         raise BullseyeError("the galaxies' or the randoms' weights sum to zero")
     alpha = float(w_g.sum() / w_r.sum())
-    norm = float(alpha * np.sum(n_r * w_r**2))
-    fixed = _unit_vector(line_of_sight)
+    return {
+        "points": np.concatenate([gal, ran]),
+        "weights": np.concatenate([w_g, -alpha * w_r]),
+        "weight2": np.concatenate([w_g**2, alpha**2 * w_r**2]),
+        "alpha": alpha,
+        "norm": float(alpha * np.sum(n_r * w_r**2)),
+        "n_r": n_r,
+        "w_r": w_r,
+    }
+
+
+def _legendre_fields(field, origin, side, modes, hexadecapole, fixed, interlacing):
+    """F_l(k) of the FKP field on the rfft half mesh, l = 0, 2 (and 4), the CIC window
+    divided out and (with ``interlacing``) the half-cell-shifted mesh averaged in."""
     ells = (0, 2, 4) if hexadecapole else (0, 2)
-
-    points = np.concatenate([gal, ran])
-    origin, side = _mesh_box(points, padding, box_origin, box_size)
-    weights = np.concatenate([w_g, -alpha * w_r])
-    weight2 = np.concatenate([w_g**2, alpha**2 * w_r**2])
-    shot_noise = float(weight2.sum() / norm)
-    modes = _Modes(n_mesh, side, interlacing)
-    edges = _bins(k_edges, np.pi * n_mesh / side, 2 * np.pi / side)
-
-    cell = side / n_mesh
+    cell = side / modes.k.shape[0]
+    n_mesh = modes.k.shape[0]
+    points, weights = field["points"] - origin, field["weights"]
     transforms = _field_transforms(
-        paint(points - origin, n_mesh, side, weights), origin, side, modes, ells, fixed
+        paint(points, n_mesh, side, weights), origin, side, modes, ells, fixed
     )
     if interlacing:
         # the mesh of the points shifted by +H/2: its cell i is centred at i H, and its
-        # transform carries e^{-i k.H/2}, undone here (Sefusatti et al. 2016, eq. 36)
+        # transform carries e^{-i k.H/2}, undone here (Sefusatti et al. 2016)
         shifted = _field_transforms(
-            paint(points - origin + 0.5 * cell, n_mesh, side, weights),
+            paint(points + 0.5 * cell, n_mesh, side, weights),
             origin - 0.5 * cell,
             side,
             modes,
@@ -479,65 +532,22 @@ def survey_multipoles(
             transforms[ell] = 0.5 * (transforms[ell] + modes.shift_phase * shifted[ell])
     for ell in ells:
         transforms[ell] /= modes.window
-
-    moments = _direction_moments(points, weight2, fixed, hexadecapole)
-    f0 = transforms[0]
-    legendre_fields = {0: f0}
-    if 2 in ells:
-        legendre_fields[2] = 0.5 * (3.0 * transforms[2] - f0)
+    a0 = transforms[0]
+    out = {0: a0, 2: 0.5 * (3.0 * transforms[2] - a0)}
     if 4 in ells:
-        legendre_fields[4] = (35.0 * transforms[4] - 30.0 * transforms[2] + 3.0 * f0) / 8.0
-
-    which = np.digitize(modes.k, edges) - 1
-    inside = (which >= 0) & (which < len(edges) - 1) & (modes.weight > 0)
-    index = which[inside]
-    weight = modes.weight[inside]
-    n_bins = len(edges) - 1
-    n_modes = np.bincount(index, weight, n_bins)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        k_mean = np.bincount(index, weight * modes.k[inside], n_bins) / n_modes
-        poles = {}
-        for ell in (0, 2, 4):
-            if ell not in ells:
-                poles[ell] = np.full(n_bins, np.nan)
-                continue
-            cross = (legendre_fields[ell] * np.conj(f0)).real
-            noise = _noise_legendre(modes, moments, ell) * modes.noise_shape
-            per_mode = (2 * ell + 1) * (cross - noise) / norm
-            poles[ell] = np.bincount(index, weight * per_mode[inside], n_bins) / n_modes
-        errors = _gaussian_errors(poles[0], n_modes, side**3, alpha, n_r, w_r, norm)
-    return SurveyMultipoles(
-        k=0.5 * (edges[1:] + edges[:-1]),
-        k_mean=k_mean,
-        p0=poles[0],
-        p2=poles[2],
-        p4=poles[4],
-        p0_error=errors,
-        p2_error=np.sqrt(5.0) * errors,
-        p4_error=np.sqrt(9.0) * errors if hexadecapole else np.full(n_bins, np.nan),
-        n_modes=n_modes,
-        normalisation=norm,
-        shot_noise=shot_noise,
-        alpha=alpha,
-        fkp_power=float(fkp_power),
-        box_origin=np.asarray(origin, dtype=np.float64),
-        box_size=float(side),
-        n_mesh=n_mesh,
-        interlacing=bool(interlacing),
-        line_of_sight=fixed,
-        n_galaxies=len(gal),
-        n_randoms=len(ran),
-    )
+        out[4] = (35.0 * transforms[4] - 30.0 * transforms[2] + 3.0 * a0) / 8.0
+    return out
 
 
-def _gaussian_errors(p0, n_modes, volume, alpha, n_r, w_r, norm):
+def _gaussian_errors(p0, n_modes, volume, field):
     """FKP's Gaussian error of P0 per bin, (Mpc/h)^3 (module docstring): the randoms stand
     for the integral, int f n d^3x ~ alpha sum_r f(x_r), expanded in powers of P0."""
+    alpha, n_r, w_r = field["alpha"], field["n_r"], field["w_r"]
     power = np.maximum(np.nan_to_num(p0), 0.0)
     noise = 1.0 + alpha  # the galaxies' and the randoms' Poisson noise, in units of 1 / n
     sums = [np.sum(n_r ** (3 - m) * w_r**4) for m in range(3)]
     integral = alpha * (power**2 * sums[0] + 2 * noise * power * sums[1] + noise**2 * sums[2])
-    return np.sqrt(volume / n_modes * integral) / norm
+    return np.sqrt(volume / n_modes * integral) / field["norm"]
 
 
 def catalog_multipoles(catalog, randoms, footprint, max_distance=None, min_distance=0.0, **options):
