@@ -49,6 +49,7 @@ The estimator (all positions in the observer frame, comoving Mpc/h, observer at 
 Cost (docs/survey.md): 2 CIC paints and 2 x 7 FFTs at the default 128^3 with interlacing.
 """
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -274,6 +275,15 @@ class _Modes:
         weight[np.ix_(special, special, edge)] = 1.0
         weight[0, 0, 0] = 0.0
         self.weight = weight
+        for table in (self.k, *self.unit, self.window, self.noise_shape, self.shift_phase, weight):
+            table.flags.writeable = False  # shared by the calls of :func:`_mode_tables`
+
+
+@functools.lru_cache(maxsize=2)
+def _mode_tables(n, side, interlacing):
+    """The :class:`_Modes` of one mesh, kept for the next call: mocks measured in one given
+    box (``box_size``, ``box_origin``) share them."""
+    return _Modes(n, side, interlacing)
 
 
 def _cell_directions(n, side, origin):
@@ -289,8 +299,10 @@ def _cell_directions(n, side, origin):
 
 
 def _field_transforms(mesh, origin, side, modes, ells, fixed):
-    """A_0, A_2, A_4 (None where not asked) of one painted mesh whose cell (0, 0, 0) is
-    centred at ``origin`` + H / 2; the unnormalised FFT, window not yet divided out."""
+    """A_0, A_2 (and A_4, l in ``ells``) of one painted mesh whose cell (0, 0, 0) is centred
+    at ``origin`` + H / 2: sum over the distinct components of the symmetric tensor of its
+    multiplicity times k_hat_i k_hat_j ... FFT[x_hat_i x_hat_j ... F]; the unnormalised FFT,
+    the window not yet divided out."""
     a0 = rfftn(mesh)
     out = {0: a0}
     if fixed is not None:
@@ -299,21 +311,20 @@ def _field_transforms(mesh, origin, side, modes, ells, fixed):
             out[ell] = mu**ell * a0  # (k_hat . e)^l A_0: the plane-parallel powers
         return out
     x, inverse = _cell_directions(mesh.shape[0], side, origin)
-    hat = [mesh * (xi * inverse) for xi in x]  # x_hat_i F, full meshes
-    if 2 in ells:
-        a2 = np.zeros_like(a0)
-        for (i, j), m in _PAIRS:
-            part = rfftn(hat[i] * (x[j] * inverse))
-            part *= m * modes.unit[i] * modes.unit[j]
-            a2 += part
-        out[2] = a2
-    if 4 in ells:
-        a4 = np.zeros_like(a0)
-        for (i, j, l, q), m in _QUADS:
-            part = rfftn(hat[i] * (x[j] * x[l] * x[q] * inverse**3))
-            part *= m * modes.unit[i] * modes.unit[j] * modes.unit[l] * modes.unit[q]
-            a4 += part
-        out[4] = a4
+    unit = [xi * inverse for xi in x]  # x_hat_i of each cell, full meshes
+    hat = [mesh * u for u in unit]  # x_hat_i F
+    for ell, tensors in ((2, _PAIRS), (4, _QUADS)):
+        if ell not in ells:
+            continue
+        total = None
+        for index, m in tensors:
+            part = rfftn(hat[index[0]] * math.prod(unit[i] for i in index[1:]))
+            part *= m * math.prod(modes.unit[i] for i in index)
+            if total is None:
+                total = part
+            else:
+                total += part
+        out[ell] = total
     return out
 
 
@@ -428,7 +439,7 @@ def survey_multipoles(
     fixed = _unit_vector(line_of_sight)
     origin, side = _mesh_box(field["points"], padding, box_origin, box_size)
     edges = _bins(k_edges, np.pi * n_mesh / side, 2 * np.pi / side)
-    modes = _Modes(n_mesh, side, interlacing)
+    modes = _mode_tables(n_mesh, float(side), bool(interlacing))
     fields = _legendre_fields(field, origin, side, modes, hexadecapole, fixed, interlacing)
     moments = _direction_moments(field["points"], field["weight2"], fixed, hexadecapole)
     return SurveyMultipoles(
