@@ -41,12 +41,14 @@ The estimator (all positions in the observer frame, comoving Mpc/h, observer at 
   sigma_0^2 = (V_mesh / N_modes) alpha sum_r n_r^3 w_r^4 (P0 + (1 + alpha) / n_r)^2 / I22^2,
   P0 the bin's own (at least 0), (1 + alpha) the randoms' own noise, N_modes the bin's
   independent mesh modes; for l > 0 the plane-parallel value for an isotropic P,
-  (2l + 1) sigma_0^2 (for a Poisson catalogue in a full-sky shell the scatter of P0 and P2
-  is 0.8 to 0.9 of these: the modes of neighbouring bins are correlated by the window).
+  (2l + 1) sigma_0^2. For Poisson catalogues in full-sky shells the scatter of P0 and P2 is
+  0.6 to 1.1 of these (the tests): below at high k with interlacing, whose noise is below S
+  there, and in narrow bins, whose modes the window correlates with the next bin's.
 - A fixed ``line_of_sight`` (a unit vector) gives the plane-parallel estimator instead,
   F_l = L_l(k_hat . e) A_0, for comparison.
 
-Cost (docs/survey.md): 2 CIC paints and 2 x 7 FFTs at the default 128^3 with interlacing.
+Cost (docs/survey.md): 2 CIC paints and 2 x 7 FFTs (2 x 22 with P4) at the default 128^3
+with interlacing, 1 to 2 s on one core for 25,000 to 100,000 galaxies and 10 randoms each.
 """
 
 import functools
