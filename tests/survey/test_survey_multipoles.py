@@ -5,11 +5,12 @@ line of sight, and a rotation of the whole survey), and bad input."""
 
 import functools
 
+import numba
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from bullseye import BullseyeError
+from bullseye import BullseyeError, _fft
 from bullseye._fft import irfftn, rfftn, wavenumbers
 from bullseye.survey.catalog import SurveyCatalog
 from bullseye.survey.footprint import Footprint
@@ -286,6 +287,27 @@ def test_rotating_the_survey_leaves_the_local_multipoles():
         change_fixed = (fixed_after.p2 - fixed_before.p2) / before.p2_error
         assert np.all(np.abs(change0) < tolerance) and np.all(np.abs(change2) < tolerance)
         assert np.sqrt(np.mean(change_fixed**2)) > 1.0
+
+
+def test_bit_identical_for_threads_and_reruns():
+    """The CIC paints and the FFTs are deterministic for any thread count: so is the
+    estimate (and a rerun in the same box, which reuses the mode tables)."""
+    galaxies, randoms = _small_survey()
+    saved_numba, saved_fft = numba.get_num_threads(), _fft.workers()
+    runs = []
+    try:
+        for threads in (1, 2, 2):
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+            _fft.set_workers(threads)
+            runs.append(
+                survey_multipoles(galaxies, randoms, 1e-3, 1e-3, n_mesh=32, hexadecapole=True)
+            )
+    finally:
+        numba.set_num_threads(saved_numba)
+        _fft.set_workers(saved_fft)
+    for other in runs[1:]:
+        for name, column in other.columns().items():
+            assert np.array_equal(runs[0].columns()[name], column, equal_nan=True), name
 
 
 def _small_survey():
