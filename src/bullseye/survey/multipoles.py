@@ -91,7 +91,7 @@ COLUMNS = (
 )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class SurveyMultipoles:
     """P0, P2 (and P4) of a survey catalogue in bins of |k|.
 
