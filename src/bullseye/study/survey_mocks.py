@@ -52,7 +52,8 @@ from ..snapshots.format import read_snapshot
 from ..survey import mocks
 from ..survey.catalog import catalog_from_table, read_table, write_catalog
 from ..survey.sky import DistanceRedshift
-from ..survey.statistics import survey_statistics
+from ..survey.slabs import Slab
+from ..survey.statistics import place_slabs, shot_noise_smoothing, survey_statistics
 from ..tracers.halos import find_halos, read_halos, write_halos
 from . import config as study_config
 
@@ -132,6 +133,10 @@ class SurveyGeometry:
             "footprint_sha256": mocks.footprint_sha256(self.footprint),
             "footprint": self.footprint.attributes(),
             "target_sha256": target_sha256(self.target),
+            "target": {
+                "edges_mpch": [float(v) for v in self.target[0]],
+                "density_h3_mpc3": [float(v) for v in self.target[1]],
+            },
             "min_distance_mpch": float(self.min_distance),
             "max_distance_mpch": float(self.max_distance),
             "omega_m_fiducial": float(self.omega_m),
@@ -144,8 +149,9 @@ class SurveyGeometry:
         }
 
     def key(self):
-        """sha256 (hex) of :meth:`record`: the study's name."""
-        return hashlib.sha256(json.dumps(self.record(), sort_keys=True).encode()).hexdigest()
+        """sha256 (hex) of :meth:`record` (the target by its sha256): the study's name."""
+        record = {k: v for k, v in self.record().items() if k != "target"}
+        return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
 
 
 
@@ -159,6 +165,87 @@ def _slab_record(slab):
         "tilt_deg": round(float(slab.tilt), 9),
         "profile": slab.profile,
     }
+
+
+def geometry_from_catalog(
+    catalog, footprint, min_distance, max_distance, density=None, smoothing=None
+):
+    """The geometry of a catalogue's sample, by the stated rules.
+
+    Parameters
+    ----------
+    catalog : SurveyCatalog
+        The sample (distances in its own fiducial background, ``catalog.omega_m``).
+    footprint : Footprint
+    min_distance, max_distance : float
+        The range, Mpc/h.
+    density : float, optional
+        The constant target n_g, (h/Mpc)^3; default the sample's own count in the
+        footprint and range over its volume (a volume-limited or constant-density sample).
+    smoothing : float, optional
+        Gaussian sigma, Mpc/h; default the shot-noise floor at n_g and the slicing rule's
+        thickness (:func:`~bullseye.survey.statistics.shot_noise_smoothing`), one for every
+        slab, mock and data alike.
+
+    Returns
+    -------
+    SurveyGeometry
+        Its slabs those :func:`~bullseye.survey.statistics.place_slabs` keeps at that
+        smoothing; z_eff the mean (weighted) redshift of the galaxies in the range.
+    """
+    inside = footprint.contains(catalog.ra, catalog.dec)
+    near, far = float(min_distance), float(max_distance)
+    used = inside & (catalog.distance >= near) & (catalog.distance <= far)
+    if not used.any():
+        raise BullseyeError("no galaxy of the catalogue in the footprint and distance range")
+    volume = footprint.solid_angle() * (far**3 - near**3) / 3.0
+    n_g = float(np.count_nonzero(used)) / volume if density is None else float(density)
+    if not (np.isfinite(n_g) and n_g > 0):
+        raise BullseyeError(f"the target density must be > 0 (h/Mpc)^3, got {n_g:g}")
+    if smoothing is None:
+        slabs, _ = place_slabs(catalog, footprint, far, near)
+        smoothing = shot_noise_smoothing(n_g, slabs[0].thickness)
+    slabs, _ = place_slabs(catalog, footprint, far, near, smoothing_length=smoothing)
+    z_eff = float(np.average(catalog.redshift[used], weights=catalog.weight[used]))
+    return SurveyGeometry(
+        footprint=footprint,
+        target=(np.array([near, far]), np.array([n_g])),
+        min_distance=near,
+        max_distance=far,
+        omega_m=float(catalog.omega_m),
+        z_eff=z_eff,
+        number_density=n_g,
+        slabs=tuple(slabs),
+        smoothing=float(smoothing),
+    )
+
+
+def geometry_from_record(record, footprint):
+    """The :class:`SurveyGeometry` of a record (:meth:`SurveyGeometry.record`) with its
+    footprint (the record holds only the footprint's bounds and sha256)."""
+    slabs = tuple(
+        Slab(
+            normal=np.array(s["normal"]),
+            axis_u=np.array(s["axis_u"]),
+            thickness=s["thickness_mpch"],
+            tilt=s["tilt_deg"],
+            profile=s["profile"],
+        )
+        for s in record["slabs"]
+    )
+    target = record["target"]
+    return SurveyGeometry(
+        footprint=footprint,
+        target=(np.array(target["edges_mpch"]), np.array(target["density_h3_mpc3"])),
+        min_distance=record["min_distance_mpch"],
+        max_distance=record["max_distance_mpch"],
+        omega_m=record["omega_m_fiducial"],
+        z_eff=record["z_eff"],
+        number_density=record["number_density_h3_mpc3"],
+        slabs=slabs,
+        smoothing=record["smoothing_mpch"],
+        filling_factors=tuple(record["filling_factors"]),
+    )
 
 
 def survey_summary(catalog, geometry):
@@ -399,11 +486,20 @@ def run_mock_study(design_dir, geometry, tasks, out_dir, progress=None):
     plan_path = out / "plan.json"
     if plan_path.exists():
         old = json.loads(plan_path.read_text())
-        if old["geometry_key"] != key or old["tasks"] != plan["tasks"]:
+        if old["geometry_key"] != key:
+            raise BullseyeError(f"{out}: holds mocks of another geometry; use another directory")
+        planned = {t["name"]: t for t in old["tasks"]}
+        changed = [t.name for t in tasks if planned.get(t.name, t.record()) != t.record()]
+        if changed:
             raise BullseyeError(
-                f"{out}: holds mocks of another plan (geometry or draws differ); use another "
-                "directory"
+                f"{out}: its plan draws {changed[0]} otherwise (another seed or prior); use "
+                "another directory"
             )
+        # more mocks of the same seeds extend the plan; the ones declared stay declared
+        names = {t.name for t in tasks}
+        plan["tasks"] = [t for t in old["tasks"] if t["name"] not in names] + plan["tasks"]
+        if len(plan["tasks"]) > len(old["tasks"]):
+            _write_json(plan_path, plan)
     else:
         _write_json(plan_path, plan)
     by_box = {}
