@@ -35,6 +35,7 @@ COMMANDS = [
     "measure",
     "mock",
     "survey",
+    "survey_calibrate",
     "calibrate",
     "design",
     "estimate",

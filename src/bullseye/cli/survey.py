@@ -68,6 +68,16 @@ def register(subparsers):
         metavar="K",
         help="the slab the wedge figure draws (default the middle one)",
     )
+    parser.add_argument(
+        "--calibration",
+        default=None,
+        metavar="FILE.h5",
+        help="a survey calibration of this catalogue's geometry (bullseye survey-calibrate): "
+        "also f sigma8(z_eff), f(z_eff) and Omega_m with 68%% and 95%% intervals, the HOD "
+        "marginalised, per statistic set, into DIR/fsigma8.csv; a catalogue whose footprint "
+        "or n(r) is not the calibration's is refused. The footprint is --footprint's rule "
+        "(no --ra-range or --dec-range), the range the calibration's",
+    )
     parser.set_defaults(handler=run)
 
 
@@ -143,6 +153,9 @@ def run(args):
     from ..survey.pipeline import run as run_survey
     from ..survey.pipeline import summary
 
+    survey = None
+    if args.calibration is not None:
+        survey = _calibration(args)
     manifest = run_survey(
         args.catalog,
         args.out,
@@ -168,6 +181,60 @@ def run(args):
         command=command_line("survey", args),
     )
     print("\n".join(summary(manifest, args.out)))
+    if survey is not None:
+        print("\n".join(_estimate(args, survey, manifest)))
     if not args.no_report:
         print(f"report: {Path(args.out) / 'report.html'}")  # the last line names the report
     return 0
+
+
+def _calibration(args):
+    """The survey calibration, read and checked against the options before any measuring."""
+    from .._errors import BullseyeError
+    from ..inference.survey_calibration import read_survey_calibration
+
+    if args.ra_range is not None or args.dec_range is not None:
+        raise BullseyeError(
+            "--calibration takes the footprint by --footprint's rule, not --ra-range/--dec-range"
+        )
+    return read_survey_calibration(args.calibration)
+
+
+def _estimate(args, survey, manifest):
+    """Estimate with the survey calibration; write DIR/fsigma8.csv; the lines to print."""
+    from pathlib import Path
+
+    from ..inference.survey_calibration import (
+        estimate_catalog,
+        estimate_rows,
+        write_estimate_csv,
+    )
+    from ..study.survey_mocks import catalog_sample
+
+    g = survey.geometry
+    catalog, footprint, _, _ = catalog_sample(
+        args.catalog,
+        ra=args.ra_col,
+        dec=args.dec_col,
+        redshift=args.z_col,
+        cz=args.cz_col,
+        weight=args.weight_col,
+        omega_m=manifest["omega_m"]["value"],
+        footprint=args.footprint,
+        max_distance=g["max_distance_mpch"],
+        min_distance=g["min_distance_mpch"],
+        strict=args.strict,
+    )
+    estimates, _, _ = estimate_catalog(survey, catalog, footprint)
+    rows = estimate_rows(estimates, survey, manifest["galaxies"]["used"])
+    path = write_estimate_csv(Path(args.out) / "fsigma8.csv", rows)
+    lines = [f"{path}: z_eff {survey.z_eff:.4f}, {survey.rows.get('used')} mocks"]
+    for row in rows:
+        lines.append(
+            f"  {row['statistics']}: f sigma8(z_eff) {row['f_sigma8_median']:.3f} "
+            f"[{row['f_sigma8_lo68']:.3f}, {row['f_sigma8_hi68']:.3f}] 68%, "
+            f"[{row['f_sigma8_lo95']:.3f}, {row['f_sigma8_hi95']:.3f}] 95%; f(z_eff) "
+            f"{row['f_median']:.3f} [{row['f_lo68']:.3f}, {row['f_hi68']:.3f}]; Omega_m "
+            f"{row['omega_m_median']:.3f} [{row['omega_m_lo68']:.3f}, {row['omega_m_hi68']:.3f}]"
+        )
+    return lines

@@ -57,10 +57,15 @@ from .galaxy_calibration import (
     read_calibration_group,
     write_calibration_group,
 )
+from .design import HOD_PRIOR
 from .galaxy_estimate import Estimate, estimate_compressed
 from .training import TracerFamily, TrainingSet, flat_growth_rate
 from ..study.survey_mocks import (
+    geometry_from_catalog,
     geometry_from_record,
+    plan_tasks,
+    run_mock_study,
+    study_dir,
     summary_names,
     survey_summary,
 )
@@ -616,3 +621,45 @@ def write_estimate_csv(path, rows):
         writer.writeheader()
         writer.writerows(rows)
     return path
+
+
+def calibrate_catalog(
+    catalog, footprint, min_distance, max_distance, design_dir, out, *, mocks_dir=None,
+    n_mocks=None, density=None, smoothing=None, seed=2701, progress=None,
+):
+    """Mocks of a catalogue's geometry from a design's boxes, and their calibration.
+
+    Parameters
+    ----------
+    catalog, footprint, min_distance, max_distance
+        The sample (:func:`bullseye.study.survey_mocks.catalog_sample`; Mpc/h).
+    design_dir : path
+        A design run with snapshots (and FoF halos) of its boxes.
+    out : path
+        The calibration file (HDF5).
+    mocks_dir : path, optional
+        The mock studies' root (default ``<out without suffix>_mocks`` beside it); the
+        geometry's key names the study in it, so another catalogue of the same geometry
+        reuses its mocks.
+    n_mocks : int, optional
+        Default two per box of the design.
+    density, smoothing : float, optional
+        The target n_g ((h/Mpc)^3) and the wedges' sigma (Mpc/h):
+        :func:`~bullseye.study.survey_mocks.geometry_from_catalog`'s defaults.
+    seed : int
+        Seeds the mocks' draws (plan) and the GP optimisers.
+
+    Returns
+    -------
+    SurveyCalibration
+    """
+    geometry = geometry_from_catalog(
+        catalog, footprint, min_distance, max_distance, density=density, smoothing=smoothing
+    )
+    out = Path(out)
+    root = Path(mocks_dir) if mocks_dir is not None else out.with_name(f"{out.stem}_mocks")
+    tasks = plan_tasks(design_dir, HOD_PRIOR, n_mocks, seed)
+    rows = run_mock_study(design_dir, geometry, tasks, study_dir(root, geometry, "design"), progress)
+    survey = build_survey_calibration(rows, geometry.record(), HOD_PRIOR, seed)
+    write_survey_calibration(out, survey)
+    return survey

@@ -50,7 +50,14 @@ from ..fields.bias import cross_bias
 from ..fields.mesh import density_contrast
 from ..snapshots.format import read_snapshot
 from ..survey import mocks
-from ..survey.catalog import catalog_from_table, read_table, write_catalog
+from ..survey.catalog import (
+    catalog_from_table,
+    read_catalog,
+    read_table,
+    selection_depth,
+    write_catalog,
+)
+from ..survey.footprint import Footprint, catalog_footprint, read_healpix_footprint
 from ..survey.sky import DistanceRedshift
 from ..survey.slabs import Slab
 from ..survey.statistics import place_slabs, shot_noise_smoothing, survey_statistics
@@ -66,6 +73,9 @@ DENSITY_MARGIN = 1.05
 #: The halos a design's ``halos/`` files hold (``hod_scaled``'s defaults).
 LINKING_LENGTH = 0.2
 MIN_MEMBERS = 20
+#: Mocks of each box by default (two observers and HOD draws: the box effect is estimated
+#: within boxes).
+MOCKS_PER_BOX = 2
 #: The columns a saved mock keeps (the others follow from them).
 SAVED_COLUMNS = ("RA", "DEC", "Z", "Z_COS")
 
@@ -248,6 +258,49 @@ def geometry_from_record(record, footprint):
     )
 
 
+def catalog_sample(
+    path,
+    *,
+    ra="RA",
+    dec="DEC",
+    redshift=None,
+    cz=None,
+    weight=None,
+    omega_m=0.3,
+    footprint="coverage",
+    max_distance=None,
+    min_distance=0.0,
+    strict=False,
+):
+    """A catalogue file's sample by the survey stage's rules: (catalogue, footprint,
+    min_distance, max_distance in Mpc/h).
+
+    ``footprint`` is ``coverage`` or ``bounds`` (:func:`~bullseye.survey.footprint.catalog_footprint`
+    of the galaxies), a HEALPix map file (pixels > 0 inside), or a
+    :class:`~bullseye.survey.footprint.Footprint`; the depth ``max_distance`` (Mpc/h) is
+    given or the n(z) rule's (:func:`~bullseye.survey.catalog.selection_depth`, in the
+    footprint, beyond ``min_distance``)."""
+    if redshift is not None and cz is not None:
+        raise BullseyeError(f"give a redshift column or a cz column, not both ({redshift!r}, {cz!r})")
+    redshift = redshift or ("Z" if cz is None else None)
+    catalog = read_catalog(path, ra, dec, redshift, cz, weight, omega_m, strict)
+    if isinstance(footprint, Footprint):
+        sky = footprint
+    elif footprint in ("coverage", "bounds"):
+        sky = catalog_footprint(catalog.ra, catalog.dec, footprint)
+    elif Path(footprint).is_file():
+        sky = read_healpix_footprint(footprint)
+    else:
+        raise BullseyeError(f"footprint {footprint}: no such file (and not coverage or bounds)")
+    inside = sky.contains(catalog.ra, catalog.dec) & (catalog.distance >= float(min_distance))
+    if not inside.any():
+        raise BullseyeError("empty footprint: no galaxy of the catalogue lies inside it")
+    far = selection_depth(catalog.distance[inside]) if max_distance is None else max_distance
+    if not float(far) > float(min_distance) >= 0:
+        raise BullseyeError(f"need 0 <= min_distance < max_distance, got {min_distance} and {far}")
+    return catalog, sky, float(min_distance), float(far)
+
+
 def survey_summary(catalog, geometry):
     """The Bull's Eye summary of a catalogue in the geometry's slabs: per filling factor the
     median over slabs of the void and then the structure path ratio (radial / transverse,
@@ -263,6 +316,7 @@ def survey_summary(catalog, geometry):
         slabs=list(geometry.slabs),
         smoothing_length=geometry.smoothing,
         filling_factors=geometry.filling_factors,
+        percolation=False,
     )
     values = []
     for kind in ("void", "structure"):
@@ -333,7 +387,7 @@ class MockTask:
         }
 
 
-def plan_tasks(design_dir, hod_prior, n_mocks, seed, prefix=None):
+def plan_tasks(design_dir, hod_prior, n_mocks=None, seed=0, prefix=None):
     """``n_mocks`` tasks over the boxes of a design run, round robin (mock j from box
     j mod B, its draw j // B), each with its own draws from ``hod_prior`` ({name: (lo, hi)},
     flat) and an observer uniform in the box, from ``default_rng([seed, box, draw])``.
@@ -343,7 +397,8 @@ def plan_tasks(design_dir, hod_prior, n_mocks, seed, prefix=None):
     design_dir : path
         A finished design (or held-out) run: ``config.toml``, ``snapshots/``.
     hod_prior : dict
-    n_mocks : int
+    n_mocks : int, optional
+        Default :data:`MOCKS_PER_BOX` per box.
     seed : int
     prefix : str, optional
         Only the boxes whose names start with it (default: every simulated box, the models
@@ -355,6 +410,7 @@ def plan_tasks(design_dir, hod_prior, n_mocks, seed, prefix=None):
         boxes = [m for m in boxes if m.name.startswith(prefix)]
     if not boxes:
         raise BullseyeError(f"{design_dir}: no simulated box in the design's config")
+    n_mocks = MOCKS_PER_BOX * len(boxes) if n_mocks is None else int(n_mocks)
     if n_mocks < 1:
         raise BullseyeError(f"the number of mocks must be >= 1, got {n_mocks}")
     box_size = float(config.simulation.box_size)
@@ -532,14 +588,15 @@ def _one(out, task, snapshot, halos, geometry, matter, key, progress):
     row = {"task": task.record(), "geometry_key": key}
     try:
         table, galaxies, b_eff = make_mock(task, snapshot, halos, geometry, matter)
-    except BullseyeError as exc:
-        # a box too poor in halos for the target is recorded, never made up
-        row.update(failed=str(exc))
-    else:
         path = out / "mocks" / f"{task.name}.fits"
         write_catalog(path, _saved(table))
-        provenance = json.loads(table.meta["PROVENANCE"])
         values, _ = survey_summary(mock_catalog(table, geometry), geometry)
+    except BullseyeError as exc:
+        # a box too poor in halos for the target, a slab too poor in galaxies: recorded,
+        # never made up
+        row.update(failed=str(exc))
+    else:
+        provenance = json.loads(table.meta["PROVENANCE"])
         row.update(
             mock=str(path.relative_to(out)),
             n_galaxies=int(len(table)),

@@ -131,6 +131,7 @@ def slab_statistics(
     cell_size=None,
     min_distance=0.0,
     edge_margin=EDGE_MARGIN,
+    percolation=True,
 ):
     """Path ratios radial over transverse in every slab of a survey.
 
@@ -164,6 +165,10 @@ def slab_statistics(
         In smoothing lengths: the cells nearer the wedge's edge are left out of thresholds
         and paths (:func:`~bullseye.survey.wedge_paths.wedge_interior`); default
         :data:`EDGE_MARGIN`, the reach of the Gaussian.
+    percolation : bool
+        Also the percolation across each wedge (about half the time of a slab); without it
+        the rows hold the path ratios only (the survey mocks' summary,
+        :mod:`bullseye.study.survey_mocks`).
 
     Returns
     -------
@@ -189,7 +194,8 @@ def slab_statistics(
         )
         margin = edge_margin * sigma
         values = wedge_path_ratios(image, grid, filling_factors, stride, margin / grid.cell_size)
-        values.update(wedge_percolation(image, grid, filling_factors, margin / grid.cell_size))
+        if percolation:
+            values.update(wedge_percolation(image, grid, filling_factors, margin / grid.cell_size))
         head = {"slab": index, "tilt_deg": slab.tilt, "n_galaxies": n, "smoothing_mpch": sigma}
         head["edge_margin_mpch"] = margin
         for k, phi in enumerate(filling_factors):
