@@ -178,7 +178,7 @@ def _slab_record(slab):
 
 
 def geometry_from_catalog(
-    catalog, footprint, min_distance, max_distance, density=None, smoothing=None
+    catalog, footprint, min_distance, max_distance, density=None, smoothing=None, z_eff=None
 ):
     """The geometry of a catalogue's sample, by the stated rules.
 
@@ -196,12 +196,15 @@ def geometry_from_catalog(
         Gaussian sigma, Mpc/h; default the shot-noise floor at n_g and the slicing rule's
         thickness (:func:`~bullseye.survey.statistics.shot_noise_smoothing`), one for every
         slab, mock and data alike.
+    z_eff : float, optional
+        Default the mean (weighted) redshift of the galaxies in the range; a second
+        catalogue of a geometry passes the first's, to share its mocks.
 
     Returns
     -------
     SurveyGeometry
         Its slabs those :func:`~bullseye.survey.statistics.place_slabs` keeps at that
-        smoothing; z_eff the mean (weighted) redshift of the galaxies in the range.
+        smoothing.
     """
     inside = footprint.contains(catalog.ra, catalog.dec)
     near, far = float(min_distance), float(max_distance)
@@ -216,14 +219,15 @@ def geometry_from_catalog(
         slabs, _ = place_slabs(catalog, footprint, far, near)
         smoothing = shot_noise_smoothing(n_g, slabs[0].thickness)
     slabs, _ = place_slabs(catalog, footprint, far, near, smoothing_length=smoothing)
-    z_eff = float(np.average(catalog.redshift[used], weights=catalog.weight[used]))
+    if z_eff is None:
+        z_eff = float(np.average(catalog.redshift[used], weights=catalog.weight[used]))
     return SurveyGeometry(
         footprint=footprint,
         target=(np.array([near, far]), np.array([n_g])),
         min_distance=near,
         max_distance=far,
         omega_m=float(catalog.omega_m),
-        z_eff=z_eff,
+        z_eff=float(z_eff),
         number_density=n_g,
         slabs=tuple(slabs),
         smoothing=float(smoothing),
