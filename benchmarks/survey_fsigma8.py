@@ -32,6 +32,7 @@ import survey_catalogues as catalogues  # noqa: E402
 from bullseye.inference.design import HOD_PRIOR  # noqa: E402
 from bullseye.study.survey_mocks import (  # noqa: E402
     SurveyGeometry,
+    add_multipoles,
     plan_tasks,
     run_mock_study,
     study_dir,
@@ -77,9 +78,16 @@ def mocks(args):
     print(f"{len(rows)} rows in {out}, {time.perf_counter() - start:.0f} s")
 
 
+def multipoles(args):
+    geometry, _, _ = geometry_of(args.dir, args.name)
+    tasks = plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS[args.role])
+    out = study_dir(args.study, geometry, args.role)
+    add_multipoles(out, geometry, tasks, progress=lambda s: print(s, flush=True))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("step", choices=["mocks"])
+    parser.add_argument("step", choices=["mocks", "multipoles"])
     parser.add_argument("--name", default="sdss_dr7_vollim")
     parser.add_argument("--dir", type=Path, default=Path("/work/runs/catalogues"))
     parser.add_argument("--study", type=Path, required=True)
@@ -87,7 +95,7 @@ def main():
     parser.add_argument("--role", default="design", choices=sorted(SEEDS))
     parser.add_argument("--n-mocks", type=int, default=400)
     args = parser.parse_args()
-    {"mocks": mocks}[args.step](args)
+    {"mocks": mocks, "multipoles": multipoles}[args.step](args)
 
 
 if __name__ == "__main__":

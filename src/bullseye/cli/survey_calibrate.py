@@ -32,6 +32,11 @@ def register(subparsers):
     parser.add_argument("--smoothing", type=float, default=None, metavar="MPC_H",
                         help="Gaussian sigma, Mpc/h (default the shot-noise floor at n_g)")
     parser.add_argument("--seed", type=int, default=2701, help="seed of the mocks' draws")
+    parser.add_argument(
+        "--no-multipoles",
+        action="store_true",
+        help="the Bull's Eye set only: no P0, P2 of the mocks (their multipoles and joint sets)",
+    )
     add_sample_options(parser)
     parser.set_defaults(handler=run)
 
@@ -94,6 +99,7 @@ def run(args):
         density=args.density,
         smoothing=args.smoothing,
         seed=args.seed,
+        multipoles=not args.no_multipoles,
         progress=print,
     )
     g, rows = survey.geometry, survey.rows

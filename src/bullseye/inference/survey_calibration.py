@@ -61,8 +61,13 @@ from .design import HOD_PRIOR
 from .galaxy_estimate import Estimate, estimate_compressed
 from .training import TracerFamily, TrainingSet, flat_growth_rate
 from ..study.survey_mocks import (
+    add_multipoles,
     geometry_from_catalog,
     geometry_from_record,
+    geometry_randoms,
+    multipole_names,
+    multipole_summary,
+    read_rows,
     plan_tasks,
     run_mock_study,
     study_dir,
@@ -89,6 +94,8 @@ SCORED = ("f", "f_sigma8", "omega_m")
 SLICING_RULE = "survey slabs of the data (place_slabs), one smoothing"
 #: Spectrum of the design's boxes.
 SPECTRUM = "camb_planck18"
+#: At most this many compressed components (fewer where the boxes cannot support them).
+MAX_COMPONENTS = 10
 #: Relative slack of the one n_g a survey calibration takes.
 DENSITY_SLACK = 1e-6
 
@@ -262,9 +269,13 @@ def build_survey_calibration(rows, geometry, hod_prior, seed, sets=SURVEY_SETS):
         part = select_components(training, columns)
         if statistic_set == "joint" and len(columns) == len(set_columns(training.names, "bullseye")):
             continue  # no multipoles: the joint set would be the Bull's Eye set again
+        # the Hartlap factor of the box count needs n_boxes > components + 2
+        most = min(MAX_COMPONENTS, len(np.unique(part.box)) - 3)
         compression = block_compression(part, statistic_set)
+        if compression is not None and most < MAX_COMPONENTS:
+            continue  # the joint set's blocks (6 and 4 components) need 13 boxes
         calibrations[statistic_set] = build_calibration(
-            part, setup, family, seed, compression=compression
+            part, setup, family, seed, max_components=most, compression=compression
         )
     return SurveyCalibration(dict(geometry), calibrations, counts)
 
@@ -574,9 +585,13 @@ def estimate_catalog(survey, catalog, footprint, seed=0, sets=None):
 
 
 def data_summary(catalog, geometry, names):
-    """The data's summary in the components ``names``, measured as the mocks' were."""
+    """The data's summary in the components ``names``, measured as the mocks' were: the
+    path ratios in the slabs, and P0, P2 against the geometry's randoms where asked."""
     values, _ = survey_summary(catalog, geometry)
     known = dict(zip(summary_names(geometry.filling_factors), values, strict=True))
+    if any(n in multipole_names() for n in names):
+        poles = multipole_summary(catalog, geometry, geometry_randoms(geometry))
+        known.update(zip(multipole_names(), poles, strict=True))
     missing = [n for n in names if n not in known]
     if missing:
         raise BullseyeError(f"survey estimate: no measurement of {', '.join(missing)}")
@@ -625,7 +640,7 @@ def write_estimate_csv(path, rows):
 
 def calibrate_catalog(
     catalog, footprint, min_distance, max_distance, design_dir, out, *, mocks_dir=None,
-    n_mocks=None, density=None, smoothing=None, seed=2701, progress=None,
+    n_mocks=None, density=None, smoothing=None, seed=2701, multipoles=True, progress=None,
 ):
     """Mocks of a catalogue's geometry from a design's boxes, and their calibration.
 
@@ -648,6 +663,9 @@ def calibrate_catalog(
         :func:`~bullseye.study.survey_mocks.geometry_from_catalog`'s defaults.
     seed : int
         Seeds the mocks' draws (plan) and the GP optimisers.
+    multipoles : bool
+        Also P0 and P2 of every mock (:func:`~bullseye.study.survey_mocks.add_multipoles`):
+        the ``multipoles`` and ``joint`` sets beside the Bull's Eye one.
 
     Returns
     -------
@@ -659,7 +677,11 @@ def calibrate_catalog(
     out = Path(out)
     root = Path(mocks_dir) if mocks_dir is not None else out.with_name(f"{out.stem}_mocks")
     tasks = plan_tasks(design_dir, HOD_PRIOR, n_mocks, seed)
-    rows = run_mock_study(design_dir, geometry, tasks, study_dir(root, geometry, "design"), progress)
+    where = study_dir(root, geometry, "design")
+    run_mock_study(design_dir, geometry, tasks, where, progress)
+    if multipoles:
+        add_multipoles(where, geometry, tasks, progress)
+    rows = read_rows(where, tasks, multipoles=multipoles)
     survey = build_survey_calibration(rows, geometry.record(), HOD_PRIOR, seed)
     write_survey_calibration(out, survey)
     return survey

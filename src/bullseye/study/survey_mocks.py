@@ -59,6 +59,7 @@ from ..survey.catalog import (
 )
 from ..survey.footprint import Footprint, catalog_footprint, read_healpix_footprint
 from ..survey.sky import DistanceRedshift
+from ..survey.multipoles import survey_multipoles
 from ..survey.slabs import Slab
 from ..survey.statistics import place_slabs, shot_noise_smoothing, survey_statistics
 from ..tracers.halos import find_halos, read_halos, write_halos
@@ -73,6 +74,13 @@ DENSITY_MARGIN = 1.05
 #: The halos a design's ``halos/`` files hold (``hod_scaled``'s defaults).
 LINKING_LENGTH = 0.2
 MIN_MEMBERS = 20
+#: The k bands of the P0, P2 summary, h/Mpc (the box design's two bands 0-0.1 and 0.1-0.2,
+#: split: below 0.02 a 300 Mpc/h deep survey has few modes).
+K_EDGES = (0.02, 0.06, 0.1, 0.15, 0.2)
+#: Randoms of the multipoles per galaxy of the target, and their seed (one set for the
+#: data and every mock, so that their P_l share the window exactly).
+RANDOMS_PER_GALAXY = 10
+RANDOMS_SEED = 27
 #: Mocks of each box by default (two observers and HOD draws: the box effect is estimated
 #: within boxes).
 MOCKS_PER_BOX = 2
@@ -333,6 +341,72 @@ def survey_summary(catalog, geometry):
     return np.array(values), rows
 
 
+def multipole_names(k_edges=K_EDGES):
+    """Names of the P0, P2 summary components (their band in h/Mpc), the calibration's."""
+    bands = [f"k{lo:g}_{hi:g}" for lo, hi in zip(k_edges[:-1], k_edges[1:], strict=True)]
+    return tuple(f"p{ell}_{band}" for ell in (0, 2) for band in bands)
+
+
+def geometry_randoms(geometry):
+    """The randoms of the multipoles: :data:`RANDOMS_PER_GALAXY` times the target's galaxies,
+    uniform in volume in the footprint and range (observer frame, Mpc/h), seed
+    :data:`RANDOMS_SEED`."""
+    n = int(round(RANDOMS_PER_GALAXY * geometry.number_density * geometry.volume))
+    rng = np.random.default_rng(RANDOMS_SEED)
+    return geometry.footprint.random_positions(
+        n, geometry.max_distance, rng, min_distance=geometry.min_distance
+    )
+
+
+def multipole_summary(catalog, geometry, randoms):
+    """P0 then P2 ((Mpc/h)^3, shot noise off) in the :data:`K_EDGES` bands of a catalogue in
+    the geometry (:func:`bullseye.survey.multipoles.survey_multipoles`: FKP weights at the
+    constant target n_g, the local line of sight, the mesh the randoms' bounding cube with
+    5% margins, 128^3 cells: 4.8 Mpc/h for the SDSS sample)."""
+    used = geometry.footprint.contains(catalog.ra, catalog.dec)
+    used &= (catalog.distance >= geometry.min_distance) & (catalog.distance <= geometry.max_distance)
+    lo, hi = randoms.min(axis=0), randoms.max(axis=0)
+    side = 1.1 * float(np.max(hi - lo))
+    measured = survey_multipoles(
+        catalog.position[used],
+        randoms,
+        geometry.number_density,
+        geometry.number_density,
+        box_size=side,
+        box_origin=0.5 * (lo + hi) - 0.5 * side,
+        k_edges=np.asarray(K_EDGES),
+    )
+    return np.concatenate([measured.p0, measured.p2])
+
+
+def add_multipoles(out_dir, geometry, tasks, progress=None):
+    """P0, P2 of every saved mock of ``tasks`` that has none yet, from its saved catalogue
+    (``rows/<task>.multipoles.json``, atomic, then a ``.done`` marker of the geometry key):
+    statistics added without remaking a mock."""
+    out = Path(out_dir)
+    key = geometry.key()
+    randoms = None
+    for row in read_rows(out, tasks):
+        if "failed" in row:
+            continue
+        path = out / "rows" / f"{row['task']['name']}.multipoles.json"
+        if _marker_matches(Path(f"{path}.done"), key):
+            continue
+        randoms = geometry_randoms(geometry) if randoms is None else randoms
+        start = time.perf_counter()
+        values = multipole_summary(read_mock(out, row, geometry), geometry, randoms)
+        record = {
+            "names": list(multipole_names()),
+            "units": "(Mpc/h)^3, shot noise subtracted",
+            "values": [float(v) for v in values],
+            "seconds": round(time.perf_counter() - start, 2),
+        }
+        _write_json(path, record)
+        _write_json(Path(f"{path}.done"), {"key": key})
+        if progress is not None:
+            progress(f"{row['task']['name']}: P0, P2 ({record['seconds']} s)")
+
+
 def box_target(target, omega_m, omega_m_box):
     """The target n(r) carried from the fiducial background (``omega_m``) into a box's
     (``omega_m_box``, flat): each shell's edges at the same redshifts, its density scaled by
@@ -579,7 +653,10 @@ def run_mock_study(design_dir, geometry, tasks, out_dir, progress=None):
 
 
 def _done(out, task, key):
-    marker = out / "rows" / f"{task.name}.json.done"
+    return _marker_matches(out / "rows" / f"{task.name}.json.done", key)
+
+
+def _marker_matches(marker, key):
     try:
         return json.loads(marker.read_text()).get("key") == key
     except (FileNotFoundError, json.JSONDecodeError):
@@ -622,14 +699,24 @@ def _one(out, task, snapshot, halos, geometry, matter, key, progress):
         progress(f"{task.name}: {row.get('failed') or row['n_galaxies']} ({row['seconds']} s)")
 
 
-def read_rows(out_dir, tasks):
-    """The rows of the tasks that are done (dicts of :func:`run_mock_study`)."""
+def read_rows(out_dir, tasks, multipoles=False):
+    """The rows of the tasks that are done (dicts of :func:`run_mock_study`); with
+    ``multipoles`` their P0, P2 appended to ``names`` and ``values`` (NaN where a mock has
+    none yet, :func:`add_multipoles`)."""
     out = Path(out_dir)
     rows = []
     for task in tasks:
         path = out / "rows" / f"{task.name}.json"
-        if path.exists():
-            rows.append(json.loads(path.read_text()))
+        if not path.exists():
+            continue
+        row = json.loads(path.read_text())
+        if multipoles and "failed" not in row:
+            poles = out / "rows" / f"{task.name}.multipoles.json"
+            found = json.loads(poles.read_text()) if poles.exists() else None
+            names = list(multipole_names())
+            values = found["values"] if found else [float("nan")] * len(names)
+            row.update(names=row["names"] + names, values=row["values"] + values)
+        rows.append(row)
     return rows
 
 
