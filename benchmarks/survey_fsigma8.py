@@ -29,11 +29,21 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 import survey_catalogues as catalogues  # noqa: E402
 
+from bullseye._errors import BullseyeError  # noqa: E402
 from bullseye.inference.design import HOD_PRIOR  # noqa: E402
+from bullseye.inference.survey_calibration import (  # noqa: E402
+    build_survey_calibration,
+    estimate_catalog,
+    read_survey_calibration,
+    run_challenge,
+    survey_names,
+    write_survey_calibration,
+)
 from bullseye.study.survey_mocks import (  # noqa: E402
     SurveyGeometry,
     add_multipoles,
     plan_tasks,
+    read_rows,
     run_mock_study,
     study_dir,
 )
@@ -85,17 +95,116 @@ def multipoles(args):
     add_multipoles(out, geometry, tasks, progress=lambda s: print(s, flush=True))
 
 
+def calibrate(args):
+    geometry, _, _ = geometry_of(args.dir, args.name)
+    tasks = plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS["design"])
+    rows = read_rows(study_dir(args.study, geometry, "design"), tasks, multipoles=True)
+    start = time.perf_counter()
+    survey = build_survey_calibration(rows, geometry.record(), HOD_PRIOR, seed=0)
+    write_survey_calibration(args.out, survey)
+    print(
+        f"{args.out}: {', '.join(survey.calibrations)}; mocks {survey.rows['made']} made of "
+        f"{len(rows)}, {len(survey.rows['failed'])} failed; used per set "
+        f"{survey.rows['per_set']}; {time.perf_counter() - start:.0f} s"
+    )
+    for name, cal in survey.calibrations.items():
+        print(f"  {name}: {len(cal.emulators)} components, {cal.noise.n_boxes} boxes")
+
+
+def challenge(args):
+    geometry, _, _ = geometry_of(args.dir, args.name)
+    survey = read_survey_calibration(args.calibration)
+    survey.check(geometry.record())
+    tasks = plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS["held_out"])
+    rows = read_rows(study_dir(args.study, geometry, "held_out"), tasks, multipoles=True)
+    report = {}
+    for name in survey.calibrations:
+        start = time.perf_counter()
+        try:
+            result = run_challenge(survey, rows, name, seed=11)
+        except BullseyeError as exc:
+            print(f"\n{name}: {exc}")
+            continue
+        report[name] = result
+        print(f"\n{name}: {result['n']} held-out mocks of {result['boxes']} boxes "
+              f"({len(result['left_out'])} left out), {time.perf_counter() - start:.0f} s")
+        print("| output | coverage 68 (band) | coverage 95 | SBC p | mean z (limit) | rms z (band) "
+              "| median 68% width (limit) | thirds ok | passed |")
+        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        for output, row in result["scores"].items():
+            c68, c95 = row["coverage68"], row["coverage95"]
+            thirds = all(
+                not np.isfinite(t["difference"]) or abs(t["difference"]) <= 3 * t["noise"]
+                for key in ("thirds_omega_m", "thirds_sigma8") for t in row[key]
+            )
+            print(
+                f"| {output} | {c68['value']:.3f} ({c68['band'][0]:.3f}-{c68['band'][1]:.3f}) "
+                f"| {c95['value']:.3f} | {row['ranks']['p']:.3g} | {row['mean_z']['value']:+.3f} "
+                f"({row['mean_z']['limit']:.3f}) | {row['rms_z']['value']:.3f} "
+                f"({row['rms_z']['band'][0]:.3f}-{row['rms_z']['band'][1]:.3f}) "
+                f"| {row['width']['value']:.3f} ({row['width']['limit']:.3f}) | {thirds} "
+                f"| {result['passed'][output]} |"
+            )
+    with open(args.out, "w") as f:
+        json.dump(report, f, default=float)
+
+
+#: Published f sigma8 of each catalogue: (value, minus, plus, redshift, reference).
+PUBLISHED = {
+    "sdss_dr7_vollim": (0.49, 0.14, 0.15, 0.15, "Howlett et al. 2015, MGS"),
+    "6dfgs": (0.423, 0.055, 0.055, 0.067, "Beutler et al. 2012"),
+    "2dfgrs_sgp": (0.51, 0.06, 0.06, 0.17, "Song & Percival 2009"),
+}
+
+
+def estimate(args):
+    survey = read_survey_calibration(args.calibration)
+    geometry, sample, built = geometry_of(args.dir, args.name)
+    start = time.perf_counter()
+    estimates, values, _ = estimate_catalog(survey, sample, geometry.footprint, seed=5)
+    seconds = time.perf_counter() - start
+    value, minus, plus, z, ref = PUBLISHED[args.name]
+    area = built["area_deg2"]
+    print(f"{args.name}: {sample.n_galaxies} galaxies, z_eff {survey.z_eff:.4f}, "
+          f"{area:,.0f} deg^2, volume {geometry.volume:.3g} (Mpc/h)^3; estimate {seconds:.1f} s")
+    print("| set | f sigma8(z_eff) median [68%] [95%] | f(z_eff) [68%] | Omega_m [68%] "
+          "| published | area for the published sigma, deg^2 |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for name, e in estimates.items():
+        s = e.summary()
+        med = {k: float(e.marginals[k].quantile([0.5])[0]) for k in ("f_sigma8", "f", "omega_m")}
+        sigma = 0.5 * (s["f_sigma8"]["hi68"] - s["f_sigma8"]["lo68"])
+        needed = area * (sigma / (0.5 * (minus + plus))) ** 2
+        print(
+            f"| {name} | {med['f_sigma8']:.3f} [{s['f_sigma8']['lo68']:.3f}, "
+            f"{s['f_sigma8']['hi68']:.3f}] [{s['f_sigma8']['lo95']:.3f}, "
+            f"{s['f_sigma8']['hi95']:.3f}] | {med['f']:.3f} [{s['f']['lo68']:.3f}, "
+            f"{s['f']['hi68']:.3f}] | {med['omega_m']:.3f} [{s['omega_m']['lo68']:.3f}, "
+            f"{s['omega_m']['hi68']:.3f}] | {value} +{plus}/-{minus} at {z} ({ref}) "
+            f"| {needed:,.0f} |"
+        )
+    print("data summary:", dict(zip(survey_names(survey), np.round(values, 4).tolist(), strict=True)))
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("step", choices=["mocks", "multipoles"])
+    parser.add_argument(
+        "step", choices=["mocks", "multipoles", "calibrate", "challenge", "estimate"]
+    )
+    parser.add_argument("--out", type=Path)
+    parser.add_argument("--calibration", type=Path)
     parser.add_argument("--name", default="sdss_dr7_vollim")
     parser.add_argument("--dir", type=Path, default=Path("/work/runs/catalogues"))
-    parser.add_argument("--study", type=Path, required=True)
+    parser.add_argument("--study", type=Path)
     parser.add_argument("--design", type=Path)
     parser.add_argument("--role", default="design", choices=sorted(SEEDS))
     parser.add_argument("--n-mocks", type=int, default=400)
     args = parser.parse_args()
-    {"mocks": mocks, "multipoles": multipoles}[args.step](args)
+    steps = dict(
+        mocks=mocks, multipoles=multipoles, calibrate=calibrate, challenge=challenge,
+        estimate=estimate,
+    )
+    steps[args.step](args)
 
 
 if __name__ == "__main__":

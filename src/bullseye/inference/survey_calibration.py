@@ -50,7 +50,7 @@ from .._io import atomic_path, attribute_value
 from .._version import __version__
 from ..stats.sample_marginals import marginal
 from . import challenge
-from .galaxy_bundle import block_compression, select_components, set_columns
+from .galaxy_bundle import BLOCKS, block_compression, set_columns
 from .galaxy_calibration import (
     CalibrationSetup,
     build_calibration,
@@ -118,9 +118,10 @@ def survey_family(hod_prior):
     return TracerFamily("hod", names, {k: tuple(hod_prior[k]) for k in names}, False)
 
 
-def training_rows(rows, hod_prior):
+def training_rows(rows, hod_prior, names=None):
     """A :class:`~.training.TrainingSet` of the mock rows (:mod:`bullseye.study.survey_mocks`)
-    that were made and whose every summary component has a value; and the counts left out.
+    that were made and whose every summary component of ``names`` (default all) has a
+    value; and the counts left out.
 
     Returns
     -------
@@ -134,10 +135,8 @@ def training_rows(rows, hod_prior):
     failed = [f"{r['task']['name']}: {r['failed']}" for r in rows if "failed" in r]
     if not made:
         raise BullseyeError("survey calibration: no mock was made")
-    names = tuple(made[0]["names"])
-    if any(tuple(r["names"]) != names for r in made):
-        raise BullseyeError("survey calibration: the mocks' summaries differ in components")
-    values = np.array([r["values"] for r in made], dtype=np.float64)
+    names = tuple(made[0]["names"] if names is None else names)
+    values = np.array([_components(r, names) for r in made], dtype=np.float64)
     finite = np.all(np.isfinite(values), axis=1) & np.isfinite([r["b_eff"] for r in made])
     kept = [r for r, ok in zip(made, finite, strict=True) if ok]
     # the box effect is estimated within boxes (:func:`bullseye.stats.box_noise.fit_box_noise`):
@@ -161,10 +160,12 @@ def training_rows(rows, hod_prior):
         tracer_params=np.array([[r["task"]["hod"][k] for k in parameters] for r in kept]),
         number_density=density,
         b_eff=np.array([r["b_eff"] for r in kept], dtype=np.float64),
-        values=np.array([r["values"] for r in kept], dtype=np.float64),
+        values=np.array([_components(r, names) for r in kept], dtype=np.float64),
         tracer_names=parameters,
         names=names,
-        units=("dimensionless",) * len(names),
+        units=tuple(
+            "(Mpc/h)^3" if n.startswith("p") else "dimensionless" for n in names
+        ),
         provenance={"survey_mocks": [r["task"]["name"] for r in kept]},
     )
     counts = {
@@ -175,6 +176,12 @@ def training_rows(rows, hod_prior):
         "alone_in_box": alone,
     }
     return training, counts
+
+
+def _components(row, names):
+    """A mock row's summary in the components ``names`` (NaN where it has none)."""
+    known = dict(zip(row["names"], row["values"], strict=True))
+    return [known.get(n, float("nan")) for n in names]
 
 
 def with_survey_density(rows, number_density):
@@ -192,7 +199,8 @@ class SurveyCalibration:
         :meth:`bullseye.study.survey_mocks.SurveyGeometry.record`.
     calibrations : dict of str to Calibration
     rows : dict
-        The mocks' counts (:func:`training_rows`).
+        The mocks' counts (:func:`training_rows`) of the first set, and ``per_set``: the
+        mocks each set used.
     """
 
     geometry: dict
@@ -251,7 +259,7 @@ def build_survey_calibration(rows, geometry, hod_prior, seed, sets=SURVEY_SETS):
         The statistic sets to fit; those whose components the rows lack are skipped.
     """
     n_g = float(geometry["number_density_h3_mpc3"])
-    training, counts = training_rows(with_survey_density(rows, n_g), hod_prior)
+    rows = with_survey_density(rows, n_g)
     setup = CalibrationSetup(
         family="hod",
         slicing_rule=SLICING_RULE,
@@ -260,23 +268,39 @@ def build_survey_calibration(rows, geometry, hod_prior, seed, sets=SURVEY_SETS):
         spectrum=SPECTRUM,
     )
     family = survey_family(hod_prior)
-    calibrations = {}
+    made = [r for r in rows if "failed" not in r]
+    every = tuple(max((r["names"] for r in made), key=len)) if made else ()
+    calibrations, counts, skipped = {}, {}, {}
     for statistic_set in sets:
         try:
-            columns = set_columns(training.names, statistic_set)
+            columns = set_columns(every, statistic_set)
         except BullseyeError:
             continue
-        part = select_components(training, columns)
-        if statistic_set == "joint" and len(columns) == len(set_columns(training.names, "bullseye")):
+        if statistic_set == "joint" and len(columns) == len(set_columns(every, "bullseye")):
             continue  # no multipoles: the joint set would be the Bull's Eye set again
+        try:
+            part, counts[statistic_set] = training_rows(
+                rows, hod_prior, tuple(every[i] for i in columns)
+            )
+        except BullseyeError as exc:
+            skipped[statistic_set] = str(exc)
+            continue
         # the Hartlap factor of the box count needs n_boxes > components + 2
         most = min(MAX_COMPONENTS, len(np.unique(part.box)) - 3)
-        compression = block_compression(part, statistic_set)
-        if compression is not None and most < MAX_COMPONENTS:
-            continue  # the joint set's blocks (6 and 4 components) need 13 boxes
+        compression = block_compression(part, statistic_set) if most >= MAX_COMPONENTS else None
+        if most < 1 or (statistic_set in BLOCKS and compression is None):
+            # the joint set's blocks (6 and 4 components) need 13 boxes
+            skipped[statistic_set] = f"{len(np.unique(part.box))} boxes are too few"
+            continue
         calibrations[statistic_set] = build_calibration(
             part, setup, family, seed, max_components=most, compression=compression
         )
+    if not calibrations:
+        reasons = "; ".join(f"{k}: {v}" for k, v in skipped.items())
+        raise BullseyeError(f"survey calibration: no statistic set could be calibrated ({reasons})")
+    first = counts[next(iter(calibrations))]
+    per_set = {k: v["used"] for k, v in counts.items() if k in calibrations}
+    counts = {**first, "per_set": per_set, "skipped": skipped}
     return SurveyCalibration(dict(geometry), calibrations, counts)
 
 
