@@ -119,3 +119,20 @@ def test_bad_input_is_one_line(design, call, message):
     with pytest.raises(BullseyeError, match=message) as info:
         call(design)
     assert "\n" not in str(info.value)
+
+
+def test_multipoles_are_added_to_saved_mocks_once(design, geometry, tmp_path):
+    tasks = sm.plan_tasks(design, HOD_PRIOR, 2, seed=3)
+    sm.run_mock_study(design, geometry, tasks, tmp_path)
+    lines = []
+    sm.add_multipoles(tmp_path, geometry, tasks, progress=lines.append)
+    assert len(lines) == 2
+    sm.add_multipoles(tmp_path, geometry, tasks, progress=lines.append)
+    assert len(lines) == 2  # a rerun adds nothing
+    rows = sm.read_rows(tmp_path, tasks, multipoles=True)
+    names = sm.multipole_names()
+    assert rows[0]["names"][-len(names):] == list(names)
+    again = sm.multipole_summary(
+        sm.read_mock(tmp_path, rows[0], geometry), geometry, sm.geometry_randoms(geometry)
+    )
+    assert np.array_equal(again, rows[0]["values"][-len(names):], equal_nan=True)

@@ -183,6 +183,8 @@ def run(args):
     print("\n".join(summary(manifest, args.out)))
     if survey is not None:
         print("\n".join(_estimate(args, survey, manifest)))
+    else:  # an earlier run's estimate does not stay beside these statistics
+        Path(args.out, "fsigma8.csv").unlink(missing_ok=True)
     if not args.no_report:
         print(f"report: {Path(args.out) / 'report.html'}")  # the last line names the report
     return 0
