@@ -28,7 +28,6 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 import survey_catalogues as catalogues  # noqa: E402
-
 from bullseye._errors import BullseyeError  # noqa: E402
 from bullseye.inference.design import HOD_PRIOR  # noqa: E402
 from bullseye.inference.survey_calibration import (  # noqa: E402
@@ -84,7 +83,9 @@ def mocks(args):
     tasks = plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS[args.role])
     out = study_dir(args.study, geometry, args.role)
     start = time.perf_counter()
-    rows = run_mock_study(args.design, geometry, tasks, out, progress=lambda s: print(s, flush=True))
+    rows = run_mock_study(
+        args.design, geometry, tasks, out, progress=lambda s: print(s, flush=True)
+    )
     print(f"{len(rows)} rows in {out}, {time.perf_counter() - start:.0f} s")
 
 
@@ -126,16 +127,21 @@ def challenge(args):
             print(f"\n{name}: {exc}")
             continue
         report[name] = result
-        print(f"\n{name}: {result['n']} held-out mocks of {result['boxes']} boxes "
-              f"({len(result['left_out'])} left out), {time.perf_counter() - start:.0f} s")
-        print("| output | coverage 68 (band) | coverage 95 | SBC p | mean z (limit) | rms z (band) "
-              "| median 68% width (limit) | thirds ok | passed |")
+        print(
+            f"\n{name}: {result['n']} held-out mocks of {result['boxes']} boxes "
+            f"({len(result['left_out'])} left out), {time.perf_counter() - start:.0f} s"
+        )
+        print(
+            "| output | coverage 68 (band) | coverage 95 | SBC p | mean z (limit) | rms z (band) "
+            "| median 68% width (limit) | thirds ok | passed |"
+        )
         print("| --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         for output, row in result["scores"].items():
             c68, c95 = row["coverage68"], row["coverage95"]
             thirds = all(
                 not np.isfinite(t["difference"]) or abs(t["difference"]) <= 3 * t["noise"]
-                for key in ("thirds_omega_m", "thirds_sigma8") for t in row[key]
+                for key in ("thirds_omega_m", "thirds_sigma8")
+                for t in row[key]
             )
             print(
                 f"| {output} | {c68['value']:.3f} ({c68['band'][0]:.3f}-{c68['band'][1]:.3f}) "
@@ -165,10 +171,14 @@ def estimate(args):
     seconds = time.perf_counter() - start
     value, minus, plus, z, ref = PUBLISHED[args.name]
     area = built["area_deg2"]
-    print(f"{args.name}: {sample.n_galaxies} galaxies, z_eff {survey.z_eff:.4f}, "
-          f"{area:,.0f} deg^2, volume {geometry.volume:.3g} (Mpc/h)^3; estimate {seconds:.1f} s")
-    print("| set | f sigma8(z_eff) median [68%] [95%] | f(z_eff) [68%] | Omega_m [68%] "
-          "| published | area for the published sigma, deg^2 |")
+    print(
+        f"{args.name}: {sample.n_galaxies} galaxies, z_eff {survey.z_eff:.4f}, "
+        f"{area:,.0f} deg^2, volume {geometry.volume:.3g} (Mpc/h)^3; estimate {seconds:.1f} s"
+    )
+    print(
+        "| set | f sigma8(z_eff) median [68%] [95%] | f(z_eff) [68%] | Omega_m [68%] "
+        "| published | area for the published sigma, deg^2 |"
+    )
     print("| --- | --- | --- | --- | --- | --- |")
     for name, e in estimates.items():
         s = e.summary()
@@ -183,7 +193,9 @@ def estimate(args):
             f"{s['omega_m']['hi68']:.3f}] | {value} +{plus}/-{minus} at {z} ({ref}) "
             f"| {needed:,.0f} |"
         )
-    print("data summary:", dict(zip(survey_names(survey), np.round(values, 4).tolist(), strict=True)))
+    print(
+        "data summary:", dict(zip(survey_names(survey), np.round(values, 4).tolist(), strict=True))
+    )
 
 
 def main():
@@ -201,7 +213,10 @@ def main():
     parser.add_argument("--n-mocks", type=int, default=400)
     args = parser.parse_args()
     steps = dict(
-        mocks=mocks, multipoles=multipoles, calibrate=calibrate, challenge=challenge,
+        mocks=mocks,
+        multipoles=multipoles,
+        calibrate=calibrate,
+        challenge=challenge,
         estimate=estimate,
     )
     steps[args.step](args)

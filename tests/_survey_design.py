@@ -62,8 +62,14 @@ def data_catalogue(path, design, footprint, seed=5):
     observer at the box centre, thinned to 0.03 between 3 and 24 Mpc/h, written to ``path``."""
     snapshot = read_snapshot(design / "snapshots" / "d000_r0.h5", load_initial_conditions=False)
     halos = read_halos(design / "halos" / "d000_linking_length0.2_min_members20_r0.h5")
-    hod = {"sigma_log_m": 0.4, "log_m0_offset": 0.0, "log_m1_offset": 1.15, "alpha": 1.0,
-           "alpha_c": 0.2, "alpha_s": 1.0}
+    hod = {
+        "sigma_log_m": 0.4,
+        "log_m0_offset": 0.0,
+        "log_m1_offset": 1.15,
+        "alpha": 1.0,
+        "alpha_c": 0.2,
+        "alpha_s": 1.0,
+    }
     galaxies = mocks.hod_galaxies(snapshot, halos, 0.031, seed=seed, **hod)
     target = ([NEAR, FAR], [DENSITY])
     table = mocks.survey_mock(galaxies, footprint, target, [BOX / 2] * 3, FAR, NEAR, seed=seed)

@@ -5,8 +5,8 @@ units, a rerun that makes no mock, another catalogue refused in one line (exit 2
 import csv
 
 import pytest
-from _survey_design import FAR, NEAR, SMOOTHING, data_catalogue, write_design
 
+from _survey_design import FAR, NEAR, SMOOTHING, data_catalogue, write_design
 from bullseye.cli import main
 from bullseye.inference.survey_calibration import read_survey_calibration
 from bullseye.survey.footprint import Footprint
@@ -51,7 +51,14 @@ def test_calibrate_then_estimate(calibrated, capsys):
 
 def test_another_footprint_is_refused_in_one_line(calibrated, tmp_path, capsys):
     where, data, _ = calibrated
-    call = ["survey", str(data), "--calibration", str(where / "cal.h5"), "--out", str(tmp_path / "r")]
+    call = [
+        "survey",
+        str(data),
+        "--calibration",
+        str(where / "cal.h5"),
+        "--out",
+        str(tmp_path / "r"),
+    ]
     # the same galaxies with a HEALPix-less footprint of other bounds: another sky
     status = main([*call, "--footprint", "coverage", "--no-report", "--smoothing", "1"])
     err = capsys.readouterr().err

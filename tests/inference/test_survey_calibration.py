@@ -11,14 +11,19 @@ from bullseye.inference import survey_calibration as sc
 from bullseye.inference.design import HOD_PRIOR
 from bullseye.sim.cosmology import Cosmology
 from bullseye.study.survey_mocks import target_sha256
-from bullseye.survey.mocks import footprint_sha256
 from bullseye.survey.catalog import catalog_from_table
 from bullseye.survey.footprint import Footprint
+from bullseye.survey.mocks import footprint_sha256
 from bullseye.survey.sky import DistanceRedshift
 
 Z_EFF = 0.08
 N_G = 1e-3
-NAMES = ("void_ratio_phi0.1", "void_ratio_phi0.2", "structure_ratio_phi0.1", "structure_ratio_phi0.2")
+NAMES = (
+    "void_ratio_phi0.1",
+    "void_ratio_phi0.2",
+    "structure_ratio_phi0.1",
+    "structure_ratio_phi0.2",
+)
 FOOTPRINT = Footprint.from_bounds(0.0, 90.0, 0.0, 60.0)
 
 
@@ -44,8 +49,14 @@ def synthetic_mean(omega_m, sigma8, hod):
     """A smooth summary of the parameters: f sigma8(z_eff), a bias of the HOD, Omega_m."""
     fs8 = sc.growth_rate_at(omega_m, Z_EFF) * sigma8
     bias = 1.0 + 0.8 * (hod["log_m1_offset"] - 1.15) + 0.5 * (hod["sigma_log_m"] - 0.4)
-    return np.array([0.6 + 0.8 * fs8, 0.7 + 0.5 * fs8 - 0.2 * bias, 1.0 - 0.4 * fs8 + 0.3 * bias,
-                     0.9 + 0.3 * omega_m + 0.2 * bias])
+    return np.array(
+        [
+            0.6 + 0.8 * fs8,
+            0.7 + 0.5 * fs8 - 0.2 * bias,
+            1.0 - 0.4 * fs8 + 0.3 * bias,
+            0.9 + 0.3 * omega_m + 0.2 * bias,
+        ]
+    )
 
 
 def synthetic_rows(n_boxes=60, seed=0, noise=0.01):
@@ -57,11 +68,25 @@ def synthetic_rows(n_boxes=60, seed=0, noise=0.01):
         effect = rng.normal(0, noise, len(NAMES))
         for draw in range(2):
             hod = {k: float(rng.uniform(*v)) for k, v in HOD_PRIOR.items()}
-            values = synthetic_mean(omega_m, sigma8, hod) + effect + rng.normal(0, noise, len(NAMES))
-            task = {"name": f"b{b}_m{draw}", "box": f"b{b}", "omega_m": omega_m,
-                    "sigma8": sigma8, "hod": hod, "hod_seed": b}
-            rows.append({"task": task, "names": list(NAMES), "values": values.tolist(),
-                         "b_eff": 1.0 + hod["log_m1_offset"] - 1.15})
+            values = (
+                synthetic_mean(omega_m, sigma8, hod) + effect + rng.normal(0, noise, len(NAMES))
+            )
+            task = {
+                "name": f"b{b}_m{draw}",
+                "box": f"b{b}",
+                "omega_m": omega_m,
+                "sigma8": sigma8,
+                "hod": hod,
+                "hod_seed": b,
+            }
+            rows.append(
+                {
+                    "task": task,
+                    "names": list(NAMES),
+                    "values": values.tolist(),
+                    "b_eff": 1.0 + hod["log_m1_offset"] - 1.15,
+                }
+            )
     return rows
 
 
@@ -109,11 +134,13 @@ def _catalogue(n, footprint, seed=0):
     rng = np.random.default_rng(seed)
     position = footprint.random_positions(n, 300.0, rng, min_distance=30.0)
     r = np.linalg.norm(position, axis=1)
-    table = Table({
-        "RA": np.degrees(np.arctan2(position[:, 1], position[:, 0])) % 360.0,
-        "DEC": np.degrees(np.arcsin(position[:, 2] / r)),
-        "Z": DistanceRedshift(0.3).redshift(r),
-    })
+    table = Table(
+        {
+            "RA": np.degrees(np.arctan2(position[:, 1], position[:, 0])) % 360.0,
+            "DEC": np.degrees(np.arcsin(position[:, 2] / r)),
+            "Z": DistanceRedshift(0.3).redshift(r),
+        }
+    )
     return catalog_from_table(table, omega_m=0.3)
 
 
@@ -129,8 +156,9 @@ def test_another_footprint_or_n_of_r_is_refused_in_one_line(survey):
     # the calibration's own survey passes: its footprint, n(r) and z_eff (a uniform sample's
     # mean redshift, about 0.076, within 0.01 of 0.08)
     right = _catalogue(int(N_G * volume), FOOTPRINT)
-    assert sc.data_geometry(survey, right, FOOTPRINT).record()["target_sha256"] == (
-        survey.geometry["target_sha256"]
+    assert (
+        sc.data_geometry(survey, right, FOOTPRINT).record()["target_sha256"]
+        == (survey.geometry["target_sha256"])
     )
     with pytest.raises(BullseyeError, match="slabs"):
         survey.check({**survey.geometry, "slabs": [{"tilt_deg": 0.0}]})

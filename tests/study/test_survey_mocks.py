@@ -6,9 +6,9 @@ import json
 import astropy.units as u
 import numpy as np
 import pytest
-from _survey_design import DENSITY, FAR, NEAR, SMOOTHING, data_catalogue, write_design
 from astropy.cosmology import FlatLambdaCDM, z_at_value
 
+from _survey_design import DENSITY, FAR, NEAR, SMOOTHING, data_catalogue, write_design
 from bullseye._errors import BullseyeError
 from bullseye.inference.design import HOD_PRIOR
 from bullseye.study import survey_mocks as sm
@@ -131,8 +131,8 @@ def test_multipoles_are_added_to_saved_mocks_once(design, geometry, tmp_path):
     assert len(lines) == 2  # a rerun adds nothing
     rows = sm.read_rows(tmp_path, tasks, multipoles=True)
     names = sm.multipole_names()
-    assert rows[0]["names"][-len(names):] == list(names)
+    assert rows[0]["names"][-len(names) :] == list(names)
     again = sm.multipole_summary(
         sm.read_mock(tmp_path, rows[0], geometry), geometry, sm.geometry_randoms(geometry)
     )
-    assert np.array_equal(again, rows[0]["values"][-len(names):], equal_nan=True)
+    assert np.array_equal(again, rows[0]["values"][-len(names) :], equal_nan=True)

@@ -1,6 +1,7 @@
 """``bullseye survey-calibrate``: mocks of a catalogue's own footprint and n(r) from a design's
 boxes, and the calibration of the survey's statistics on them (issue 27)."""
 
+
 def register(subparsers):
     parser = subparsers.add_parser(
         "survey-calibrate",
@@ -23,14 +24,33 @@ def register(subparsers):
     parser.add_argument("catalog", metavar="CATALOG", help="FITS, ECSV or CSV catalogue")
     parser.add_argument("--design", required=True, metavar="RUN_DIR", help="a design run")
     parser.add_argument("--out", required=True, metavar="FILE.h5", help="calibration file")
-    parser.add_argument("--mocks", default=None, metavar="DIR", help="mock studies' root "
-                        "(default FILE_mocks beside --out)")
-    parser.add_argument("--n-mocks", type=int, default=None, metavar="N",
-                        help="mocks in all (default 2 a box of the design)")
-    parser.add_argument("--density", type=float, default=None, metavar="N_G",
-                        help="target n_g, (h/Mpc)^3 (default the catalogue's own)")
-    parser.add_argument("--smoothing", type=float, default=None, metavar="MPC_H",
-                        help="Gaussian sigma, Mpc/h (default the shot-noise floor at n_g)")
+    parser.add_argument(
+        "--mocks",
+        default=None,
+        metavar="DIR",
+        help="mock studies' root (default FILE_mocks beside --out)",
+    )
+    parser.add_argument(
+        "--n-mocks",
+        type=int,
+        default=None,
+        metavar="N",
+        help="mocks in all (default 2 a box of the design)",
+    )
+    parser.add_argument(
+        "--density",
+        type=float,
+        default=None,
+        metavar="N_G",
+        help="target n_g, (h/Mpc)^3 (default the catalogue's own)",
+    )
+    parser.add_argument(
+        "--smoothing",
+        type=float,
+        default=None,
+        metavar="MPC_H",
+        help="Gaussian sigma, Mpc/h (default the shot-noise floor at n_g)",
+    )
     parser.add_argument("--seed", type=int, default=2701, help="seed of the mocks' draws")
     parser.add_argument(
         "--no-multipoles",
@@ -51,10 +71,20 @@ def add_sample_options(parser):
         help="coverage (default: the survey stage's HEALPix coverage map of the galaxies), "
         "bounds, or a HEALPix map FILE (pixels > 0 inside)",
     )
-    parser.add_argument("--max-distance", type=float, default=None, metavar="MPC_H",
-                        help="depth, comoving Mpc/h (default the n(z) rule of bullseye survey)")
-    parser.add_argument("--min-distance", type=float, default=0.0, metavar="MPC_H",
-                        help="near edge, comoving Mpc/h (default 0)")
+    parser.add_argument(
+        "--max-distance",
+        type=float,
+        default=None,
+        metavar="MPC_H",
+        help="depth, comoving Mpc/h (default the n(z) rule of bullseye survey)",
+    )
+    parser.add_argument(
+        "--min-distance",
+        type=float,
+        default=0.0,
+        metavar="MPC_H",
+        help="near edge, comoving Mpc/h (default 0)",
+    )
 
 
 def _add_columns(parser):
@@ -62,8 +92,12 @@ def _add_columns(parser):
     parser.add_argument("--dec-col", default="DEC", help="Dec column, deg (default DEC)")
     parser.add_argument("--z-col", default=None, help="redshift column (default Z)")
     parser.add_argument("--cz-col", default=None, help="cz column in km/s instead of --z-col")
-    parser.add_argument("--omega-m", type=float, default=0.3,
-                        help="flat background Omega_m the redshifts are read in (default 0.3)")
+    parser.add_argument(
+        "--omega-m",
+        type=float,
+        default=0.3,
+        help="flat background Omega_m the redshifts are read in (default 0.3)",
+    )
 
 
 def sample_of(args):

@@ -35,8 +35,8 @@ target's sha256, range, fiducial Omega_m, z_eff, n_g, slabs, smoothing, volume),
 :mod:`.galaxy_calibration`'s layout.
 """
 
-import json
 import csv
+import json
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -49,17 +49,6 @@ from .._errors import BullseyeError
 from .._io import atomic_path, attribute_value
 from .._version import __version__
 from ..stats.sample_marginals import marginal
-from . import challenge
-from .galaxy_bundle import BLOCKS, block_compression, set_columns
-from .galaxy_calibration import (
-    CalibrationSetup,
-    build_calibration,
-    read_calibration_group,
-    write_calibration_group,
-)
-from .design import HOD_PRIOR
-from .galaxy_estimate import Estimate, estimate_compressed
-from .training import TracerFamily, TrainingSet, flat_growth_rate
 from ..study.survey_mocks import (
     add_multipoles,
     geometry_from_catalog,
@@ -67,14 +56,25 @@ from ..study.survey_mocks import (
     geometry_randoms,
     multipole_names,
     multipole_summary,
-    read_rows,
     plan_tasks,
+    read_rows,
     run_mock_study,
     study_dir,
     summary_names,
     survey_summary,
 )
 from ..survey.mocks import footprint_sha256, target_density
+from . import challenge
+from .design import HOD_PRIOR
+from .galaxy_bundle import BLOCKS, block_compression, set_columns
+from .galaxy_calibration import (
+    CalibrationSetup,
+    build_calibration,
+    read_calibration_group,
+    write_calibration_group,
+)
+from .galaxy_estimate import Estimate, estimate_compressed
+from .training import TracerFamily, TrainingSet, flat_growth_rate
 
 FORMAT = "bullseye-survey-calibration"
 FORMAT_VERSION = 1
@@ -163,9 +163,7 @@ def training_rows(rows, hod_prior, names=None):
         values=np.array([_components(r, names) for r in kept], dtype=np.float64),
         tracer_names=parameters,
         names=names,
-        units=tuple(
-            "(Mpc/h)^3" if n.startswith("p") else "dimensionless" for n in names
-        ),
+        units=tuple("(Mpc/h)^3" if n.startswith("p") else "dimensionless" for n in names),
         provenance={"survey_mocks": [r["task"]["name"] for r in kept]},
     )
     counts = {
@@ -231,10 +229,7 @@ class SurveyCalibration:
         )
         for key, what in checks:
             if mine[key] != theirs[key]:
-                a, b = (
-                    (str(v)[:16] if "sha" in key else v)
-                    for v in (theirs[key], mine[key])
-                )
+                a, b = ((str(v)[:16] if "sha" in key else v) for v in (theirs[key], mine[key]))
                 if key == "slabs":
                     a, b = f"{len(theirs[key])} slabs", f"{len(mine[key])}"
                 raise BullseyeError(
@@ -466,8 +461,13 @@ def run_challenge(survey, rows, statistic_set, seed):
     n_g = float(survey.geometry["number_density_h3_mpc3"])
     names = tuple(cal.training.names)
     made = [r for r in rows if "failed" not in r]
-    values = np.array([[dict(zip(r["names"], r["values"], strict=True)).get(n, np.nan)
-                        for n in names] for r in made], dtype=np.float64)
+    values = np.array(
+        [
+            [dict(zip(r["names"], r["values"], strict=True)).get(n, np.nan) for n in names]
+            for r in made
+        ],
+        dtype=np.float64,
+    )
     ok = np.all(np.isfinite(values), axis=1)
     used = [r for r, good in zip(made, ok, strict=True) if good]
     if len(used) < 2:
@@ -557,7 +557,9 @@ def data_geometry(survey, catalog, footprint):
             f"{counts[worst]} galaxies between {edges[worst]:.1f} and {edges[worst + 1]:.1f} "
             f"Mpc/h, the target {expected[worst]:.0f}"
         )
-    z_eff = float(np.mean(catalog.redshift[inside & (catalog.distance >= near) & (catalog.distance <= far)]))
+    z_eff = float(
+        np.mean(catalog.redshift[inside & (catalog.distance >= near) & (catalog.distance <= far)])
+    )
     if abs(z_eff - record["z_eff"]) > Z_EFF_TOLERANCE:
         raise BullseyeError(
             f"survey calibration: the catalogue's z_eff {z_eff:.4f} is not the "
@@ -574,7 +576,10 @@ def pairwise(edges):
 
 def record_target(record):
     """The n(r) target (edges Mpc/h, densities (h/Mpc)^3) of a geometry record."""
-    return (np.asarray(record["target"]["edges_mpch"]), np.asarray(record["target"]["density_h3_mpc3"]))
+    return (
+        np.asarray(record["target"]["edges_mpch"]),
+        np.asarray(record["target"]["density_h3_mpc3"]),
+    )
 
 
 def shell_expectation(target, solid_angle, near, far, points=257):
@@ -605,7 +610,11 @@ def estimate_catalog(survey, catalog, footprint, seed=0, sets=None):
     """
     geometry = data_geometry(survey, catalog, footprint)
     values = data_summary(catalog, geometry, survey_names(survey))
-    return {k: v[0] for k, v in estimate_values(survey, values, seed, sets).items()}, values, geometry
+    return (
+        {k: v[0] for k, v in estimate_values(survey, values, seed, sets).items()},
+        values,
+        geometry,
+    )
 
 
 def data_summary(catalog, geometry, names):
@@ -663,8 +672,20 @@ def write_estimate_csv(path, rows):
 
 
 def calibrate_catalog(
-    catalog, footprint, min_distance, max_distance, design_dir, out, *, mocks_dir=None,
-    n_mocks=None, density=None, smoothing=None, seed=2701, multipoles=True, progress=None,
+    catalog,
+    footprint,
+    min_distance,
+    max_distance,
+    design_dir,
+    out,
+    *,
+    mocks_dir=None,
+    n_mocks=None,
+    density=None,
+    smoothing=None,
+    seed=2701,
+    multipoles=True,
+    progress=None,
 ):
     """Mocks of a catalogue's geometry from a design's boxes, and their calibration.
 

@@ -58,8 +58,8 @@ from ..survey.catalog import (
     write_catalog,
 )
 from ..survey.footprint import Footprint, catalog_footprint, read_healpix_footprint
-from ..survey.sky import DistanceRedshift
 from ..survey.multipoles import survey_multipoles
+from ..survey.sky import DistanceRedshift
 from ..survey.slabs import Slab
 from ..survey.statistics import place_slabs, shot_noise_smoothing, survey_statistics
 from ..tracers.halos import find_halos, read_halos, write_halos
@@ -170,7 +170,6 @@ class SurveyGeometry:
         """sha256 (hex) of :meth:`record` (the target by its sha256): the study's name."""
         record = {k: v for k, v in self.record().items() if k != "target"}
         return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()
-
 
 
 def _slab_record(slab):
@@ -287,13 +286,15 @@ def catalog_sample(
     """A catalogue file's sample by the survey stage's rules: (catalogue, footprint,
     min_distance, max_distance in Mpc/h).
 
-    ``footprint`` is ``coverage`` or ``bounds`` (:func:`~bullseye.survey.footprint.catalog_footprint`
-    of the galaxies), a HEALPix map file (pixels > 0 inside), or a
+    ``footprint`` is ``coverage`` or ``bounds``
+    (:func:`~bullseye.survey.footprint.catalog_footprint` of the galaxies), a HEALPix map file (pixels > 0 inside), or a
     :class:`~bullseye.survey.footprint.Footprint`; the depth ``max_distance`` (Mpc/h) is
     given or the n(z) rule's (:func:`~bullseye.survey.catalog.selection_depth`, in the
     footprint, beyond ``min_distance``)."""
     if redshift is not None and cz is not None:
-        raise BullseyeError(f"give a redshift column or a cz column, not both ({redshift!r}, {cz!r})")
+        raise BullseyeError(
+            f"give a redshift column or a cz column, not both ({redshift!r}, {cz!r})"
+        )
     redshift = redshift or ("Z" if cz is None else None)
     catalog = read_catalog(path, ra, dec, redshift, cz, weight, omega_m, strict)
     if isinstance(footprint, Footprint):
@@ -364,7 +365,9 @@ def multipole_summary(catalog, geometry, randoms):
     constant target n_g, the local line of sight, the mesh the randoms' bounding cube with
     5% margins, 128^3 cells: 4.8 Mpc/h for the SDSS sample)."""
     used = geometry.footprint.contains(catalog.ra, catalog.dec)
-    used &= (catalog.distance >= geometry.min_distance) & (catalog.distance <= geometry.max_distance)
+    used &= (catalog.distance >= geometry.min_distance) & (
+        catalog.distance <= geometry.max_distance
+    )
     lo, hi = randoms.min(axis=0), randoms.max(axis=0)
     side = 1.1 * float(np.max(hi - lo))
     measured = survey_multipoles(
