@@ -288,8 +288,8 @@ def catalog_sample(
 
     ``footprint`` is ``coverage`` or ``bounds``
     (:func:`~bullseye.survey.footprint.catalog_footprint` of the galaxies), a HEALPix map file
-    (pixels > 0 inside), or a :class:`~bullseye.survey.footprint.Footprint`; the depth ``max_distance`` (Mpc/h) is
-    given or the n(z) rule's (:func:`~bullseye.survey.catalog.selection_depth`, in the
+    (pixels > 0 inside), or a :class:`~bullseye.survey.footprint.Footprint`; the depth
+    ``max_distance`` (Mpc/h) is given or the n(z) rule's (:func:`~bullseye.survey.catalog.selection_depth`, in the
     footprint, beyond ``min_distance``)."""
     if redshift is not None and cz is not None:
         raise BullseyeError(
