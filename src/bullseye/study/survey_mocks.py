@@ -289,8 +289,9 @@ def catalog_sample(
     ``footprint`` is ``coverage`` or ``bounds``
     (:func:`~bullseye.survey.footprint.catalog_footprint` of the galaxies), a HEALPix map file
     (pixels > 0 inside), or a :class:`~bullseye.survey.footprint.Footprint`; the depth
-    ``max_distance`` (Mpc/h) is given or the n(z) rule's (:func:`~bullseye.survey.catalog.selection_depth`, in the
-    footprint, beyond ``min_distance``)."""
+    ``max_distance`` (Mpc/h) is given or the n(z) rule's
+    (:func:`~bullseye.survey.catalog.selection_depth`, in the footprint, beyond
+    ``min_distance``)."""
     if redshift is not None and cz is not None:
         raise BullseyeError(
             f"give a redshift column or a cz column, not both ({redshift!r}, {cz!r})"
