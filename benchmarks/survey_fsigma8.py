@@ -81,6 +81,9 @@ def geometry_of(directory, name, density=DENSITY):
 def mocks(args):
     geometry, _, _ = geometry_of(args.dir, args.name)
     tasks = plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS[args.role])
+    if args.boxes:  # a part of the plan (another process makes the rest)
+        first, last = (int(v) for v in args.boxes.split(":"))
+        tasks = [t for t in tasks if first <= t.box_index < last]
     out = study_dir(args.study, geometry, args.role)
     start = time.perf_counter()
     rows = run_mock_study(
@@ -211,6 +214,7 @@ def main():
     parser.add_argument("--design", type=Path)
     parser.add_argument("--role", default="design", choices=sorted(SEEDS))
     parser.add_argument("--n-mocks", type=int, default=400)
+    parser.add_argument("--boxes", default=None, help="FIRST:LAST box indices of the plan to make")
     args = parser.parse_args()
     steps = dict(
         mocks=mocks,
