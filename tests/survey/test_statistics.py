@@ -61,3 +61,17 @@ def test_rows_smooth_at_the_rules_floor(rows):
     rule = slicing_rule(0.05)
     assert {r["smoothing_mpch"] for r in rows} == {smoothing_floor(0.05, rule.thickness)}
     assert rule.smoothing_floor == pytest.approx(smoothing_floor(0.05, rule.thickness))
+
+
+def test_without_percolation_the_path_ratios_are_the_same(rows):
+    strip = Footprint.from_bounds(150, 225, -5, 5)
+    rng = np.random.default_rng(2)
+    n = rng.poisson(0.05 * strip.solid_angle() * 80.0**3 / 3)
+    position = strip.random_positions(n, 80.0, rng)
+    paths = slab_statistics(
+        position, strip, 80.0, constant_selection(0.05), min_distance=5.0, percolation=False
+    )
+    assert len(paths) == len(rows)
+    for fast, full in zip(paths, rows, strict=True):
+        assert "void_spans_radial" not in fast
+        assert fast == {k: full[k] for k in fast}
