@@ -74,4 +74,5 @@ def test_without_percolation_the_path_ratios_are_the_same(rows):
     assert len(paths) == len(rows)
     for fast, full in zip(paths, rows, strict=True):
         assert "void_spans_radial" not in fast
-        assert fast == {k: full[k] for k in fast}
+        for key, value in fast.items():  # NaN where a slab has no path
+            assert value == full[key] or (np.isnan(value) and np.isnan(full[key]))
