@@ -228,6 +228,8 @@ class SurveyCalibration:
             ("smoothing_mpch", "smoothing"),
         )
         for key, what in checks:
+            if key == "slabs" and _same_slabs(mine[key], theirs[key]):
+                continue
             if mine[key] != theirs[key]:
                 a, b = ((str(v)[:16] if "sha" in key else v) for v in (theirs[key], mine[key]))
                 if key == "slabs":
@@ -235,6 +237,19 @@ class SurveyCalibration:
                 raise BullseyeError(
                     f"survey calibration: the data's {what} ({a}) is not the calibration's ({b})"
                 )
+
+
+def _same_slabs(a, b):
+    """Whether two slab records are the same slabs (normals, axes to 1e-9; the rest exactly):
+    a record rebuilt into slabs and written again differs in the last rounded digit."""
+    if len(a) != len(b):
+        return False
+    for x, y in zip(a, b, strict=True):
+        if set(x) != set(y) or any(x[k] != y[k] for k in x if k not in ("normal", "axis_u")):
+            return False
+        if not all(np.allclose(x[k], y[k], rtol=0, atol=1e-9) for k in ("normal", "axis_u")):
+            return False
+    return True
 
 
 def build_survey_calibration(rows, geometry, hod_prior, seed, sets=SURVEY_SETS):
