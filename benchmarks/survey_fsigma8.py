@@ -1,21 +1,28 @@
 """f sigma8 of observed catalogues from mocks of their own footprint (issue 27; docs/survey.md,
 "f sigma8 of a survey from mocks of its footprint").
 
-Usage::
+Usage (each step resumable; ``nice -n 19 python -u`` on a shared machine)::
 
-    nice -n 19 python benchmarks/survey_fsigma8.py mocks --name sdss_dr7_vollim --dir DIR
-        --study STUDY --design RUN --role design --n-mocks 400
-    nice -n 19 python benchmarks/survey_fsigma8.py calibrate --name ... --study STUDY
-        --design RUN --n-mocks 400 --out CAL.h5
-    nice -n 19 python benchmarks/survey_fsigma8.py challenge --name ... --study STUDY
-        --held-out RUN --n-mocks 150 --calibration CAL.h5 --out CHALLENGE.json
-    nice -n 19 python benchmarks/survey_fsigma8.py estimate --name ... --calibration CAL.h5
+    python benchmarks/survey_fsigma8.py mocks --study STUDY --design /work/runs/cal/design \
+        --role design --n-mocks 400 [--boxes FIRST:LAST]
+    python benchmarks/survey_fsigma8.py mocks --study STUDY --design /work/runs/cal/held_out \
+        --role held_out --n-mocks 200
+    python benchmarks/survey_fsigma8.py multipoles --study STUDY --design RUN --role ROLE \
+        --n-mocks N
+    python benchmarks/survey_fsigma8.py calibrate --study STUDY --design /work/runs/cal/design \
+        --n-mocks 400 --out CAL.h5
+    python benchmarks/survey_fsigma8.py challenge --study STUDY \
+        --design /work/runs/cal/held_out --n-mocks 200 --calibration CAL.h5 --out CH.json
+    python benchmarks/survey_fsigma8.py estimate --calibration CAL.h5
 
-DIR holds the catalogue files of ``benchmarks/survey_catalogues.py`` (sha256 checked); the
-sample is that script's (its footprint, near edge z = 0.01, limit where n(r) falls to
-1e-3 (h/Mpc)^3, thinned with seed 1 to that constant density). The geometry: that footprint,
-the constant target n_g = 1e-3 between the near edge and the limit, the sample's slabs
-(``place_slabs``) and one smoothing, the shot-noise floor at n_g.
+``--name`` picks the catalogue (default ``sdss_dr7_vollim``) and ``--dir`` the directory of
+the files of ``benchmarks/survey_catalogues.py`` (default /work/runs/catalogues; sha256
+checked). The sample is that script's (its coverage footprint of the whole catalogue, near
+edge z = 0.01, limit where n(r) falls to 1e-3 (h/Mpc)^3, thinned with seed 1 to that
+constant density); the geometry: that footprint, the constant target n_g = 1e-3 between the
+near edge and the limit, the sample's slabs (``place_slabs``) at one smoothing, the
+shot-noise floor at n_g. The seeds of the mocks' draws are declared in :data:`SEEDS` (2701
+design, 2702 held-out) before any estimate.
 """
 
 import argparse
