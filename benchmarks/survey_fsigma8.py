@@ -129,7 +129,7 @@ def challenge(args):
     tasks = plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS["held_out"])
     rows = read_rows(study_dir(args.study, geometry, "held_out"), tasks, multipoles=True)
     report = {}
-    for name in survey.calibrations:
+    for name in args.sets or survey.calibrations:
         start = time.perf_counter()
         try:
             result = run_challenge(survey, rows, name, seed=11)
@@ -215,6 +215,7 @@ def main():
     )
     parser.add_argument("--out", type=Path)
     parser.add_argument("--calibration", type=Path)
+    parser.add_argument("--sets", nargs="*", default=None, help="statistic sets (default all)")
     parser.add_argument("--name", default="sdss_dr7_vollim")
     parser.add_argument("--dir", type=Path, default=Path("/work/runs/catalogues"))
     parser.add_argument("--study", type=Path)
