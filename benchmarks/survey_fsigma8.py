@@ -162,7 +162,7 @@ def challenge(args):
                 f"| {result['passed'][output]} |"
             )
     with open(args.out, "w") as f:
-        json.dump(report, f, default=float)
+        json.dump(report, f, default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
 
 
 #: Published f sigma8 of each catalogue: (value, minus, plus, redshift, reference).
