@@ -52,7 +52,11 @@ def test_the_shipped_bundle_is_the_declared_designs(shipped):
 
 def test_the_multipoles_cover_the_held_out_truths_and_carry_information(shipped):
     cdf, width, prior = _estimates(*shipped, "multipoles")
-    assert np.all((cdf > 0.01) & (cdf < 0.99)), cdf  # every truth inside its 98% interval
+    # at most 2 of 12 truths outside their 95% intervals (binomial: 2% chance of 3 or more
+    # for a calibrated estimator; every truth inside its 98% interval, 0.9.0's test, fails
+    # a calibrated one 21% of the time)
+    outside = int(np.sum((cdf < 0.025) | (cdf > 0.975)))
+    assert outside <= 2, cdf
     inside = int(np.sum(np.abs(cdf - 0.5) <= 0.34))
     assert 5 <= inside <= 11, inside  # 68% of 12: 8.2 +- 3.2 (binomial 2 sigma)
     assert width < 0.7 * prior  # informative: narrower than the prior's 68% width
@@ -62,5 +66,5 @@ def test_the_bullseye_alone_carries_almost_nothing_at_galaxy_densities(shipped):
     """docs/estimate.md: at n_g 2e-4 to 1e-3 (h/Mpc)^3 under the slicing rule, the path
     ratios do not follow Omega_m; the posterior of f is nearly the prior."""
     cdf, width, prior = _estimates(*shipped, "bullseye")
-    assert np.all((cdf > 0.01) & (cdf < 0.99)), cdf
+    assert int(np.sum((cdf < 0.025) | (cdf > 0.975))) <= 2, cdf  # as above
     assert width > 0.8 * prior
