@@ -189,19 +189,29 @@ def slab_statistics(
     )
     rows = []
     for index, slab in enumerate(slabs):
-        grid, image, sigma, n = _slab_image(
-            slab, position, footprint, max_distance, selection, weight, options
-        )
-        margin = edge_margin * sigma
-        values = wedge_path_ratios(image, grid, filling_factors, stride, margin / grid.cell_size)
-        if percolation:
-            values.update(wedge_percolation(image, grid, filling_factors, margin / grid.cell_size))
-        head = {"slab": index, "tilt_deg": slab.tilt, "n_galaxies": n, "smoothing_mpch": sigma}
-        head["edge_margin_mpch"] = margin
-        for k, phi in enumerate(filling_factors):
-            row = dict(head, filling_factor=float(phi))
-            row.update({name: column[k].item() for name, column in values.items()})
-            rows.append(row)
+        wedge = _slab_image(slab, position, footprint, max_distance, selection, weight, options)
+        rows += _slab_rows(index, slab, wedge, filling_factors, stride, edge_margin, percolation)
+    return rows
+
+
+def _slab_rows(index, slab, wedge, filling_factors, stride, edge_margin, percolation):
+    """The rows of one slab (:func:`slab_statistics`): per filling factor its path ratios and,
+    with ``percolation``, its percolation, beside the slab's numbers (Mpc/h, deg).
+
+    ``wedge`` is :func:`_slab_image`'s (grid, smoothed density contrast, sigma in Mpc/h,
+    galaxies); ``edge_margin`` is in smoothing lengths, ``stride`` in cells."""
+    grid, image, sigma, n = wedge
+    margin = edge_margin * sigma
+    values = wedge_path_ratios(image, grid, filling_factors, stride, margin / grid.cell_size)
+    if percolation:
+        values.update(wedge_percolation(image, grid, filling_factors, margin / grid.cell_size))
+    head = {"slab": index, "tilt_deg": slab.tilt, "n_galaxies": n, "smoothing_mpch": sigma}
+    head["edge_margin_mpch"] = margin
+    rows = []
+    for k, phi in enumerate(filling_factors):
+        row = dict(head, filling_factor=float(phi))
+        row.update({name: column[k].item() for name, column in values.items()})
+        rows.append(row)
     return rows
 
 
