@@ -39,14 +39,13 @@ from bullseye._errors import BullseyeError  # noqa: E402
 from bullseye.inference.design import HOD_PRIOR  # noqa: E402
 from bullseye.inference.survey_calibration import (  # noqa: E402
     build_survey_calibration,
-    estimate_catalog,
     read_survey_calibration,
-    run_challenge,
-    survey_names,
     write_survey_calibration,
 )
+from bullseye.inference.survey_challenge import run_challenge  # noqa: E402
+from bullseye.inference.survey_estimate import estimate_catalog, survey_names  # noqa: E402
+from bullseye.study.survey_geometry import SurveyGeometry  # noqa: E402
 from bullseye.study.survey_mocks import (  # noqa: E402
-    SurveyGeometry,
     add_multipoles,
     plan_tasks,
     read_rows,

@@ -1,6 +1,7 @@
-"""The survey calibration (inference/survey_calibration.py): the growth rate at z_eff against
-the growth ODE, a synthetic calibration whose posterior must find a known answer (and not be
-the prior), the refusal of another survey's footprint or n(r), the file, bad input."""
+"""The survey calibration (inference/survey_calibration.py) and its estimate
+(survey_estimate.py): the growth rate at z_eff against the growth ODE, a synthetic
+calibration whose posterior must find a known answer (and not be the prior), the refusal of
+another survey's footprint or n(r), the file, bad input."""
 
 import numpy as np
 import pytest
@@ -8,9 +9,11 @@ from astropy.table import Table
 
 from bullseye._errors import BullseyeError
 from bullseye.inference import survey_calibration as sc
+from bullseye.inference import survey_challenge as sch
+from bullseye.inference import survey_estimate as se
 from bullseye.inference.design import HOD_PRIOR
 from bullseye.sim.cosmology import Cosmology
-from bullseye.study.survey_mocks import target_sha256
+from bullseye.study.survey_geometry import target_sha256
 from bullseye.survey.catalog import catalog_from_table
 from bullseye.survey.footprint import Footprint
 from bullseye.survey.mocks import footprint_sha256
@@ -106,12 +109,12 @@ def test_the_posterior_finds_a_known_answer_and_is_not_the_prior(survey):
     truth = {"omega_m": 0.35, "sigma8": 0.85}
     hod = {k: 0.5 * (lo + hi) for k, (lo, hi) in HOD_PRIOR.items()}
     data = synthetic_mean(truth["omega_m"], truth["sigma8"], hod)
-    (e,) = sc.estimate_values(survey, data[None, :], seed=1)["bullseye"]
+    (e,) = se.estimate_values(survey, data[None, :], seed=1)["bullseye"]
     fs8 = float(sc.growth_rate_at(0.35, Z_EFF) * 0.85)
     s = e.summary()["f_sigma8"]
     assert s["lo95"] < fs8 < s["hi95"]
     # the prior's 68% width of f sigma8(z_eff) is 0.24; the data (noise 0.01) narrow it
-    prior = sc._prior_widths(survey.get("bullseye"), Z_EFF, 0)["f_sigma8"]
+    prior = sch._prior_widths(survey.get("bullseye"), Z_EFF, 0)["f_sigma8"]
     assert prior > 0.2 and s["hi68"] - s["lo68"] < 0.3 * prior
     # f sigma8 is f(z_eff) sigma8 sample by sample
     assert e.samples["f_sigma8"] == pytest.approx(
@@ -124,8 +127,8 @@ def test_the_file_round_trip_keeps_the_posterior(survey, tmp_path):
     back = sc.read_survey_calibration(path)
     assert back.geometry == survey.geometry and back.rows == survey.rows
     data = synthetic_mean(0.5, 0.9, {k: 0.5 * (a + b) for k, (a, b) in HOD_PRIOR.items()})
-    a = sc.estimate_values(survey, data[None], seed=2)["bullseye"][0].samples["f_sigma8"]
-    b = sc.estimate_values(back, data[None], seed=2)["bullseye"][0].samples["f_sigma8"]
+    a = se.estimate_values(survey, data[None], seed=2)["bullseye"][0].samples["f_sigma8"]
+    b = se.estimate_values(back, data[None], seed=2)["bullseye"][0].samples["f_sigma8"]
     assert np.array_equal(a, b)
 
 
@@ -148,16 +151,16 @@ def test_another_footprint_or_n_of_r_is_refused_in_one_line(survey):
     volume = FOOTPRINT.solid_angle() * (300.0**3 - 30.0**3) / 3
     other = Footprint.from_bounds(0.0, 80.0, 0.0, 60.0)
     with pytest.raises(BullseyeError, match="footprint .* is not the calibration's") as info:
-        sc.data_geometry(survey, _catalogue(1000, other), other)
+        se.data_geometry(survey, _catalogue(1000, other), other)
     assert "\n" not in str(info.value)
     half = _catalogue(int(0.5 * N_G * volume), FOOTPRINT)
     with pytest.raises(BullseyeError, match="n\\(r\\) is not the calibration's"):
-        sc.data_geometry(survey, half, FOOTPRINT)
+        se.data_geometry(survey, half, FOOTPRINT)
     # the calibration's own survey passes: its footprint, n(r) and z_eff (a uniform sample's
     # mean redshift, about 0.076, within 0.01 of 0.08)
     right = _catalogue(int(N_G * volume), FOOTPRINT)
     assert (
-        sc.data_geometry(survey, right, FOOTPRINT).record()["target_sha256"]
+        se.data_geometry(survey, right, FOOTPRINT).record()["target_sha256"]
         == (survey.geometry["target_sha256"])
     )
     with pytest.raises(BullseyeError, match="slabs"):

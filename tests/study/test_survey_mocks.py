@@ -11,6 +11,7 @@ from astropy.cosmology import FlatLambdaCDM, z_at_value
 from _survey_design import DENSITY, FAR, NEAR, SMOOTHING, data_catalogue, write_design
 from bullseye._errors import BullseyeError
 from bullseye.inference.design import HOD_PRIOR
+from bullseye.study import survey_geometry as sg
 from bullseye.study import survey_mocks as sm
 from bullseye.survey.catalog import read_catalog
 from bullseye.survey.footprint import Footprint
@@ -27,7 +28,7 @@ def design(tmp_path_factory):
 def geometry(design, tmp_path_factory):
     path = data_catalogue(tmp_path_factory.mktemp("data") / "data.fits", design, NORTH)
     catalog = read_catalog(path, omega_m=0.3)
-    return sm.geometry_from_catalog(catalog, NORTH, NEAR, FAR, DENSITY, SMOOTHING)
+    return sg.geometry_from_catalog(catalog, NORTH, NEAR, FAR, DENSITY, SMOOTHING)
 
 
 def test_a_rerun_does_nothing_and_a_changed_footprint_makes_new_mocks(design, geometry, tmp_path):
@@ -44,7 +45,7 @@ def test_a_rerun_does_nothing_and_a_changed_footprint_makes_new_mocks(design, ge
     assert stamps == {p.name: p.stat().st_mtime_ns for p in (out / "rows").iterdir()}
     # another footprint is another study: its own key, directory and mocks
     south = Footprint.from_bounds(0.0, 360.0, 0.0, 80.0)
-    other = sm.SurveyGeometry(**{**geometry.__dict__, "footprint": south})
+    other = sg.SurveyGeometry(**{**geometry.__dict__, "footprint": south})
     assert other.key() != geometry.key()
     other_out = sm.study_dir(tmp_path, other, "design")
     assert other_out != out
@@ -54,7 +55,7 @@ def test_a_rerun_does_nothing_and_a_changed_footprint_makes_new_mocks(design, ge
     # a second catalogue of the same geometry (another draw of the data, the same constant
     # target and z_eff) finds the mocks made already
     second = data_catalogue(tmp_path / "second.fits", design, NORTH, seed=6)
-    twin = sm.geometry_from_catalog(
+    twin = sg.geometry_from_catalog(
         read_catalog(second, omega_m=0.3), NORTH, NEAR, FAR, DENSITY, SMOOTHING, geometry.z_eff
     )
     assert sm.study_dir(tmp_path, twin, "design") == out

@@ -206,12 +206,12 @@ def _estimate(args, survey, manifest):
     """Estimate with the survey calibration; write DIR/fsigma8.csv; the lines to print."""
     from pathlib import Path
 
-    from ..inference.survey_calibration import (
+    from ..inference.survey_estimate import (
         estimate_catalog,
         estimate_rows,
         write_estimate_csv,
     )
-    from ..study.survey_mocks import catalog_sample
+    from ..study.survey_geometry import catalog_sample
 
     g = survey.geometry
     catalog, footprint, _, _ = catalog_sample(

@@ -102,7 +102,7 @@ def _add_columns(parser):
 
 def sample_of(args):
     """The catalogue's sample by the options (catalogue, footprint, near, far)."""
-    from ..study.survey_mocks import catalog_sample
+    from ..study.survey_geometry import catalog_sample
 
     return catalog_sample(
         args.catalog,

@@ -33,9 +33,11 @@ The file (HDF5, atomic): root attributes ``format`` (:data:`FORMAT`), ``format_v
 target's sha256, range, fiducial Omega_m, z_eff, n_g, slabs, smoothing, volume), ``rows``
 (JSON: mocks used, failed, with NaN); one group per statistic set in
 :mod:`.galaxy_calibration`'s layout.
+
+A catalogue's posterior with its calibration: :mod:`.survey_estimate`; the challenge of
+held-out mocks: :mod:`.survey_challenge`.
 """
 
-import csv
 import json
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -43,28 +45,18 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from .._errors import BullseyeError
 from .._io import atomic_path, attribute_value
 from .._version import __version__
-from ..stats.sample_marginals import marginal
+from ..study.survey_geometry import geometry_from_catalog
 from ..study.survey_mocks import (
     add_multipoles,
-    geometry_from_catalog,
-    geometry_from_record,
-    geometry_randoms,
-    multipole_names,
-    multipole_summary,
     plan_tasks,
     read_rows,
     run_mock_study,
     study_dir,
-    summary_names,
-    survey_summary,
 )
-from ..survey.mocks import footprint_sha256, target_density
-from . import challenge
 from .design import HOD_PRIOR
 from .galaxy_bundle import BLOCKS, block_compression, set_columns
 from .galaxy_calibration import (
@@ -73,23 +65,12 @@ from .galaxy_calibration import (
     read_calibration_group,
     write_calibration_group,
 )
-from .galaxy_estimate import Estimate, estimate_compressed
 from .training import TracerFamily, TrainingSet, flat_growth_rate
 
 FORMAT = "bullseye-survey-calibration"
 FORMAT_VERSION = 1
 #: The statistic sets a survey calibration may hold (:data:`.galaxy_bundle.STATISTIC_SETS`).
 SURVEY_SETS = ("bullseye", "multipoles", "joint")
-#: The outputs reported, their units.
-OUTPUTS = {
-    "f_sigma8": "dimensionless, at z_eff: f(z_eff) times the clustering amplitude sigma8",
-    "f": "dimensionless, at z_eff (flat background)",
-    "omega_m": "dimensionless, a = 1",
-    "sigma8": "linear rms in 8 Mpc/h spheres of the mocks' clustering (read at z_eff)",
-    "b_eff": "dimensionless: P_tm / P_mm of the box's galaxies",
-}
-#: The challenge's outputs.
-SCORED = ("f", "f_sigma8", "omega_m")
 #: The slicing rule's name in the calibration setup (the data's slabs, one smoothing).
 SLICING_RULE = "survey slabs of the data (place_slabs), one smoothing"
 #: Spectrum of the design's boxes.
@@ -194,7 +175,7 @@ class SurveyCalibration:
     Attributes
     ----------
     geometry : dict
-        :meth:`bullseye.study.survey_mocks.SurveyGeometry.record`.
+        :meth:`bullseye.study.survey_geometry.SurveyGeometry.record`.
     calibrations : dict of str to Calibration
     rows : dict
         The mocks' counts (:func:`training_rows`) of the first set, and ``per_set``: the
@@ -348,344 +329,6 @@ def read_survey_calibration(path):
     return SurveyCalibration(geometry, calibrations, rows)
 
 
-# ------------------------------------------------------------------------- the estimate
-
-
-def epoch_estimate(estimate, calibration, z_eff):
-    """An :class:`~.galaxy_estimate.Estimate` of :data:`OUTPUTS` at z_eff from one at a = 1:
-    the same posterior samples, f and f sigma8 recomputed at z_eff (module docstring)."""
-    omega_m, sigma8 = estimate.samples["omega_m"], estimate.samples["sigma8"]
-    f = growth_rate_at(omega_m, z_eff)
-    samples = {
-        "f_sigma8": f * sigma8,
-        "f": f,
-        "omega_m": omega_m,
-        "sigma8": sigma8,
-        "b_eff": estimate.samples["b_eff"],
-    }
-    om = calibration.prior["omega_m"]
-    bounds = {
-        "f_sigma8": (None, None),
-        "f": tuple(float(v) for v in growth_rate_at(np.array(om), z_eff)),
-        "omega_m": tuple(om),
-        "sigma8": tuple(calibration.prior["sigma8"]),
-        "b_eff": (None, None),
-    }
-    marginals = {k: marginal(v, bounds[k]) for k, v in samples.items()}
-    return Estimate(samples, marginals, estimate.ess)
-
-
-def estimate_values(survey, values, seed, sets=None):
-    """{set: Estimate at z_eff} of N data sets' raw summaries (N, d) in the geometry's
-    components (the full vector the mocks have; each set takes its own)."""
-    values = np.atleast_2d(np.asarray(values, dtype=np.float64))
-    n_g = float(survey.geometry["number_density_h3_mpc3"])
-    out = {}
-    for name in sets or survey.calibrations:
-        cal = survey.get(name)
-        names = tuple(cal.training.names)
-        columns = [list(survey_names(survey)).index(n) for n in names]
-        part = values[:, columns]
-        if not np.all(np.isfinite(part)):
-            raise BullseyeError(
-                f"survey estimate: the data's {name} summary has no value in some component "
-                "(no slab with a path there)"
-            )
-        data = cal.compression.apply(part)
-        found = estimate_compressed(cal, data, np.full(len(part), n_g), 1.0, seed)
-        out[name] = [epoch_estimate(e, cal, survey.z_eff) for e in found]
-    return out
-
-
-def survey_names(survey):
-    """The full summary's components: the widest set's names, in the mocks' order."""
-    return tuple(max((c.training.names for c in survey.calibrations.values()), key=len))
-
-
-# ------------------------------------------------------------------------- the challenge
-
-
-def true_epoch_outputs(omega_m, sigma8, z_eff):
-    """The truths of mocks of boxes at (Omega_m, sigma8): f and f sigma8 at z_eff."""
-    omega_m, sigma8 = np.asarray(omega_m, float), np.asarray(sigma8, float)
-    f = growth_rate_at(omega_m, z_eff)
-    return {"f": f, "f_sigma8": f * sigma8, "omega_m": omega_m, "sigma8": sigma8}
-
-
-def _prior_widths(cal, z_eff, seed, draws=20_000):
-    unit = np.random.default_rng(seed).uniform(size=(draws, len(cal.parameter_names)))
-    theta = cal.from_unit(unit)
-    truth = true_epoch_outputs(theta[:, 0], theta[:, 1], z_eff)
-    return {k: challenge.prior_width(truth[k]) for k in SCORED}
-
-
-def score(estimates, truth, reference, reference_truth, prior):
-    """The box challenge's criteria (:func:`.challenge.score`'s, from its parts) with the
-    truths at z_eff: per output of :data:`SCORED` the coverages, SBC ranks, mean and rms z,
-    the thirds against the reference and the width."""
-    summaries = [e.summary() for e in estimates]
-    ref_summaries = [e.summary() for e in reference]
-    n = len(summaries)
-    out = {}
-    for name in SCORED:
-        mean = np.array([s[name]["mean"] for s in summaries])
-        sd = np.array([s[name]["std"] for s in summaries])
-        z = challenge.z_scores(mean, sd, truth[name])
-        ref_mean = np.array([s[name]["mean"] for s in ref_summaries])
-        ref_sd = np.array([s[name]["std"] for s in ref_summaries])
-        z_ref = challenge.z_scores(ref_mean, ref_sd, reference_truth[name])
-        samples = np.array([e.samples[name] for e in estimates])
-        row = {
-            f"coverage{int(100 * level)}": challenge.coverage(
-                truth[name], *challenge.interval_bounds(summaries, name, level), level
-            )
-            for level in challenge.LEVELS
-        }
-        ranks = challenge.sbc_ranks(samples, truth[name])
-        row["ranks"] = challenge.rank_uniformity(ranks, samples.shape[1])
-        row["mean_z"] = {"value": float(z.mean()), "limit": 2 / np.sqrt(n), "noise": 1 / np.sqrt(n)}
-        rms = float(np.sqrt(np.mean(z**2)))
-        row["rms_z"] = {"value": rms, "band": (1 - 2 / np.sqrt(2 * n), 1 + 2 / np.sqrt(2 * n))}
-        for key in ("omega_m", "sigma8"):
-            bounds = prior["bounds"][key]
-            row[f"thirds_{key}"] = challenge.compare_thirds(
-                z,
-                z_ref,
-                challenge.thirds(truth[key], bounds),
-                challenge.thirds(reference_truth[key], bounds),
-            )
-        widths = challenge.interval_bounds(summaries, name, 0.68)
-        row["width"] = challenge.median_width(*widths, prior["widths"][name])
-        out[name] = row
-    return out
-
-
-def run_challenge(survey, rows, statistic_set, seed):
-    """Estimate held-out mocks (rows of :mod:`bullseye.study.survey_mocks`, made from boxes
-    the calibration never saw) and score them (:func:`score`); beside them, data drawn from
-    the calibration's own model at the same truths (the reference of the thirds).
-
-    Returns
-    -------
-    dict
-        ``scores``, ``passed`` (per output, :func:`.challenge.passed`), ``n``, per mock
-        ``name``, ``truth``, ``summary`` and ``cdf`` (each output's posterior CDF at its
-        truth), and the rows left out (failed, or NaN in the set's components).
-    """
-    cal = survey.get(statistic_set)
-    n_g = float(survey.geometry["number_density_h3_mpc3"])
-    names = tuple(cal.training.names)
-    made = [r for r in rows if "failed" not in r]
-    values = np.array(
-        [
-            [dict(zip(r["names"], r["values"], strict=True)).get(n, np.nan) for n in names]
-            for r in made
-        ],
-        dtype=np.float64,
-    )
-    ok = np.all(np.isfinite(values), axis=1)
-    used = [r for r, good in zip(made, ok, strict=True) if good]
-    if len(used) < 2:
-        raise BullseyeError(f"challenge: {len(used)} usable held-out mocks")
-    values = values[ok]
-    omega_m = np.array([r["task"]["omega_m"] for r in used])
-    sigma8 = np.array([r["task"]["sigma8"] for r in used])
-    z_eff = survey.z_eff
-    with threadpool_limits(1):
-        data = cal.compression.apply(values)
-        found = estimate_compressed(cal, data, np.full(len(used), n_g), 1.0, seed)
-        estimates = [epoch_estimate(e, cal, z_eff) for e in found]
-        hod = np.array([[r["task"]["hod"][k] for k in cal.parameter_names[2:]] for r in used])
-        theta = np.column_stack([omega_m, sigma8, hod])
-        drawn = cal.draw_data(theta, np.full(len(used), n_g), np.ones(len(used)), seed + 1)
-        reference = [
-            epoch_estimate(e, cal, z_eff)
-            for e in estimate_compressed(cal, drawn, np.full(len(used), n_g), 1.0, seed)
-        ]
-    truth = true_epoch_outputs(omega_m, sigma8, z_eff)
-    prior = {
-        "widths": _prior_widths(cal, z_eff, seed),
-        "bounds": {k: cal.prior[k] for k in ("omega_m", "sigma8")},
-    }
-    scores = score(estimates, truth, reference, truth, prior)
-    return {
-        "statistic_set": statistic_set,
-        "n": len(used),
-        "boxes": len({r["task"]["box"] for r in used}),
-        "left_out": [r["task"]["name"] for r in rows if r not in used],
-        "scores": scores,
-        "passed": {k: challenge.passed(v) for k, v in scores.items()},
-        "name": [r["task"]["name"] for r in used],
-        "truth": {k: v.tolist() for k, v in truth.items()},
-        "summary": [e.summary() for e in estimates],
-        "cdf": {k: [e.cdf(k, t) for e, t in zip(estimates, truth[k], strict=True)] for k in SCORED},
-    }
-
-
-# ------------------------------------------------------------------------- a catalogue
-
-
-#: The n(r) check: a catalogue's count in each of :data:`DENSITY_SHELLS` equal-volume shells
-#: of the range within :data:`DENSITY_TOLERANCE` (relative) of the target's.
-DENSITY_SHELLS = 4
-DENSITY_TOLERANCE = 0.15
-#: z_eff of the data within this of the calibration's.
-Z_EFF_TOLERANCE = 0.01
-
-
-def data_geometry(survey, catalog, footprint):
-    """The calibration's geometry for a catalogue, after the checks that it is the
-    calibration's survey (each a one-line refusal): the footprint's sha256, the fiducial
-    Omega_m, the n(r) (counts in :data:`DENSITY_SHELLS` equal-volume shells within
-    :data:`DENSITY_TOLERANCE` of the target's) and z_eff (within :data:`Z_EFF_TOLERANCE`).
-
-    Returns
-    -------
-    SurveyGeometry
-        The calibration's slabs, range, smoothing and target, the catalogue's footprint.
-    """
-    record = survey.geometry
-    sha = footprint_sha256(footprint)
-    if sha != record["footprint_sha256"]:
-        raise BullseyeError(
-            f"survey calibration: the catalogue's footprint (sha256 {sha[:16]}) is not the "
-            f"calibration's ({record['footprint_sha256'][:16]})"
-        )
-    if not np.isclose(float(catalog.omega_m), record["omega_m_fiducial"]):
-        raise BullseyeError(
-            f"survey calibration: the catalogue is read at Omega_m {catalog.omega_m:g}, the "
-            f"calibration at {record['omega_m_fiducial']:g}"
-        )
-    near, far = record["min_distance_mpch"], record["max_distance_mpch"]
-    inside = footprint.contains(catalog.ra, catalog.dec)
-    r = catalog.distance[inside & (catalog.distance >= near) & (catalog.distance <= far)]
-    edges = (near**3 + (far**3 - near**3) * np.linspace(0, 1, DENSITY_SHELLS + 1)) ** (1 / 3)
-    counts, _ = np.histogram(r, edges)
-    target = record_target(record)
-    expected = np.array(
-        [shell_expectation(target, footprint.solid_angle(), a, b) for a, b in pairwise(edges)]
-    )
-    worst = int(np.argmax(np.abs(counts / expected - 1)))
-    if abs(counts[worst] / expected[worst] - 1) > DENSITY_TOLERANCE:
-        raise BullseyeError(
-            f"survey calibration: the catalogue's n(r) is not the calibration's: "
-            f"{counts[worst]} galaxies between {edges[worst]:.1f} and {edges[worst + 1]:.1f} "
-            f"Mpc/h, the target {expected[worst]:.0f}"
-        )
-    z_eff = float(
-        np.mean(catalog.redshift[inside & (catalog.distance >= near) & (catalog.distance <= far)])
-    )
-    if abs(z_eff - record["z_eff"]) > Z_EFF_TOLERANCE:
-        raise BullseyeError(
-            f"survey calibration: the catalogue's z_eff {z_eff:.4f} is not the "
-            f"calibration's {record['z_eff']:.4f}"
-        )
-    geometry = geometry_from_record(record, footprint)
-    survey.check(geometry.record())
-    return geometry
-
-
-def pairwise(edges):
-    return list(zip(edges[:-1], edges[1:], strict=True))
-
-
-def record_target(record):
-    """The n(r) target (edges Mpc/h, densities (h/Mpc)^3) of a geometry record."""
-    return (
-        np.asarray(record["target"]["edges_mpch"]),
-        np.asarray(record["target"]["density_h3_mpc3"]),
-    )
-
-
-def shell_expectation(target, solid_angle, near, far, points=257):
-    """Galaxies the target expects between ``near`` and ``far`` (Mpc/h) over ``solid_angle``
-    (sr): the integral of n(r) r^2 dr (trapezoid on ``points`` radii) times the solid angle."""
-    r = np.linspace(near, far, points)
-    return float(solid_angle * np.trapezoid(target_density(r, target) * r**2, r))
-
-
-def estimate_catalog(survey, catalog, footprint, seed=0, sets=None):
-    """The posterior of a catalogue with its survey calibration.
-
-    Parameters
-    ----------
-    survey : SurveyCalibration
-    catalog : SurveyCatalog
-        The sample, read in the calibration's fiducial background.
-    footprint : Footprint
-        Its footprint (the same rule that made the calibration's).
-    seed : int
-    sets : sequence of str, optional
-        Default every set of the calibration.
-
-    Returns
-    -------
-    (dict of str to Estimate, ndarray, SurveyGeometry)
-        Each set's posterior at z_eff, the data's summary, the geometry measured in.
-    """
-    geometry = data_geometry(survey, catalog, footprint)
-    values = data_summary(catalog, geometry, survey_names(survey))
-    return (
-        {k: v[0] for k, v in estimate_values(survey, values, seed, sets).items()},
-        values,
-        geometry,
-    )
-
-
-def data_summary(catalog, geometry, names):
-    """The data's summary in the components ``names``, measured as the mocks' were: the
-    path ratios in the slabs, and P0, P2 against the geometry's randoms where asked."""
-    values, _ = survey_summary(catalog, geometry)
-    known = dict(zip(summary_names(geometry.filling_factors), values, strict=True))
-    if any(n in multipole_names() for n in names):
-        poles = multipole_summary(catalog, geometry, geometry_randoms(geometry))
-        known.update(zip(multipole_names(), poles, strict=True))
-    missing = [n for n in names if n not in known]
-    if missing:
-        raise BullseyeError(f"survey estimate: no measurement of {', '.join(missing)}")
-    return np.array([known[n] for n in names])
-
-
-#: Columns of the estimate table, and their units (the CSV's comment line).
-CSV_KEYS = ("median", "mean", "std", "lo68", "hi68", "lo95", "hi95")
-
-
-def estimate_rows(estimates, survey, n_galaxies):
-    """One row per statistic set: the outputs' median, mean, sd and 68%/95% intervals."""
-    rows = []
-    for name, e in estimates.items():
-        summary = e.summary()
-        row = {
-            "statistics": name,
-            "z_eff": survey.z_eff,
-            "n_galaxies": int(n_galaxies),
-            "number_density_h3_mpc3": survey.geometry["number_density_h3_mpc3"],
-            "volume_mpch3": survey.geometry["volume_mpch3"],
-            "mocks": survey.rows.get("used"),
-        }
-        for output in OUTPUTS:
-            row[f"{output}_median"] = float(e.marginals[output].quantile([0.5])[0])
-            for key in CSV_KEYS[1:]:
-                row[f"{output}_{key}"] = summary[output][key]
-            row[f"{output}_prior_edge"] = summary[output]["edge"] or ""
-        rows.append(row)
-    return rows
-
-
-def write_estimate_csv(path, rows):
-    """Write the rows atomically after a comment line of units."""
-    units = "; ".join(f"{k}: {v}" for k, v in OUTPUTS.items())
-    with atomic_path(path) as tmp, open(tmp, "w", newline="") as f:
-        f.write(
-            f"# bullseye {__version__} survey estimate; number_density (h/Mpc)^3, volume "
-            f"(Mpc/h)^3; {units}; lo/hi68, lo/hi95: equal-tailed intervals\n"
-        )
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    return path
-
-
 def calibrate_catalog(
     catalog,
     footprint,
@@ -707,7 +350,7 @@ def calibrate_catalog(
     Parameters
     ----------
     catalog, footprint, min_distance, max_distance
-        The sample (:func:`bullseye.study.survey_mocks.catalog_sample`; Mpc/h).
+        The sample (:func:`bullseye.study.survey_geometry.catalog_sample`; Mpc/h).
     design_dir : path
         A design run with snapshots (and FoF halos) of its boxes.
     out : path
@@ -720,7 +363,7 @@ def calibrate_catalog(
         Default two per box of the design.
     density, smoothing : float, optional
         The target n_g ((h/Mpc)^3) and the wedges' sigma (Mpc/h):
-        :func:`~bullseye.study.survey_mocks.geometry_from_catalog`'s defaults.
+        :func:`~bullseye.study.survey_geometry.geometry_from_catalog`'s defaults.
     seed : int
         Seeds the mocks' draws (plan) and the GP optimisers.
     multipoles : bool
