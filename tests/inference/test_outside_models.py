@@ -55,10 +55,11 @@ def shifts():
         assert f.attrs["design_hash"] == bundle.design_hash
         reference = [e.summary() for e in _estimates(bundle, f["reference"])]
         model = [e.summary() for e in _estimates(bundle, f[MODEL])]
+    pairs = list(zip(model, reference, strict=True))
     return {
-        o: np.array([(m[o]["mean"] - r[o]["mean"]) / r[o]["std"] for m, r in zip(model, reference, strict=True)])
+        o: np.array([(m[o]["mean"] - r[o]["mean"]) / r[o]["std"] for m, r in pairs])
         for o in OUTPUTS
-    }  # fmt: skip
+    }
 
 
 def test_the_shift_is_the_docs_number(shifts):
@@ -84,8 +85,8 @@ def test_the_report_states_the_shipped_shifts_and_the_docs_agree(tmp_path):
            "shift_se": 0.2}, "omega_m": {"mean_shift": 0.0, "shift_se": 0.1}}  # fmt: skip
     fine = {o: {"mean_shift": 0.2, "shift_se": 0.1} for o in OUTPUTS}
     path = tmp_path / "s.json"
-    path.write_text(json.dumps({"n_boxes": 3, "pass_sigma": 0.5,
-                                "shifts": {"a": {"joint": one}, "b": {"joint": fine}}}))  # fmt: skip
+    shifts = {"a": {"joint": one}, "b": {"joint": fine}}
+    path.write_text(json.dumps({"n_boxes": 3, "pass_sigma": 0.5, "shifts": shifts}))
     lines = outside_html(path)
     assert "a, joint: f_sigma8 -0.70" in lines and lines.count("fails") == 1
     assert "b, joint" in lines and lines.count("passes") == 1
