@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "inference"))
@@ -19,17 +20,20 @@ import test_galaxy_challenge  # noqa: E402
 from bullseye.inference import challenge  # noqa: E402
 from bullseye.inference.galaxy_calibration import Calibration  # noqa: E402
 
-LIKELIHOOD = Calibration.log_likelihood
+#: The likelihood both :meth:`Calibration.log_likelihood` and the sampler's
+#: :meth:`Calibration.log_posterior` call (a mutant of log_likelihood alone would miss it).
+LIKELIHOOD = Calibration._log_likelihood_of
 Z_SCORES = challenge.z_scores
 BOUNDS = challenge.interval_bounds
 TRUTH = challenge.true_outputs
 
 
 def _volume_scaled(factor):
-    def log_likelihood(self, unit, data, number_density, volume_factor):
-        return LIKELIHOOD(self, unit, data, number_density, volume_factor * factor)
+    def log_likelihood_of(self, unit, each, data, number_density, volume_factor):
+        scaled = np.asarray(volume_factor, dtype=np.float64) * factor
+        return LIKELIHOOD(self, unit, each, data, number_density, scaled)
 
-    return log_likelihood
+    return log_likelihood_of
 
 
 def _truth_f_for_f_sigma8(omega_m, sigma8):
@@ -40,10 +44,10 @@ def _truth_f_for_f_sigma8(omega_m, sigma8):
 MUTANTS = {
     "posterior = prior (volume factor / 1e6)": (
         Calibration,
-        "log_likelihood",
+        "_log_likelihood_of",
         _volume_scaled(1e-6),
     ),
-    "volume factor halved": (Calibration, "log_likelihood", _volume_scaled(0.5)),
+    "volume factor halved": (Calibration, "_log_likelihood_of", _volume_scaled(0.5)),
     "z with twice the sigma": (
         challenge,
         "z_scores",

@@ -110,7 +110,7 @@ def test_parser_and_every_help_load_no_heavy_module():
 import contextlib, io, sys
 from bullseye.cli import COMMANDS, build_parser
 parser = build_parser()
-names = [c.rstrip("_") for c in COMMANDS]
+names = [c.rstrip("_").replace("_", "-") for c in COMMANDS]  # modules to commands
 for argv in [["--help"], *([name, "--help"] for name in names)]:
     with contextlib.redirect_stdout(io.StringIO()) as text, contextlib.suppress(SystemExit):
         parser.parse_args(argv)
