@@ -251,7 +251,7 @@ class Calibration:
         density = np.broadcast_to(np.asarray(number_density, dtype=np.float64), n_sets)
         volume = np.broadcast_to(np.asarray(volume_factor, dtype=np.float64), n_sets)
         mean, variance = self.predict(unit, density[each])
-        cov = np.array(self.statistical_covariance(unit, density[each], volume[each]))
+        cov = self.statistical_covariance(unit, density[each], volume[each])
         diagonal = np.einsum("pii->pi", cov)
         diagonal += variance  # the emulator's own error, beside the data's noise
         lower = np.linalg.cholesky(cov)
