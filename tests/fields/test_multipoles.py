@@ -79,6 +79,21 @@ def test_kaiser_field_returns_its_beta_and_dispersion(beta, sigma_p, damping):
         np.testing.assert_allclose(est["beta_ratio"], beta, rtol=0.03)
 
 
+def test_kaiser_beta_without_the_fit_keeps_the_ratio_columns():
+    """fit=False (the Kaiser estimator's path): the ratio inversion's columns bit for bit
+    those of the full call, every fit column NaN."""
+    n, box = 32, 200.0
+    field = gaussian_field(n, box, kaiser_power(0.5, 2.0), seed=3)
+    poles = power_multipoles(field, box, "z", window=None)
+    full = kaiser_beta(poles, [0.1, 0.3])
+    ratio_only = kaiser_beta(poles, [0.1, 0.3], fit=False)
+    for name in ("k_max", "n_modes", "ratio", "ratio_error", "beta_ratio", "beta_ratio_error"):
+        np.testing.assert_array_equal(ratio_only[name], full[name])
+    assert np.all(np.isfinite(full["beta_fit"]))
+    for name in ("beta_fit", "beta_fit_error", "sigma_p", "sigma_p_error", "chi2", "dof"):
+        assert np.all(np.isnan(ratio_only[name]))
+
+
 def test_beta_errors_match_the_scatter_of_realizations():
     n, box, beta = 32, 200.0, 0.5
     estimates = [

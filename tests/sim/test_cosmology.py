@@ -85,6 +85,30 @@ def test_vectorised_growth_rates_match_heath_and_the_scalar_solver():
         growth_rates_today([0.3, 0.0], 0.7)
 
 
+def test_simpson_rule_of_the_sigma_integral_is_scipys():
+    """The sigma(R) integral's own composite Simpson rule against scipy's on the same
+    uniform grid (scipy.integrate is not imported for it: 0.5 s a command)."""
+    from scipy.integrate import simpson
+
+    from bullseye.sim.cosmology import _SIGMA_LNX, _simpson_uniform
+
+    y = np.exp(3 * _SIGMA_LNX) / (1 + np.exp(4 * _SIGMA_LNX))
+    assert _simpson_uniform(y, _SIGMA_LNX[1] - _SIGMA_LNX[0]) == pytest.approx(
+        simpson(y, x=_SIGMA_LNX), rel=1e-13
+    )
+    x = np.linspace(0.0, 2.0, 5)  # exact for a cubic
+    assert _simpson_uniform(x**3 - x, 0.5) == pytest.approx(2.0, rel=1e-14)
+    with pytest.raises(ValueError, match="odd number"):
+        _simpson_uniform(np.ones(4), 1.0)
+
+
+def test_growth_rates_today_refuse_a_bounce():
+    from bullseye.sim.cosmology import growth_rates_today
+
+    with pytest.raises(BullseyeError, match="bounces"):
+        growth_rates_today(0.1, 2.0)
+
+
 def test_paper_growth_rates():
     # docs/science.md: f = 0.52 open vs 0.55 flat at a = 1 for omega_m = 0.34; the
     # paper's Omega^0.6 = 0.5235 approximates the open value to ~1.5%.

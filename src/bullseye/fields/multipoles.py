@@ -559,7 +559,7 @@ def check_k_max(k_max_values, box_size, name="k_max"):
     return values
 
 
-def kaiser_beta(poles, k_max_values=None, damping="lorentzian"):
+def kaiser_beta(poles, k_max_values=None, damping="lorentzian", fit=True):
     """beta from P2/P0 and from a Kaiser x Fingers-of-God fit, against k_max.
 
     Parameters
@@ -575,6 +575,9 @@ def kaiser_beta(poles, k_max_values=None, damping="lorentzian"):
         is left).
     damping : {"lorentzian", "gaussian"}
         Fingers-of-God factor of the fit.
+    fit : bool
+        Make the Kaiser x Fingers-of-God fit; without it (the ratio inversion alone, what
+        :mod:`bullseye.inference.kaiser` uses, 30 times faster) its columns are NaN.
 
     Returns
     -------
@@ -594,10 +597,11 @@ def kaiser_beta(poles, k_max_values=None, damping="lorentzian"):
             k_max_values = [poles.fundamental]
     k_max_values = check_k_max(k_max_values, poles.box_size)
     centres = _shell_numbers(poles) * poles.fundamental
-    k, mu2, weight, shell, _, _ = _mode_geometry(
-        poles.n_mesh, poles.box_size, poles.line_of_sight_axis, k_max_values.max(), compact=True
-    )
-    geometry = (k, mu2, weight, shell)
+    if fit:
+        k, mu2, weight, shell, _, _ = _mode_geometry(
+            poles.n_mesh, poles.box_size, poles.line_of_sight_axis, k_max_values.max(), compact=True
+        )
+        geometry = (k, mu2, weight, shell)
     names = (
         "k_max n_modes ratio ratio_error beta_ratio beta_ratio_error "
         "beta_fit beta_fit_error sigma_p sigma_p_error chi2 dof"
@@ -609,7 +613,8 @@ def kaiser_beta(poles, k_max_values=None, damping="lorentzian"):
         out["n_modes"][i] = poles.n_modes[upto].sum()
         if not upto.any():
             continue
-        estimates = _ratio_estimate(poles, upto) + _fit_kaiser(poles, upto, geometry, damping)
+        fitted = _fit_kaiser(poles, upto, geometry, damping) if fit else (np.nan,) * 6
+        estimates = _ratio_estimate(poles, upto) + fitted
         for name, value in zip(names[2:], estimates, strict=True):
             out[name][i] = value
     return out

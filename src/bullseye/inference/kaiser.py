@@ -205,7 +205,7 @@ def kaiser_from_multipoles(box, k_max=K_MAX, provenance=None):
         raise BullseyeError(
             f"k_max {k_values.max():g} h/Mpc: the multipoles were kept up to {box['k_max']:g} h/Mpc"
         )
-    per_axis = [kaiser_beta(poles, k_values) for poles in box["poles"].values()]
+    per_axis = [kaiser_beta(poles, k_values, fit=False) for poles in box["poles"].values()]
     beta, error = _mean_ratio_beta(per_axis, primary)
     result = {
         "beta": beta,

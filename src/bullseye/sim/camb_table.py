@@ -15,7 +15,6 @@ from importlib import resources
 
 import h5py
 import numpy as np
-from scipy.interpolate import RectBivariateSpline
 
 from .._errors import BullseyeError
 
@@ -48,7 +47,7 @@ def interpolate_transfer(ln_omega_m, ln_k, ln_transfer, omega_m, k, spline=None)
         T(k), dimensionless.
     """
     if spline is None:
-        spline = RectBivariateSpline(ln_omega_m, ln_k, ln_transfer, kx=3, ky=3, s=0)
+        spline = _bicubic(ln_omega_m, ln_k, ln_transfer)
     scalar = np.ndim(omega_m) == 0
     x = np.log(np.atleast_1d(np.asarray(omega_m, dtype=np.float64)))
     k = np.asarray(k, dtype=np.float64)
@@ -74,8 +73,15 @@ def _table():
             transfer = f["transfer"][()]
             error = float(f.attrs["max_interpolation_error"])
     ln_nodes, ln_k, ln_transfer = np.log(nodes), np.log(k), np.log(transfer)
-    spline = RectBivariateSpline(ln_nodes, ln_k, ln_transfer, kx=3, ky=3, s=0)
-    return ln_nodes, ln_k, ln_transfer, error, spline
+    return ln_nodes, ln_k, ln_transfer, error, _bicubic(ln_nodes, ln_k, ln_transfer)
+
+
+def _bicubic(ln_omega_m, ln_k, ln_transfer):
+    """The interpolating bicubic spline of ln T on its nodes. scipy.interpolate is imported
+    here, not with the module: 0.6 s that only a camb spectrum needs."""
+    from scipy.interpolate import RectBivariateSpline
+
+    return RectBivariateSpline(ln_omega_m, ln_k, ln_transfer, kx=3, ky=3, s=0)
 
 
 def table_range():

@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import simpson, solve_ivp
 
 from .._errors import BullseyeError
 from . import camb_table
@@ -289,6 +288,8 @@ class Cosmology:
         """
         sol = self._cache.get("growth")
         if sol is None:
+            from scipy.integrate import solve_ivp  # 0.5 s to import: only when D(a) is asked
+
 
             def rhs(u, y):
                 a = math.exp(u)
@@ -400,7 +401,7 @@ class Cosmology:
         x = np.exp(_SIGMA_LNX)
         k = x / radius
         integrand = k**3 * self._shape(k) * window(x) ** 2
-        return simpson(integrand, x=_SIGMA_LNX) / (2 * math.pi**2)
+        return _simpson_uniform(integrand, _SIGMA_LNX[1] - _SIGMA_LNX[0]) / (2 * math.pi**2)
 
     def linear_power(self, k, a=1.0):
         """Linear matter power spectrum P(k, a) in (Mpc/h)^3, k in h/Mpc.
@@ -508,15 +509,35 @@ def planck18(omega_m, sigma8):
     )
 
 
+def _simpson_uniform(values, step):
+    """Composite Simpson rule of samples on a uniform grid of an odd number of points."""
+    values = np.asarray(values, dtype=np.float64)
+    if values.size % 2 != 1 or values.size < 3:
+        raise ValueError("Simpson's rule needs an odd number (>= 3) of samples")
+    return step / 3.0 * (
+        values[0] + values[-1] + 4.0 * values[1:-1:2].sum() + 2.0 * values[2:-1:2].sum()
+    )
+
+
+#: Gauss-Legendre nodes and weights on t in [0, 1] for :func:`growth_rates_today`.
+_HEATH_X, _HEATH_WX = np.polynomial.legendre.leggauss(96)
+_HEATH_T, _HEATH_W = 0.5 * (_HEATH_X + 1.0), 0.5 * _HEATH_WX
+
+
 def growth_rates_today(omega_m, omega_lambda):
     """Linear growth rate f = dlnD/dlna at a = 1 for many backgrounds at once.
 
-    The first-order growth ODE of :meth:`Cosmology.growth_rate` (g1 = D/a in u = ln a,
-    from the Einstein-de Sitter growing mode at ``A_MIN``, DOP853 at the same
-    tolerances), integrated for every (omega_m, omega_lambda) pair as one vectorised
-    system: what the estimator's posterior grid needs (49 Omega_m values) in one solve
-    instead of 49. Agrees with :meth:`Cosmology.growth_rate` to about 1e-11
-    (tests/sim/test_cosmology.py).
+    Heath's (1977, MNRAS 179, 351) growing mode of matter, curvature and Lambda,
+    D(a) proportional to E(a) I(a) with I(a) = int_0^a da' / (a' E(a'))^3, so that at
+    a = 1 (E = 1)
+
+        f = dlnE/dlna + 1 / I(1),   dlnE/dlna = -(3 omega_m + 2 omega_k) / 2.
+
+    With a = t^2, I(1) = int_0^1 2 t^4 (omega_m + omega_k t^2 + omega_lambda t^6)^(-3/2) dt,
+    a smooth integrand (no bounce before today), by 96-point Gauss-Legendre quadrature:
+    exact to rounding, what the estimator's posterior grid needs (49 Omega_m values)
+    without an ODE solver. Agrees with the growth ODE of :meth:`Cosmology.growth_rate`
+    to about 1e-11 (tests/sim/test_cosmology.py).
 
     Parameters
     ----------
@@ -532,23 +553,14 @@ def growth_rates_today(omega_m, omega_lambda):
         np.asarray(omega_m, dtype=np.float64), np.asarray(omega_lambda, dtype=np.float64)
     )
     shape = omega_m.shape
-    om, ol = omega_m.ravel(), omega_lambda.ravel()
+    om, ol = omega_m.ravel()[:, None], omega_lambda.ravel()[:, None]
     if not np.all(om > 0):
         raise BullseyeError("omega_m must be positive")
     ok = 1.0 - om - ol
-    n = om.size
-
-    def rhs(u, y):
-        a = math.exp(u)
-        e2 = om * a**-3 + ok * a**-2 + ol
-        lg = (-3 * om * a**-3 - 2 * ok * a**-2) / (2 * e2)
-        omega = om * a**-3 / e2
-        g1, dg1 = y[:n], y[n:]
-        return np.concatenate([dg1, -(4 + lg) * dg1 - (3 + lg - 1.5 * omega) * g1])
-
-    start = np.concatenate([np.ones(n), np.zeros(n)])
-    res = solve_ivp(rhs, (math.log(A_MIN), 0.0), start, method="DOP853", rtol=1e-12, atol=1e-14)
-    if not res.success:  # pragma: no cover - smooth ODE, never seen
-        raise RuntimeError(f"growth ODE failed: {res.message}")
-    g1, dg1 = res.y[:n, -1], res.y[n:, -1]
-    return (1.0 + dg1 / g1).reshape(shape)
+    t = _HEATH_T[None, :]
+    cubic = om + ok * t**2 + ol * t**6  # (a E)^2 a with a = t^2
+    if not np.all(cubic > 0):
+        raise BullseyeError("the background bounces before a = 1 (E^2 <= 0): no growing mode")
+    integral = np.sum(_HEATH_W * 2.0 * t**4 * cubic**-1.5, axis=1)
+    dlne = -(3.0 * om[:, 0] + 2.0 * ok[:, 0]) / 2.0
+    return (dlne + 1.0 / integral).reshape(shape)
