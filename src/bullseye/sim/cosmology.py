@@ -290,7 +290,6 @@ class Cosmology:
         if sol is None:
             from scipy.integrate import solve_ivp  # 0.5 s to import: only when D(a) is asked
 
-
             def rhs(u, y):
                 a = math.exp(u)
                 lg = self._dlne_dlna(a)
@@ -514,8 +513,10 @@ def _simpson_uniform(values, step):
     values = np.asarray(values, dtype=np.float64)
     if values.size % 2 != 1 or values.size < 3:
         raise ValueError("Simpson's rule needs an odd number (>= 3) of samples")
-    return step / 3.0 * (
-        values[0] + values[-1] + 4.0 * values[1:-1:2].sum() + 2.0 * values[2:-1:2].sum()
+    return (
+        step
+        / 3.0
+        * (values[0] + values[-1] + 4.0 * values[1:-1:2].sum() + 2.0 * values[2:-1:2].sum())
     )
 
 
