@@ -1,6 +1,7 @@
 """``bullseye design``: show, declare and run, and its one-line errors."""
 
 import tomllib
+from pathlib import Path
 
 import pytest
 
@@ -44,3 +45,34 @@ def test_bad_input_is_one_line_exit_2(argv, words, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert words in err and "\n" not in err
+
+
+def test_challenge_on_workers_is_the_inline_challenge(tmp_path, capsys):
+    """``design challenge`` on the shipped bundle and 4 of the declared held-out boxes
+    (tests/data): the same scores and estimates from this process and from 2 workers, each
+    family group's rows those of the file."""
+    import json
+    from importlib import resources
+
+    import numpy as np
+
+    from bullseye.inference.training import read_training_set, write_training_set
+
+    held = read_training_set(Path(__file__).parent.parent / "data" / "galaxy_held_out_camb.h5")
+    boxes = np.unique(held.box)[:4]
+    part = held.rows(np.isin(held.box, boxes))
+    bundle = resources.files("bullseye") / "data" / "galaxy_calibration_camb.h5"
+    found = {}
+    for workers in ("1", "2"):
+        out = tmp_path / f"w{workers}"
+        (out / "held_out").mkdir(parents=True)
+        write_training_set(out / "held_out" / "training_set.h5", part)
+        argv = ["design", "challenge", "--out", str(out), "--calibration", str(bundle)]
+        assert main([*argv, "--sets", "multipoles", "--workers", workers]) == 0
+        assert "challenge:" in capsys.readouterr().out
+        found[workers] = json.loads((out / "challenge.json").read_text())["results"]
+    assert found["1"] == found["2"]
+    galaxies, matter = found["1"]
+    assert galaxies["n"] == int(np.sum(part.family != "matter"))
+    assert matter["n"] == int(np.sum(part.family == "matter")) == len(boxes)
+    assert sorted(matter["box"]) == sorted(part.box[part.family == "matter"].tolist())

@@ -77,27 +77,33 @@ def _line(row):
 
 
 def _challenge(args, spec, out, path):
-    from ..inference.galaxy_bundle import read_bundle
-    from ..inference.mock_challenge import run_challenge
+    from ..inference.galaxy_bundle import read_bundle_header
+    from ..inference.mock_challenge import challenge_from_files
+    from ..study.executor import make_executor
 
-    bundle = read_bundle(path)
-    if bundle.design_hash != spec.hash():
-        raise BullseyeError(
-            f"{path}: made from design {bundle.design_hash[:12]}, not {spec.hash()[:12]}"
-        )
-    held = _training(out, "held_out")
-    results = []
-    for name in _sets(args):
-        for families in (("hod", "lagrangian", "dense"), ("matter",)):
-            result = run_challenge(bundle, held, name, spec.seed + 1, families)
-            results.append(result)
-            for output, row in result["scores"].items():
-                verdict = "pass" if result["passed"][output] else "FAIL"
-                print(f"  {name:10s} {'+'.join(families):22s} {output:9s} {_line(row)} {verdict}")
+    design_hash = read_bundle_header(path).design_hash
+    if design_hash != spec.hash():
+        raise BullseyeError(f"{path}: made from design {design_hash[:12]}, not {spec.hash()[:12]}")
+    held = Path(out) / "held_out" / "training_set.h5"
+    _training(out, "held_out")  # a missing role is one line, here
+    units = [
+        (str(path), str(held), name, spec.seed + 1, families)
+        for name in _sets(args)
+        for families in (("hod", "lagrangian", "dense"), ("matter",))
+    ]
+    results = [None] * len(units)
+    start = time.perf_counter()
+    with make_executor(args.workers, args.scheduler, args.dask_local) as executor:
+        for i, result in executor.map_unordered(challenge_from_files, units):
+            results[i] = result
+    for (_, _, name, _, families), result in zip(units, results, strict=True):
+        for output, row in result["scores"].items():
+            verdict = "pass" if result["passed"][output] else "FAIL"
+            print(f"  {name:10s} {'+'.join(families):22s} {output:9s} {_line(row)} {verdict}")
     target = Path(out) / "challenge.json"
     with atomic_path(target) as tmp:
         Path(tmp).write_text(json.dumps(jsonable({"design_hash": spec.hash(), "results": results})))
-    print(f"challenge: {target}")
+    print(f"challenge: {target} ({time.perf_counter() - start:.0f} s, {executor.description})")
     return 0
 
 
