@@ -70,3 +70,23 @@ def test_contradictory_columns_are_one_line(calibrated, capsys):
     where, data, argv = calibrated
     assert main([*argv, "--z-col", "Z", "--cz-col", "CZ"]) == 2
     assert "not both" in capsys.readouterr().err
+
+
+def test_the_report_opens_with_the_estimate_and_loses_it_without_a_calibration(
+    calibrated, tmp_path, capsys
+):
+    where, data, _ = calibrated
+    run = tmp_path / "run"
+    call = ["survey", str(data), "--out", str(run), "--footprint", "bounds", "--smoothing", "1"]
+    assert main([*call, "--calibration", str(where / "cal.h5")]) == 0
+    assert capsys.readouterr().out.strip().splitlines()[-1] == f"report: {run / 'report.html'}"
+    (row,) = list(csv.DictReader((run / "fsigma8.csv").read_text().splitlines()[1:]))
+    page = (run / "report.html").read_text()
+    section = page.index("<h2>f sigma8 of this catalogue</h2>")
+    assert section < page.index("<h2>Figures</h2>")
+    assert f"{float(row['f_sigma8_median']):.3f} [{float(row['f_sigma8_lo68']):.3f}," in page
+    assert str(where / "cal.h5") in page
+    # the same statistics without the calibration: the report (not remade) loses the section
+    assert main(call) == 0
+    assert "f sigma8 of this catalogue" not in (run / "report.html").read_text()
+    assert not (run / "fsigma8.csv").exists()

@@ -152,6 +152,7 @@ def run(args):
 
     from ..survey.pipeline import run as run_survey
     from ..survey.pipeline import summary
+    from ..survey.report import estimate_section, write_estimate_section
 
     survey = None
     if args.calibration is not None:
@@ -181,12 +182,16 @@ def run(args):
         command=command_line("survey", args),
     )
     print("\n".join(summary(manifest, args.out)))
+    section = ""
     if survey is not None:
-        print("\n".join(_estimate(args, survey, manifest)))
+        lines, rows = _estimate(args, survey, manifest)
+        print("\n".join(lines))
+        section = estimate_section(rows, args.calibration)
     else:  # an earlier run's estimate does not stay beside these statistics
         Path(args.out, "fsigma8.csv").unlink(missing_ok=True)
     if not args.no_report:
-        print(f"report: {Path(args.out) / 'report.html'}")  # the last line names the report
+        report = write_estimate_section(Path(args.out) / "report.html", section)
+        print(f"report: {report}")  # the last line names the report
     return 0
 
 
@@ -239,4 +244,4 @@ def _estimate(args, survey, manifest):
             f"{row['f_median']:.3f} [{row['f_lo68']:.3f}, {row['f_hi68']:.3f}]; Omega_m "
             f"{row['omega_m_median']:.3f} [{row['omega_m_lo68']:.3f}, {row['omega_m_hi68']:.3f}]"
         )
-    return lines
+    return lines, rows

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._errors import BullseyeError
 from .._io import atomic_path
 from .._outputs import CSS, SCRIPT, figure_html, table_html
 from .._version import __version__
@@ -239,6 +240,64 @@ def _ensemble_section(ensemble_rows):
     ]
 
 
+#: Where the survey calibration's estimate goes (:func:`write_estimate_section`): the first
+#: section, so that the first screen says what the catalogue gives.
+ESTIMATE_BEGIN, ESTIMATE_END = "<!-- estimate -->", "<!-- /estimate -->"
+#: The estimate's outputs shown, with their labels.
+_ESTIMATE_OUTPUTS = {"f_sigma8": "f sigma8(z_eff)", "f": "f(z_eff)", "omega_m": "Omega_m"}
+
+
+def _interval(row, output):
+    edge = row.get(f"{output}_prior_edge") or ""
+    text = (
+        f"{row[f'{output}_median']:.3f} [{row[f'{output}_lo68']:.3f}, "
+        f"{row[f'{output}_hi68']:.3f}] [{row[f'{output}_lo95']:.3f}, {row[f'{output}_hi95']:.3f}]"
+    )
+    return text + (f" (at the prior's {edge} edge)" if edge else "")
+
+
+def estimate_section(rows, calibration):
+    """The HTML of the survey calibration's estimate: one row per statistic set of
+    :func:`bullseye.inference.survey_estimate.estimate_rows` (median, 68% and 95%
+    equal-tailed intervals of f sigma8 and f at z_eff, and of Omega_m), from the
+    calibration file ``calibration`` (its name is shown)."""
+    first = rows[0]
+    table = [
+        {
+            "statistics": r["statistics"],
+            **{v: _interval(r, k) for k, v in _ESTIMATE_OUTPUTS.items()},
+        }
+        for r in rows
+    ]
+    return "\n".join(
+        [
+            "<h2>f sigma8 of this catalogue</h2>",
+            f"<p>From mocks of its own footprint and n(r) (survey calibration "
+            f"<code>{html.escape(str(calibration))}</code>, {first['mocks']} mocks), the HOD "
+            f"marginalised; z_eff = {first['z_eff']:.4f}, {first['n_galaxies']:,} galaxies, "
+            f"{first['volume_mpch3']:.3g} (Mpc/h)^3. Median [68%] [95%]; every number is in "
+            "<code>fsigma8.csv</code>. A flagged edge means the posterior piles up at the "
+            "prior's bound there.</p>",
+            table_html(["statistics", *_ESTIMATE_OUTPUTS.values()], table),
+        ]
+    )
+
+
+def write_estimate_section(path, section):
+    """Put ``section`` (HTML, or ``""`` to remove an earlier estimate) between the estimate
+    markers of the survey report ``path``, atomically; return the path. A report without
+    the markers (made before them) is a one-line error."""
+    path = Path(path)
+    page = path.read_text()
+    start, end = page.find(ESTIMATE_BEGIN), page.find(ESTIMATE_END)
+    if start < 0 or end < start:
+        raise BullseyeError(f"{path}: no estimate section to fill; remake the report")
+    page = page[: start + len(ESTIMATE_BEGIN)] + section + page[end:]
+    with atomic_path(path) as tmp:
+        tmp.write_text(page)
+    return path
+
+
 def render_survey_report(
     provenance,
     figures,
@@ -262,6 +321,7 @@ def render_survey_report(
         + (f"; a {SPACE_LABELS[null_space]} in the same footprint and slabs" if null_rows else "")
         + f". bullseye {html.escape(__version__)}; every number is in "
         "<code>slab_statistics.csv</code>.</p>",
+        ESTIMATE_BEGIN + ESTIMATE_END,  # the survey calibration's estimate, when there is one
         *_provenance_section(provenance),
         "<h2>Figures</h2>",
         *(figure_html(png, caption) for png, _pdf, caption in figures.values()),
