@@ -50,7 +50,8 @@ def _estimates(bundle, rows):
 
 @pytest.fixture(scope="module")
 def shifts():
-    bundle = read_bundle(resources.files("bullseye") / "data" / "galaxy_calibration_camb.h5")
+    path = resources.files("bullseye") / "data" / "galaxy_calibration_camb.h5"
+    bundle = read_bundle(path, families=("hod",), sets=(SET,))
     with h5py.File(OUTSIDE, "r") as f:
         assert f.attrs["design_hash"] == bundle.design_hash
         reference = [e.summary() for e in _estimates(bundle, f["reference"])]

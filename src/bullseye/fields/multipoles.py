@@ -576,8 +576,7 @@ def kaiser_beta(poles, k_max_values=None, damping="lorentzian", fit=True):
     damping : {"lorentzian", "gaussian"}
         Fingers-of-God factor of the fit.
     fit : bool
-        Make the Kaiser x Fingers-of-God fit; without it (the ratio inversion alone, what
-        :mod:`bullseye.inference.kaiser` uses, 30 times faster) its columns are NaN.
+        Make the Kaiser x Fingers-of-God fit (without it, its columns are NaN).
 
     Returns
     -------
@@ -597,11 +596,10 @@ def kaiser_beta(poles, k_max_values=None, damping="lorentzian", fit=True):
             k_max_values = [poles.fundamental]
     k_max_values = check_k_max(k_max_values, poles.box_size)
     centres = _shell_numbers(poles) * poles.fundamental
-    if fit:
-        k, mu2, weight, shell, _, _ = _mode_geometry(
+    if fit:  # (k, mu2, weight, shell) of the modes
+        geometry = _mode_geometry(
             poles.n_mesh, poles.box_size, poles.line_of_sight_axis, k_max_values.max(), compact=True
-        )
-        geometry = (k, mu2, weight, shell)
+        )[:4]
     names = (
         "k_max n_modes ratio ratio_error beta_ratio beta_ratio_error "
         "beta_fit beta_fit_error sigma_p sigma_p_error chi2 dof"

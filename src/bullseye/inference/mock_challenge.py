@@ -12,6 +12,7 @@ Every criterion is :func:`.challenge.score`'s, with its own noise.
 """
 
 import functools
+from pathlib import Path
 
 import numpy as np
 
@@ -103,24 +104,24 @@ def run_challenge(bundle, held_out, statistic_set, seed, families=("hod", "lagra
     }
 
 
-@functools.lru_cache(maxsize=2)
-def _read_inputs(bundle_path, held_out_path, stamp):
-    """The bundle and held-out rows of a worker, read once per process (``stamp``: the
-    files' sizes and modification times, so a rewritten file is read again)."""
+@functools.lru_cache(maxsize=4)
+def _read_inputs(bundle_path, held_out_path, families, statistic_set, stamp):
+    """The calibrations and held-out rows of a worker's unit, read once per process
+    (``stamp``: the files' sizes and modification times, so a rewritten file is read
+    again)."""
     from .galaxy_bundle import read_bundle
     from .training import read_training_set
 
-    return read_bundle(bundle_path), read_training_set(held_out_path)
+    bundle = read_bundle(bundle_path, families=families, sets=(statistic_set,))
+    return bundle, read_training_set(held_out_path)
 
 
 def challenge_from_files(bundle_path, held_out_path, statistic_set, seed, families):
     """:func:`run_challenge` of one statistic set and family group, from the files: the unit
     that ``bullseye design challenge --workers N`` (or Dask) runs in a worker. The
     result depends only on its arguments, not on the worker or on the other units."""
-    from pathlib import Path
-
-    stamp = tuple(
-        (p.stat().st_size, p.stat().st_mtime_ns) for p in map(Path, (bundle_path, held_out_path))
-    )
-    bundle, held_out = _read_inputs(str(bundle_path), str(held_out_path), stamp)
-    return run_challenge(bundle, held_out, statistic_set, seed, tuple(families))
+    paths = (Path(bundle_path), Path(held_out_path))
+    stamp = tuple((p.stat().st_size, p.stat().st_mtime_ns) for p in paths)
+    families = tuple(families)
+    bundle, held_out = _read_inputs(*map(str, paths), families, statistic_set, stamp)
+    return run_challenge(bundle, held_out, statistic_set, seed, families)
