@@ -86,10 +86,7 @@ def geometry_of(directory, name, density=DENSITY):
 
 def mocks(args):
     geometry, _, _ = geometry_of(args.dir, args.name)
-    tasks = plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS[args.role])
-    if args.boxes:  # a part of the plan (another process makes the rest)
-        first, last = (int(v) for v in args.boxes.split(":"))
-        tasks = [t for t in tasks if first <= t.box_index < last]
+    tasks = _part(plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS[args.role]), args.boxes)
     out = study_dir(args.study, geometry, args.role)
     start = time.perf_counter()
     rows = run_mock_study(
@@ -98,9 +95,17 @@ def mocks(args):
     print(f"{len(rows)} rows in {out}, {time.perf_counter() - start:.0f} s")
 
 
+def _part(tasks, boxes):
+    """The tasks of boxes FIRST:LAST of the plan (another process makes the rest)."""
+    if not boxes:
+        return tasks
+    first, last = (int(v) for v in boxes.split(":"))
+    return [t for t in tasks if first <= t.box_index < last]
+
+
 def multipoles(args):
     geometry, _, _ = geometry_of(args.dir, args.name)
-    tasks = plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS[args.role])
+    tasks = _part(plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS[args.role]), args.boxes)
     out = study_dir(args.study, geometry, args.role)
     add_multipoles(out, geometry, tasks, progress=lambda s: print(s, flush=True))
 

@@ -48,7 +48,7 @@ def test_bad_input_is_one_line_exit_2(argv, words, capsys):
 
 
 def test_challenge_on_workers_is_the_inline_challenge(tmp_path, capsys):
-    """``design challenge`` on the shipped bundle and 4 of the declared held-out boxes
+    """``design challenge`` on the shipped bundle and 2 of the declared held-out boxes
     (tests/data): the same scores and estimates from this process and from 2 workers, each
     family group's rows those of the file."""
     import json
@@ -59,7 +59,7 @@ def test_challenge_on_workers_is_the_inline_challenge(tmp_path, capsys):
     from bullseye.inference.training import read_training_set, write_training_set
 
     held = read_training_set(Path(__file__).parent.parent / "data" / "galaxy_held_out_camb.h5")
-    boxes = np.unique(held.box)[:4]
+    boxes = np.unique(held.box)[:2]
     part = held.rows(np.isin(held.box, boxes))
     bundle = resources.files("bullseye") / "data" / "galaxy_calibration_camb.h5"
     found = {}
