@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .._errors import BullseyeError
-from ..sim.pm import SimulationConfig
+from ..sim.config import SimulationConfig
 from . import _schema, legacy
 from .models import (
     SPACES,
