@@ -36,7 +36,7 @@ def main():
     args = parser.parse_args()
     commands = {"--help": [sys.executable, "-m", "bullseye", "--help"]}
     for name in COMMANDS:
-        name = name.rstrip("_")  # the module import_ is the command import
+        name = name.rstrip("_").replace("_", "-")  # modules to commands: import_, survey_calibrate
         commands[f"{name} --help"] = [sys.executable, "-m", "bullseye", name, "--help"]
     wall_seconds(FLOOR)  # warm the page cache for both sides alike
     wall_seconds(commands["--help"])
