@@ -50,7 +50,8 @@ def test_bad_input_is_one_line_exit_2(argv, words, capsys):
 def test_challenge_on_workers_is_the_inline_challenge(tmp_path, capsys):
     """``design challenge`` on the shipped bundle and 2 of the declared held-out boxes
     (tests/data): the same scores and estimates from this process and from 2 workers, each
-    family group's rows those of the file."""
+    family group's rows those of the file (the same to the last bit whatever the BLAS
+    threads: tests/inference/test_shipped_galaxy_calibration.py)."""
     import json
     from importlib import resources
 

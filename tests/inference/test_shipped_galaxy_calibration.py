@@ -68,3 +68,42 @@ def test_the_bullseye_alone_carries_almost_nothing_at_galaxy_densities(shipped):
     cdf, width, prior = _estimates(*shipped, "bullseye")
     assert int(np.sum((cdf < 0.025) | (cdf > 0.975))) <= 2, cdf  # as above
     assert width > 0.8 * prior
+
+
+def test_an_estimate_is_the_same_to_the_last_bit_on_one_or_two_blas_threads(shipped):
+    """Reproducible whatever the thread count (the estimate fixes its own BLAS threads):
+    the summaries of 3 held-out draws, equal as floats, not within a tolerance."""
+    from threadpoolctl import threadpool_limits
+
+    bundle, held = shipped
+    cal = bundle.get("hod", "joint")
+    part = select_components(held, set_columns(held.names, "joint"))
+    hod = part.rows(part.family == "hod")
+    rows = hod.rows(np.arange(len(hod.box)) < 3)
+    volume = np.full(3, cal.setup.box_volume)
+    found = []
+    for threads in (1, 2):
+        with threadpool_limits(threads):
+            estimates = estimate(
+                cal, rows.values, rows.number_density, volume, 5, "hod", rule_name()
+            )
+        found.append([e.summary() for e in estimates])
+    assert found[0] == found[1]
+
+
+def test_a_challenge_is_the_same_to_the_last_bit_on_one_or_two_blas_threads(shipped):
+    """The mock challenge of 2 declared held-out boxes (what ``design challenge`` runs in
+    this process or in a worker of one thread) equal as floats on 1 and 2 BLAS threads:
+    without its own one-thread limit the scores differ at 1e-14."""
+    from threadpoolctl import threadpool_limits
+
+    from bullseye.cli.design_fit import jsonable
+    from bullseye.inference.mock_challenge import run_challenge
+
+    bundle, held = shipped
+    part = held.rows(np.isin(held.box, np.unique(held.box)[:2]))
+    found = []
+    for threads in (1, 2):
+        with threadpool_limits(threads):
+            found.append(jsonable(run_challenge(bundle, part, "multipoles", 27, ("lagrangian",))))
+    assert found[0] == found[1]

@@ -146,10 +146,10 @@ def estimate_compressed(calibration, data, number_density, volume_factor, seed):
         raise BullseyeError("estimate: the volume factor must be positive")
 
     # one thread: the batched linear algebra is small-matrix work, which BLAS threads
-    # on a shared machine slow tenfold
+    # on a shared machine slow tenfold, and the same numbers whatever the thread count
     with threadpool_limits(1):
         x, weights, ess = _sample(calibration, data, density, volume, seed)
-    outputs = outputs_of(calibration, resample(x, weights, KEPT, seed), density)
+        outputs = outputs_of(calibration, resample(x, weights, KEPT, seed), density)
     bounds = output_bounds(calibration)
     estimates = []
     for i in range(len(data)):

@@ -15,6 +15,7 @@ import functools
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .._errors import BullseyeError
 from ..fields.slicing_rule import rule_name
@@ -67,6 +68,13 @@ def run_challenge(bundle, held_out, statistic_set, seed, families=("hod", "lagra
         (each estimate's :meth:`~.galaxy_estimate.Estimate.summary`), ``cdf`` (the
         posterior CDF at the truth of each output), ``family``, ``box``.
     """
+    # one BLAS thread throughout: small-matrix work, and the same numbers to the last bit
+    # whatever the process's thread count (inline, on --workers, on Dask)
+    with threadpool_limits(1):
+        return _run_challenge(bundle, held_out, statistic_set, seed, families)
+
+
+def _run_challenge(bundle, held_out, statistic_set, seed, families):
     part = select_components(held_out, set_columns(held_out.names, statistic_set))
     estimates, references, index = [], [], []
     for family in families:
