@@ -208,6 +208,18 @@ def read_dataset(f, name, path):
         ) from None
 
 
+def open_readable_hdf5(path):
+    """Open ``path`` for reading with h5py, or raise the one-line :class:`BullseyeError`
+    ``"PATH: not a readable HDF5 file (reason)"`` (missing, unreadable or not HDF5): the
+    opening of the inference stage's files (training sets, calibrations)."""
+    import h5py
+
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise BullseyeError(f"{path}: not a readable HDF5 file ({exc.strerror or exc})") from None
+
+
 def open_hdf5(path, what="an HDF5 file"):
     """Open ``path`` for reading with h5py, or raise a one-line :class:`BullseyeError`:
     ``"PATH: no such file"``, or ``"PATH: not WHAT (reason)"`` for a file h5py cannot

@@ -42,7 +42,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from .._errors import BullseyeError
-from .._io import atomic_path, attribute_value
+from .._io import atomic_path, attribute_value, open_readable_hdf5
 from .._version import __version__
 from ..stats.box_noise import (
     BoxNoise,
@@ -554,10 +554,7 @@ def read_calibration_group(f):
 
 def open_calibration_file(path):
     """An open h5py File of a galaxy calibration (one-line errors for other files)."""
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise BullseyeError(f"{path}: not a readable HDF5 file ({exc.strerror or exc})") from None
+    f = open_readable_hdf5(path)
     try:
         refuse_other_formats(path, f)
     except BullseyeError:

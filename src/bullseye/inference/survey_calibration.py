@@ -47,7 +47,7 @@ import h5py
 import numpy as np
 
 from .._errors import BullseyeError
-from .._io import atomic_path, attribute_value
+from .._io import atomic_path, attribute_value, open_readable_hdf5
 from .._version import __version__
 from ..study.survey_geometry import geometry_from_catalog
 from ..study.survey_mocks import (
@@ -313,10 +313,7 @@ def write_survey_calibration(path, calibration):
 
 def read_survey_calibration(path):
     """The :class:`SurveyCalibration` of a file (one-line errors for other files)."""
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise BullseyeError(f"{path}: not a readable HDF5 file ({exc.strerror or exc})") from None
+    f = open_readable_hdf5(path)
     with f:
         if attribute_value(f.attrs.get("format", "")) != FORMAT:
             raise BullseyeError(f"{path}: not a bullseye survey calibration")

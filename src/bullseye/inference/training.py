@@ -27,7 +27,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .._errors import BullseyeError
-from .._io import atomic_path, attribute_value
+from .._io import atomic_path, attribute_value, open_readable_hdf5
 from .._version import __version__
 from .posterior import growth_rate
 
@@ -213,10 +213,7 @@ def write_training_set(path, training):
 
 def read_training_set(path):
     """The :class:`TrainingSet` of a file of :func:`write_training_set`."""
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise BullseyeError(f"{path}: not a readable HDF5 file ({exc.strerror or exc})") from None
+    f = open_readable_hdf5(path)
     with f:
         if attribute_value(f.attrs.get("format", "")) != FORMAT:
             raise BullseyeError(f"{path}: not a bullseye training set")
