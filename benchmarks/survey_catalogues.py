@@ -131,8 +131,9 @@ def write_sample(path, ra, dec, redshift, source):
     return path
 
 
-def sample(catalog, density, nside=None, seed=1):
-    """Footprint, depth, distance limit and the constant-density sample of a catalogue."""
+def sample(catalog, density, nside=None, seed=1, max_limit=None):
+    """Footprint, depth, distance limit and the constant-density sample of a catalogue
+    (``max_limit``, Mpc/h: a nearer limit than the density's, for a shallower cut)."""
     near = float(DistanceRedshift(OMEGA_M).distance(NEAR_REDSHIFT))
     footprint = catalog_footprint(catalog.ra, catalog.dec, "coverage", nside=nside)
     inside = footprint.contains(catalog.ra, catalog.dec)
@@ -140,6 +141,8 @@ def sample(catalog, density, nside=None, seed=1):
     depth = selection_depth(distance[distance >= near])
     omega = footprint.solid_angle()
     limit = density_limit(distance, omega, density, min_distance=near, max_distance=depth)
+    if max_limit is not None:
+        limit = min(limit, float(max_limit))
     thinned = constant_density_sample(catalog, footprint, density, limit, near, seed=seed)
     volume = omega * (limit**3 - near**3) / 3.0
     return {

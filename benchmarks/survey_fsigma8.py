@@ -59,10 +59,11 @@ DENSITY = 1e-3
 SEEDS = {"design": 2701, "held_out": 2702}
 
 
-def geometry_of(directory, name, density=DENSITY):
-    """(SurveyGeometry, the thinned sample, the sample's numbers) of one catalogue."""
+def geometry_of(directory, name, density=DENSITY, max_limit=None):
+    """(SurveyGeometry, the thinned sample, the sample's numbers) of one catalogue
+    (``max_limit``: cut nearer than the density limit, Mpc/h)."""
     catalog, _ = catalogues.load(directory, name)
-    built = catalogues.sample(catalog, density)
+    built = catalogues.sample(catalog, density, max_limit=max_limit)
     footprint = built["footprint"]
     sample = built["sample"]
     slabs, _ = place_slabs(sample, footprint, built["limit"], built["near"])

@@ -138,6 +138,30 @@ def test_tiny_amplitude_lowest_modes_grow_exactly(model, steps):
     np.testing.assert_allclose((velocity / (aHf * measured)).real, 1.0, atol=1e-2)
 
 
+def test_run_to_a_end_grows_and_moves_as_linear_theory_at_a_end():
+    # A snapshot at a_end = 0.5 (a survey's epoch): the lowest modes equal the 2LPT
+    # displacement at a = 0.5 and the velocities a H f psi there, not at a = 1; the
+    # snapshot says its epoch, and the run's record names a_end.
+    cosmology = Cosmology(omega_m=0.34, omega_lambda=0.66, sigma8=SIGMA8_TINY)
+    n, box, a_end = 32, 256.0 / 3.0, 0.5
+    config = pm.SimulationConfig(n_side=n, box_size=box, seed=3, steps=7, a_end=a_end)
+    snapshot = pm.simulate(cosmology, config)
+    assert snapshot.scale_factor == a_end and snapshot.attrs["a_end"] == a_end
+    ic = initial_conditions(n, box, cosmology, 3, 1.0, 2)
+    measured = _lattice_modes(_displacement(snapshot, n), n)
+    expected = _lattice_modes(ic.displacement_at(a_end), n)
+    np.testing.assert_allclose((measured / expected).real, 1.0, atol=1e-3)
+    velocity = _lattice_modes(snapshot.velocity, n)
+    np.testing.assert_allclose(
+        (velocity / _lattice_modes(ic.velocity_at(a_end), n)).real, 1, atol=1e-3
+    )
+    # against a = 1 the displacement differs by D(0.5) / D(1) ~ 0.56: a wrong epoch fails
+    growth = float(cosmology.growth(a_end) / cosmology.growth(1.0))
+    one = _lattice_modes(ic.displacement_at(1.0), n)
+    np.testing.assert_allclose((measured / one).real, growth, atol=1e-3)
+    assert "a_end" not in pm.SimulationConfig().record()  # older runs keep their keys
+
+
 @pytest.mark.slow
 def test_big_box_fundamental_modes_linear_at_sigma8_093():
     # 1000 Mpc/h at 32^3: k_f = 0.006 h/Mpc is linear at sigma8 = 0.93, so the
@@ -228,7 +252,7 @@ def test_snapshot_contract():
 @pytest.mark.parametrize(
     "kwargs", [{"n_side": 0}, {"n_side": 2.5}, {"box_size": -1.0}, {"steps": 0},
                {"a_start": 1.5}, {"mesh_factor": 0}, {"lpt_order": 3}, {"seed": -1},
-               {"backend": "nope"}, {"backend": 3}],
+               {"backend": "nope"}, {"backend": 3}, {"a_end": 0.01}, {"a_end": 1.2}],
 )  # fmt: skip
 def test_config_rejects_bad_values(kwargs):
     from bullseye import BullseyeError

@@ -7,6 +7,7 @@ import pytest
 
 from bullseye import BullseyeError
 from bullseye.study import config as cfg
+from bullseye.study import tasks
 
 
 def write(tmp_path, text, name="study.toml"):
@@ -378,6 +379,18 @@ def test_new_keys_leave_the_hash_of_a_study_that_uses_none_of_them():
     thick = cfg.from_dict({**UNTAGGED, "models": [high, {**low, "slicing": {"thickness": 1}}]})
     # Set, a model's slicing names another study, even at the study's own value.
     assert thick.hash() != UNTAGGED_HASH and thick.slices_of("low") == config.slices
+
+
+def test_a_end_enters_the_hash_and_the_runs_only_when_not_today(tmp_path):
+    today = cfg.from_dict({**UNTAGGED, "simulation": {"a_end": 1.0}})
+    assert today.hash() == UNTAGGED_HASH and "a_end" not in cfg.to_toml(today)
+    epoch = cfg.from_dict({**UNTAGGED, "simulation": {"a_end": 0.926}})
+    assert epoch.simulation.a_end == 0.926 and epoch.hash() != UNTAGGED_HASH
+    again = cfg.load(write(tmp_path, cfg.to_toml(epoch)))
+    assert again == epoch and again.hash() == epoch.hash()
+    params = tasks.simulate_params(epoch, epoch.models[0], 0)
+    assert params["simulation"]["a_end"] == 0.926
+    assert "a_end" not in tasks.simulate_params(today, today.models[0], 0)["simulation"]
 
 
 def test_views_slicing_kernel_and_pairs_load_write_back_and_hash(tmp_path):

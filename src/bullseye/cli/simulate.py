@@ -18,9 +18,10 @@ DEFAULTS = {"n_side": 64, "box_size": 256.0 / 3.0, "omega_m": 1.0, "omega_lambda
 def register(subparsers):
     p = subparsers.add_parser(
         "simulate",
-        help="run one particle-mesh simulation to a = 1 and write an HDF5 snapshot",
+        help="run one particle-mesh simulation (to a = 1 by default) and write an HDF5 snapshot",
         description="Run a particle-mesh N-body simulation (2LPT initial conditions, "
-        "kick-drift-kick with FastPM factors) from --a-start to a = 1 and write OUTPUT.h5 "
+        "kick-drift-kick with FastPM factors) from --a-start to --a-end (default a = 1) and "
+        "write OUTPUT.h5 "
         "(docs/snapshot-format.md). Without --preset: the paper-high cosmology on 64^3 "
         "particles in 85.333 Mpc/h (seconds). Explicit options override a preset.",
     )
@@ -46,6 +47,12 @@ def register(subparsers):
     p.add_argument("--seed", type=int, help="seed of the initial field (default 0)")
     p.add_argument("--steps", type=int, help="kick-drift-kick steps, linear in a")
     p.add_argument("--a-start", type=float, help="scale factor of the initial conditions")
+    p.add_argument(
+        "--a-end",
+        type=float,
+        help="scale factor of the snapshot (default 1; a survey's 1 / (1 + z_eff); sigma8 "
+        "stays the amplitude at a = 1)",
+    )
     p.add_argument("--mesh-factor", type=int, help="mesh cells per particle spacing (1 or 2)")
     p.add_argument(
         "--backend",
@@ -110,7 +117,7 @@ def handle(args):
         cosmology_args["power_spectrum_file"] = args.power_spectrum
     cosmology = Cosmology(**cosmology_args)
     config_args = {"n_side": values["n_side"], "box_size": values["box_size"]}
-    for name in ("seed", "steps", "a_start", "mesh_factor", "backend"):
+    for name in ("seed", "steps", "a_start", "a_end", "mesh_factor", "backend"):
         if getattr(args, name) is not None:
             config_args[name] = getattr(args, name)
     config = SimulationConfig(**config_args)
@@ -135,7 +142,8 @@ def handle(args):
             f"box {config.box_size:.6g} Mpc/h\n"
             f"  omega_m = {c.omega_m:.4g}, omega_lambda = {c.omega_lambda:.4g}, "
             f"h = {c.h:.4g}, sigma8 = {c.sigma8:.4g}, n_s = {c.n_s:.4g}, {spectrum}\n"
-            f"  seed {config.seed}, a_start = {config.a_start:.4g}, {config.steps} steps, "
+            f"  seed {config.seed}, a_start = {config.a_start:.4g} to a_end = "
+            f"{config.a_end:.4g}, {config.steps} steps, "
             f"{elapsed:.1f} s"
         )
     return 0

@@ -4,6 +4,7 @@ Reading a run's configuration (every command that opens a run directory) must no
 numba and the FFTs of :mod:`bullseye.sim.pm`: 0.4 s a command. The solver re-exports it.
 """
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +28,7 @@ class SimulationConfig:
     seed : int
         Seed of the initial Gaussian field.
     a_start : float
-        Scale factor of the initial conditions (the run ends at a = 1).
+        Scale factor of the initial conditions.
     steps : int
         Number of kick-drift-kick steps, linear in a.
     mesh_factor : int
@@ -37,6 +38,11 @@ class SimulationConfig:
     backend : str
         Name of the engine that owns the particles and computes the force
         (:data:`bullseye.sim.engine.ENGINES`; ``"cpu"`` by default).
+    a_end : float
+        Scale factor of the snapshot, in (a_start, 1] (default 1: today). A survey's mocks
+        at its effective redshift z_eff use a_end = 1 / (1 + z_eff); the cosmology's sigma8
+        stays the amplitude at a = 1. Left out of the run's record when 1, so that runs
+        made before it existed keep their keys.
     """
 
     n_side: int = 64
@@ -47,6 +53,7 @@ class SimulationConfig:
     mesh_factor: int = 1
     lpt_order: int = 2
     backend: str = "cpu"
+    a_end: float = 1.0
 
     def __post_init__(self):
         for name in ("n_side", "steps", "mesh_factor"):
@@ -57,6 +64,10 @@ class SimulationConfig:
             raise BullseyeError(f"box_size must be positive (Mpc/h), got {self.box_size!r}")
         if not 0 < self.a_start < 1:
             raise BullseyeError(f"a_start must lie in (0, 1), got {self.a_start!r}")
+        if not self.a_start < self.a_end <= 1:
+            raise BullseyeError(
+                f"a_end must lie in (a_start, 1] = ({self.a_start!r}, 1], got {self.a_end!r}"
+            )
         if self.lpt_order not in (1, 2):
             raise BullseyeError(f"lpt_order must be 1 or 2, got {self.lpt_order!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int | np.integer):
@@ -74,5 +85,12 @@ class SimulationConfig:
         return self.n_side * self.mesh_factor
 
     def scale_factors(self):
-        """Step boundaries a_0 = a_start, ..., a_steps = 1 (linear in a)."""
-        return np.linspace(self.a_start, 1.0, self.steps + 1)
+        """Step boundaries a_0 = a_start, ..., a_steps = a_end (linear in a)."""
+        return np.linspace(self.a_start, self.a_end, self.steps + 1)
+
+    def record(self):
+        """The settings as a dict (``a_end`` left out when 1: the keys of older runs)."""
+        d = dataclasses.asdict(self)
+        if d["a_end"] == 1.0:
+            del d["a_end"]
+        return d

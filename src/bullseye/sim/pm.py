@@ -318,11 +318,13 @@ def _run_attributes(cosmology, config):
         "mesh_factor": int(config.mesh_factor),
         "lpt_order": int(config.lpt_order),
         "backend": str(config.backend),
+        **({} if config.a_end == 1.0 else {"a_end": float(config.a_end)}),
     }
 
 
 def simulate(cosmology, config, progress=None, backend=None):
-    """Run a particle-mesh simulation from initial conditions at ``a_start`` to a = 1.
+    """Run a particle-mesh simulation from initial conditions at ``a_start`` to ``a_end``
+    (default a = 1).
 
     Parameters
     ----------
@@ -339,8 +341,9 @@ def simulate(cosmology, config, progress=None, backend=None):
     Returns
     -------
     Snapshot
-        Particles at a = 1 (positions Mpc/h, velocities km/s, Lagrangian ids),
-        ``delta_linear`` at a = 1, source ``"bullseye"``, and the run attributes
+        Particles at ``a_end`` (positions Mpc/h, velocities km/s, Lagrangian ids;
+        ``scale_factor`` a_end), ``delta_linear`` at a = 1 (the linear field's shape, as
+        Lagrangian tagging uses it), source ``"bullseye"``, and the run attributes
         (with the engine's ``provenance()``, e.g. the JAX engine's ``device``).
     """
     from .engine import make_engine
@@ -379,10 +382,11 @@ def simulate(cosmology, config, progress=None, backend=None):
     del engine
     position = lattice_positions(displacement, n, box, out=displacement)
     del displacement
-    momentum *= np.float32(100.0)  # v = 100 p / a km/s at a = 1, in place
+    a_end = float(config.a_end)
+    momentum *= np.float32(100.0 / a_end)  # v = 100 p / a km/s, in place
     return Snapshot(
         box_size=box,
-        scale_factor=1.0,
+        scale_factor=a_end,
         omega_m=float(cosmology.omega_m),
         omega_lambda=float(cosmology.omega_lambda),
         h=float(cosmology.h),

@@ -35,6 +35,7 @@ RUN_ATTRIBUTES = (
     "mesh_factor",
     "lpt_order",
     "backend",
+    "a_end",  # only where the run stopped before a = 1
 )
 
 

@@ -154,7 +154,7 @@ class RunConfig:
 
     def to_dict(self):
         """Plain nested dict of the config (lists for tuples), TOML/JSON friendly."""
-        simulation = dataclasses.asdict(self.simulation)
+        simulation = self.simulation.record()
         del simulation["seed"]
         d = {
             "name": self.name,

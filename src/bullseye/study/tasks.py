@@ -138,7 +138,7 @@ def simulate_params(config, model, realization):
     settings = dataclasses.replace(config.simulation, seed=config.seed_for(model.name, realization))
     params = {
         "cosmology": model.cosmology_params(),
-        "simulation": dataclasses.asdict(settings),
+        "simulation": settings.record(),
     }
     if model.spectrum_file is not None:
         params["spectrum_file_sha256"] = file_hash(model.spectrum_file)
