@@ -13,7 +13,9 @@ from bullseye.survey.footprint import (
     catalog_footprint,
     ra_range_from_gap,
     read_healpix_footprint,
+    write_healpix_footprint,
 )
+from bullseye.survey.mocks import footprint_sha256
 
 
 def test_bounds_and_wrap_around():
@@ -155,6 +157,23 @@ def test_healpix_footprint_file_round_trip(tmp_path):
     assert back.wraps  # the map's bounds are found by the same gap rule
     probe_ra, probe_dec = footprint.random_directions(3000, np.random.default_rng(2))
     assert back.contains(probe_ra, probe_dec).all()
+    # a map without bounds in its header gets its pixels' (padded): not the catalogue's
+    assert (back.ra_min, back.dec_max) != (footprint.ra_min, footprint.dec_max)
+    # written with its bounds, it reads back as the same footprint, to the sha256 that keys
+    # a survey calibration (in RING and NESTED order)
+    for nest in (False, True):
+        mask = footprint.healpix_mask
+        if nest:
+            mask = mask[healpy.nest2ring(healpy.npix2nside(mask.size), np.arange(mask.size))]
+        source = Footprint.from_healpix(
+            mask, nest, (footprint.ra_min, footprint.ra_max), (footprint.dec_min, footprint.dec_max)
+        )
+        written = write_healpix_footprint(tmp_path / f"bounds{nest}.fits", source)
+        same = read_healpix_footprint(written)
+        assert same.nest == nest and footprint_sha256(same) == footprint_sha256(source)
+        assert same.contains(probe_ra, probe_dec).all()
+    with pytest.raises(BullseyeError, match="no HEALPix map"):
+        write_healpix_footprint(tmp_path / "none.fits", Footprint.from_bounds(0, 10, 0, 10))
     empty = tmp_path / "empty.fits"
     healpy.write_map(str(empty), np.zeros(12 * 16**2, np.float32), dtype=np.float32)
     with pytest.raises(BullseyeError, match="empty footprint"):

@@ -310,11 +310,55 @@ def catalog_footprint(ra, dec, rule="coverage", nside=None, fill=COVERAGE_FILL):
     return Footprint.from_healpix(mask, ra_range=bounds[:2], dec_range=bounds[2:])
 
 
+#: The header keys of the RA/Dec bounds a map written here carries (deg).
+BOUND_KEYS = ("RA_MIN", "RA_MAX", "DEC_MIN", "DEC_MAX")
+
+
+def write_healpix_footprint(path, footprint):
+    """A footprint's HEALPix map as a FITS file (``healpy.write_map``, float32 0/1) whose
+    header carries its RA/Dec bounds (:data:`BOUND_KEYS`, deg), so that
+    :func:`read_healpix_footprint` gives back the same footprint, bounds and sha256 included.
+    Written to a temporary name and renamed (needs healpy)."""
+    import warnings
+
+    from .._io import atomic_path
+
+    hp = _healpy()
+    if footprint.healpix_mask is None:
+        raise BullseyeError("a footprint of bounds only has no HEALPix map to write")
+    bounds = (footprint.ra_min, footprint.ra_max, footprint.dec_min, footprint.dec_max)
+    header = [(k, repr(float(v)), "deg") for k, v in zip(BOUND_KEYS, bounds, strict=True)]
+    with atomic_path(path) as tmp, warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        hp.write_map(
+            str(tmp),
+            np.asarray(footprint.healpix_mask, dtype=np.float32),
+            nest=bool(footprint.nest),
+            dtype=np.float32,
+            overwrite=True,
+            extra_header=header,
+        )
+    return Path(path)
+
+
+def _header_bounds(path, header):
+    """The bounds a map's header carries (:data:`BOUND_KEYS`), or None when it has none."""
+    found = dict((str(k).upper(), v) for k, v, *_ in header)
+    if not all(k in found for k in BOUND_KEYS):
+        return None
+    try:
+        return tuple(float(found[k]) for k in BOUND_KEYS)
+    except ValueError:
+        keys = ", ".join(BOUND_KEYS)
+        raise BullseyeError(f"{path}: its RA/Dec bounds ({keys}) are not numbers") from None
+
+
 def read_healpix_footprint(path):
     """A footprint from a HEALPix map file (FITS, as ``healpy.write_map`` writes it): the
     pixels with a value > 0 (a completeness, a 0/1 mask; UNSEEN and NaN are out), within the
-    bounds of those pixels (their centres widened by one pixel's size), so that the slabs
-    are centred on the map's sky (needs healpy)."""
+    bounds its header carries (:func:`write_healpix_footprint`) or else those of the pixels
+    (their centres widened by one pixel's size), so that the slabs are centred on the map's
+    sky (needs healpy)."""
     import warnings
 
     hp = _healpy()
@@ -323,17 +367,20 @@ def read_healpix_footprint(path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            values = hp.read_map(str(path), dtype=np.float64)
+            values, header = hp.read_map(str(path), dtype=np.float64, h=True, nest=None)
         except Exception as exc:  # healpy and astropy raise many kinds for a bad map
             message = " ".join(str(exc).split())[:200]
             raise BullseyeError(f"{path}: not a HEALPix map ({message})") from None
+    nest = dict((str(k).upper(), v) for k, v, *_ in header).get("ORDERING") == "NESTED"
     values = np.asarray(values)
     if values.ndim != 1:
         raise BullseyeError(f"{path}: a HEALPix footprint is one map, got shape {values.shape}")
     inside = np.isfinite(values) & (values != hp.UNSEEN) & (values > 0)
     if not inside.any():
         raise BullseyeError(f"empty footprint: {path} has no pixel > 0")
-    nside = hp.npix2nside(values.size)
-    ra, dec = hp.pix2ang(nside, np.flatnonzero(inside), lonlat=True)
-    bounds = _bounds_of(ra, dec, pad=np.degrees(hp.nside2resol(nside)))
-    return Footprint.from_healpix(inside, ra_range=bounds[:2], dec_range=bounds[2:])
+    bounds = _header_bounds(path, header)
+    if bounds is None:
+        nside = hp.npix2nside(values.size)
+        ra, dec = hp.pix2ang(nside, np.flatnonzero(inside), lonlat=True, nest=nest)
+        bounds = _bounds_of(ra, dec, pad=np.degrees(hp.nside2resol(nside)))
+    return Footprint.from_healpix(inside, nest=nest, ra_range=bounds[:2], dec_range=bounds[2:])

@@ -40,6 +40,13 @@ from .._errors import BullseyeError
 from .._io import atomic_path
 from .._version import __version__
 from .catalog import DEPTH_FRACTION
+from .footprint import (
+    Footprint,
+    catalog_footprint,
+    ra_range_from_gap,
+    read_healpix_footprint,
+    write_healpix_footprint,
+)
 from .statistics import SLAB_LEFT_OUT_REASONS, place_slabs
 
 #: Omega_m of the flat background when neither the caller nor the catalogue gives one.
@@ -158,8 +165,6 @@ def _read(path, options, omega_m, table=None):
 
 def _footprint(options, catalog):
     """The footprint: a HEALPix map file, explicit bounds, or the catalogue's own rule."""
-    from .footprint import Footprint, catalog_footprint, ra_range_from_gap, read_healpix_footprint
-
     rule = options["footprint"]
     ra, dec = options["ra_range"], options["dec_range"]
     if isinstance(rule, Footprint):
@@ -348,18 +353,9 @@ def _statistics(out, key, inputs, options):
 
 
 def _write_footprint(out, footprint):
-    """The footprint's HEALPix map as ``footprint.fits`` (reusable as ``--footprint``)."""
-    import warnings
-
-    from .footprint import _healpy
-
-    hp = _healpy()
-    with atomic_path(out / "footprint.fits") as tmp, warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        hp.write_map(
-            str(tmp), footprint.healpix_mask.astype(np.float32), dtype=np.float32, overwrite=True
-        )
-    return out / "footprint.fits"
+    """The footprint's HEALPix map as ``footprint.fits`` (reusable as ``--footprint``: it
+    carries its bounds, so it reads back as the same footprint)."""
+    return write_healpix_footprint(out / "footprint.fits", footprint)
 
 
 def _report(out, key, inputs, options, rows, real, ensemble, record):
