@@ -1,6 +1,9 @@
 """The tracer registry: exact seeded subsamples at a number density, provenance, one-line
 errors, and the plumbing of a kind that makes its own tracers (with a fake halo catalogue)."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -136,3 +139,28 @@ def test_a_kind_that_makes_its_own_tracers_gets_the_halos_the_generator_and_n_g(
 def test_a_name_is_registered_once():
     with pytest.raises(ValueError, match="twice"):
         registry.register(registry.KINDS["particles"])
+
+
+def test_a_kind_is_imported_when_first_used_and_a_config_loads_no_kernel():
+    """Reading a study's config imports only the kinds it names (issue 24: the kinds' numba
+    and scipy.optimize cost ``bullseye estimate`` half a second); the names, and the
+    error listing them, need no kind's module. Behaviour, not time."""
+    probe = """
+import sys
+from bullseye.study import config as cfg
+from bullseye.tracers import registry
+assert list(registry.KINDS)[:2] == ["lagrangian", "density"] and "hod" in registry.KINDS
+models = [{"name": "a", "omega_m": 1.0}, {"name": "t", "tracers": {"of": "a", "kind": "particles"}}]
+cfg.from_dict({"preset": "quick", "models": models})
+loaded = sorted(m for m in sys.modules if m.startswith("bullseye.tracers."))
+heavy = [m for m in ("numba", "scipy.optimize") if m in sys.modules]
+print(" ".join(loaded), "|", " ".join(heavy))
+"""
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    loaded, heavy = out.stdout.split("|")
+    assert "bullseye.tracers.particles" in loaded.split()
+    assert not {"bullseye.tracers.halos", "bullseye.tracers.lagrangian"} & set(loaded.split())
+    assert heavy.split() == []
+    # and every kind loads, under its own name
+    assert [kind.name for kind in registry.KINDS.values()] == list(registry.KIND_MODULES)

@@ -23,7 +23,6 @@ from .._errors import BullseyeError
 from .._io import temporary_is_stale
 from ..sim.cosmology import growth_rates_today
 from ..study import config as config_module
-from ..study.pipeline import run
 from ..study.table_formats import write_csv
 from .calibration import (
     default_calibration_path,
@@ -292,6 +291,9 @@ def snapshot_run(paths, calibration, work_dir=None, executor=None, quiet=True, t
     if differences:
         raise BullseyeError(f"data: the calibration does not apply: {'; '.join(differences)}")
     work_dir = Path(work_dir or f"bullseye-estimate-{config.hash()[:12]}")
+    # the pipeline (numba, scipy.fft: 0.5 s) only for snapshot inputs, not for a run's
+    from ..study.pipeline import run
+
     run(config, work_dir, executor=executor, quiet=quiet, collect=False)
     return work_dir
 

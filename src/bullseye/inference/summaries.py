@@ -25,7 +25,6 @@ import numpy as np
 from .._errors import BullseyeError
 from ..fields.slices import read_slices
 from ..stats import registry
-from ..stats.measure import measure_slices
 from ..stats.realizations import realization_medians
 from ..study import rundir
 from ..study.collect import slice_results
@@ -328,6 +327,9 @@ def _slice_columns(path, filling_factors, path_stride, threads):
         raise BullseyeError(
             f"{path}: {sliceset.space}-space slices; the summaries are of redshift space"
         )
+    # the path kernels (numba, 0.3 s) only for slice files, not for a run's results
+    from ..stats.measure import measure_slices
+
     columns = measure_slices(
         sliceset.slices,
         sliceset.line_of_sight_array_axis,

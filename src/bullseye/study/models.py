@@ -32,9 +32,9 @@ import hashlib
 from dataclasses import dataclass
 
 from .._errors import BullseyeError
-from ..fields.bias import PAPER_TAGGING_RADIUS, TAGGING_KERNELS
 from ..sim.camb_table import PLANCK18_H, PLANCK18_N_S
 from ..sim.cosmology import Cosmology
+from ..tracers.tagging import PAPER_TAGGING_RADIUS, TAGGING_KERNELS
 from . import _schema
 from .comparisons import Comparison
 from .tracer_models import Tracers, parse_tracers
@@ -67,12 +67,12 @@ class Tag:
         When > 0, tag each realization at the nu whose b = sigma8(tagged) /
         sigma8(all) equals it (the paper's b is 1.8); 0 is off.
     kernel : str
-        The tagging field, one of :data:`bullseye.fields.bias.TAGGING_KERNELS`: ``"cic"``
+        The tagging field, one of :data:`bullseye.tracers.tagging.TAGGING_KERNELS`: ``"cic"``
         (the default: delta_linear times the CIC window of one cell, the paper's "R = 1 Mpc
         (Cloud in Cell smoothing)"), ``"painted"``, ``"gaussian"`` or ``"grid"``.
     radius : float or None
         Radius R of the ``"gaussian"`` kernel, Mpc/h (default
-        :data:`~bullseye.fields.bias.PAPER_TAGGING_RADIUS`, the paper's 1 Mpc); None for
+        :data:`~bullseye.tracers.tagging.PAPER_TAGGING_RADIUS`, the paper's 1 Mpc); None for
         the other kernels.
     """
 

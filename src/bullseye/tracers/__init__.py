@@ -13,17 +13,42 @@ study) read tracers, never a kind's internals. The kinds and the one entry point
   (:func:`populate`).
 """
 
-from .halos import HaloCatalog, find_halos, fof_labels, read_halos, write_halos
-from .hod import (
-    HODParameters,
-    halo_environment,
-    mean_occupation,
-    populate,
-    solve_log_m_min,
-)
-from .registry import KINDS, make_tracers
-from .tracer_file import read_tracers, tracer_snapshot, write_tracers
-from .tracer_set import TracerSet
+import importlib
+
+#: Public name -> the module of this package that defines it. They are imported when first
+#: used (PEP 562): the halo finder and the kinds pull in numba, which a command that only
+#: reads a config should not pay for.
+_EXPORTS = {
+    "HaloCatalog": "halos",
+    "find_halos": "halos",
+    "fof_labels": "halos",
+    "read_halos": "halos",
+    "write_halos": "halos",
+    "HODParameters": "hod",
+    "halo_environment": "hod",
+    "mean_occupation": "hod",
+    "populate": "hod",
+    "solve_log_m_min": "hod",
+    "KINDS": "registry",
+    "make_tracers": "registry",
+    "read_tracers": "tracer_file",
+    "tracer_snapshot": "tracer_file",
+    "write_tracers": "tracer_file",
+    "TracerSet": "tracer_set",
+}
+
+
+def __getattr__(name):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))
+
 
 __all__ = [
     "KINDS",

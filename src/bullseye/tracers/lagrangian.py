@@ -37,12 +37,7 @@ from ..sim._cic_reference import readout
 from ..sim.ic import lpt_displacements
 from ..sim.pm import _lpt_state, _MeshForce, lattice_positions
 from .kind import TracerKind
-
-#: The tagging kernels of :func:`tagging_field`; the first is the default.
-TAGGING_KERNELS = ("cic", "painted", "gaussian", "grid")
-
-#: Default radius of the ``"gaussian"`` tagging kernel, Mpc/h: the paper's R = 1 Mpc at h = 2/3.
-PAPER_TAGGING_RADIUS = 2.0 / 3.0
+from .tagging import PAPER_TAGGING_RADIUS, TAGGING_KERNELS
 
 
 def tagging_field(snapshot, kernel="cic", smoothing_radius=None):

@@ -1,6 +1,7 @@
 """The one place that knows the tracer kinds: their names, parameters and functions.
 
-A kind is one file and one registration here (:data:`KINDS`). Each kind either
+A kind is one file and one registration here (:data:`KIND_MODULES`; its module is
+imported when the kind is first used). Each kind either
 *selects* particles of the snapshot (a boolean mask; the registry then draws an exact,
 seeded random subsample at the wanted number density), or *makes* its tracers itself
 (galaxies in halos, which solve their own number density). Either way
@@ -28,20 +29,71 @@ generator (V = box_size^3); more than it selects is refused in one line. None ke
 every selected particle.
 """
 
+import importlib
+from collections.abc import MutableMapping
+
 import numpy as np
 
 from .._errors import BullseyeError
 from .._version import __version__
-from . import density, fof_members, hod_decorated, hod_kind, hod_scaled, lagrangian, particles
 from .kind import TracerKind  # noqa: F401  (the type of every entry)
 from .tracer_set import TracerSet
 
-#: Kind name -> :class:`TracerKind`, in the order the docs list them.
-KINDS = {}
+#: Kind name -> the module of this package that defines it as ``KIND``, in the order the docs
+#: list them: a new kind is its file and one line here.
+KIND_MODULES = {
+    "lagrangian": "lagrangian",
+    "density": "density",
+    "fof": "fof_members",
+    "particles": "particles",
+    "hod": "hod_kind",
+    "hod_scaled": "hod_scaled",
+    "hod_decorated": "hod_decorated",
+}
+
+
+class _Kinds(MutableMapping):
+    """Kind name -> :class:`TracerKind`, a kind's module imported when the kind is first
+    looked up: the kinds' kernels (numba, scipy.optimize) cost half a second, which a
+    command that only reads a config (``bullseye estimate``) would pay for nothing. The
+    names, and so the errors listing them, need no import."""
+
+    def __init__(self, modules):
+        self._modules = dict(modules)
+        self._kinds = {}
+
+    def __getitem__(self, name):
+        if name not in self._kinds:
+            module = importlib.import_module(f"{__package__}.{self._modules[name]}")
+            if module.KIND.name != name:
+                raise ValueError(f"{module.__name__} defines {module.KIND.name!r}, not {name!r}")
+            self._kinds[name] = module.KIND
+        return self._kinds[name]
+
+    def __setitem__(self, name, kind):
+        self._modules.setdefault(name, None)
+        self._kinds[name] = kind
+
+    def __delitem__(self, name):
+        del self._modules[name]
+        self._kinds.pop(name, None)
+
+    def __iter__(self):
+        return iter(self._modules)
+
+    def __len__(self):
+        return len(self._modules)
+
+    def __contains__(self, name):
+        return name in self._modules
+
+
+#: Kind name -> :class:`TracerKind` (:class:`_Kinds`: each loaded on first use).
+KINDS = _Kinds(KIND_MODULES)
 
 
 def register(kind):
-    """Add a :class:`TracerKind` to :data:`KINDS` (a name is registered once)."""
+    """Add a :class:`TracerKind` made elsewhere to :data:`KINDS` (a name is registered once)."""
     if kind.name in KINDS:
         raise ValueError(f"tracer kind {kind.name!r} is registered twice")
     KINDS[kind.name] = kind
@@ -174,7 +226,3 @@ def make_tracers(snapshot, kind, seed=0, number_density=None, halos=None, **para
     provenance.update(parent_provenance(snapshot), bullseye_version=__version__)
     return TracerSet(tracers.position, tracers.velocity, tracers.box_size, tracers.weight,
                      provenance)  # fmt: skip
-
-
-for _module in (lagrangian, density, fof_members, particles, hod_kind, hod_scaled, hod_decorated):
-    register(_module.KIND)
