@@ -9,11 +9,13 @@ MEAN = np.array([0.3, 0.6, 0.5])
 SD = np.array([0.05, 0.1, 0.3])
 
 
-def _gaussian(mean, sd):
-    def log_target(x):
+def _gaussian(mean, sd, calls=None):
+    def log_target(x, sets):
+        if calls is not None:
+            calls.extend(sets.tolist())
+        m, s = mean[sets][:, None, :], sd[sets][:, None, :]
         inside = np.all((x >= 0) & (x <= 1), axis=-1)
-        value = -0.5 * np.sum(((x - mean[:, None, :]) / sd[:, None, :]) ** 2, axis=-1)
-        return np.where(inside, value, -np.inf)
+        return np.where(inside, -0.5 * np.sum(((x - m) / s) ** 2, axis=-1), -np.inf)
 
     return log_target
 
@@ -57,6 +59,17 @@ def test_sets_are_independent_of_the_batch():
     alone = importance_sample(_gaussian(MEAN[None], SD[None]), 1, 3, seed=5)
     batch = importance_sample(_gaussian(*both), 2, 3, seed=5)
     assert np.array_equal(alone[0][0], batch[0][0]) and np.array_equal(alone[1][0], batch[1][0])
+
+
+def test_a_set_that_is_done_costs_no_more_likelihoods():
+    # the wide posterior is done stages before the narrow one: its draws are not evaluated
+    # again while it waits (and its result is the one it has alone, above)
+    narrow = (np.array([[0.7, 0.2, 0.4]]), np.array([[0.002, 0.004, 0.003]]))
+    both = (np.vstack([MEAN, narrow[0]]), np.vstack([SD, narrow[1]]))
+    calls, alone_calls = [], []
+    importance_sample(_gaussian(*both, calls), 2, 3, seed=5)
+    importance_sample(_gaussian(MEAN[None], SD[None], alone_calls), 1, 3, seed=5)
+    assert calls.count(0) == len(alone_calls) < calls.count(1)
 
 
 def test_systematic_resampling_keeps_the_weighted_mean():

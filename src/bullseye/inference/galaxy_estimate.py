@@ -111,8 +111,8 @@ def _sample(calibration, data, density, volume, seed):
     """Weighted posterior draws (N, M, D) of each data set, their weights and ESS
     (adaptive tempering from the prior finds a narrow posterior too)."""
 
-    def log_prob(unit):
-        return calibration.log_posterior(unit, data, density, volume)
+    def log_prob(unit, sets):
+        return calibration.log_posterior(unit, data[sets], density[sets], volume[sets])
 
     dim = len(calibration.parameter_names)
     x, w, ess, _ = importance_sample(log_prob, len(data), dim, seed, DRAWS, STAGES)

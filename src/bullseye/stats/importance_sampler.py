@@ -117,8 +117,10 @@ def importance_sample(log_target, n_sets, dim, seed, draws=DRAWS, stages=STAGES,
     Parameters
     ----------
     log_target : callable
-        (N, M, dim) unit-cube points -> (N, M) log posterior (up to a constant per set;
-        -inf outside the support).
+        ``log_target(x, sets)``: (n, M, dim) unit-cube points of the sets ``sets`` (an
+        index array into the N) -> (n, M) log posterior (up to a constant per set; -inf
+        outside the support). Only the sets whose draws changed are evaluated again: a
+        set that is done waits for the others without costing a likelihood.
     n_sets, dim : int
     seed : int
         Set i's stage s draws from the stream (seed, i, s): its result does not depend on
@@ -147,8 +149,10 @@ def importance_sample(log_target, n_sets, dim, seed, draws=DRAWS, stages=STAGES,
     else:
         x, log_q = _draw(rngs, 0, *start, draws)
     beta, at_one = np.zeros(n_sets), np.zeros(n_sets, dtype=int)
+    log_like = np.empty((n_sets, draws))
+    changed = np.ones(n_sets, dtype=bool)
     for stage in range(1, total):
-        log_like = _finite(log_target(x))
+        _evaluate(log_target, x, changed, log_like)
         beta = _next_temperature(log_like, log_q, beta, TARGET_FRACTION)
         at_one = np.where(beta >= 1.0, at_one + 1, 0)
         moving = at_one <= stages  # a set that is done keeps its draws: sets stay independent
@@ -159,11 +163,18 @@ def importance_sample(log_target, n_sets, dim, seed, draws=DRAWS, stages=STAGES,
         fresh, fresh_q = _draw(rngs, stage, mean, cov, draws)
         x = np.where(moving[:, None, None], fresh, x)
         log_q = np.where(moving[:, None], fresh_q, log_q)
+        changed = moving
     else:
-        log_like = _finite(log_target(x))
+        _evaluate(log_target, x, changed, log_like)
     log_w = _finite(log_like - log_q)
     weights = _normalised(log_w)
     return x, weights, effective_size(log_w), weighted_moments(x, weights)
+
+
+def _evaluate(log_target, x, changed, log_like):
+    """``log_like`` of the sets whose draws ``changed``, in place (the others keep theirs)."""
+    sets = np.flatnonzero(changed)
+    log_like[sets] = _finite(log_target(x[sets], sets))
 
 
 def _finite(log_w):
