@@ -7,6 +7,7 @@ import pytest
 from bullseye._errors import BullseyeError
 from bullseye.inference import training
 from bullseye.inference.posterior import growth_rate
+from bullseye.sim.cosmology import Cosmology
 
 
 def test_file_round_trip_bit_for_bit(tmp_path):
@@ -43,11 +44,17 @@ def test_bad_columns_are_refused():
         ts.__class__(**{**ts.__dict__, "b_eff": ts.b_eff[:3]})
 
 
-def test_growth_spline_matches_the_ode():
-    # the spline's error (1e-7 stated) against the ODE solve at off-node points
-    omega_m = np.random.default_rng(0).uniform(0.15, 1.0, 30)
-    assert np.allclose(
-        training.flat_growth_rate(omega_m), growth_rate(omega_m, "flat"), rtol=0, atol=1e-7
+def test_growth_table_matches_the_ode():
+    # the table's error (1e-7 stated) against the growth ODE at off-node points, inside the
+    # nodes and below them (the integral itself), for arrays and a scalar
+    omega_m = np.concatenate([np.random.default_rng(0).uniform(0.01, 1.0, 30), [0.005, 1.0]])
+    ode = [float(Cosmology(omega_m=om, omega_lambda=1.0 - om).growth_rate(1.0)) for om in omega_m]
+    assert np.allclose(training.flat_growth_rate(omega_m), ode, rtol=0, atol=1e-7)
+    assert np.allclose(training.flat_growth_rate(omega_m), growth_rate(omega_m, "flat"), atol=1e-7)
+    scalar = training.flat_growth_rate(0.3)
+    assert np.shape(scalar) == ()
+    assert float(scalar) == pytest.approx(
+        Cosmology(omega_m=0.3, omega_lambda=0.7).growth_rate(1.0), abs=1e-7
     )
 
 

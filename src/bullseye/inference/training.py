@@ -24,12 +24,11 @@ from pathlib import Path
 
 import h5py
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from .._errors import BullseyeError
 from .._io import atomic_path, attribute_value, open_readable_hdf5
 from .._version import __version__
-from .posterior import growth_rate
+from ..sim.cosmology import growth_rates_today
 
 FORMAT = "bullseye-training-set"
 FORMAT_VERSION = 1
@@ -232,23 +231,32 @@ DRAW_FLOOR = 0.3
 SHOT = 2e-4
 
 
-#: Omega_m nodes of the growth-rate spline: the prior's range, 0.005 apart.
-GROWTH_NODES = np.linspace(0.1, 1.0, 181)
+#: Omega_m nodes of the growth-rate table: 4001 uniform in ln Omega_m over [0.01, 1] (f is
+#: nearly a power of Omega_m, so linear interpolation in ln Omega_m is within 5e-8 of it).
+GROWTH_NODES = np.exp(np.linspace(np.log(0.01), 0.0, 4001))
+GROWTH_NODES[-1] = 1.0
 
 
 @functools.cache
-def _growth_spline():
-    return CubicSpline(GROWTH_NODES, growth_rate(GROWTH_NODES, "flat"))
+def _growth_table():
+    return growth_rates_today(GROWTH_NODES, 1.0 - GROWTH_NODES)
 
 
 def flat_growth_rate(omega_m):
     """Linear growth rate f at a = 1 in a flat background (dimensionless), for any array.
 
-    A cubic spline through :func:`bullseye.inference.posterior.growth_rate` at
-    :data:`GROWTH_NODES` (error below 1e-7: the posterior evaluates f at every sample,
-    where one ODE solve per value would cost seconds).
+    Heath's integral (:func:`bullseye.sim.cosmology.growth_rates_today`) at
+    :data:`GROWTH_NODES`, interpolated linearly in ln Omega_m (error below 1e-7: the
+    posterior evaluates f at every sample, where a quadrature per value would cost
+    seconds); outside the nodes' range, the integral itself.
     """
-    return _growth_spline()(np.asarray(omega_m, dtype=np.float64))
+    omega_m = np.asarray(omega_m, dtype=np.float64)
+    f = np.asarray(np.interp(np.log(omega_m), np.log(GROWTH_NODES), _growth_table()))
+    outside = (omega_m < GROWTH_NODES[0]) | (omega_m > 1.0)
+    if np.any(outside):
+        f = np.array(f, copy=True)
+        f[outside] = growth_rates_today(omega_m[outside], 1.0 - omega_m[outside])
+    return f
 
 
 def synthetic_bias(family, tracer_params):
