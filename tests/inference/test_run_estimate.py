@@ -4,6 +4,7 @@ kept while its inputs and the report it went into are unchanged, redone otherwis
 import shutil
 
 import h5py
+import pytest
 
 from bullseye.inference import run_estimate
 from bullseye.inference.calibration import default_calibration_path
@@ -48,3 +49,50 @@ def test_estimate_is_kept_until_its_report_or_calibration_changes(tiny_run, tmp_
     assert run_estimate.estimate_key(out, calibration) is None
     assert run_estimate.estimate_run(out, calibration)[1]
     assert run_estimate.estimate_run(out, calibration)[1]
+
+
+def test_the_sampling_started_beside_the_figures_is_what_the_report_gets(tiny_run, tmp_path):
+    # run_estimate.start_estimate samples in a thread while the study draws its figures
+    # (issue 24: the first run); the report then holds what the inline estimate writes
+    # (here the tiny boxes' refusal, which the shipped calibration cannot take)
+    calibration = tmp_path / "calibration.h5"
+    shutil.copyfile(default_calibration_path(), calibration)
+    reports = []
+    for name, beside in (("inline", False), ("beside", True)):
+        out = tmp_path / name
+        shutil.copytree(tiny_run[0], out)
+        ahead = run_estimate.start_estimate(out, calibration) if beside else None
+        refused, made = run_estimate.estimate_run(out, calibration, ahead=ahead)
+        assert made and refused
+        reports.append(_section(out / "report.html"))
+        if beside:  # up to date now: the next thread finds nothing to do
+            again = run_estimate.start_estimate(out, calibration)
+            assert again.result() is None
+            assert run_estimate.estimate_run(out, calibration, ahead=again) == (refused, False)
+    assert reports[0] == reports[1]
+
+
+def test_the_thread_runs_the_study_estimate_and_gives_back_its_error(tmp_path, monkeypatch):
+    import threading
+
+    from bullseye import BullseyeError
+    from bullseye.inference import galaxy_run
+    from bullseye.study import config as study_config
+
+    (tmp_path / "config.toml").write_text(study_config.to_toml(study_config.preset("tiny")))
+    seen = {}
+
+    def fake(run_dir, config, bundles):
+        seen["thread"] = threading.current_thread().name
+        return "found"
+
+    monkeypatch.setattr(galaxy_run, "estimate_study", fake)
+    assert run_estimate.start_estimate(tmp_path).result() == "found"
+    assert seen["thread"] == "estimate"
+
+    def broken(run_dir, config, bundles):
+        raise BullseyeError("low: not estimated")
+
+    monkeypatch.setattr(galaxy_run, "estimate_study", broken)
+    with pytest.raises(BullseyeError, match="^low: not estimated$"):
+        run_estimate.start_estimate(tmp_path).result()

@@ -927,7 +927,15 @@ def test_rerun_with_nothing_to_do_keeps_the_tables_figures_and_report(tiny_run, 
     collected = {k: v for k, v in first["outputs"].items() if "task" not in v}
     assert collected and {k: again["outputs"][k] for k in collected} == collected
     figures[0].unlink()
-    remade = pipeline.run(TINY, out, quiet=True)
+    # ``ahead`` comes after the tasks and before the figures (the estimate samples beside
+    # them), ``then`` after the report
+    order = []
+    hooks = {
+        hook: lambda d, hook=hook: order.append((hook, figures[0].exists()))
+        for hook in ("ahead", "then")
+    }
+    remade = pipeline.run(TINY, out, quiet=True, **hooks)
+    assert order == [("ahead", False), ("then", True)]
     assert not remade["stages"]["tables, figures"]["up_to_date"]
     assert all(v["ran"] == 0 for k, v in remade["stages"].items() if k in pipeline.STAGES)
     assert figures[0].exists() and science_outputs(out) == science_outputs(reference)

@@ -71,9 +71,11 @@ def handle(args):
     check_out_dir(out_dir)  # before starting workers: nothing is written for a bad --out
     try:
         with make_executor(args.workers, args.scheduler, args.dask_local) as executor:
-            # The estimate runs with the run directory still locked (run's ``then``).
-            then = None if args.no_estimate else lambda d: _estimate(d, executor, args.quiet)
-            run(config, out_dir, executor=executor, quiet=args.quiet, then=then)
+            # The estimate samples beside the tables and figures (run's ``ahead``) and goes
+            # into the report with the run directory still locked (its ``then``).
+            estimate = None if args.no_estimate else _RunEstimate(executor, args.quiet)
+            hooks = {} if estimate is None else {"ahead": estimate.start, "then": estimate.finish}
+            run(config, out_dir, executor=executor, quiet=args.quiet, **hooks)
     finally:
         # A worker that failed writing may still have been alive when the error was
         # reported; once the pool is shut down its temporaries are stale.
@@ -81,7 +83,26 @@ def handle(args):
     return 0
 
 
-def _estimate(out_dir, executor, quiet):
+class _RunEstimate:
+    """The shipped calibration's estimate of the run: its sampling started beside the
+    study's figures (:meth:`start`), then put into the report (:meth:`finish`), or the line
+    saying why not."""
+
+    def __init__(self, executor, quiet):
+        self.executor, self.quiet, self.ahead = executor, quiet, None
+
+    def start(self, out_dir):
+        from ..inference.calibration import default_calibration_path
+        from ..inference.run_estimate import start_estimate
+
+        if default_calibration_path().exists():
+            self.ahead = start_estimate(out_dir)
+
+    def finish(self, out_dir):
+        _estimate(out_dir, self.executor, self.quiet, self.ahead)
+
+
+def _estimate(out_dir, executor, quiet, ahead=None):
     """The shipped calibration's estimate into the report, or the line saying why not."""
     import sys
 
@@ -98,7 +119,7 @@ def _estimate(out_dir, executor, quiet):
 
     made = True
     try:  # redone only when the run's outputs or the calibration changed
-        refused, made = estimate_run(out_dir, executor=executor)
+        refused, made = estimate_run(out_dir, executor=executor, ahead=ahead)
     except (OSError, RuntimeError) as exc:
         if (error := system_error(exc)) is None:
             raise

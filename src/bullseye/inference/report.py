@@ -293,14 +293,15 @@ def galaxy_precision(used, bundles):
     return {}
 
 
-def estimate_into_report(run_dir, calibration=None, executor=None):
+def estimate_into_report(run_dir, calibration=None, executor=None, ahead=None):
     """Estimate a finished run with the galaxy calibration and put the result into its report.
 
     ``calibration`` is a bundle file (:mod:`.galaxy_bundle`; default: the shipped bundles,
     one per spectrum). A calibration that does not apply to the run (another box side,
     say) is not an error of the run: the section then says why, in one line. Returns that
     line, or None when the estimate was made. ``executor`` is unused (the summaries are
-    the study's own).
+    the study's own). ``ahead``: the estimate's sampling started beside the study's
+    figures (:func:`bullseye.inference.run_estimate.start_estimate`), waited for here.
     """
     # lazy for start-up time: the 0.8 estimate writes its section with this module and
     # never needs the galaxy estimator (scipy.stats behind it: 0.2-0.3 s)
@@ -309,7 +310,8 @@ def estimate_into_report(run_dir, calibration=None, executor=None):
     run_dir = Path(run_dir)
     try:
         bundles = bundles_for(calibration)
-        result = estimate_run(run_dir, bundles)
+        found = ahead.result() if ahead is not None else None
+        result = estimate_run(run_dir, bundles, found=found)
     except BullseyeError as exc:
         insert_estimate_section(run_dir / "report.html", refusal_html(str(exc)))
         return str(exc)

@@ -12,6 +12,7 @@ then empty) has another sha256, so the estimate is put back into it.
 
 import hashlib
 import json
+import threading
 from pathlib import Path
 
 from .._io import atomic_path
@@ -69,7 +70,55 @@ def _up_to_date(run_dir, key):
     return record if record.get("report_sha256") == _sha256(report) else None
 
 
-def estimate_run(run_dir, calibration=None, executor=None):
+class EstimateAhead:
+    """The sampling of a run's estimate (:func:`bullseye.inference.galaxy_run.estimate_study`)
+    in a thread of its own, beside the study's tables and figures: the emulators' linear
+    algebra releases the GIL, so on two cores the estimate costs the run little more than
+    drawing its figures. :meth:`result` waits for it and returns what it found, or raises
+    what it raised."""
+
+    def __init__(self, run_dir, calibration=None):
+        self.run_dir, self.calibration = Path(run_dir), calibration
+        self._found = self._error = None
+        # a daemon: a run that fails in its tables does not wait for it to end
+        self._thread = threading.Thread(target=self._work, name="estimate", daemon=True)
+        self._thread.start()
+
+    def _work(self):
+        from ..study import config as study_config
+        from .galaxy_run import bundles_for, estimate_study
+
+        try:
+            # the key of the outputs the run had (a rerun with nothing to do: up to date;
+            # if the tables change after all, estimate_run finds found None and samples)
+            if _up_to_date(self.run_dir, estimate_key(self.run_dir, self.calibration)):
+                return
+            config = study_config.load(self.run_dir / "config.toml")
+            self._found = estimate_study(self.run_dir, config, bundles_for(self.calibration))
+        except Exception as exc:  # re-raised in the caller's thread, by result()
+            self._error = exc
+
+    def wait(self):
+        """Wait for the thread, whatever it found."""
+        self._thread.join()
+
+    def result(self):
+        """What :func:`~bullseye.inference.galaxy_run.estimate_study` found (None: the
+        estimate was up to date), or its exception raised here."""
+        self._thread.join()
+        if self._error is not None:
+            raise self._error
+        return self._found
+
+
+def start_estimate(run_dir, calibration=None):
+    """Start the estimate's sampling beside the study's figures (:func:`bullseye.study.
+    pipeline.run`'s ``ahead``): an :class:`EstimateAhead`, which finds nothing to do when
+    the estimate of the outputs the run had already is up to date."""
+    return EstimateAhead(run_dir, calibration)
+
+
+def estimate_run(run_dir, calibration=None, executor=None, ahead=None):
     """The calibration's estimate of a finished run, into its report, unless up to date.
 
     Parameters
@@ -80,6 +129,8 @@ def estimate_run(run_dir, calibration=None, executor=None):
         A galaxy calibration bundle (default: the shipped ones).
     executor : Executor or None
         Where the summaries of the run's boxes are measured.
+    ahead : EstimateAhead or None
+        The sampling, started beside the study's figures (:func:`start_estimate`).
 
     Returns
     -------
@@ -93,9 +144,11 @@ def estimate_run(run_dir, calibration=None, executor=None):
     run_dir = Path(run_dir)
     key = estimate_key(run_dir, calibration)
     if (record := _up_to_date(run_dir, key)) is not None:
+        if ahead is not None:
+            ahead.wait()
         return record.get("refused"), False
     (run_dir / ESTIMATE_RECORD).unlink(missing_ok=True)
-    refused = estimate_into_report(run_dir, calibration=calibration, executor=executor)
+    refused = estimate_into_report(run_dir, calibration, executor, ahead)
     if key is not None and (run_dir / "report.html").exists():
         directory = run_dir / ESTIMATE_RECORD.parent
         files = sorted(

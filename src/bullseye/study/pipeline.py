@@ -214,6 +214,7 @@ def run(
     collect=True,
     remake_intermediates=True,
     then=None,
+    ahead=None,
 ):
     """Run (or resume) a study into ``out_dir``.
 
@@ -237,6 +238,10 @@ def run(
     then : callable or None
         Called as ``then(out_dir)`` after the report, with the run directory still
         locked (the CLI's estimate into the report).
+    ahead : callable or None
+        Called as ``ahead(out_dir)`` once every task is done, before the tables, figures
+        and report: work on the tasks' outputs that may run beside them (the CLI starts
+        the estimate's sampling there; ``then`` waits for it).
 
     Returns
     -------
@@ -252,14 +257,15 @@ def run(
     rundir.make_out_dir(out_dir)
     with rundir.locked(out_dir):  # a second run on out_dir stops here, naming this one
         manifest = _run_locked(
-            config, out_dir, tasks, executor, quiet, functions, collect, remake_intermediates
-        )
+            config, out_dir, tasks, executor, quiet, functions, collect, remake_intermediates,
+            ahead,
+        )  # fmt: skip
         if then is not None:
             then(out_dir)
         return manifest
 
 
-def _run_locked(config, out_dir, tasks, executor, quiet, functions, collect, remake):
+def _run_locked(config, out_dir, tasks, executor, quiet, functions, collect, remake, ahead):
     """:func:`run` once its run directory exists and is locked."""
     rundir.remove_stale_temporaries(out_dir)
     handler = rundir.setup_log(out_dir)
@@ -275,6 +281,8 @@ def _run_locked(config, out_dir, tasks, executor, quiet, functions, collect, rem
         timings, records = _run_stages(out_dir, tasks, executor, functions, quiet, remake)
         rundir.remove_stale_temporaries(out_dir)  # of workers killed mid-write and replaced
         manifest = rundir.manifest(config, tasks, records, executor, started, timings)
+        if ahead is not None:
+            ahead(out_dir)
         collected = _collect(out_dir, config, tasks, records, manifest, quiet) if collect else None
         _write_manifest_and_report(out_dir, config, manifest, collected, started, records)
         if collected is not None:  # last: a run stopped before this remakes them
