@@ -55,6 +55,11 @@ def test_open_models_and_other_boxes_are_refused(tmp_path):
     settings = galaxy_data.particles_of(small.model("box"), small)["settings"]
     with pytest.raises(BullseyeError, match="simulation.n_side = 64, the calibration's boxes"):
         galaxy_data.check_settings(settings, DesignSpec())
+    # boxes stopped at a survey's epoch are not the calibration's a = 1 ones
+    earlier = _config([FLAT], a_end=0.9)
+    settings = galaxy_data.particles_of(earlier.model("box"), earlier)["settings"]
+    with pytest.raises(BullseyeError, match="simulation.a_end = 0.9, the calibration's boxes"):
+        galaxy_data.check_settings(settings, DesignSpec())
 
 
 def test_spectrum_labels_tell_the_shapes_apart():

@@ -20,6 +20,19 @@ def test_paper_boxes_against_a_quick_calibration_name_the_box_side():
     assert compare(quick, quick) == []
 
 
+def test_boxes_at_another_epoch_are_refused_and_older_setups_read_as_today():
+    # a run stopped at a survey's epoch ([simulation] a_end) is not the calibration's a = 1
+    data = config_module.from_dict({"preset": "quick", "simulation": {"a_end": 0.9}})
+    today = setup_of(config_module.preset("quick"), "high", [0.42])
+    assert today.scale_factor == 1.0
+    assert compare(today, setup_of(data, "high", [0.42])) == [
+        "epoch a of the boxes: data 0.9, calibration 1"
+    ]
+    old = today.to_dict()
+    del old["scale_factor"]  # a calibration written before the epoch was recorded
+    assert Setup.from_dict(old) == today
+
+
 def test_tolerance_edge():
     cal = Setup(tracer_density=(0.05, 0.5))
     inside = dataclasses.replace(cal, box_size=cal.box_size * (1 + 0.9 * RTOL))

@@ -155,6 +155,11 @@ class DesignSpec:
         object.__setattr__(self, "a_start", float(self.a_start))
 
     @property
+    def a_end(self):
+        """The boxes' epoch: a = 1 (the calibration's snapshots are today's)."""
+        return 1.0
+
+    @property
     def draws_per_box(self):
         """Tracer draws of one design box."""
         return self.hod_draws + self.lagrangian_draws + self.dense_draws

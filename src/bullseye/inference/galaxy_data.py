@@ -101,7 +101,7 @@ def particles_of(model, config):
     dict
         ``omega_m``, ``omega_lambda``, ``sigma8`` (dimensionless, a = 1), ``spectrum``
         (:func:`.design.spectrum_label`), ``settings``: n_side, box_size (Mpc/h) and, where
-        known, steps and a_start.
+        known, steps, a_start and the boxes' epoch ``a_end`` (a snapshot's scale factor).
     """
     particles = model.particles
     if particles.source == "simulate":
@@ -111,7 +111,10 @@ def particles_of(model, config):
             "omega_lambda": particles.omega_lambda,
             "sigma8": particles.sigma8,
             "spectrum": spectrum_label(particles.spectrum, particles.gamma, particles.n_s),
-            "settings": {k: getattr(sim, k) for k in ("n_side", "box_size", "steps", "a_start")},
+            "settings": {
+                **{k: getattr(sim, k) for k in ("n_side", "box_size", "steps", "a_start")},
+                "a_end": sim.a_end,
+            },
         }
     if particles.source != "snapshots":
         raise BullseyeError(f"model {model.name}: its particles have no known cosmology")
@@ -126,13 +129,16 @@ def particles_of(model, config):
         "omega_lambda": float(a["omega_lambda"]),
         "sigma8": float(a["sigma8"]),
         "spectrum": spectrum_label(spectrum, float(a.get("gamma", 0.225)), float(a.get("n_s", 1))),
-        "settings": {k: a[k] for k in ("n_side", "box_size", "steps", "a_start") if k in a},
+        "settings": {
+            **{k: a[k] for k in ("n_side", "box_size", "steps", "a_start") if k in a},
+            **({"a_end": a["scale_factor"]} if "scale_factor" in a else {}),
+        },
     }
 
 
 def check_settings(settings, spec):
-    """One-line error unless a model's boxes are the design's (same particles, box, steps
-    and start; a snapshot without steps or a_start is checked on the rest)."""
+    """One-line error unless a model's boxes are the design's (same particles, box, steps,
+    start and epoch; a snapshot without steps or a_start is checked on the rest)."""
     for key, got in settings.items():
         want = getattr(spec, key)
         if abs(float(got) - float(want)) > SETTINGS_TOLERANCE * abs(float(want)):

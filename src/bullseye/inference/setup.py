@@ -64,6 +64,8 @@ class Setup:
         Kick-drift-kick steps of the PM runs (None: not known, e.g. imported snapshots).
     a_start : float or None
         Scale factor of the initial conditions.
+    scale_factor : float or None
+        The boxes' epoch, a (1: today; a run's ``[simulation] a_end``, a snapshot's own).
     spectrum : str or None
         ``bbks``, ``power_table`` or ``transfer_table``.
     gamma : float or None
@@ -94,6 +96,7 @@ class Setup:
     spaces: tuple = ("redshift",)
     pm_steps: int | None = 30
     a_start: float | None = 0.05
+    scale_factor: float | None = 1.0
     spectrum: str | None = "bbks"
     gamma: float | None = 0.225
     n_s: float | None = 1.0
@@ -160,7 +163,7 @@ def setup_of(config, model, tracer_density=None):
     sim = config.simulation
     if own.source == "simulate":
         box, n_side = float(sim.box_size), int(sim.n_side)
-        steps, a_start = int(sim.steps), float(sim.a_start)
+        steps, a_start, epoch = int(sim.steps), float(sim.a_start), float(sim.a_end)
         spectrum, background = own.spectrum, background_of(own.omega_m, own.omega_lambda)
         gamma = own.gamma if own.spectrum == "bbks" else None
         n_s = own.n_s if own.spectrum != "power_table" else None
@@ -170,6 +173,7 @@ def setup_of(config, model, tracer_density=None):
         n_side = int(attrs["n_side"]) if "n_side" in attrs else None
         steps = int(attrs["steps"]) if "steps" in attrs else None
         a_start = float(attrs["a_start"]) if "a_start" in attrs else None
+        epoch = float(attrs["scale_factor"]) if "scale_factor" in attrs else None
         # bullseye's runs write gamma and n_s always and the spectrum only when it is not
         # BBKS's (sim.pm): a gamma beside spectrum = camb_planck18 is no BBKS shape
         spectrum = attrs.get("spectrum", "bbks" if "gamma" in attrs else None)
@@ -194,6 +198,7 @@ def setup_of(config, model, tracer_density=None):
         spaces=tuple(sl.spaces),
         pm_steps=steps,
         a_start=a_start,
+        scale_factor=epoch,
         spectrum=spectrum,
         gamma=gamma,
         n_s=n_s,
@@ -252,6 +257,7 @@ def setup_of_slices(paths, path_stride=None, filling_factors=(0.05, 0.1, 0.15, 0
         spaces=("redshift",),
         pm_steps=None,
         a_start=None,
+        scale_factor=None,
         spectrum=None,
         gamma=None,
         n_s=None,
@@ -278,6 +284,7 @@ _QUANTITIES = {
     "path_stride": ("path stride", " cells"),
     "pm_steps": ("PM steps", ""),
     "a_start": ("a_start", ""),
+    "scale_factor": ("epoch a of the boxes", ""),
     "spectrum": ("spectrum", ""),
     "gamma": ("spectrum shape Gamma", " h/Mpc"),
     "n_s": ("spectral index n_s", ""),
