@@ -4,7 +4,6 @@ kept while its inputs and the report it went into are unchanged, redone otherwis
 import shutil
 
 import h5py
-import pytest
 
 from bullseye.inference import run_estimate
 from bullseye.inference.calibration import default_calibration_path
@@ -72,27 +71,14 @@ def test_the_sampling_started_beside_the_figures_is_what_the_report_gets(tiny_ru
     assert reports[0] == reports[1]
 
 
-def test_the_thread_runs_the_study_estimate_and_gives_back_its_error(tmp_path, monkeypatch):
-    import threading
-
-    from bullseye import BullseyeError
-    from bullseye.inference import galaxy_run
-    from bullseye.study import config as study_config
-
-    (tmp_path / "config.toml").write_text(study_config.to_toml(study_config.preset("tiny")))
-    seen = {}
-
-    def fake(run_dir, config, bundles):
-        seen["thread"] = threading.current_thread().name
-        return "found"
-
-    monkeypatch.setattr(galaxy_run, "estimate_study", fake)
-    assert run_estimate.start_estimate(tmp_path).result() == "found"
-    assert seen["thread"] == "estimate"
-
-    def broken(run_dir, config, bundles):
-        raise BullseyeError("low: not estimated")
-
-    monkeypatch.setattr(galaxy_run, "estimate_study", broken)
-    with pytest.raises(BullseyeError, match="^low: not estimated$"):
-        run_estimate.start_estimate(tmp_path).result()
+def test_what_the_process_cannot_give_back_is_made_by_the_caller(tiny_run, tmp_path):
+    # a refusal comes back as the section and its line; a process that is killed gives
+    # None (the caller then makes the section itself); neither leaves its file behind
+    section, refused = run_estimate.start_estimate(tmp_path).result()
+    assert refused.endswith("not a run directory (no config.toml)") and refused in section
+    out = tmp_path / "run"
+    shutil.copytree(tiny_run[0], out)
+    ahead = run_estimate.start_estimate(out)
+    ahead._process.kill()
+    assert ahead.result() is None
+    assert not list(out.glob(".*estimate-section*")) and not list(tmp_path.glob(".*.tmp"))

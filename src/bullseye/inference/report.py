@@ -293,15 +293,14 @@ def galaxy_precision(used, bundles):
     return {}
 
 
-def estimate_into_report(run_dir, calibration=None, executor=None, ahead=None):
-    """Estimate a finished run with the galaxy calibration and put the result into its report.
+def estimate_section(run_dir, calibration=None):
+    """Estimate a finished run with the galaxy calibration: (the report's estimate section,
+    the one line saying why the calibration does not apply, or None when it does).
 
     ``calibration`` is a bundle file (:mod:`.galaxy_bundle`; default: the shipped bundles,
-    one per spectrum). A calibration that does not apply to the run (another box side,
-    say) is not an error of the run: the section then says why, in one line. Returns that
-    line, or None when the estimate was made. ``executor`` is unused (the summaries are
-    the study's own). ``ahead``: the estimate's sampling started beside the study's
-    figures (:func:`bullseye.inference.run_estimate.start_estimate`), waited for here.
+    one per spectrum). The estimate's files go to ``estimate/``
+    (:func:`bullseye.inference.galaxy_run.estimate_run`); the report is not touched, so
+    this may run beside the study's figures (:mod:`bullseye.inference.run_estimate`).
     """
     # lazy for start-up time: the 0.8 estimate writes its section with this module and
     # never needs the galaxy estimator (scipy.stats behind it: 0.2-0.3 s)
@@ -310,14 +309,26 @@ def estimate_into_report(run_dir, calibration=None, executor=None, ahead=None):
     run_dir = Path(run_dir)
     try:
         bundles = bundles_for(calibration)
-        found = ahead.result() if ahead is not None else None
-        result = estimate_run(run_dir, bundles, found=found)
+        result = estimate_run(run_dir, bundles)
     except BullseyeError as exc:
-        insert_estimate_section(run_dir / "report.html", refusal_html(str(exc)))
-        return str(exc)
+        return refusal_html(str(exc)), str(exc)
     used = used_bundles(bundles, result.rows)
     precision = galaxy_precision(used, bundles)
     label = ", ".join(str(p) for p in used)
-    section = estimate_html(result, run_dir, label, precision)
-    insert_estimate_section(run_dir / "report.html", section)
-    return None
+    return estimate_html(result, run_dir, label, precision), None
+
+
+def estimate_into_report(run_dir, calibration=None, executor=None, ahead=None):
+    """Estimate a finished run with the galaxy calibration and put the result into its report.
+
+    A calibration that does not apply to the run (another box side, say) is not an error
+    of the run: the section then says why, in one line. Returns that line, or None when
+    the estimate was made (:func:`estimate_section`). ``executor`` is unused (the summaries
+    are the study's own). ``ahead``: the section made beside the study's figures
+    (:class:`bullseye.inference.run_estimate.EstimateAhead`), waited for here; where it
+    brought nothing back, the section is made here.
+    """
+    made = ahead.result() if ahead is not None else None
+    section, refused = made if made is not None else estimate_section(run_dir, calibration)
+    insert_estimate_section(Path(run_dir) / "report.html", section)
+    return refused

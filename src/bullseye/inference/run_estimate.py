@@ -12,10 +12,11 @@ then empty) has another sha256, so the estimate is put back into it.
 
 import hashlib
 import json
-import threading
+import os
+import pickle
 from pathlib import Path
 
-from .._io import atomic_path
+from .._io import atomic_path, temporary_name
 from .._version import __version__
 from ..study._schema import file_hash
 from ..study.collect import COLLECT_RECORD
@@ -71,44 +72,75 @@ def _up_to_date(run_dir, key):
 
 
 class EstimateAhead:
-    """The sampling of a run's estimate (:func:`bullseye.inference.galaxy_run.estimate_study`)
-    in a thread of its own, beside the study's tables and figures: the emulators' linear
-    algebra releases the GIL, so on two cores the estimate costs the run little more than
-    drawing its figures. :meth:`result` waits for it and returns what it found, or raises
-    what it raised."""
+    """The run's estimate and its report section
+    (:func:`bullseye.inference.report.estimate_section`) made in a process of its own,
+    beside the study's tables and figures: on two cores the estimate then costs the run
+    little more than drawing its figures. (A thread does not: the figures hold the GIL,
+    and both ran slower than one after the other.)
+
+    The process (:func:`_section_into`, with the pool workers' guard: it ends with this
+    process) writes the section to a temporary in the run directory, which :meth:`result`
+    reads and removes. Whatever goes wrong there (a crash, a kill, an error) gives None,
+    and the caller makes the section as it would have without it."""
 
     def __init__(self, run_dir, calibration=None):
-        self.run_dir, self.calibration = Path(run_dir), calibration
-        self._found = self._error = None
-        # a daemon: a run that fails in its tables does not wait for it to end
-        self._thread = threading.Thread(target=self._work, name="estimate", daemon=True)
-        self._thread.start()
+        import subprocess
+        import sys
 
-    def _work(self):
-        from ..study import config as study_config
-        from .galaxy_run import bundles_for, estimate_study
+        from ..study.executor import _end_with_parent_code
 
-        try:
-            # the key of the outputs the run had (a rerun with nothing to do: up to date;
-            # if the tables change after all, estimate_run finds found None and samples)
-            if _up_to_date(self.run_dir, estimate_key(self.run_dir, self.calibration)):
-                return
-            config = study_config.load(self.run_dir / "config.toml")
-            self._found = estimate_study(self.run_dir, config, bundles_for(self.calibration))
-        except Exception as exc:  # re-raised in the caller's thread, by result()
-            self._error = exc
+        self.run_dir = Path(run_dir)
+        # a temporary of this process: a run killed before reading it leaves a stale one,
+        # which the next run removes (bullseye.study.rundir.remove_stale_temporaries)
+        self.path = self.run_dir / temporary_name("estimate-section.pickle")
+        arguments = (str(self.run_dir), None if calibration is None else str(calibration))
+        code = _end_with_parent_code(os.getpid()) + (
+            "from bullseye.inference.run_estimate import _section_into; "
+            f"_section_into({arguments[0]!r}, {arguments[1]!r}, {str(self.path)!r})"
+        )
+        # this bullseye, wherever it was imported from (a checkout without an install)
+        package_root = str(Path(__file__).resolve().parents[2])
+        path = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH")) if p)
+        self._process = subprocess.Popen(
+            [sys.executable, "-c", code],
+            env={**os.environ, "PYTHONPATH": path},
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
 
     def wait(self):
-        """Wait for the thread, whatever it found."""
-        self._thread.join()
+        """Wait for the process, whatever it made; its file is removed."""
+        self._process.wait()
+        self.path.unlink(missing_ok=True)
 
     def result(self):
-        """What :func:`~bullseye.inference.galaxy_run.estimate_study` found (None: the
-        estimate was up to date), or its exception raised here."""
-        self._thread.join()
-        if self._error is not None:
-            raise self._error
-        return self._found
+        """(section, refusal or None) as :func:`~bullseye.inference.report.
+        estimate_section` returns them, or None (the estimate was up to date, or nothing
+        usable came back)."""
+        self._process.wait()
+        try:
+            with open(self.path, "rb") as f:
+                return pickle.load(f)
+        except (OSError, EOFError, pickle.UnpicklingError):
+            return None
+        finally:
+            self.path.unlink(missing_ok=True)
+
+
+def _section_into(run_dir, calibration, path):
+    """:class:`EstimateAhead`'s process: the section and refusal of
+    :func:`~bullseye.inference.report.estimate_section`, or None when the estimate of the
+    outputs the run had is up to date (a rerun with nothing to do; if the tables change
+    after all, the caller makes it), pickled to ``path`` (written, then renamed)."""
+    from .report import estimate_section
+
+    run_dir = Path(run_dir)
+    made = None
+    if _up_to_date(run_dir, estimate_key(run_dir, calibration)) is None:
+        made = estimate_section(run_dir, calibration)
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        pickle.dump(made, f)
 
 
 def start_estimate(run_dir, calibration=None):
