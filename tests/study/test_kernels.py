@@ -78,3 +78,49 @@ def test_compiling_ahead_starts_only_with_work_and_time_for_it(tiny_run, tmp_pat
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
     assert out.returncode == 0, out.stderr
     assert out.stdout.splitlines() == ["None", "-9"]
+
+
+class _Running:
+    """A stand-in compile-ahead process that ends after ``polls`` polls."""
+
+    def __init__(self, polls):
+        self.polls, self.waited = polls, False
+
+    def poll(self):
+        self.polls -= 1
+        return None if self.polls > 0 else 0
+
+    def wait(self):
+        self.waited = True
+        return 0
+
+
+def test_a_stage_waits_for_its_own_kernels_and_not_for_the_rest(tiny_run, tmp_path):
+    # the stages listed are the study's after its simulations (the halos and tracers,
+    # whose kernels are not compiled ahead, wait for the process to end)
+    assert set(kernels.STAGE_NEEDS) <= set(pipeline.STAGES) - {"simulate", "halos", "tracers"}
+    # cached here (the tiny run called them): statistics runs while the process goes on
+    running = _Running(10**6)
+    kernels.wait_for_kernels(running, "statistics", poll=0)
+    assert running.polls == 10**6 - 1 and not running.waited
+    # a stage the table does not know waits for the process to end
+    kernels.wait_for_kernels(running, "unknown")
+    assert running.waited
+    # against an empty cache a stage waits as long as the process runs
+    probe = (
+        "from bullseye.study import kernels\n"
+        "from test_kernels import _Running\n"
+        "running = _Running(5)\n"
+        "kernels.wait_for_kernels(running, 'slices', poll=0)\n"
+        "print(running.polls, running.waited)\n"
+    )
+    env = {
+        **os.environ,
+        "NUMBA_CACHE_DIR": str(tmp_path / "empty"),
+        "PYTHONPATH": os.pathsep.join(
+            [os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")]
+        ),
+    }
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["0", "False"]

@@ -10,6 +10,7 @@ run says why, and that it happens once.
 
 import importlib
 import os
+import time
 
 from .executor import _end_with_parent_code
 
@@ -70,6 +71,31 @@ def cold_kernels(stages):
     if any(path is None for path in paths.values()):
         return []
     return [name for name, path in paths.items() if not os.path.exists(path)]
+
+
+#: Study stage -> the groups of :data:`STAGE_KERNELS` its tasks call: what a stage waits for
+#: while the compile-ahead process runs (``points`` calls none).
+STAGE_NEEDS = {
+    "bias": ("bias",),
+    "points": (),
+    "slices": ("slices",),
+    "statistics": ("statistics",),
+    "multipoles": ("slices", "estimate"),
+}
+
+
+def wait_for_kernels(process, stage, poll=0.05):
+    """Wait until the compile-ahead ``process`` has cached the kernels ``stage`` calls
+    (:data:`STAGE_NEEDS`), or has ended: a stage then runs while the process compiles the
+    next stages' kernels, and no kernel compiles twice. A stage not listed, or a cache
+    that cannot be inspected, waits for the process to end."""
+    groups = STAGE_NEEDS.get(stage)
+    names = [k for g in groups or () for k in STAGE_KERNELS[g]]
+    if groups is None or any(_index_path(_dispatcher(n)) is None for n in names):
+        process.wait()
+        return
+    while process.poll() is None and cold_kernels(groups):
+        time.sleep(poll)
 
 
 def cache_directory():

@@ -37,7 +37,7 @@ from .collect import (
     remove_collected_record,
     write_collected_record,
 )
-from .kernels import compile_note, start_compile_ahead
+from .kernels import compile_note, start_compile_ahead, wait_for_kernels
 from .rundir import check_out_dir
 from .tasks import STAGES, plan, producer
 
@@ -114,7 +114,8 @@ def _run_stages(out_dir, tasks, executor, functions, quiet, remake_intermediates
 
 def _run_each_stage(out_dir, tasks, executor, functions, quiet, remake_intermediates, ahead):
     """:func:`_run_stages` once the compile-ahead process (``ahead``, or None) is started;
-    each stage after the simulations waits for it, so no kernel compiles twice."""
+    each stage after the simulations waits until it has compiled that stage's kernels
+    (:func:`bullseye.study.kernels.wait_for_kernels`), so no kernel compiles twice."""
     timings, records = {}, {}
     needed = finished = None
     if not remake_intermediates:  # every record read once, not once per question
@@ -141,7 +142,7 @@ def _run_each_stage(out_dir, tasks, executor, functions, quiet, remake_intermedi
         t0 = time.perf_counter()
         _say(f"{stage}: {len(todo)} of {total} tasks to run", quiet)
         if todo and ahead is not None and stage != "simulate":
-            ahead.wait()
+            wait_for_kernels(ahead, stage)
         if todo and (note := compile_note([stage])) is not None:
             _say(note, quiet)  # why a first run's first task is slow
         items = [
