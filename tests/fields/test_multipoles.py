@@ -38,6 +38,9 @@ def test_kaiser_ratio_is_the_legendre_integral_and_inverts():
         assert kaiser_ratio(beta) == pytest.approx(p2 / p0, rel=1e-12)
         assert beta_from_ratio(kaiser_ratio(beta)) == pytest.approx(beta, rel=1e-10)
     assert np.isnan(beta_from_ratio(3.0))  # above the limit 20/7
+    # the closed form over the whole range, negative beta and the top included
+    for beta in np.concatenate([np.linspace(-0.89, 2.0, 50), [10.0, 50.0, 99.0]]):
+        assert beta_from_ratio(kaiser_ratio(beta)) == pytest.approx(beta, rel=1e-12, abs=1e-14)
 
 
 def test_isotropic_field_has_zero_quadrupole_within_its_noise():

@@ -3,33 +3,29 @@
 For a periodic density contrast delta on an n^3 mesh of side L (Mpc/h):
 
 - delta_k = (L/n)^3 FFT(delta), P(k) = |delta_k|^2 / L^3 in (Mpc/h)^3, k in h/Mpc;
-- the CIC window W(k) = prod_i sinc^2(k_i H / 2) (H the cell) is divided out
-  of P (Hockney & Eastwood 1981; Jing 2005, ApJ 620, 559);
-- the Poisson shot noise of N particles, 1/nbar = L^3/N, appears in each
-  window-deconvolved mode as C(k) / (nbar W^2(k)) with
-  C(k) = prod_i [1 - (2/3) sin^2(k_i H / 2)] (Jing 2005, eq. 20), which is 1/nbar
-  at low k. It is reported, and subtracted mode by mode on request: right
-  for sparse subsets such as tagged particles, an overestimate at low k for
-  particle sets that started on a lattice (their noise is sub-Poisson);
-- P_l(k) = (2l + 1) < P(k, mu) L_l(mu) > over the independent modes of a shell,
-  mu = k_los / |k|, shells of width the fundamental k_f = 2 pi / L centred on
-  multiples of k_f, up to the Nyquist frequency. A real field's modes k and -k
-  are one mode: the rfft half-space stores one of each pair except in its
-  k_last = 0 and Nyquist planes, whose modes get weight 1/2 (self-conjugate
-  modes weight 1), so ``n_modes`` counts each independent mode once.
-- Errors are Gaussian (Feldman, Kaiser & Peacock 1994): each independent mode
-  has variance P_total(k, mu)^2, P_total the shell's model P0 + P2 L2 + P4 L4
-  plus the noise if it was subtracted, giving the (P0, P2, P4) covariance of
-  each shell.
+- the CIC window W(k) = prod_i sinc^2(k_i H / 2) (H the cell) is divided out of P (Hockney &
+  Eastwood 1981; Jing 2005, ApJ 620, 559);
+- the Poisson shot noise of N particles, 1/nbar = L^3/N, appears in each window-deconvolved
+  mode as C(k) / (nbar W^2(k)) with C(k) = prod_i [1 - (2/3) sin^2(k_i H / 2)] (Jing 2005,
+  eq. 20), which is 1/nbar at low k. It is reported, and subtracted mode by mode on request:
+  right for sparse subsets such as tagged particles, an overestimate at low k for particle
+  sets that started on a lattice (their noise is sub-Poisson);
+- P_l(k) = (2l + 1) < P(k, mu) L_l(mu) > over the independent modes of a shell, mu = k_los /
+  |k|, shells of width the fundamental k_f = 2 pi / L centred on multiples of k_f, up to the
+  Nyquist frequency. A real field's modes k and -k are one mode: the rfft half-space stores
+  one of each pair except in its k_last = 0 and Nyquist planes, whose modes get weight 1/2
+  (self-conjugate modes weight 1), so ``n_modes`` counts each independent mode once.
+- Errors are Gaussian (Feldman, Kaiser & Peacock 1994): each independent mode has variance
+  P_total(k, mu)^2, P_total the shell's model P0 + P2 L2 + P4 L4 plus the noise if it was
+  subtracted, giving the (P0, P2, P4) covariance of each shell.
 
-beta = f / b follows from the linear Kaiser (1987) relation, in two ways:
-inverting P2/P0 = (4/3 beta + 4/7 beta^2) / (1 + 2/3 beta + 1/5 beta^2) over
-the shells below k_max, and fitting P(k, mu) = A(k) (1 + beta mu^2)^2 D(k mu sigma_p)
-to P0 and P2 jointly, with a free amplitude per shell and a Fingers-of-God
-damping D of free dispersion sigma_p (Mpc/h): Lorentzian 1 / (1 + x^2 / 2)
-(exponential pairwise velocities) or Gaussian exp(-x^2) (Peacock & Dodds 1994).
-The fit evaluates the model on each shell's actual modes, so the few,
-unevenly spread mu of the lowest shells are taken exactly.
+beta = f / b follows from the linear Kaiser (1987) relation, in two ways: inverting P2/P0 =
+(4/3 beta + 4/7 beta^2) / (1 + 2/3 beta + 1/5 beta^2) over the shells below k_max, and
+fitting P(k, mu) = A(k) (1 + beta mu^2)^2 D(k mu sigma_p) to P0 and P2 jointly, with a free
+amplitude per shell and a Fingers-of-God damping D of free dispersion sigma_p (Mpc/h):
+Lorentzian 1 / (1 + x^2 / 2) (exponential pairwise velocities) or Gaussian exp(-x^2)
+(Peacock & Dodds 1994). The fit evaluates the model on each shell's actual modes, so the
+few, unevenly spread mu of the lowest shells are taken exactly.
 """
 
 import csv
@@ -38,7 +34,6 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-import scipy.optimize
 
 from .._errors import BullseyeError
 from .._fft import rfftn, wavenumbers
@@ -450,12 +445,15 @@ _BETA_RANGE = (-0.9, 100.0)
 
 
 def beta_from_ratio(ratio):
-    """Invert :func:`kaiser_ratio`: beta for a measured P2/P0 (NaN outside its range)."""
+    """Invert :func:`kaiser_ratio`: beta for a measured P2/P0 = R (NaN outside its range),
+    the root in :data:`_BETA_RANGE` of a beta^2 + b beta + R = 0, a = R/5 - 4/7 < 0, b = 2R/3
+    - 4/3: 2 R / (-b + sqrt(b^2 - 4 a R)), exact to 1e-14 over the range (tested)."""
     ratio = float(ratio)
     lo, hi = _BETA_RANGE
     if not np.isfinite(ratio) or not kaiser_ratio(lo) < ratio < kaiser_ratio(hi):
         return np.nan
-    return scipy.optimize.brentq(lambda b: kaiser_ratio(b) - ratio, lo, hi, xtol=1e-12)
+    a, b = ratio / 5 - 4 / 7, 2 * ratio / 3 - 4 / 3
+    return float(2 * ratio / (-b + np.sqrt(b * b - 4 * a * ratio)))
 
 
 def _ratio_estimate(poles, upto):
@@ -524,6 +522,8 @@ def _fit_kaiser(poles, upto, geometry, damping):
     lower = np.concatenate([[_BETA_RANGE[0], 0.0], np.full(n_shells, -np.inf)])
     upper = np.concatenate([[_BETA_RANGE[1], np.inf], np.full(n_shells, np.inf)])
     scale = np.concatenate([[1.0, 1.0], np.abs(poles.p0[upto]) + 1e-30])
+    import scipy.optimize  # here: bullseye estimate reads betas, not fits (0.1-0.2 s)
+
     fit = scipy.optimize.least_squares(
         residuals, start, jac=jacobian, bounds=(lower, upper), x_scale=scale, xtol=1e-12, ftol=1e-12
     )

@@ -17,7 +17,7 @@ from .._errors import BullseyeError
 from .._io import atomic_path
 from .._outputs import details, figure_html, scroll
 from ..study.report import DETAIL_BEGIN, DETAIL_END, ESTIMATE_BEGIN, ESTIMATE_END
-from .galaxy_bundle import SET_DESCRIPTIONS, read_bundle_header
+from .statistic_sets import SET_DESCRIPTIONS
 
 _TITLE = "<h3>f, f sigma8 and Omega_m from the Bull's Eye (docs/estimate.md)</h3>"
 #: Between the section's headline (the first screen) and its detail (folded, lower down).
@@ -286,6 +286,8 @@ def used_bundles(bundles, rows):
 def galaxy_precision(used, bundles):
     """The precision table of the first bundle used that has one, else of any bundle (the
     BBKS twin has only the dense families, so its reports show the camb design's, named)."""
+    from .galaxy_bundle import read_bundle_header  # lazy: see estimate_section
+
     for path in [*used, *bundles.values()]:
         precision = read_bundle_header(path).precision
         if precision:
