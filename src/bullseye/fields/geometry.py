@@ -22,6 +22,7 @@ row or column from ``offset`` (default ``stride // 2``), closed loops round the 
 
 Planes sit at multiples of the slice stride and lines half a stride off them, so that no line
 of cells is sampled by two real-space slice sets (docs/science.md sections 3.2 and 4.1).
+:func:`mesh_size` is the mesh the planes are cut from (its cells per side).
 """
 
 from abc import ABC, abstractmethod
@@ -430,3 +431,42 @@ def extract_slices(mesh, line_of_sight_axis, stride=4, thickness=1, space="redsh
     elif thickness > 1:
         slices /= thickness
     return slices, plane_index
+
+
+def mesh_size(snapshot, cell_size=None):
+    """Cells per side: the run's particle grid, or the nearest to a chosen cell size.
+
+    Parameters
+    ----------
+    snapshot : Snapshot
+        The particles.
+    cell_size : float, optional
+        Wanted cell side in Mpc/h. The mesh has ``n = round(box / cell_size)``
+        cells, so the actual cell is ``box / n``; a request more than 1% away
+        from any such cell is refused.
+
+    Returns
+    -------
+    int
+        n, cells per side.
+    """
+    box = float(snapshot.box_size)
+    if cell_size is not None:
+        cell_size = float(cell_size)
+        if not cell_size > 0 or not cell_size < box:
+            raise BullseyeError(f"cell size must lie in (0, {box}) Mpc/h, got {cell_size}")
+        n = max(1, round(box / cell_size))
+        if abs(box / n - cell_size) > 0.01 * cell_size:
+            raise BullseyeError(
+                f"cell size {cell_size} Mpc/h does not divide the {box} Mpc/h box; "
+                f"nearest is {box / n:.6g} Mpc/h ({n} cells)"
+            )
+        return n
+    if "n_side" in snapshot.attrs:
+        return int(snapshot.attrs["n_side"])
+    n = round(snapshot.n_particles ** (1 / 3))
+    if n**3 != snapshot.n_particles:
+        raise BullseyeError(
+            f"{snapshot.n_particles} particles are not a cubic grid: choose a cell size (Mpc/h)"
+        )
+    return n

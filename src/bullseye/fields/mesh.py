@@ -12,7 +12,7 @@ import numpy as np
 
 from .._errors import BullseyeError
 from ..sim._cic import paint
-from .geometry import SPACES, as_geometry
+from .geometry import SPACES, as_geometry, mesh_size
 
 __all__ = ["SPACES", "density_contrast", "mesh_size", "snapshot_mesh", "space_positions"]
 
@@ -44,45 +44,6 @@ def density_contrast(position, box_size, n_mesh, dtype=np.float64):
     mesh *= n_mesh**3 / n_particles
     mesh -= 1
     return mesh
-
-
-def mesh_size(snapshot, cell_size=None):
-    """Cells per side: the run's particle grid, or the nearest to a chosen cell size.
-
-    Parameters
-    ----------
-    snapshot : Snapshot
-        The particles.
-    cell_size : float, optional
-        Wanted cell side in Mpc/h. The mesh has ``n = round(box / cell_size)``
-        cells, so the actual cell is ``box / n``; a request more than 1% away
-        from any such cell is refused.
-
-    Returns
-    -------
-    int
-        n, cells per side.
-    """
-    box = float(snapshot.box_size)
-    if cell_size is not None:
-        cell_size = float(cell_size)
-        if not cell_size > 0 or not cell_size < box:
-            raise BullseyeError(f"cell size must lie in (0, {box}) Mpc/h, got {cell_size}")
-        n = max(1, round(box / cell_size))
-        if abs(box / n - cell_size) > 0.01 * cell_size:
-            raise BullseyeError(
-                f"cell size {cell_size} Mpc/h does not divide the {box} Mpc/h box; "
-                f"nearest is {box / n:.6g} Mpc/h ({n} cells)"
-            )
-        return n
-    if "n_side" in snapshot.attrs:
-        return int(snapshot.attrs["n_side"])
-    n = round(snapshot.n_particles ** (1 / 3))
-    if n**3 != snapshot.n_particles:
-        raise BullseyeError(
-            f"{snapshot.n_particles} particles are not a cubic grid: choose a cell size (Mpc/h)"
-        )
-    return n
 
 
 def space_positions(snapshot, space, axis):

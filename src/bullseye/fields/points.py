@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._errors import BullseyeError
-from .mesh import mesh_size
+from .geometry import mesh_size
 from .rsd import axis_index, redshift_space
 
 #: Number density of L* galaxies (paper Fig. 2; docs/science.md sec. 7): mean separation
