@@ -16,7 +16,7 @@ import h5py
 
 from .._errors import BullseyeError
 from .._io import attribute_value
-from ..fields.slices import read_slices
+from ..fields.slice_file import read_slices
 from .summaries import summary_filling_factors
 
 #: Relative tolerance of float comparisons.

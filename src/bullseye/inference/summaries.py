@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import BullseyeError
-from ..fields.slices import read_slices
+from ..fields.slice_file import read_slices
 from ..stats import registry
 from ..stats.realizations import realization_medians
 from ..study import rundir

@@ -11,8 +11,6 @@ import zipfile
 
 import numpy as np
 
-from .. import _fft
-
 
 def savez(path, **arrays):
     """Write arrays as an uncompressed ``.npz`` whose bytes depend only on the arrays.
@@ -175,7 +173,8 @@ def slices(task, inputs, files):
 
 def statistics(task, inputs, tmp):
     """Path lengths and percolation of each slice of one set (:func:`bullseye.measure_slices`)."""
-    from ..fields.slices import read_slices
+    from .. import _fft
+    from ..fields.slice_file import read_slices
     from ..stats.measure import measure_slices
 
     p = task.params
