@@ -111,10 +111,34 @@ def multipoles(args):
     add_multipoles(out, geometry, tasks, progress=lambda s: print(s, flush=True))
 
 
+def k_cut(rows, k_min):
+    """The rows without the P0, P2 bands whose lower edge is below ``k_min`` (h/Mpc; None
+    keeps every band): the bands the box's replication moves (docs/survey.md,
+    "Replication")."""
+    if not k_min:
+        return rows
+
+    def below(name):
+        return "_k" in name and float(name.split("_k")[1].split("_")[0]) < k_min
+
+    out = []
+    for row in rows:
+        if "failed" not in row:
+            keep = [i for i, n in enumerate(row["names"]) if not below(n)]
+            row = {
+                **row,
+                "names": [row["names"][i] for i in keep],
+                "values": [row["values"][i] for i in keep],
+            }
+        out.append(row)
+    return out
+
+
 def calibrate(args):
     geometry, _, _ = geometry_of(args.dir, args.name)
     tasks = plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS["design"])
     rows = read_rows(study_dir(args.study, geometry, "design"), tasks, multipoles=True)
+    rows = k_cut(rows, args.k_min)
     start = time.perf_counter()
     survey = build_survey_calibration(rows, geometry.record(), HOD_PRIOR, seed=0)
     write_survey_calibration(args.out, survey)
@@ -133,6 +157,7 @@ def challenge(args):
     survey.check(geometry.record())
     tasks = plan_tasks(args.design, HOD_PRIOR, args.n_mocks, SEEDS["held_out"])
     rows = read_rows(study_dir(args.study, geometry, "held_out"), tasks, multipoles=True)
+    rows = k_cut(rows, args.k_min)
     report = {}
     for name in args.sets or survey.calibrations:
         start = time.perf_counter()
@@ -228,6 +253,9 @@ def main():
     parser.add_argument("--role", default="design", choices=sorted(SEEDS))
     parser.add_argument("--n-mocks", type=int, default=400)
     parser.add_argument("--boxes", default=None, help="FIRST:LAST box indices of the plan to make")
+    parser.add_argument(
+        "--k-min", type=float, default=None, help="leave out the P0, P2 bands below, h/Mpc"
+    )
     args = parser.parse_args()
     steps = dict(
         mocks=mocks,
