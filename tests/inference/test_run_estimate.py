@@ -64,10 +64,9 @@ def test_the_sampling_started_beside_the_figures_is_what_the_report_gets(tiny_ru
         refused, made = run_estimate.estimate_run(out, calibration, ahead=ahead)
         assert made and refused
         reports.append(_section(out / "report.html"))
-        if beside:  # up to date now: the next thread finds nothing to do
-            again = run_estimate.start_estimate(out, calibration)
-            assert again.result() is None
-            assert run_estimate.estimate_run(out, calibration, ahead=again) == (refused, False)
+        if beside:  # up to date now: a rerun starts no process
+            assert run_estimate.start_estimate(out, calibration) is None
+            assert run_estimate.estimate_run(out, calibration) == (refused, False)
     assert reports[0] == reports[1]
 
 

@@ -116,8 +116,7 @@ class EstimateAhead:
 
     def result(self):
         """(section, refusal or None) as :func:`~bullseye.inference.report.
-        estimate_section` returns them, or None (the estimate was up to date, or nothing
-        usable came back)."""
+        estimate_section` returns them, or None when nothing usable came back."""
         self._process.wait()
         try:
             with open(self.path, "rb") as f:
@@ -130,23 +129,23 @@ class EstimateAhead:
 
 def _section_into(run_dir, calibration, path):
     """:class:`EstimateAhead`'s process: the section and refusal of
-    :func:`~bullseye.inference.report.estimate_section`, or None when the estimate of the
-    outputs the run had is up to date (a rerun with nothing to do; if the tables change
-    after all, the caller makes it), pickled to ``path`` (written, then renamed)."""
+    :func:`~bullseye.inference.report.estimate_section`, pickled to ``path`` (written, then
+    renamed)."""
     from .report import estimate_section
 
-    run_dir = Path(run_dir)
-    made = None
-    if _up_to_date(run_dir, estimate_key(run_dir, calibration)) is None:
-        made = estimate_section(run_dir, calibration)
+    made = estimate_section(Path(run_dir), calibration)
     with atomic_path(path) as tmp, open(tmp, "wb") as f:
         pickle.dump(made, f)
 
 
 def start_estimate(run_dir, calibration=None):
-    """Start the estimate's sampling beside the study's figures (:func:`bullseye.study.
-    pipeline.run`'s ``ahead``): an :class:`EstimateAhead`, which finds nothing to do when
-    the estimate of the outputs the run had already is up to date."""
+    """Start the estimate beside the study's figures (:func:`bullseye.study.pipeline.run`'s
+    ``ahead``): an :class:`EstimateAhead`, or None when the estimate of the outputs the run
+    has is up to date (a rerun with nothing to do starts no process; should its tables
+    change after all, :func:`estimate_run` makes the estimate itself)."""
+    run_dir = Path(run_dir)
+    if _up_to_date(run_dir, estimate_key(run_dir, calibration)) is not None:
+        return None
     return EstimateAhead(run_dir, calibration)
 
 
