@@ -238,24 +238,14 @@ def truth_check(rows, statistic_set="joint"):
 
 
 def estimate_run(
-    run_dir,
-    bundles=None,
-    seed=0,
-    figures=True,
-    output=None,
-    models=None,
-    pdf=False,
-    sets=RUN_SETS,
-    found=None,
+    run_dir, bundles=None, seed=0, figures=True, output=None, models=None, pdf=False, sets=RUN_SETS
 ):
     """The galaxy calibration's estimate of a finished run directory, as the report takes it.
 
     Writes ``estimate/estimate.csv`` (or ``output``) and, with ``figures``, the marginal
     posteriors (``posterior.png``, as the report embeds it; with ``pdf`` the print copy
     ``posterior.pdf`` too, else an earlier estimate's is removed) beside it, of the
-    statistic sets ``sets``. ``found``: what :func:`estimate_study` returned for these
-    arguments, when it ran already (beside the study's figures,
-    :func:`bullseye.inference.run_estimate.start_estimate`).
+    statistic sets ``sets``.
 
     Returns
     -------
@@ -274,9 +264,9 @@ def estimate_run(
         unknown = [m for m in models if m not in config.model_names]
         if unknown:
             raise BullseyeError(f"models: {unknown[0]!r} is not a model of the study")
-    if found is None:
-        found = estimate_study(run_dir, config, bundles, sets=sets, seed=seed, models=models)
-    rows, refused, estimates = found
+    rows, refused, estimates = estimate_study(
+        run_dir, config, bundles, sets=sets, seed=seed, models=models
+    )
     if not rows:
         raise BullseyeError(refused[0] if refused else f"{run_dir}: no model to estimate")
     output = Path(output or run_dir / "estimate" / "estimate.csv")
