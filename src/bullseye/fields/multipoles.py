@@ -474,6 +474,8 @@ def _ratio_estimate(poles, upto):
 
 def _fit_kaiser(poles, upto, geometry, damping):
     """Joint (P0, P2) fit of A_shell (1 + beta mu^2)^2 D(k mu sigma_p); see module doc."""
+    import scipy.optimize  # here: bullseye estimate reads betas, not fits (0.1-0.2 s)
+
     k, mu2, weight, shell_index = geometry
     shells = np.arange(len(poles.k))[upto]
     n_shells = len(shells)
@@ -522,8 +524,6 @@ def _fit_kaiser(poles, upto, geometry, damping):
     lower = np.concatenate([[_BETA_RANGE[0], 0.0], np.full(n_shells, -np.inf)])
     upper = np.concatenate([[_BETA_RANGE[1], np.inf], np.full(n_shells, np.inf)])
     scale = np.concatenate([[1.0, 1.0], np.abs(poles.p0[upto]) + 1e-30])
-    import scipy.optimize  # here: bullseye estimate reads betas, not fits (0.1-0.2 s)
-
     fit = scipy.optimize.least_squares(
         residuals, start, jac=jacobian, bounds=(lower, upper), x_scale=scale, xtol=1e-12, ftol=1e-12
     )

@@ -12,7 +12,6 @@ then empty) has another sha256, so the estimate is put back into it.
 
 import hashlib
 import json
-import os
 import pickle
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from .._io import atomic_path, temporary_name
 from .._version import __version__
 from ..study._schema import file_hash
 from ..study.collect import COLLECT_RECORD
+from ..study.executor import start_guarded_python
 from ..study.rundir import read_record
 
 #: The estimate's record, in the run directory.
@@ -84,29 +84,14 @@ class EstimateAhead:
     and the caller makes the section as it would have without it."""
 
     def __init__(self, run_dir, calibration=None):
-        import subprocess
-        import sys
-
-        from ..study.executor import _end_with_parent_code
-
         self.run_dir = Path(run_dir)
         # a temporary of this process: a run killed before reading it leaves a stale one,
         # which the next run removes (bullseye.study.rundir.remove_stale_temporaries)
         self.path = self.run_dir / temporary_name("estimate-section.pickle")
         arguments = (str(self.run_dir), None if calibration is None else str(calibration))
-        code = _end_with_parent_code(os.getpid()) + (
+        self._process = start_guarded_python(
             "from bullseye.inference.run_estimate import _section_into; "
             f"_section_into({arguments[0]!r}, {arguments[1]!r}, {str(self.path)!r})"
-        )
-        # this bullseye, wherever it was imported from (a checkout without an install)
-        package_root = str(Path(__file__).resolve().parents[2])
-        path = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH")) if p)
-        self._process = subprocess.Popen(
-            [sys.executable, "-c", code],
-            env={**os.environ, "PYTHONPATH": path},
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
         )
 
     def wait(self):

@@ -239,7 +239,8 @@ GROWTH_NODES[-1] = 1.0
 
 @functools.cache
 def _growth_table():
-    return growth_rates_today(GROWTH_NODES, 1.0 - GROWTH_NODES)
+    """(ln Omega_m, f) at :data:`GROWTH_NODES`."""
+    return np.log(GROWTH_NODES), growth_rates_today(GROWTH_NODES, 1.0 - GROWTH_NODES)
 
 
 def flat_growth_rate(omega_m):
@@ -251,7 +252,7 @@ def flat_growth_rate(omega_m):
     seconds); outside the nodes' range, the integral itself.
     """
     omega_m = np.asarray(omega_m, dtype=np.float64)
-    f = np.asarray(np.interp(np.log(omega_m), np.log(GROWTH_NODES), _growth_table()))
+    f = np.asarray(np.interp(np.log(omega_m), *_growth_table()))
     outside = (omega_m < GROWTH_NODES[0]) | (omega_m > 1.0)
     if np.any(outside):
         f = np.array(f, copy=True)

@@ -112,6 +112,26 @@ def _end_with_parent_code(parent_pid):
     )
 
 
+def start_guarded_python(statement):
+    """Run ``statement`` in a fresh Python that ends with this process (the pool workers'
+    guard, before anything is imported: issue 23, nothing of a killed run is left running),
+    importing this bullseye wherever it was imported from (a checkout without an install);
+    its input and output discarded. Returns the :class:`subprocess.Popen`."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    package_root = str(Path(__file__).resolve().parents[2])
+    path = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH")) if p)
+    return subprocess.Popen(
+        [sys.executable, "-c", _end_with_parent_code(os.getpid()) + statement],
+        env={**os.environ, "PYTHONPATH": path},
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+
+
 def _call(fn, args, threads):
     """Run one task in a worker with its share of the cores; an OSError becomes one line."""
     if threads:

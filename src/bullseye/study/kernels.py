@@ -12,7 +12,7 @@ import importlib
 import os
 import time
 
-from .executor import _end_with_parent_code
+from .executor import start_guarded_python
 
 #: Stage -> the kernels (``module:function`` of ``bullseye``) its tasks call from Python;
 #: the kernels those call are compiled with them. The estimate's Kaiser multipoles last.
@@ -256,27 +256,11 @@ def start_compile_ahead(config_path, stages):
     simulations leave time to compile in) and a kernel of :data:`AHEAD`, or the PM kick,
     is not cached yet. Its output is discarded: it only fills numba's cache.
     """
-    import subprocess
-    import sys
-    from pathlib import Path
-
     if "simulate" not in stages:
         return None
     ahead = set(cold_kernels(AHEAD)) | {KICK} & set(cold_kernels(["simulate"]))
     if not ahead:
         return None
-    # It ends with this process, as a pool worker does (issue 23: nothing of a killed run
-    # is left running): the same prctl / getppid guard, before anything is imported.
-    code = _end_with_parent_code(os.getpid()) + (
+    return start_guarded_python(
         f"from bullseye.study.kernels import compile_ahead; compile_ahead({str(config_path)!r})"
-    )
-    # This bullseye, wherever it was imported from (a checkout without an install, say).
-    package_root = str(Path(__file__).resolve().parents[2])
-    path = os.pathsep.join(p for p in (package_root, os.environ.get("PYTHONPATH")) if p)
-    return subprocess.Popen(
-        [sys.executable, "-c", code],
-        env={**os.environ, "PYTHONPATH": path},
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
     )

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .._errors import BullseyeError
+from .._io import atomic_path
 from .sky import unit_vectors
 
 #: The resolutions a coverage map may take (HEALPix nside; 256 is 0.23 deg pixels, 4 is 15
@@ -321,8 +322,6 @@ def write_healpix_footprint(path, footprint):
     Written to a temporary name and renamed (needs healpy)."""
     import warnings
 
-    from .._io import atomic_path
-
     hp = _healpy()
     if footprint.healpix_mask is None:
         raise BullseyeError("a footprint of bounds only has no HEALPix map to write")
@@ -341,9 +340,9 @@ def write_healpix_footprint(path, footprint):
     return Path(path)
 
 
-def _header_bounds(path, header):
-    """The bounds a map's header carries (:data:`BOUND_KEYS`), or None when it has none."""
-    found = dict((str(k).upper(), v) for k, v, *_ in header)
+def _header_bounds(path, found):
+    """The bounds a map's header ({KEY: value}) carries (:data:`BOUND_KEYS`), or None when
+    it has none."""
     if not all(k in found for k in BOUND_KEYS):
         return None
     try:
@@ -371,7 +370,8 @@ def read_healpix_footprint(path):
         except Exception as exc:  # healpy and astropy raise many kinds for a bad map
             message = " ".join(str(exc).split())[:200]
             raise BullseyeError(f"{path}: not a HEALPix map ({message})") from None
-    nest = dict((str(k).upper(), v) for k, v, *_ in header).get("ORDERING") == "NESTED"
+    header = {str(k).upper(): v for k, v, *_ in header}
+    nest = header.get("ORDERING") == "NESTED"
     values = np.asarray(values)
     if values.ndim != 1:
         raise BullseyeError(f"{path}: a HEALPix footprint is one map, got shape {values.shape}")
